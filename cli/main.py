@@ -1,0 +1,198 @@
+"""The ``vscreen`` command line (Typer). Each command parses options and calls one function."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import re
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="vscreen: vibrating screen with MR dampers, simulation, identification, reports.",
+)
+
+_ANGLE = re.compile(r"^([+-]?)(\d*\.?\d*(?:e[+-]?\d+)?)?(?:/(\d*\.?\d+))?\*?pi(?:/(\d*\.?\d+))?$")
+
+
+def parse_angle(text: str) -> float:
+    """Radians from '0.785', '-0.75pi', '-3/4pi', 'pi/4', '1/4*pi' or '45deg'.
+
+    Raises
+    ------
+    ValueError
+        For anything else, with the accepted forms in the message.
+    """
+    s = text.strip().lower().replace(" ", "").replace("π", "pi")
+    try:
+        if s.endswith("deg"):
+            return math.radians(float(s[:-3]))
+        if "pi" not in s:
+            return float(s)
+    except ValueError:
+        pass
+    m = _ANGLE.match(s)
+    if m:
+        sign, num, den1, den2 = m.groups()
+        coef = float(num) if num not in (None, "", ".") else 1.0
+        value = coef * math.pi / float(den1 or 1) / float(den2 or 1)
+        if math.isfinite(value):
+            return -value if sign == "-" else value
+    raise ValueError(f"--dalpha: cannot read {text!r} as an angle; use radians (-2.356), "
+                     "multiples of pi (-0.75pi, -3/4pi, pi/4) or degrees (45deg)")
+
+
+def _clean(obj):
+    """JSON-safe copy: NaN and infinities become null, paths become strings."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _emit_json(record: dict) -> None:
+    sys.stdout.write(json.dumps(_clean(record), allow_nan=False) + "\n")
+
+
+def user_errors(func):
+    """Turn the errors a user can fix into one line on stderr and exit code 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from vscreen.identification.params import ParameterError
+
+        try:
+            return func(*args, **kwargs)
+        except (ParameterError, ValueError) as exc:
+            typer.echo(f"error: {exc}", err=True)
+        except OSError as exc:
+            where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+            typer.echo(f"error: {exc.strerror or exc}{where}", err=True)
+        raise typer.Exit(2)
+
+    return wrapper
+
+
+ParamsOpt = Annotated[Path | None, typer.Option("--params", help="TOML parameter file "
+                                                "(Table 1 values for anything it omits).",
+                                                dir_okay=False)]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON record on stdout.")]
+
+
+@app.command()
+@user_errors
+def simulate(
+    params: ParamsOpt = None,
+    scenario: Annotated[str, typer.Option(help="full: rest, start-up, nominal, run-down; "
+                                          "nominal: steady state only.")] = "full",
+    t_nominal: Annotated[float, typer.Option("--t-nominal", help="Nominal phase [s].")] = 20.0,
+    control: Annotated[str, typer.Option(help="none | 0A | 1A | active | semi")] = "none",
+    dalpha: Annotated[str, typer.Option(help="Controller phase shift Delta alpha_alg "
+                                        "(Eq. 12): radians, -0.75pi, pi/4, 45deg.",
+                                        allow_dash=True)] = "0",
+    output: Annotated[Path | None, typer.Option("-o", "--output",
+                                                help="Write the run to this HDF5 file.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write PNG figures here.",
+                                              file_okay=False)] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
+    from vscreen.identification.params import ParameterError
+    from vscreen.identification.simulator import Scenario
+    from vscreen.pipeline.simulation import run_simulation
+
+    try:
+        sc = Scenario(kind=scenario, control=control, dalpha=parse_angle(dalpha),
+                      t_nominal=t_nominal)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    if not as_json:
+        typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
+    run = run_simulation(params, sc, output, command=shlex.join(["vscreen"] + sys.argv[1:]))
+    record = run.to_json()
+    if plot is not None:
+        from vscreen.reports.simfigures import plot_simulation
+
+        record["figures"] = [str(p) for p in plot_simulation(run.result, run.summary, plot)]
+    if as_json:
+        _emit_json(record)
+        return
+    s = run.summary
+    typer.echo(f"exciter frequency   {s.exciter_frequency_hz:8.3f} Hz")
+    typer.echo(f"amplitude x_s, z_s  {s.amplitude_x_mm:8.3f} {s.amplitude_z_mm:8.3f} mm")
+    typer.echo(f"amplitude phi_s     {s.amplitude_phi_deg:8.4f} deg")
+    typer.echo(f"acceleration        {s.acceleration_amplitude_ms2:8.2f} m/s^2 (at l_a, h_a)")
+    typer.echo(f"J_TL                {s.j_tl:8.3f}")
+    if s.run_down_s is not None:
+        typer.echo(f"run-down            {s.run_down_s:8.2f} s")
+    for w in run.result.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    for key in ("store", "figures"):
+        if record.get(key):
+            typer.echo(f"{key:<20}{record[key]}")
+
+
+@app.command("frequency-response")
+@user_errors
+def frequency_response_cmd(
+    params: ParamsOpt = None,
+    control: Annotated[str, typer.Option(help="none | 0A | 1A")] = "none",
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG figure here.",
+                                              file_okay=False)] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Steady-state normalised amplitudes over exciter frequency (Sec. 3.4, Fig. 12)."""
+    from vscreen.identification.frequency import (
+        default_frequencies,
+        frequency_response,
+        natural_frequencies,
+    )
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+
+    p = load_params(params) if params else ModelParams()
+    n = default_frequencies().size + 1
+    with typer.progressbar(length=n, label="frequency response", file=sys.stderr) as bar:
+        fr = frequency_response(p, control=control, progress=lambda done, total: bar.update(1))
+    record = {
+        "resonance_hz": fr.resonance_hz,
+        "natural_frequency_hz": list(natural_frequencies(p)),
+        "f_nominal_hz": fr.f_nominal,
+        "frequency_hz": fr.frequency_hz.tolist(),
+        "normalised": {k: fr.normalised[i].tolist() for i, k in enumerate(("x", "z", "phi"))},
+        "rms_nominal": dict(zip(("x_m", "z_m", "phi_rad"), fr.rms_nominal.tolist())),
+        "control": control,
+    }
+    if plot is not None:
+        from vscreen.reports.simfigures import plot_frequency_response
+
+        record["figure"] = str(plot_frequency_response(fr, plot))
+    if as_json:
+        _emit_json(record)
+        return
+    peaks = fr.normalised.max(axis=1)
+    for i, k in enumerate(("x", "z", "phi")):
+        typer.echo(f"resonance {k:<4} {fr.resonance_hz[k]:6.2f} Hz, peak {peaks[i]:6.2f} x A_n")
+    if "figure" in record:
+        typer.echo(f"figure         {record['figure']}")
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

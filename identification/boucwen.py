@@ -1,0 +1,211 @@
+"""Bouc-Wen model of the MR damper, Eq. (11) in the paper.
+
+    dp/dt = -alpha |v| p |p|^(n-1) - beta v |p|^n + A v
+    F     = -gamma p - c v
+
+The hysteretic equation has no rate term: p depends on the path of the piston
+displacement x, not on time. Along a monotonic stretch of x it is the ODE
+``dp/dx = A - kappa(sign p) |p|^n`` with ``kappa = alpha + beta`` while ``p``
+has the sign of the motion and ``beta - alpha`` otherwise. For n = 2 that ODE
+has closed-form solutions (tanh, coth or tan), so :func:`bw_advance` moves
+``p`` exactly over any displacement increment — no step-size limit however
+small the yield displacement (Table 1's 0 A model yields over ~23 um). Paths
+are split at velocity reversals by :func:`bw_path`. For other n the same ODE is
+integrated by RK4 in x with a step bounded by the yield displacement.
+
+Force sign: ``F`` acts on the riddle along the damper axis; piston velocity
+``v`` is the velocity of the attachment point along that axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from vscreen.identification._jit import njit
+from vscreen.identification.params import BoucWenParams
+
+__all__ = [
+    "bw_advance",
+    "bw_force",
+    "bw_path",
+    "bw_rate",
+    "bw_response",
+    "invariants",
+]
+
+
+@njit
+def bw_rate(p: float, v: float, alpha: float, beta: float, A: float, n: float) -> float:
+    """dp/dt of Eq. (11) [1/s]."""
+    ap = abs(p)
+    return -alpha * abs(v) * p * ap ** (n - 1.0) - beta * v * ap**n + A * v
+
+
+@njit
+def bw_force(p: float, v: float, gamma: float, c: float) -> float:
+    """Damper force on the riddle, F_bw = -gamma p - c v, Eq. (11) [N]."""
+    return -gamma * p - c * v
+
+
+@njit
+def _quad_solve(p0: float, du: float, kappa: float, A: float) -> float:
+    """Exact solution of dp/du = A - kappa p^2 after du >= 0 (p keeps its sign regime)."""
+    if kappa > 0.0:
+        a = math.sqrt(A / kappa)
+        b = math.sqrt(A * kappa)
+        r = p0 / a
+        if abs(r) < 1.0:
+            return a * math.tanh(b * du + math.atanh(r))
+        if r == 1.0 or r == -1.0:
+            return p0
+        return a / math.tanh(b * du + math.atanh(1.0 / r))
+    if kappa < 0.0:
+        a = math.sqrt(-A / kappa)
+        b = math.sqrt(-A * kappa)
+        return a * math.tan(b * du + math.atan(p0 / a))
+    return p0 + A * du
+
+
+@njit
+def _quad_to_zero(p0: float, kappa: float, A: float) -> float:
+    """Displacement needed to bring p0 < 0 up to 0 under dp/du = A - kappa p^2 [m]."""
+    if kappa > 0.0:
+        a = math.sqrt(A / kappa)
+        r = p0 / a
+        if r <= -1.0:
+            return math.inf
+        return -math.atanh(r) / math.sqrt(A * kappa)
+    if kappa < 0.0:
+        a = math.sqrt(-A / kappa)
+        return -math.atan(p0 / a) / math.sqrt(-A * kappa)
+    return -p0 / A
+
+
+@njit
+def _slope(p: float, alpha: float, beta: float, A: float, n: float) -> float:
+    ap = abs(p)
+    return A - alpha * p * ap ** (n - 1.0) - beta * ap**n
+
+
+@njit
+def _up(p: float, du: float, alpha: float, beta: float, A: float, n: float) -> float:
+    """Advance p over an increasing displacement du > 0."""
+    if n == 2.0:
+        if p < 0.0:
+            kneg = beta - alpha
+            u0 = _quad_to_zero(p, kneg, A)
+            if du <= u0:
+                return _quad_solve(p, du, kneg, A)
+            du -= u0
+            p = 0.0
+        return _quad_solve(p, du, alpha + beta, A)
+    # General n: RK4 in displacement, step a tenth of the yield displacement.
+    kmax = abs(alpha) + abs(beta)
+    ell = (A / kmax) ** (1.0 / n) / A if kmax > 0.0 else du
+    m = min(int(du / (0.1 * ell)) + 1, 100000)
+    h = du / m
+    for _ in range(m):
+        k1 = _slope(p, alpha, beta, A, n)
+        k2 = _slope(p + 0.5 * h * k1, alpha, beta, A, n)
+        k3 = _slope(p + 0.5 * h * k2, alpha, beta, A, n)
+        k4 = _slope(p + h * k3, alpha, beta, A, n)
+        p += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+    return p
+
+
+@njit
+def bw_advance(p: float, du: float, alpha: float, beta: float, A: float, n: float) -> float:
+    """Move the hysteretic state p over a monotonic displacement increment du [m].
+
+    Exact for n = 2 (closed form), RK4 in displacement otherwise. Uses the odd
+    symmetry p(-x) = -p(x) of Eq. (11) for decreasing displacement.
+    """
+    if du > 0.0:
+        return _up(p, du, alpha, beta, A, n)
+    if du < 0.0:
+        return -_up(-p, -du, alpha, beta, A, n)
+    return p
+
+
+@njit
+def bw_path(p: float, u0: float, u1: float, v0: float, v1: float, dt: float, alpha: float,
+            beta: float, A: float, n: float) -> float:
+    """Advance p along the piston path from (u0, v0) to (u1, v1) over dt seconds.
+
+    When the velocity changes sign the path has a turning point; it is located
+    on the cubic Hermite interpolant of (u, v) and the displacement is split
+    there, since p depends on the path of x and not only on its end points.
+    """
+    if v0 * v1 < 0.0 and dt > 0.0:
+        a = 6.0 * (u0 - u1) + 3.0 * dt * (v0 + v1)
+        b = -6.0 * (u0 - u1) - dt * (4.0 * v0 + 2.0 * v1)
+        c = dt * v0
+        if abs(a) < 1e-300:
+            tau = -c / b
+        else:
+            disc = math.sqrt(max(b * b - 4.0 * a * c, 0.0))
+            tau = (-b + disc) / (2.0 * a)
+            if not 0.0 < tau < 1.0:
+                tau = (-b - disc) / (2.0 * a)
+        tau = min(max(tau, 0.0), 1.0)
+        t2 = tau * tau
+        t3 = t2 * tau
+        ut = ((2 * t3 - 3 * t2 + 1) * u0 + (t3 - 2 * t2 + tau) * dt * v0
+              + (-2 * t3 + 3 * t2) * u1 + (t3 - t2) * dt * v1)
+        p = bw_advance(p, ut - u0, alpha, beta, A, n)
+        return bw_advance(p, u1 - ut, alpha, beta, A, n)
+    return bw_advance(p, u1 - u0, alpha, beta, A, n)
+
+
+@njit
+def _response(u, v, dt, p0, alpha, beta, A, n, gamma, c, p_out, f_out):
+    p = p0
+    p_out[0] = p
+    f_out[0] = -gamma * p - c * v[0]
+    for i in range(1, u.shape[0]):
+        p = bw_path(p, u[i - 1], u[i], v[i - 1], v[i], dt, alpha, beta, A, n)
+        p_out[i] = p
+        f_out[i] = -gamma * p - c * v[i]
+
+
+def bw_response(bw: BoucWenParams, x: np.ndarray, v: np.ndarray, dt: float,
+                p0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Force and state of Eq. (11) along a sampled piston motion.
+
+    Parameters
+    ----------
+    x, v : piston displacement [m] and velocity [m/s], uniformly sampled
+    dt : sampling interval [s]
+    p0 : initial hysteretic state [-]
+
+    Returns
+    -------
+    force [N] (on the riddle, i.e. opposing v), p [-]
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    v = np.ascontiguousarray(v, dtype=float)
+    p = np.empty_like(x)
+    f = np.empty_like(x)
+    _response(x, v, float(dt), float(p0), bw.alpha, bw.beta, bw.A, bw.n, bw.gamma, bw.c, p, f)
+    return f, p
+
+
+def invariants(bw: BoucWenParams) -> dict[str, float]:
+    """Scale-free combinations of Eq. (11): p -> s p leaves the force unchanged.
+
+    Returns
+    -------
+    dict with ``hysteretic_force_n`` = gamma (A/(alpha+beta))^(1/n) [N],
+    ``yield_displacement_m`` = (A/(alpha+beta))^(1/n) / A [m], ``shape`` =
+    beta/alpha [-], ``viscous_ns_per_m`` = c [N s/m]. The first two are NaN
+    when alpha + beta <= 0 (no saturation).
+    """
+    k = bw.alpha + bw.beta
+    psat = (bw.A / k) ** (1.0 / bw.n) if k > 0 else math.nan
+    return {
+        "hysteretic_force_n": bw.gamma * psat,
+        "yield_displacement_m": psat / bw.A,
+        "shape": bw.beta / bw.alpha,
+        "viscous_ns_per_m": bw.c,
+    }

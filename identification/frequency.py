@@ -1,0 +1,127 @@
+"""Steady-state frequency response of the riddle (Sec. 3.4, Fig. 12)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from vscreen.identification import screen as S
+from vscreen.identification.params import ModelParams
+from vscreen.identification.simulator import simulate_prescribed
+
+__all__ = ["FrequencyResponse", "default_frequencies", "frequency_response", "natural_frequencies"]
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """RMS amplitudes of x_s, z_s, phi_s over exciter frequency, and normalised ones.
+
+    Attributes
+    ----------
+    frequency_hz : exciter frequencies [Hz]
+    rms : RMS of x_s [m], z_s [m], phi_s [rad] over five steady cycles, shape (3, n)
+    rms_nominal : the same at ``f_nominal`` (A_n of Sec. 3.4)
+    f_nominal : normalising frequency [Hz]
+    resonance_hz : peak frequency of each curve, parabola-refined [Hz]
+    """
+
+    frequency_hz: np.ndarray
+    rms: np.ndarray
+    rms_nominal: np.ndarray
+    f_nominal: float
+    resonance_hz: dict[str, float]
+
+    @property
+    def normalised(self) -> np.ndarray:
+        """A / A_n per degree of freedom (Fig. 12) [-], shape (3, n)."""
+        return self.rms / self.rms_nominal[:, None]
+
+
+def default_frequencies() -> np.ndarray:
+    """Grid of Fig. 12: dense (0.05 Hz) over the resonances, coarser elsewhere [Hz]."""
+    return np.unique(np.concatenate([
+        np.arange(1.0, 3.0, 0.25), np.arange(3.0, 6.5, 0.05), np.arange(6.5, 25.01, 0.5),
+    ]).round(4))
+
+
+def _peak(f: np.ndarray, a: np.ndarray) -> float:
+    i = int(np.argmax(a))
+    if 0 < i < a.size - 1 and f[i + 1] - f[i] == f[i] - f[i - 1]:
+        den = a[i - 1] - 2 * a[i] + a[i + 1]
+        if den != 0:
+            return float(f[i] + 0.5 * (a[i - 1] - a[i + 1]) / den * (f[i + 1] - f[i]))
+    return float(f[i])
+
+
+def frequency_response(params: ModelParams | None = None, frequencies=None,
+                       f_nominal: float = 19.2, n_cycles: int = 5, t_settle: float = 8.0,
+                       control: str = "none", progress=None) -> FrequencyResponse:
+    """Steady-state response to the exciter held at constant speeds (Sec. 3.4).
+
+    Each point: the exciter at a constant speed from the static equilibrium,
+    ``t_settle`` seconds to let the transient die out (the pitch mode, damped
+    only ~3 %, sets it), then the RMS over ``n_cycles`` cycles, as in the paper.
+
+    Parameters
+    ----------
+    frequencies : exciter frequencies [Hz]; :func:`default_frequencies` when None
+    f_nominal : frequency whose amplitude normalises the curves [Hz] (19.2 Hz)
+    control : damper mode, 'none', '0A' or '1A'
+    progress : optional callable(done, total)
+    """
+    params = params or ModelParams()
+    if control not in ("none", "0A", "1A"):
+        raise ValueError("frequency_response: control must be 'none', '0A' or '1A'")
+    f = np.asarray(default_frequencies() if frequencies is None else frequencies, float)
+    if f.size == 0 or np.any(~np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError("frequency_response: frequencies must be finite and > 0 Hz")
+    P = S.pack(params)
+    fs = params.fs
+    allf = np.append(f, f_nominal)
+    rms = np.empty((3, allf.size))
+    for k, fk in enumerate(allf):
+        n_keep = int(round(n_cycles * fs / fk))
+        res = simulate_prescribed(params, fk, t_settle + n_keep / fs, control, P=P)
+        tail = res.X[-n_keep:, :3]
+        rms[:, k] = np.sqrt(np.mean((tail - tail.mean(axis=0)) ** 2, axis=0))
+        if progress is not None:
+            progress(k + 1, allf.size)
+    curves = rms[:, :-1]
+    names = ("x", "z", "phi")
+    return FrequencyResponse(
+        frequency_hz=f, rms=curves, rms_nominal=rms[:, -1], f_nominal=f_nominal,
+        resonance_hz={n: _peak(f, curves[i]) for i, n in enumerate(names)},
+    )
+
+
+def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
+    """Undamped natural frequencies of x_s, z_s, phi_s with the exciter locked [Hz], ascending.
+
+    From the linearisation M_r dq'' + K dq = 0 at the static equilibrium, where
+    M_r = S^T M S holds theta fixed (S maps (x_s, z_s, phi_s) to q with
+    alpha_e = theta - phi_s) and K is a central difference of S^T Q.
+    """
+    params = params or ModelParams()
+    P = S.pack(params)
+    X0 = S.static_equilibrium(params)
+    Sm = np.zeros((4, 3))
+    Sm[[0, 1, 2], [0, 1, 2]] = 1.0
+    Sm[3, 2] = -1.0
+    M = np.empty((4, 4))
+    qdd = np.empty(4)
+    fmr = np.zeros(4)
+
+    def reduced_force(dq):
+        X = X0.copy()
+        X[:4] += Sm @ dq
+        S.eom(P, X, fmr, False, True, M, qdd)
+        return Sm.T @ M @ Sm @ qdd[:3]
+
+    S.mass_matrix(P, X0, M)
+    Mr = Sm.T @ M @ Sm
+    h = 1e-7
+    K = np.column_stack([-(reduced_force(h * e) - reduced_force(-h * e)) / (2 * h)
+                         for e in np.eye(3)])
+    w2 = np.linalg.eigvals(np.linalg.solve(Mr, K))
+    return np.sort(np.sqrt(np.abs(w2.real))) / (2 * math.pi)

@@ -1,0 +1,406 @@
+"""Compiled simulator of the screen with its motor, MR dampers and controller.
+
+Integrator: classical RK4 with a fixed step of ``1 / (fs * substeps)``
+(4 kHz by default) and output at ``fs``. The fixed step bounds the step size,
+so no half-cycle of the 19 Hz motion or of a damper loop is ever stepped over,
+and motor switch times fall on the grid. The Bouc-Wen states are not
+integrated by RK4: at every stage they are moved exactly from the start of the
+step along the stage's piston path (:func:`~vscreen.identification.boucwen.bw_path`),
+which is what keeps the stiff 0 A model (yield displacement ~23 um) cheap and
+exact. ``benchmarks/simulate.py`` measures accuracy against DOP853.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from vscreen.identification import screen as S
+from vscreen.identification._jit import njit
+from vscreen.identification.boucwen import bw_path
+from vscreen.identification.controller import (
+    exciter_force,
+    semi_active_force,
+    virtual_exciter_force,
+)
+from vscreen.identification.kinematics import point_acceleration, point_position
+from vscreen.identification.params import ModelParams
+
+__all__ = [
+    "CONTROL_MODES",
+    "Scenario",
+    "SimulationResult",
+    "SteadyState",
+    "simulate",
+    "simulate_prescribed",
+    "steady_state",
+]
+
+CONTROL_MODES = ("none", "0A", "1A", "active", "semi")
+"""Damper modes: no dampers, constant 0 A, constant 1 A, active (F_alg), semi-active (Eq. 13)."""
+
+
+@njit
+def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
+    """Forces of the four dampers for state X and Bouc-Wen states ps (0 A then 1 A)."""
+    fe = exciter_force(P[S.M_E], P[S.R_E], X[6] + X[7])
+    fax, faz = virtual_exciter_force(X[3], X[2], fe, dalpha, P[S.N_MRX], P[S.N_MRZ])
+    for j in range(4):
+        falg[j] = fax if j % 2 == 0 else faz
+        if mode == 0:
+            fmr[j] = 0.0
+            flb[j] = math.nan
+            fub[j] = math.nan
+            continue
+        u, v = S.damper_kinematics(P, X, j)
+        flb[j] = -P[S.BW_LB + 3] * ps[j] - P[S.BW_LB + 4] * v
+        fub[j] = -P[S.BW_UB + 3] * ps[4 + j] - P[S.BW_UB + 4] * v
+        if mode == 1:
+            fmr[j] = flb[j]
+        elif mode == 2:
+            fmr[j] = fub[j]
+        elif mode == 3:
+            fmr[j] = falg[j]
+        else:
+            fmr[j] = semi_active_force(falg[j], flb[j], fub[j])
+
+
+@njit
+def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
+    """Bouc-Wen states at a stage reached after tau seconds from the step start."""
+    for j in range(4):
+        u, v = S.damper_kinematics(P, X, j)
+        for k, base in ((0, S.BW_LB), (4, S.BW_UB)):
+            ps[k + j] = bw_path(p_n[k + j], u_n[j], u, v_n[j], v, tau, P[base], P[base + 1],
+                                P[base + 2], P[base + 5])
+
+
+@njit(inline=True)
+def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, on, prescribed, ps, fmr, falg, flb, fub,
+           M, qdd, dX):
+    if mode != 0:
+        if tau == 0.0:
+            ps[:] = p_n
+        else:
+            _bw_stage(P, X, p_n, u_n, v_n, tau, ps)
+        _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
+    mk, mm = S.eom(P, X, fmr, on, prescribed, M, qdd)
+    for k in range(4):
+        dX[k] = X[4 + k]
+        dX[4 + k] = qdd[k]
+    return mk, mm
+
+
+@njit
+def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed, stop_at_rest,
+         w_stop, v_settle, n_hold, o_x, o_qdd, o_mot, o_f, o_pis, o_p):
+    """Integrate and record n_out samples; returns (samples written, index of exciter stop)."""
+    h = dt_out / n_sub
+    X = X0.copy()
+    p = p0.copy()
+    ps = np.zeros(8)
+    Xs = np.empty(8)
+    k1 = np.empty(8)
+    k2 = np.empty(8)
+    k3 = np.empty(8)
+    k4 = np.empty(8)
+    u_n = np.zeros(4)
+    v_n = np.zeros(4)
+    fmr = np.empty(4)
+    falg = np.empty(4)
+    flb = np.empty(4)
+    fub = np.empty(4)
+    M = np.empty((4, 4))
+    qdd = np.empty(4)
+    i_stop = -1
+    quiet = 0
+    fmr[:] = 0.0
+    for i in range(n_out):
+        on = i_on <= i < i_off
+        if mode == 0:  # desired force is still recorded, for comparison
+            _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
+        mk, mm = _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, on, prescribed, ps, fmr, falg,
+                        flb, fub, M, qdd, k1)
+        o_x[i, :] = X
+        o_qdd[i, :] = qdd
+        o_mot[i, 0] = mk
+        o_mot[i, 1] = mm
+        o_p[i, :] = p
+        for j in range(4):
+            o_f[i, j, 0] = fmr[j]
+            o_f[i, j, 1] = falg[j]
+            o_f[i, j, 2] = flb[j]
+            o_f[i, j, 3] = fub[j]
+            u, v = S.damper_kinematics(P, X, j)
+            o_pis[i, j, 0] = u
+            o_pis[i, j, 1] = v
+        if stop_at_rest and i >= i_off:
+            if i_stop < 0 and abs(X[6] + X[7]) < w_stop:
+                i_stop = i
+            if i_stop >= 0:
+                quiet = quiet + 1 if math.hypot(X[4], X[5]) < v_settle else 0
+                if quiet >= n_hold:
+                    return i + 1, i_stop
+        if i == n_out - 1:
+            break
+        for _ in range(n_sub):
+            if mode != 0:
+                for j in range(4):
+                    u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
+            _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, on, prescribed, ps, fmr, falg, flb,
+                   fub, M, qdd, k1)
+            for k in range(8):
+                Xs[k] = X[k] + 0.5 * h * k1[k]
+            _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, on, prescribed, ps, fmr, falg,
+                   flb, fub, M, qdd, k2)
+            for k in range(8):
+                Xs[k] = X[k] + 0.5 * h * k2[k]
+            _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, on, prescribed, ps, fmr, falg,
+                   flb, fub, M, qdd, k3)
+            for k in range(8):
+                Xs[k] = X[k] + h * k3[k]
+            _deriv(P, Xs, p, u_n, v_n, h, mode, dalpha, on, prescribed, ps, fmr, falg, flb,
+                   fub, M, qdd, k4)
+            for k in range(8):
+                X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
+            if mode != 0:
+                _bw_stage(P, X, p, u_n, v_n, h, ps)
+                p[:] = ps
+    return n_out, i_stop
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What to simulate. Times in seconds.
+
+    ``full``: rest ``t_rest``, motor on, start-up ``t_startup``, nominal
+    ``t_nominal``, switch-off, run-down until the exciter stops and the riddle
+    settles (at most ``t_rundown_max`` after switch-off). ``nominal``: starts
+    in steady state (a start-up of ``t_preroll`` is simulated and discarded)
+    and lasts ``t_nominal`` with the motor on.
+    """
+
+    kind: str = "full"
+    control: str = "none"
+    dalpha: float = 0.0
+    """Controller phase shift Delta alpha_alg of Eq. (12) [rad]."""
+    t_rest: float = 0.5
+    t_startup: float = 1.5
+    t_nominal: float = 20.0
+    t_rundown_max: float = 30.0
+    t_preroll: float = 3.0
+    w_stop: float = 2 * math.pi * 0.1
+    """Exciter standstill: |alpha_dot_e + phi_dot_s| below this [rad/s]."""
+    v_settle: float = 1e-4
+    """Riddle settled: speed of its centre of mass below this [m/s] ..."""
+    t_hold: float = 0.2
+    """... continuously for this long [s]."""
+
+    def __post_init__(self):
+        if self.kind not in ("full", "nominal"):
+            raise ValueError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")
+        if self.control not in CONTROL_MODES:
+            raise ValueError(f"control: expected one of {', '.join(CONTROL_MODES)}, "
+                             f"got {self.control!r}")
+        for name in ("t_rest", "t_startup", "t_nominal", "t_rundown_max", "t_preroll"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be a finite time >= 0 s, got {v!r}")
+        if not math.isfinite(self.dalpha):
+            raise ValueError(f"dalpha: must be finite, got {self.dalpha!r}")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Sampled output of :func:`simulate`, SI units.
+
+    Attributes
+    ----------
+    t : time [s], from 0 at the first sample
+    X : states (x_s, z_s, phi_s, alpha_e, rates) [m, rad, m/s, rad/s], shape (n, 8)
+    qdd : generalised accelerations [m/s^2, rad/s^2], shape (n, 4)
+    motor_torque : (electromagnetic, net) motor torque [N m], shape (n, 2)
+    damper_force : per damper (DAMPER_NAMES) the actual F_mr, desired F_alg, and
+        the 0 A and 1 A bounds [N], shape (n, 4, 4); bounds NaN without dampers
+    piston : piston displacement [m] and velocity [m/s] per damper, shape (n, 4, 2)
+    p_bw : Bouc-Wen states, 0 A then 1 A models, shape (n, 8)
+    t_on, t_off : motor switch-on and switch-off times [s] (None when not in the run)
+    t_stop : exciter standstill time [s] or None
+    """
+
+    t: np.ndarray
+    X: np.ndarray
+    qdd: np.ndarray
+    motor_torque: np.ndarray
+    damper_force: np.ndarray
+    piston: np.ndarray
+    p_bw: np.ndarray
+    params: ModelParams
+    scenario: Scenario
+    t_on: float | None
+    t_off: float | None
+    t_stop: float | None
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def exciter_speed(self) -> np.ndarray:
+        """Absolute exciter speed alpha_dot_e + phi_dot_s [rad/s]."""
+        return self.X[:, 6] + self.X[:, 7]
+
+    @property
+    def motor_speed(self) -> np.ndarray:
+        """Motor shaft speed alpha_dot_m = p_e (alpha_dot_e + phi_dot_s) [rad/s]."""
+        return self.params.motor.p_e * self.exciter_speed
+
+    def point_position(self, l: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Absolute position of riddle point (l, h) [m], Eq. (9) convention."""
+        return point_position(l, h, self.X[:, 0], self.X[:, 1], self.X[:, 2])
+
+    def point_acceleration(self, l: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Acceleration (horizontal, vertical) of riddle point (l, h) by Eq. (9) [m/s^2]."""
+        return point_acceleration(l, h, self.qdd[:, 0], self.qdd[:, 1], self.X[:, 2],
+                                  self.X[:, 6], self.qdd[:, 2])
+
+    def window(self, t0: float, t1: float) -> slice:
+        """Sample slice of [t0, t1) [s]."""
+        fs = self.params.fs
+        return slice(max(int(round(t0 * fs)), 0), min(int(round(t1 * fs)), self.t.size))
+
+
+def _allocate(n):
+    return (np.empty((n, 8)), np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 4, 4)),
+            np.empty((n, 4, 2)), np.empty((n, 8)))
+
+
+def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario):
+    out = _allocate(n)
+    n_hold = max(int(round(sc.t_hold / dt)), 1)
+    n_done, i_stop = _run(P, X0, np.zeros(8), n, n_sub, dt, i_on, i_off, mode, dalpha,
+                          prescribed, stop, sc.w_stop, sc.v_settle, n_hold, *out)
+    return tuple(a[:n_done] for a in out), i_stop
+
+
+def simulate(params: ModelParams | None = None, scenario: Scenario | None = None) -> SimulationResult:
+    """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
+
+    Parameters
+    ----------
+    params : model parameters; Table 1 when None
+    scenario : what to run; the paper's 28-s start-up/nominal/run-down when None
+
+    Returns
+    -------
+    SimulationResult sampled at ``params.fs``.
+    """
+    params = params or ModelParams()
+    sc = scenario or Scenario()
+    P = S.pack(params)
+    fs = params.fs
+    dt = 1.0 / fs
+    n_sub = int(params.numerics.substeps)
+    mode = CONTROL_MODES.index(sc.control)
+    X0 = S.static_equilibrium(params)
+    warnings: list[str] = []
+    if sc.kind == "nominal":
+        n_pre = int(round(sc.t_preroll * fs)) + 1
+        (xs, *_), _ = _integrate(P, X0, n_pre, n_sub, dt, 0, n_pre + 1, mode, sc.dalpha, False,
+                                 False, sc)
+        X0 = xs[-1].copy()
+        X0[3] = math.remainder(X0[3], 2 * math.pi)
+        speed = xs[:, 6] + xs[:, 7]
+        last = speed[-int(fs):]
+        drift = (last[-1] - last[0]) / max(abs(last.mean()), 1e-12)
+        if abs(drift) > 1e-3:
+            warnings.append(f"nominal scenario: exciter speed still drifting {drift:.2%} per "
+                            f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll")
+        n = int(round(sc.t_nominal * fs)) + 1
+        arrays, _ = _integrate(P, X0, n, n_sub, dt, 0, n + 1, mode, sc.dalpha, False, False, sc)
+        t_on, t_off, t_stop = None, None, None
+    else:
+        i_on = int(round(sc.t_rest * fs))
+        i_off = i_on + int(round((sc.t_startup + sc.t_nominal) * fs))
+        n = i_off + int(round(sc.t_rundown_max * fs)) + 1
+        arrays, i_stop = _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, sc.dalpha, False,
+                                    True, sc)
+        t_on, t_off = i_on * dt, i_off * dt
+        t_stop = i_stop * dt if i_stop >= 0 else None
+        if t_stop is None:
+            warnings.append(f"run-down: exciter did not stop within {sc.t_rundown_max:g} s "
+                            "of switch-off")
+    x, qdd, mot, f, pis, p = arrays
+    return SimulationResult(t=np.arange(x.shape[0]) * dt, X=x, qdd=qdd, motor_torque=mot,
+                            damper_force=f, piston=pis, p_bw=p, params=params, scenario=sc,
+                            t_on=t_on, t_off=t_off, t_stop=t_stop, warnings=tuple(warnings))
+
+
+def simulate_prescribed(params: ModelParams, exciter_hz: float, duration: float,
+                        control: str = "none", P: np.ndarray | None = None) -> SimulationResult:
+    """Riddle response with the exciter held at a constant speed (Sec. 3.4).
+
+    Starts from the static equilibrium with the exciter already at speed.
+    """
+    P = S.pack(params) if P is None else P
+    fs = params.fs
+    X0 = S.static_equilibrium(params)
+    X0[7] = 2 * math.pi * exciter_hz
+    n = int(round(duration * fs)) + 1
+    sc = Scenario(kind="nominal", control=control, t_nominal=duration)
+    arrays, _ = _integrate(P, X0, n, int(params.numerics.substeps), 1.0 / fs, 0, n + 1,
+                           CONTROL_MODES.index(control), 0.0, True, False, sc)
+    x, qdd, mot, f, pis, p = arrays
+    return SimulationResult(t=np.arange(n) / fs, X=x, qdd=qdd, motor_torque=mot,
+                            damper_force=f, piston=pis, p_bw=p, params=params, scenario=sc,
+                            t_on=None, t_off=None, t_stop=None)
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """Nominal-phase steady state of a run (the ``--json`` record of ``vscreen simulate``).
+
+    Amplitudes are half peak-to-peak of x_s, z_s and phi_s; the acceleration
+    amplitude is the semi-major axis of the acceleration trajectory at the
+    averaged sensor location (l_a, h_a) of Table 1.
+    """
+
+    t_window: tuple[float, float]
+    exciter_frequency_hz: float
+    amplitude_x_mm: float
+    amplitude_z_mm: float
+    amplitude_phi_deg: float
+    acceleration_amplitude_ms2: float
+    acceleration_amplitude_x_ms2: float
+    acceleration_amplitude_z_ms2: float
+    j_tl: float
+    run_down_s: float | None
+
+
+def steady_state(result: SimulationResult, window: float = 5.0) -> SteadyState:
+    """Summarise the last ``window`` seconds (at most half) of the nominal phase."""
+    from vscreen.identification.metrics import half_peak_to_peak, j_tl, semi_major_axis
+
+    sc = result.scenario
+    t_end = result.t_off if result.t_off is not None else float(result.t[-1])
+    w = min(window, 0.5 * sc.t_nominal)
+    sl = result.window(t_end - w, t_end)
+    if sl.stop - sl.start < 10:
+        raise ValueError("steady_state: nominal phase too short to summarise")
+    p = result.params
+    f0 = float(np.mean(result.exciter_speed[sl])) / (2 * math.pi)
+    ax, az = result.point_acceleration(p.l_a, p.h_a)
+    x, z = result.X[sl, 0], result.X[sl, 1]
+    run_down = None
+    if result.t_stop is not None and result.t_off is not None:
+        run_down = result.t_stop - result.t_off
+    return SteadyState(
+        t_window=(float(result.t[sl.start]), float(result.t[sl.stop - 1])),
+        exciter_frequency_hz=f0,
+        amplitude_x_mm=1e3 * half_peak_to_peak(x),
+        amplitude_z_mm=1e3 * half_peak_to_peak(z),
+        amplitude_phi_deg=math.degrees(half_peak_to_peak(result.X[sl, 2])),
+        acceleration_amplitude_ms2=semi_major_axis(ax[sl], az[sl]),
+        acceleration_amplitude_x_ms2=half_peak_to_peak(ax[sl]),
+        acceleration_amplitude_z_ms2=half_peak_to_peak(az[sl]),
+        j_tl=j_tl(x, z, p.fs, f0),
+        run_down_s=run_down,
+    )
