@@ -115,7 +115,7 @@ def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
     def reduced_force(dq):
         X = X0.copy()
         X[:4] += Sm @ dq
-        S.eom(P, X, fmr, False, True, M, qdd)
+        S.eom(P, X, fmr, 0, True, M, qdd)
         return Sm.T @ M @ Sm @ qdd[:3]
 
     S.mass_matrix(P, X0, M)

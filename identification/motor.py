@@ -8,13 +8,46 @@ import numpy as np
 from vscreen.identification._jit import njit
 from vscreen.identification.params import MotorParams
 
-__all__ = ["kloss_torque", "motor_torque", "motor_torque_curve", "smooth_sign"]
+__all__ = [
+    "MOTOR_AUTO",
+    "MOTOR_OFF",
+    "MOTOR_RUNNING",
+    "MOTOR_STARTUP",
+    "kloss_branch",
+    "kloss_branch_torque",
+    "kloss_torque",
+    "motor_torque",
+    "motor_torque_curve",
+    "smooth_sign",
+]
 
 
 @njit
 def smooth_sign(v: float, eps: float) -> float:
     """sign(v) smoothed over |v| ~ eps: tanh(v / eps) [-]."""
     return math.tanh(v / eps)
+
+
+MOTOR_OFF, MOTOR_STARTUP, MOTOR_RUNNING, MOTOR_AUTO = 0, 1, 2, 3
+"""Motor states for :func:`~vscreen.identification.screen.eom`: off, on with the
+start-up or running branch of Eq. (1) held fixed, or on with the branch chosen
+from the speed."""
+
+
+@njit
+def kloss_branch(speed_m: float, omega_th: float) -> int:
+    """Branch of Eq. (1) at motor speed ``speed_m``: MOTOR_STARTUP or MOTOR_RUNNING."""
+    return MOTOR_STARTUP if speed_m < omega_th else MOTOR_RUNNING
+
+
+@njit
+def kloss_branch_torque(speed_m: float, branch: int, omega_m0: float, M_a: float, M_k: float,
+                        s_k: float) -> float:
+    """Torque of one branch of Eq. (1) [N m] (start-up: Kloss with M_a at s = 1)."""
+    s = 1.0 - speed_m / omega_m0
+    if branch == MOTOR_STARTUP:
+        return 2.0 * M_a * s / (s * s + 1.0)
+    return 2.0 * M_k * s * s_k / (s * s + s_k * s_k)
 
 
 @njit
@@ -35,11 +68,10 @@ def kloss_torque(speed_m: float, omega_m0: float, omega_th: float, M_a: float, M
     Written as ``2 M s s_k / (s^2 + s_k^2)``, algebraically Eq. (1) but finite
     at s = 0 (zero torque at synchronous speed, negative above it: generator).
     The start-up branch is the Kloss curve with its maximum M_a at s = 1.
+    Table 1's threshold is used as given; the branches do not meet exactly
+    there, so the torque jumps (by ~0.9 N m with Table 1's values).
     """
-    s = 1.0 - speed_m / omega_m0
-    if speed_m < omega_th:
-        return 2.0 * M_a * s / (s * s + 1.0)
-    return 2.0 * M_k * s * s_k / (s * s + s_k * s_k)
+    return kloss_branch_torque(speed_m, kloss_branch(speed_m, omega_th), omega_m0, M_a, M_k, s_k)
 
 
 @njit

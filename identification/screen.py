@@ -27,7 +27,13 @@ import math
 
 import numpy as np
 from vscreen.identification._jit import njit
-from vscreen.identification.motor import kloss_torque, smooth_sign
+from vscreen.identification.motor import (
+    MOTOR_AUTO,
+    MOTOR_OFF,
+    kloss_branch,
+    kloss_branch_torque,
+    smooth_sign,
+)
 from vscreen.identification.params import ModelParams
 
 __all__ = [
@@ -163,8 +169,8 @@ def _solve(M, f0, f1, f2, f3, qdd, prescribed):
     qdd[3] = al
 
 
-@njit
-def eom(P, X, fmr, motor_on, prescribed, M, qdd):
+@njit(inline=True)
+def eom(P, X, fmr, motor, prescribed, M, qdd):
     """Generalised accelerations q_ddot for state X (Eq. 4-7); returns the motor torques.
 
     Parameters
@@ -172,7 +178,8 @@ def eom(P, X, fmr, motor_on, prescribed, M, qdd):
     P : packed parameters (:func:`pack`)
     X : state (x_s, z_s, phi_s, alpha_e, and their rates) [m, rad, m/s, rad/s]
     fmr : forces of the four dampers on the riddle along their axes [N], order DAMPER_NAMES
-    motor_on : whether the motor is energised
+    motor : MOTOR_OFF, MOTOR_STARTUP or MOTOR_RUNNING (that branch of Eq. 1 held,
+        so an integrator can stop at the switch), or MOTOR_AUTO (branch by speed)
     prescribed : if True the exciter's absolute speed theta_dot is held constant
         (a speed-controlled drive, used for the frequency response of Sec. 3.4)
     M : 4x4 work array, left holding M(q)
@@ -221,7 +228,10 @@ def eom(P, X, fmr, motor_on, prescribed, M, qdd):
         tau = M[3, 0] * qdd[0] + M[3, 1] * qdd[1] + (M[3, 2] - M[3, 3]) * qdd[2] - f3
         return math.nan, tau / P[P_E]
     speed_m = P[P_E] * dth
-    mk = kloss_torque(speed_m, P[W_M0], P[W_TH], P[M_A], P[M_K], P[S_K]) if motor_on else 0.0
+    mk = 0.0
+    if motor != MOTOR_OFF:
+        branch = kloss_branch(speed_m, P[W_TH]) if motor == MOTOR_AUTO else motor
+        mk = kloss_branch_torque(speed_m, branch, P[W_M0], P[M_A], P[M_K], P[S_K])
     mm = mk - P[F_AM] * smooth_sign(speed_m, P[EPS_MOTOR])  # M_m of Sec. 2.1
     me_torque = P[P_E] * mm  # M_e = p_e M_m acts on theta: Q_phi and Q_alpha, Eq. (3)
     _solve(M, f0, f1, f2 + me_torque, f3 + me_torque, qdd, False)
@@ -266,7 +276,7 @@ def static_equilibrium(params: ModelParams, theta: float = -0.5 * math.pi) -> np
 
     def residual(q):
         X = np.array([q[0], q[1], q[2], theta - q[2], 0, 0, 0, 0], dtype=float)
-        eom(P, X, fmr, False, True, M, qdd)
+        eom(P, X, fmr, MOTOR_OFF, True, M, qdd)
         return qdd[:3].copy()
 
     q = np.zeros(3)

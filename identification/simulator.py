@@ -25,6 +25,7 @@ from vscreen.identification.controller import (
     virtual_exciter_force,
 )
 from vscreen.identification.kinematics import point_acceleration, point_position
+from vscreen.identification.motor import MOTOR_OFF, kloss_branch
 from vscreen.identification.params import ModelParams
 
 __all__ = [
@@ -77,7 +78,7 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
 
 
 @njit(inline=True)
-def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, on, prescribed, ps, fmr, falg, flb, fub,
+def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
            M, qdd, dX):
     if mode != 0:
         if tau == 0.0:
@@ -85,11 +86,95 @@ def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, on, prescribed, ps, fmr, falg
         else:
             _bw_stage(P, X, p_n, u_n, v_n, tau, ps)
         _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
-    mk, mm = S.eom(P, X, fmr, on, prescribed, M, qdd)
+    mk, mm = S.eom(P, X, fmr, motor, prescribed, M, qdd)
     for k in range(4):
         dX[k] = X[4 + k]
         dX[4 + k] = qdd[k]
     return mk, mm
+
+
+@njit
+def _work():
+    """Work arrays of :func:`_rk4`: stage state, four slopes, stage Bouc-Wen states,
+    piston displacement and velocity at the step start, damper forces (actual,
+    desired, 0 A, 1 A), accelerations."""
+    e8 = np.zeros(8)
+    return (e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), np.zeros(4),
+            np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4))
+
+
+@njit(inline=True)
+def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
+    """One RK4 step of X and the exact Bouc-Wen update of p, in place.
+
+    W is a tuple of work arrays (see :func:`_work`).
+    """
+    Xs, k1, k2, k3, k4, ps, u_n, v_n, fmr, falg, flb, fub, qdd = W
+    if mode != 0:
+        for j in range(4):
+            u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
+    _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M,
+           qdd, k1)
+    for k in range(8):
+        Xs[k] = X[k] + 0.5 * h * k1[k]
+    _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
+           M, qdd, k2)
+    for k in range(8):
+        Xs[k] = X[k] + 0.5 * h * k2[k]
+    _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
+           M, qdd, k3)
+    for k in range(8):
+        Xs[k] = X[k] + h * k3[k]
+    _deriv(P, Xs, p, u_n, v_n, h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M,
+           qdd, k4)
+    for k in range(8):
+        X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
+    if mode != 0:
+        _bw_stage(P, X, p, u_n, v_n, h, ps)
+        p[:] = ps
+
+
+@njit(inline=True)
+def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, X0, p0):
+    """Advance one step; with the motor on, stop at the branch switch of Eq. (1).
+
+    The Kloss branch is held fixed within a step, so the right-hand side is
+    smooth there; if the speed crosses the threshold, the step is redone in
+    two parts split at the (linearly located) crossing. One call site of
+    :func:`_rk4`, so it is inlined once.
+    """
+    motor = MOTOR_OFF
+    near = False
+    w_th = P[S.W_TH]
+    g0 = P[S.P_E] * (X[6] + X[7]) - w_th
+    if on and not prescribed:
+        motor = kloss_branch(g0 + w_th, w_th)
+        near = abs(g0) <= 1.0  # rad/s: no single step moves the motor speed farther
+        if near:
+            X0[:] = X
+            p0[:] = p
+    hh = h
+    part = 0
+    frac = 1.0
+    while True:
+        _rk4(P, X, p, hh, mode, dalpha, motor, prescribed, W, M)
+        if part == 0:
+            if not near:
+                return
+            g1 = P[S.P_E] * (X[6] + X[7]) - w_th
+            if kloss_branch(g1 + w_th, w_th) == motor:
+                return
+            frac = min(max(g0 / (g0 - g1), 0.0), 1.0)
+            X[:] = X0
+            p[:] = p0
+            hh = frac * h
+            part = 1
+        elif part == 1:
+            motor = 3 - motor  # the other branch
+            hh = (1.0 - frac) * h
+            part = 2
+        else:
+            return
 
 
 @njit
@@ -99,29 +184,22 @@ def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
     h = dt_out / n_sub
     X = X0.copy()
     p = p0.copy()
-    ps = np.zeros(8)
-    Xs = np.empty(8)
-    k1 = np.empty(8)
-    k2 = np.empty(8)
-    k3 = np.empty(8)
-    k4 = np.empty(8)
-    u_n = np.zeros(4)
-    v_n = np.zeros(4)
-    fmr = np.empty(4)
-    falg = np.empty(4)
-    flb = np.empty(4)
-    fub = np.empty(4)
+    W = _work()
     M = np.empty((4, 4))
-    qdd = np.empty(4)
+    Xb = np.empty(8)
+    pb = np.empty(8)
+    dX = np.empty(8)
+    fmr, falg, flb, fub, qdd = W[8], W[9], W[10], W[11], W[12]
     i_stop = -1
     quiet = 0
-    fmr[:] = 0.0
     for i in range(n_out):
         on = i_on <= i < i_off
-        if mode == 0:  # desired force is still recorded, for comparison
-            _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
-        mk, mm = _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, on, prescribed, ps, fmr, falg,
-                        flb, fub, M, qdd, k1)
+        motor = MOTOR_OFF
+        if on and not prescribed:
+            motor = kloss_branch(P[S.P_E] * (X[6] + X[7]), P[S.W_TH])
+        _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
+        mk, mm = _deriv(P, X, p, p, p, 0.0, mode, dalpha, motor, prescribed, pb, fmr, falg,
+                        flb, fub, M, qdd, dX)
         o_x[i, :] = X
         o_qdd[i, :] = qdd
         o_mot[i, 0] = mk
@@ -145,28 +223,7 @@ def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
         if i == n_out - 1:
             break
         for _ in range(n_sub):
-            if mode != 0:
-                for j in range(4):
-                    u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
-            _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, on, prescribed, ps, fmr, falg, flb,
-                   fub, M, qdd, k1)
-            for k in range(8):
-                Xs[k] = X[k] + 0.5 * h * k1[k]
-            _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, on, prescribed, ps, fmr, falg,
-                   flb, fub, M, qdd, k2)
-            for k in range(8):
-                Xs[k] = X[k] + 0.5 * h * k2[k]
-            _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, on, prescribed, ps, fmr, falg,
-                   flb, fub, M, qdd, k3)
-            for k in range(8):
-                Xs[k] = X[k] + h * k3[k]
-            _deriv(P, Xs, p, u_n, v_n, h, mode, dalpha, on, prescribed, ps, fmr, falg, flb,
-                   fub, M, qdd, k4)
-            for k in range(8):
-                X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
-            if mode != 0:
-                _bw_stage(P, X, p, u_n, v_n, h, ps)
-                p[:] = ps
+            _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb)
     return n_out, i_stop
 
 
