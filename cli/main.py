@@ -173,7 +173,7 @@ def frequency_response_cmd(
         "f_nominal_hz": fr.f_nominal,
         "frequency_hz": fr.frequency_hz.tolist(),
         "normalised": {k: fr.normalised[i].tolist() for i, k in enumerate(("x", "z", "phi"))},
-        "rms_nominal": dict(zip(("x_m", "z_m", "phi_rad"), fr.rms_nominal.tolist())),
+        "rms_nominal": dict(zip(("x_m", "z_m", "phi_rad"), fr.rms_nominal.tolist(), strict=True)),
         "control": control,
     }
     if plot is not None:

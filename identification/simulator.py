@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import literally
 from vscreen.identification import screen as S
 from vscreen.identification._jit import njit
 from vscreen.identification.boucwen import bw_path
@@ -25,6 +26,7 @@ from vscreen.identification.controller import (
     virtual_exciter_force,
 )
 from vscreen.identification.kinematics import point_acceleration, point_position
+from vscreen.identification.metrics import half_peak_to_peak, j_tl, semi_major_axis
 from vscreen.identification.motor import MOTOR_OFF, kloss_branch
 from vscreen.identification.params import ModelParams
 
@@ -97,24 +99,26 @@ def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, motor, prescribed, ps, fmr, f
 def _work():
     """Work arrays of :func:`_rk4`: stage state, four slopes, stage Bouc-Wen states,
     piston displacement and velocity at the step start, damper forces (actual,
-    desired, 0 A, 1 A), accelerations."""
+    desired, 0 A, 1 A), accelerations, a scratch slope."""
     e8 = np.zeros(8)
     return (e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), np.zeros(4),
-            np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4))
+            np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
+            np.zeros(8))
 
 
 @njit(inline=True)
 def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     """One RK4 step of X and the exact Bouc-Wen update of p, in place.
 
-    W is a tuple of work arrays (see :func:`_work`).
+    W is a tuple of work arrays (see :func:`_work`); on return W[1] holds the
+    slope at the step start. Returns the motor torques there.
     """
-    Xs, k1, k2, k3, k4, ps, u_n, v_n, fmr, falg, flb, fub, qdd = W
+    Xs, k1, k2, k3, k4, ps, u_n, v_n, fmr, falg, flb, fub, qdd, _ = W
     if mode != 0:
         for j in range(4):
             u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
-    _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M,
-           qdd, k1)
+    mk, mm = _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb,
+                    fub, M, qdd, k1)
     for k in range(8):
         Xs[k] = X[k] + 0.5 * h * k1[k]
     _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
@@ -132,16 +136,18 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     if mode != 0:
         _bw_stage(P, X, p, u_n, v_n, h, ps)
         p[:] = ps
+    return mk, mm
 
 
 @njit(inline=True)
-def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, X0, p0):
+def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
     """Advance one step; with the motor on, stop at the branch switch of Eq. (1).
 
     The Kloss branch is held fixed within a step, so the right-hand side is
     smooth there; if the speed crosses the threshold, the step is redone in
     two parts split at the (linearly located) crossing. One call site of
-    :func:`_rk4`, so it is inlined once.
+    :func:`_rk4`, so it is inlined once. Leaves the slope at the step start in
+    ``dX0`` and returns the motor torques there.
     """
     motor = MOTOR_OFF
     near = False
@@ -151,22 +157,25 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, X0, p0):
         motor = kloss_branch(g0 + w_th, w_th)
         near = abs(g0) <= 1.0  # rad/s: no single step moves the motor speed farther
         if near:
-            X0[:] = X
-            p0[:] = p
+            Xb[:] = X
+            pb[:] = p
     hh = h
     part = 0
     frac = 1.0
+    mk0, mm0 = 0.0, 0.0
     while True:
-        _rk4(P, X, p, hh, mode, dalpha, motor, prescribed, W, M)
+        mk, mm = _rk4(P, X, p, hh, mode, dalpha, motor, prescribed, W, M)
         if part == 0:
+            mk0, mm0 = mk, mm
+            dX0[:] = W[1]
             if not near:
-                return
+                break
             g1 = P[S.P_E] * (X[6] + X[7]) - w_th
             if kloss_branch(g1 + w_th, w_th) == motor:
-                return
+                break
             frac = min(max(g0 / (g0 - g1), 0.0), 1.0)
-            X[:] = X0
-            p[:] = p0
+            X[:] = Xb
+            p[:] = pb
             hh = frac * h
             part = 1
         elif part == 1:
@@ -174,13 +183,32 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, X0, p0):
             hh = (1.0 - frac) * h
             part = 2
         else:
-            return
+            break
+    return mk0, mm0
 
 
 @njit
 def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed, stop_at_rest,
          w_stop, v_settle, n_hold, o_x, o_qdd, o_mot, o_f, o_pis, o_p):
-    """Integrate and record n_out samples; returns (samples written, index of exciter stop)."""
+    """Integrate and record n_out samples; returns (samples written, index of exciter stop).
+
+    Compiled once per damper mode and drive type (``literally``): with those
+    known at compile time the unused force paths vanish from the inner loop,
+    which makes it about three times faster.
+    """
+    return _run_impl(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, literally(mode), dalpha,
+                     literally(prescribed), stop_at_rest, w_stop, v_settle, n_hold, o_x, o_qdd,
+                     o_mot, o_f, o_pis, o_p)
+
+
+@njit
+def _run_impl(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
+              stop_at_rest, w_stop, v_settle, n_hold, o_x, o_qdd, o_mot, o_f, o_pis, o_p):
+    """Body of :func:`_run`.
+
+    The accelerations and torques recorded at a sample are the first RK4
+    stage of the step that leaves it, so they cost no extra evaluation.
+    """
     h = dt_out / n_sub
     X = X0.copy()
     p = p0.copy()
@@ -189,21 +217,14 @@ def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
     Xb = np.empty(8)
     pb = np.empty(8)
     dX = np.empty(8)
-    fmr, falg, flb, fub, qdd = W[8], W[9], W[10], W[11], W[12]
+    fmr, falg, flb, fub = W[8], W[9], W[10], W[11]
     i_stop = -1
     quiet = 0
+    n_done = n_out
     for i in range(n_out):
         on = i_on <= i < i_off
-        motor = MOTOR_OFF
-        if on and not prescribed:
-            motor = kloss_branch(P[S.P_E] * (X[6] + X[7]), P[S.W_TH])
         _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
-        mk, mm = _deriv(P, X, p, p, p, 0.0, mode, dalpha, motor, prescribed, pb, fmr, falg,
-                        flb, fub, M, qdd, dX)
         o_x[i, :] = X
-        o_qdd[i, :] = qdd
-        o_mot[i, 0] = mk
-        o_mot[i, 1] = mm
         o_p[i, :] = p
         for j in range(4):
             o_f[i, j, 0] = fmr[j]
@@ -219,12 +240,25 @@ def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
             if i_stop >= 0:
                 quiet = quiet + 1 if math.hypot(X[4], X[5]) < v_settle else 0
                 if quiet >= n_hold:
-                    return i + 1, i_stop
-        if i == n_out - 1:
+                    n_done = i + 1
+        if i == n_done - 1:  # last sample: its slope needs one evaluation of its own
+            motor = MOTOR_OFF
+            if on and not prescribed:
+                motor = kloss_branch(P[S.P_E] * (X[6] + X[7]), P[S.W_TH])
+            mk, mm = _deriv(P, X, p, p, p, 0.0, mode, dalpha, motor, prescribed, pb, fmr, falg,
+                            flb, fub, M, W[12], dX)
+        else:
+            for sub in range(n_sub):
+                mks, mms = _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, W[13])
+                if sub == 0:
+                    mk, mm = mks, mms
+                    dX[:] = W[13]
+        o_qdd[i, :] = dX[4:]
+        o_mot[i, 0] = mk
+        o_mot[i, 1] = mm
+        if i == n_done - 1:
             break
-        for _ in range(n_sub):
-            _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb)
-    return n_out, i_stop
+    return n_done, i_stop
 
 
 @dataclass(frozen=True)
@@ -338,7 +372,8 @@ def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop,
     return tuple(a[:n_done] for a in out), i_stop
 
 
-def simulate(params: ModelParams | None = None, scenario: Scenario | None = None) -> SimulationResult:
+def simulate(params: ModelParams | None = None,
+             scenario: Scenario | None = None) -> SimulationResult:
     """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
 
     Parameters
@@ -434,8 +469,6 @@ class SteadyState:
 
 def steady_state(result: SimulationResult, window: float = 5.0) -> SteadyState:
     """Summarise the last ``window`` seconds (at most half) of the nominal phase."""
-    from vscreen.identification.metrics import half_peak_to_peak, j_tl, semi_major_axis
-
     sc = result.scenario
     t_end = result.t_off if result.t_off is not None else float(result.t[-1])
     w = min(window, 0.5 * sc.t_nominal)
