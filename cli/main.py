@@ -46,8 +46,10 @@ def parse_angle(text: str) -> float:
         value = coef * math.pi / float(den1 or 1) / float(den2 or 1)
         if math.isfinite(value):
             return -value if sign == "-" else value
-    raise ValueError(f"--dalpha: cannot read {text!r} as an angle; use radians (-2.356), "
-                     "multiples of pi (-0.75pi, -3/4pi, pi/4) or degrees (45deg)")
+    raise ValueError(
+        f"--dalpha: cannot read {text!r} as an angle; use radians (-2.356), "
+        "multiples of pi (-0.75pi, -3/4pi, pi/4) or degrees (45deg)"
+    )
 
 
 def _clean(obj):
@@ -86,9 +88,14 @@ def user_errors(func):
     return wrapper
 
 
-ParamsOpt = Annotated[Path | None, typer.Option("--params", help="TOML parameter file "
-                                                "(Table 1 values for anything it omits).",
-                                                dir_okay=False)]
+ParamsOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--params",
+        help="TOML parameter file (Table 1 values for anything it omits).",
+        dir_okay=False,
+    ),
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON record on stdout.")]
 
 
@@ -96,17 +103,25 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON record on 
 @user_errors
 def simulate(
     params: ParamsOpt = None,
-    scenario: Annotated[str, typer.Option(help="full: rest, start-up, nominal, run-down; "
-                                          "nominal: steady state only.")] = "full",
+    scenario: Annotated[
+        str,
+        typer.Option(help="full: rest, start-up, nominal, run-down; nominal: steady state only."),
+    ] = "full",
     t_nominal: Annotated[float, typer.Option("--t-nominal", help="Nominal phase [s].")] = 20.0,
     control: Annotated[str, typer.Option(help="none | 0A | 1A | active | semi")] = "none",
-    dalpha: Annotated[str, typer.Option(help="Controller phase shift Delta alpha_alg "
-                                        "(Eq. 12): radians, -0.75pi, pi/4, 45deg.",
-                                        allow_dash=True)] = "0",
-    output: Annotated[Path | None, typer.Option("-o", "--output",
-                                                help="Write the run to this HDF5 file.")] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Write PNG figures here.",
-                                              file_okay=False)] = None,
+    dalpha: Annotated[
+        str,
+        typer.Option(
+            help="Controller phase shift Delta alpha_alg (Eq. 12): radians, -0.75pi, pi/4, 45deg.",
+            allow_dash=True,
+        ),
+    ] = "0",
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Write the run to this HDF5 file.")
+    ] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write PNG figures here.", file_okay=False)
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
@@ -115,8 +130,9 @@ def simulate(
     from vscreen.pipeline.simulation import run_simulation
 
     try:
-        sc = Scenario(kind=scenario, control=control, dalpha=parse_angle(dalpha),
-                      t_nominal=t_nominal)
+        sc = Scenario(
+            kind=scenario, control=control, dalpha=parse_angle(dalpha), t_nominal=t_nominal
+        )
     except ValueError as exc:
         raise ParameterError(str(exc)) from None
     if not as_json:
@@ -150,8 +166,9 @@ def simulate(
 def frequency_response_cmd(
     params: ParamsOpt = None,
     control: Annotated[str, typer.Option(help="none | 0A | 1A")] = "none",
-    plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG figure here.",
-                                              file_okay=False)] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write a PNG figure here.", file_okay=False)
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Steady-state normalised amplitudes over exciter frequency (Sec. 3.4, Fig. 12)."""

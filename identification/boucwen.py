@@ -129,8 +129,18 @@ def bw_advance(p: float, du: float, alpha: float, beta: float, A: float, n: floa
 
 
 @njit
-def bw_path(p: float, u0: float, u1: float, v0: float, v1: float, dt: float, alpha: float,
-            beta: float, A: float, n: float) -> float:
+def bw_path(
+    p: float,
+    u0: float,
+    u1: float,
+    v0: float,
+    v1: float,
+    dt: float,
+    alpha: float,
+    beta: float,
+    A: float,
+    n: float,
+) -> float:
     """Advance p along the piston path from (u0, v0) to (u1, v1) over dt seconds.
 
     When the velocity changes sign the path has a turning point; it is located
@@ -151,8 +161,12 @@ def bw_path(p: float, u0: float, u1: float, v0: float, v1: float, dt: float, alp
         tau = min(max(tau, 0.0), 1.0)
         t2 = tau * tau
         t3 = t2 * tau
-        ut = ((2 * t3 - 3 * t2 + 1) * u0 + (t3 - 2 * t2 + tau) * dt * v0
-              + (-2 * t3 + 3 * t2) * u1 + (t3 - t2) * dt * v1)
+        ut = (
+            (2 * t3 - 3 * t2 + 1) * u0
+            + (t3 - 2 * t2 + tau) * dt * v0
+            + (-2 * t3 + 3 * t2) * u1
+            + (t3 - t2) * dt * v1
+        )
         p = bw_advance(p, ut - u0, alpha, beta, A, n)
         return bw_advance(p, u1 - ut, alpha, beta, A, n)
     return bw_advance(p, u1 - u0, alpha, beta, A, n)
@@ -169,8 +183,9 @@ def _response(u, v, dt, p0, alpha, beta, A, n, gamma, c, p_out, f_out):
         f_out[i] = -gamma * p - c * v[i]
 
 
-def bw_response(bw: BoucWenParams, x: np.ndarray, v: np.ndarray, dt: float,
-                p0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def bw_response(
+    bw: BoucWenParams, x: np.ndarray, v: np.ndarray, dt: float, p0: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Force and state of Eq. (11) along a sampled piston motion.
 
     Parameters

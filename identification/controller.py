@@ -16,8 +16,9 @@ def exciter_force(m_e: float, r_e: float, dtheta: float) -> float:
 
 
 @njit
-def virtual_exciter_force(alpha_e: float, phi_s: float, f_e: float, dalpha: float,
-                          n_x: float, n_z: float) -> tuple[float, float]:
+def virtual_exciter_force(
+    alpha_e: float, phi_s: float, f_e: float, dalpha: float, n_x: float, n_z: float
+) -> tuple[float, float]:
     """Desired force of one horizontal and one vertical damper, Eq. (12) [N].
 
     The dampers together emulate an exciter counter-rotating to the real one

@@ -40,9 +40,15 @@ class FrequencyResponse:
 
 def default_frequencies() -> np.ndarray:
     """Grid of Fig. 12: dense (0.05 Hz) over the resonances, coarser elsewhere [Hz]."""
-    return np.unique(np.concatenate([
-        np.arange(1.0, 3.0, 0.25), np.arange(3.0, 6.5, 0.05), np.arange(6.5, 25.01, 0.5),
-    ]).round(4))
+    return np.unique(
+        np.concatenate(
+            [
+                np.arange(1.0, 3.0, 0.25),
+                np.arange(3.0, 6.5, 0.05),
+                np.arange(6.5, 25.01, 0.5),
+            ]
+        ).round(4)
+    )
 
 
 def _peak(f: np.ndarray, a: np.ndarray) -> float:
@@ -54,9 +60,15 @@ def _peak(f: np.ndarray, a: np.ndarray) -> float:
     return float(f[i])
 
 
-def frequency_response(params: ModelParams | None = None, frequencies=None,
-                       f_nominal: float = 19.2, n_cycles: int = 5, t_settle: float = 8.0,
-                       control: str = "none", progress=None) -> FrequencyResponse:
+def frequency_response(
+    params: ModelParams | None = None,
+    frequencies=None,
+    f_nominal: float = 19.2,
+    n_cycles: int = 5,
+    t_settle: float = 8.0,
+    control: str = "none",
+    progress=None,
+) -> FrequencyResponse:
     """Steady-state response to the exciter held at constant speeds (Sec. 3.4).
 
     Each point: the exciter at a constant speed from the static equilibrium,
@@ -90,7 +102,10 @@ def frequency_response(params: ModelParams | None = None, frequencies=None,
     curves = rms[:, :-1]
     names = ("x", "z", "phi")
     return FrequencyResponse(
-        frequency_hz=f, rms=curves, rms_nominal=rms[:, -1], f_nominal=f_nominal,
+        frequency_hz=f,
+        rms=curves,
+        rms_nominal=rms[:, -1],
+        f_nominal=f_nominal,
         resonance_hz={n: _peak(f, curves[i]) for i, n in enumerate(names)},
     )
 
@@ -121,7 +136,8 @@ def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
     S.mass_matrix(P, X0, M)
     Mr = Sm.T @ M @ Sm
     h = 1e-7
-    K = np.column_stack([-(reduced_force(h * e) - reduced_force(-h * e)) / (2 * h)
-                         for e in np.eye(3)])
+    K = np.column_stack(
+        [-(reduced_force(h * e) - reduced_force(-h * e)) / (2 * h) for e in np.eye(3)]
+    )
     w2 = np.linalg.eigvals(np.linalg.solve(Mr, K))
     return np.sort(np.sqrt(np.abs(w2.real))) / (2 * math.pi)

@@ -47,8 +47,12 @@ def phase_lag(x: np.ndarray, z: np.ndarray, fs: float, f0: float) -> float:
     if n <= 2 * half + 2:
         raise ValueError("phase_lag: window shorter than one period")
     lags = np.arange(-half, half + 1)
-    r = np.array([np.dot(x[max(0, -k):n - max(0, k)], z[max(0, k):n - max(0, -k)]) / (n - abs(k))
-                  for k in lags])
+    r = np.array(
+        [
+            np.dot(x[max(0, -k) : n - max(0, k)], z[max(0, k) : n - max(0, -k)]) / (n - abs(k))
+            for k in lags
+        ]
+    )
     i = int(np.argmax(r))
     shift = 0.0
     if 0 < i < r.size - 1:

@@ -41,8 +41,9 @@ def kloss_branch(speed_m: float, omega_th: float) -> int:
 
 
 @njit
-def kloss_branch_torque(speed_m: float, branch: int, omega_m0: float, M_a: float, M_k: float,
-                        s_k: float) -> float:
+def kloss_branch_torque(
+    speed_m: float, branch: int, omega_m0: float, M_a: float, M_k: float, s_k: float
+) -> float:
     """Torque of one branch of Eq. (1) [N m] (start-up: Kloss with M_a at s = 1)."""
     s = 1.0 - speed_m / omega_m0
     if branch == MOTOR_STARTUP:
@@ -51,8 +52,9 @@ def kloss_branch_torque(speed_m: float, branch: int, omega_m0: float, M_a: float
 
 
 @njit
-def kloss_torque(speed_m: float, omega_m0: float, omega_th: float, M_a: float, M_k: float,
-                 s_k: float) -> float:
+def kloss_torque(
+    speed_m: float, omega_m0: float, omega_th: float, M_a: float, M_k: float, s_k: float
+) -> float:
     """Electromagnetic torque of the switchable Kloss model, Eq. (1) [N m].
 
     Parameters
@@ -75,8 +77,17 @@ def kloss_torque(speed_m: float, omega_m0: float, omega_th: float, M_a: float, M
 
 
 @njit
-def motor_torque(speed_m: float, on: bool, omega_m0: float, omega_th: float, M_a: float,
-                 M_k: float, s_k: float, f_alpha_m: float, eps: float) -> float:
+def motor_torque(
+    speed_m: float,
+    on: bool,
+    omega_m0: float,
+    omega_th: float,
+    M_a: float,
+    M_k: float,
+    s_k: float,
+    f_alpha_m: float,
+    eps: float,
+) -> float:
     """Net motor torque M_m = M_kloss - f_alpha_m sign(speed) (Sec. 2.1) [N m].
 
     With the motor switched off only the rotary dry friction remains.
@@ -88,7 +99,9 @@ def motor_torque(speed_m: float, on: bool, omega_m0: float, omega_th: float, M_a
 def motor_torque_curve(motor: MotorParams, speed_hz: np.ndarray) -> np.ndarray:
     """Electromagnetic torque (Eq. 1) over motor speeds given in Hz (Fig. 4) [N m]."""
     w0, wth = 2 * math.pi * motor.f_m0, 2 * math.pi * motor.f_th
-    return np.array([
-        kloss_torque(2 * math.pi * f, w0, wth, motor.M_a, motor.M_k, motor.s_k)
-        for f in np.asarray(speed_hz, dtype=float)
-    ])
+    return np.array(
+        [
+            kloss_torque(2 * math.pi * f, w0, wth, motor.M_a, motor.M_k, motor.s_k)
+            for f in np.asarray(speed_hz, dtype=float)
+        ]
+    )

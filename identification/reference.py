@@ -47,9 +47,15 @@ def ode_rhs(P, y, on, mode, dalpha, dy):
         dy[12 + j] = bw_rate(y[12 + j], v, P[ub], P[ub + 1], P[ub + 2], P[ub + 5])
 
 
-def solve_reference(params: ModelParams, scenario: Scenario, t_end: float,
-                    method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-13,
-                    max_step: float = np.inf) -> tuple[np.ndarray, np.ndarray, int]:
+def solve_reference(
+    params: ModelParams,
+    scenario: Scenario,
+    t_end: float,
+    method: str = "DOP853",
+    rtol: float = 1e-10,
+    atol: float = 1e-13,
+    max_step: float = np.inf,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Integrate the ``full`` scenario with ``solve_ivp`` and sample it at ``params.fs``.
 
     The run is split at the motor switch times so no step straddles them.
@@ -79,8 +85,16 @@ def solve_reference(params: ModelParams, scenario: Scenario, t_end: float,
             ode_rhs(P, yy, on, mode, scenario.dalpha, dy)
             return dy
 
-        sol = solve_ivp(f, (t0, t1), y, method=method, rtol=rtol, atol=atol,
-                        t_eval=t_all[sel], max_step=max_step)
+        sol = solve_ivp(
+            f,
+            (t0, t1),
+            y,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_all[sel],
+            max_step=max_step,
+        )
         if not sol.success:
             raise RuntimeError(f"solve_reference: {sol.message}")
         out[sel] = sol.y.T

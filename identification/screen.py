@@ -64,13 +64,38 @@ def pack(params: ModelParams) -> np.ndarray:
     """Pack a :class:`ModelParams` into the float64 array the kernels read."""
     s, m, d, c, nu = params.screen, params.motor, params.damper, params.controller, params.numerics
     P = np.empty(NP)
-    P[:15] = [s.m_s, s.I_s, s.l_er, s.h_er, s.l_sf, s.h_sf, s.l_sr, s.h_sr, s.k_sx, s.k_sz,
-              s.c_xs, s.c_zs, s.c_phi, s.f_phi, s.g]
-    P[15:25] = [m.m_e, m.I_er, m.r_e, m.p_e, 2 * math.pi * m.f_m0, 2 * math.pi * m.f_th,
-                m.M_a, m.M_k, m.s_k, m.f_alpha_m]
+    P[:15] = [
+        s.m_s,
+        s.I_s,
+        s.l_er,
+        s.h_er,
+        s.l_sf,
+        s.h_sf,
+        s.l_sr,
+        s.h_sr,
+        s.k_sx,
+        s.k_sz,
+        s.c_xs,
+        s.c_zs,
+        s.c_phi,
+        s.f_phi,
+        s.g,
+    ]
+    P[15:25] = [
+        m.m_e,
+        m.I_er,
+        m.r_e,
+        m.p_e,
+        2 * math.pi * m.f_m0,
+        2 * math.pi * m.f_th,
+        m.M_a,
+        m.M_k,
+        m.s_k,
+        m.f_alpha_m,
+    ]
     P[25:29] = [d.l_mrf, d.h_mrf, d.l_mrr, d.h_mrr]
     for base, bw in ((BW_LB, d.lb), (BW_UB, d.ub)):
-        P[base:base + 6] = [bw.alpha, bw.beta, bw.A, bw.gamma, bw.c, bw.n]
+        P[base : base + 6] = [bw.alpha, bw.beta, bw.A, bw.gamma, bw.c, bw.n]
     P[41:45] = [c.n_mr_x, c.n_mr_z, nu.eps_phi, nu.eps_motor]
     return P
 
@@ -202,14 +227,19 @@ def eom(P, X, fmr, motor, prescribed, M, qdd):
     cz = dphi * dphi * (P[L_ER] * s - P[H_ER] * c) - r * st * dth * dth
     f0 = -me * cx - P[C_XS] * dx
     f1 = -me * cz - (P[M_S] + me) * g - P[C_ZS] * dz
-    f2 = (-me * (jx2 * cx + jz2 * cz) - me * g * jz2
-          - P[C_PHI] * dphi - P[F_PHI] * smooth_sign(dphi, P[EPS_PHI]))
+    f2 = (
+        -me * (jx2 * cx + jz2 * cz)
+        - me * g * jz2
+        - P[C_PHI] * dphi
+        - P[F_PHI] * smooth_sign(dphi, P[EPS_PHI])
+    )
     f3 = -me * (jx3 * cx + jz3 * cz) - me * g * jz3
     for pt in range(2):
         l = P[L_SF] if pt == 0 else P[L_SR]
         h = P[H_SF] if pt == 0 else P[H_SR]
-        q0, q1, q2 = _point_force(l, h, c, s, -P[K_SX] * (x + l * c + h * s - l),
-                                  -P[K_SZ] * (z - l * s + h * c - h))
+        q0, q1, q2 = _point_force(
+            l, h, c, s, -P[K_SX] * (x + l * c + h * s - l), -P[K_SZ] * (z - l * s + h * c - h)
+        )
         f0 += q0
         f1 += q1
         f2 += q2

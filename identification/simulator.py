@@ -75,13 +75,24 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
     for j in range(4):
         u, v = S.damper_kinematics(P, X, j)
         for k, base in ((0, S.BW_LB), (4, S.BW_UB)):
-            ps[k + j] = bw_path(p_n[k + j], u_n[j], u, v_n[j], v, tau, P[base], P[base + 1],
-                                P[base + 2], P[base + 5])
+            ps[k + j] = bw_path(
+                p_n[k + j],
+                u_n[j],
+                u,
+                v_n[j],
+                v,
+                tau,
+                P[base],
+                P[base + 1],
+                P[base + 2],
+                P[base + 5],
+            )
 
 
 @njit(inline=True)
-def _deriv(P, X, p_n, u_n, v_n, tau, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
-           M, qdd, dX):
+def _deriv(
+    P, X, p_n, u_n, v_n, tau, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, dX
+):
     if mode != 0:
         if tau == 0.0:
             ps[:] = p_n
@@ -101,9 +112,22 @@ def _work():
     piston displacement and velocity at the step start, damper forces (actual,
     desired, 0 A, 1 A), accelerations, a scratch slope."""
     e8 = np.zeros(8)
-    return (e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), e8.copy(), np.zeros(4),
-            np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
-            np.zeros(8))
+    return (
+        e8.copy(),
+        e8.copy(),
+        e8.copy(),
+        e8.copy(),
+        e8.copy(),
+        e8.copy(),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(8),
+    )
 
 
 @njit(inline=True)
@@ -117,20 +141,58 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     if mode != 0:
         for j in range(4):
             u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
-    mk, mm = _deriv(P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb,
-                    fub, M, qdd, k1)
+    mk, mm = _deriv(
+        P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k1
+    )
     for k in range(8):
         Xs[k] = X[k] + 0.5 * h * k1[k]
-    _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
-           M, qdd, k2)
+    _deriv(
+        P,
+        Xs,
+        p,
+        u_n,
+        v_n,
+        0.5 * h,
+        mode,
+        dalpha,
+        motor,
+        prescribed,
+        ps,
+        fmr,
+        falg,
+        flb,
+        fub,
+        M,
+        qdd,
+        k2,
+    )
     for k in range(8):
         Xs[k] = X[k] + 0.5 * h * k2[k]
-    _deriv(P, Xs, p, u_n, v_n, 0.5 * h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub,
-           M, qdd, k3)
+    _deriv(
+        P,
+        Xs,
+        p,
+        u_n,
+        v_n,
+        0.5 * h,
+        mode,
+        dalpha,
+        motor,
+        prescribed,
+        ps,
+        fmr,
+        falg,
+        flb,
+        fub,
+        M,
+        qdd,
+        k3,
+    )
     for k in range(8):
         Xs[k] = X[k] + h * k3[k]
-    _deriv(P, Xs, p, u_n, v_n, h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M,
-           qdd, k4)
+    _deriv(
+        P, Xs, p, u_n, v_n, h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k4
+    )
     for k in range(8):
         X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
     if mode != 0:
@@ -188,22 +250,84 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
 
 
 @njit
-def _run(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed, stop_at_rest,
-         w_stop, v_settle, n_hold, o_x, o_qdd, o_mot, o_f, o_pis, o_p):
+def _run(
+    P,
+    X0,
+    p0,
+    n_out,
+    n_sub,
+    dt_out,
+    i_on,
+    i_off,
+    mode,
+    dalpha,
+    prescribed,
+    stop_at_rest,
+    w_stop,
+    v_settle,
+    n_hold,
+    o_x,
+    o_qdd,
+    o_mot,
+    o_f,
+    o_pis,
+    o_p,
+):
     """Integrate and record n_out samples; returns (samples written, index of exciter stop).
 
     Compiled once per damper mode and drive type (``literally``): with those
     known at compile time the unused force paths vanish from the inner loop,
     which makes it about three times faster.
     """
-    return _run_impl(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, literally(mode), dalpha,
-                     literally(prescribed), stop_at_rest, w_stop, v_settle, n_hold, o_x, o_qdd,
-                     o_mot, o_f, o_pis, o_p)
+    return _run_impl(
+        P,
+        X0,
+        p0,
+        n_out,
+        n_sub,
+        dt_out,
+        i_on,
+        i_off,
+        literally(mode),
+        dalpha,
+        literally(prescribed),
+        stop_at_rest,
+        w_stop,
+        v_settle,
+        n_hold,
+        o_x,
+        o_qdd,
+        o_mot,
+        o_f,
+        o_pis,
+        o_p,
+    )
 
 
 @njit
-def _run_impl(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescribed,
-              stop_at_rest, w_stop, v_settle, n_hold, o_x, o_qdd, o_mot, o_f, o_pis, o_p):
+def _run_impl(
+    P,
+    X0,
+    p0,
+    n_out,
+    n_sub,
+    dt_out,
+    i_on,
+    i_off,
+    mode,
+    dalpha,
+    prescribed,
+    stop_at_rest,
+    w_stop,
+    v_settle,
+    n_hold,
+    o_x,
+    o_qdd,
+    o_mot,
+    o_f,
+    o_pis,
+    o_p,
+):
     """Body of :func:`_run`.
 
     The accelerations and torques recorded at a sample are the first RK4
@@ -245,8 +369,26 @@ def _run_impl(P, X0, p0, n_out, n_sub, dt_out, i_on, i_off, mode, dalpha, prescr
             motor = MOTOR_OFF
             if on and not prescribed:
                 motor = kloss_branch(P[S.P_E] * (X[6] + X[7]), P[S.W_TH])
-            mk, mm = _deriv(P, X, p, p, p, 0.0, mode, dalpha, motor, prescribed, pb, fmr, falg,
-                            flb, fub, M, W[12], dX)
+            mk, mm = _deriv(
+                P,
+                X,
+                p,
+                p,
+                p,
+                0.0,
+                mode,
+                dalpha,
+                motor,
+                prescribed,
+                pb,
+                fmr,
+                falg,
+                flb,
+                fub,
+                M,
+                W[12],
+                dX,
+            )
         else:
             for sub in range(n_sub):
                 mks, mms = _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, W[13])
@@ -292,8 +434,9 @@ class Scenario:
         if self.kind not in ("full", "nominal"):
             raise ValueError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")
         if self.control not in CONTROL_MODES:
-            raise ValueError(f"control: expected one of {', '.join(CONTROL_MODES)}, "
-                             f"got {self.control!r}")
+            raise ValueError(
+                f"control: expected one of {', '.join(CONTROL_MODES)}, got {self.control!r}"
+            )
         for name in ("t_rest", "t_startup", "t_nominal", "t_rundown_max", "t_preroll"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -350,8 +493,9 @@ class SimulationResult:
 
     def point_acceleration(self, l: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Acceleration (horizontal, vertical) of riddle point (l, h) by Eq. (9) [m/s^2]."""
-        return point_acceleration(l, h, self.qdd[:, 0], self.qdd[:, 1], self.X[:, 2],
-                                  self.X[:, 6], self.qdd[:, 2])
+        return point_acceleration(
+            l, h, self.qdd[:, 0], self.qdd[:, 1], self.X[:, 2], self.X[:, 6], self.qdd[:, 2]
+        )
 
     def window(self, t0: float, t1: float) -> slice:
         """Sample slice of [t0, t1) [s]."""
@@ -360,20 +504,43 @@ class SimulationResult:
 
 
 def _allocate(n):
-    return (np.empty((n, 8)), np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 4, 4)),
-            np.empty((n, 4, 2)), np.empty((n, 8)))
+    return (
+        np.empty((n, 8)),
+        np.empty((n, 4)),
+        np.empty((n, 2)),
+        np.empty((n, 4, 4)),
+        np.empty((n, 4, 2)),
+        np.empty((n, 8)),
+    )
 
 
 def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario):
     out = _allocate(n)
     n_hold = max(int(round(sc.t_hold / dt)), 1)
-    n_done, i_stop = _run(P, X0, np.zeros(8), n, n_sub, dt, i_on, i_off, mode, dalpha,
-                          prescribed, stop, sc.w_stop, sc.v_settle, n_hold, *out)
+    n_done, i_stop = _run(
+        P,
+        X0,
+        np.zeros(8),
+        n,
+        n_sub,
+        dt,
+        i_on,
+        i_off,
+        mode,
+        dalpha,
+        prescribed,
+        stop,
+        sc.w_stop,
+        sc.v_settle,
+        n_hold,
+        *out,
+    )
     return tuple(a[:n_done] for a in out), i_stop
 
 
-def simulate(params: ModelParams | None = None,
-             scenario: Scenario | None = None) -> SimulationResult:
+def simulate(
+    params: ModelParams | None = None, scenario: Scenario | None = None
+) -> SimulationResult:
     """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
 
     Parameters
@@ -396,16 +563,19 @@ def simulate(params: ModelParams | None = None,
     warnings: list[str] = []
     if sc.kind == "nominal":
         n_pre = int(round(sc.t_preroll * fs)) + 1
-        (xs, *_), _ = _integrate(P, X0, n_pre, n_sub, dt, 0, n_pre + 1, mode, sc.dalpha, False,
-                                 False, sc)
+        (xs, *_), _ = _integrate(
+            P, X0, n_pre, n_sub, dt, 0, n_pre + 1, mode, sc.dalpha, False, False, sc
+        )
         X0 = xs[-1].copy()
         X0[3] = math.remainder(X0[3], 2 * math.pi)
         speed = xs[:, 6] + xs[:, 7]
-        last = speed[-int(fs):]
+        last = speed[-int(fs) :]
         drift = (last[-1] - last[0]) / max(abs(last.mean()), 1e-12)
         if abs(drift) > 1e-3:
-            warnings.append(f"nominal scenario: exciter speed still drifting {drift:.2%} per "
-                            f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll")
+            warnings.append(
+                f"nominal scenario: exciter speed still drifting {drift:.2%} per "
+                f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll"
+            )
         n = int(round(sc.t_nominal * fs)) + 1
         arrays, _ = _integrate(P, X0, n, n_sub, dt, 0, n + 1, mode, sc.dalpha, False, False, sc)
         t_on, t_off, t_stop = None, None, None
@@ -413,21 +583,40 @@ def simulate(params: ModelParams | None = None,
         i_on = int(round(sc.t_rest * fs))
         i_off = i_on + int(round((sc.t_startup + sc.t_nominal) * fs))
         n = i_off + int(round(sc.t_rundown_max * fs)) + 1
-        arrays, i_stop = _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, sc.dalpha, False,
-                                    True, sc)
+        arrays, i_stop = _integrate(
+            P, X0, n, n_sub, dt, i_on, i_off, mode, sc.dalpha, False, True, sc
+        )
         t_on, t_off = i_on * dt, i_off * dt
         t_stop = i_stop * dt if i_stop >= 0 else None
         if t_stop is None:
-            warnings.append(f"run-down: exciter did not stop within {sc.t_rundown_max:g} s "
-                            "of switch-off")
+            warnings.append(
+                f"run-down: exciter did not stop within {sc.t_rundown_max:g} s of switch-off"
+            )
     x, qdd, mot, f, pis, p = arrays
-    return SimulationResult(t=np.arange(x.shape[0]) * dt, X=x, qdd=qdd, motor_torque=mot,
-                            damper_force=f, piston=pis, p_bw=p, params=params, scenario=sc,
-                            t_on=t_on, t_off=t_off, t_stop=t_stop, warnings=tuple(warnings))
+    return SimulationResult(
+        t=np.arange(x.shape[0]) * dt,
+        X=x,
+        qdd=qdd,
+        motor_torque=mot,
+        damper_force=f,
+        piston=pis,
+        p_bw=p,
+        params=params,
+        scenario=sc,
+        t_on=t_on,
+        t_off=t_off,
+        t_stop=t_stop,
+        warnings=tuple(warnings),
+    )
 
 
-def simulate_prescribed(params: ModelParams, exciter_hz: float, duration: float,
-                        control: str = "none", P: np.ndarray | None = None) -> SimulationResult:
+def simulate_prescribed(
+    params: ModelParams,
+    exciter_hz: float,
+    duration: float,
+    control: str = "none",
+    P: np.ndarray | None = None,
+) -> SimulationResult:
     """Riddle response with the exciter held at a constant speed (Sec. 3.4).
 
     Starts from the static equilibrium with the exciter already at speed.
@@ -438,12 +627,35 @@ def simulate_prescribed(params: ModelParams, exciter_hz: float, duration: float,
     X0[7] = 2 * math.pi * exciter_hz
     n = int(round(duration * fs)) + 1
     sc = Scenario(kind="nominal", control=control, t_nominal=duration)
-    arrays, _ = _integrate(P, X0, n, int(params.numerics.substeps), 1.0 / fs, 0, n + 1,
-                           CONTROL_MODES.index(control), 0.0, True, False, sc)
+    arrays, _ = _integrate(
+        P,
+        X0,
+        n,
+        int(params.numerics.substeps),
+        1.0 / fs,
+        0,
+        n + 1,
+        CONTROL_MODES.index(control),
+        0.0,
+        True,
+        False,
+        sc,
+    )
     x, qdd, mot, f, pis, p = arrays
-    return SimulationResult(t=np.arange(n) / fs, X=x, qdd=qdd, motor_torque=mot,
-                            damper_force=f, piston=pis, p_bw=p, params=params, scenario=sc,
-                            t_on=None, t_off=None, t_stop=None)
+    return SimulationResult(
+        t=np.arange(n) / fs,
+        X=x,
+        qdd=qdd,
+        motor_torque=mot,
+        damper_force=f,
+        piston=pis,
+        p_bw=p,
+        params=params,
+        scenario=sc,
+        t_on=None,
+        t_off=None,
+        t_stop=None,
+    )
 
 
 @dataclass(frozen=True)

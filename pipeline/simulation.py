@@ -48,25 +48,39 @@ class SimulationRun:
         rec = asdict(self.summary)
         rec["t_window"] = list(rec["t_window"])
         sc = self.result.scenario
-        rec.update(scenario=sc.kind, control=sc.control, dalpha_rad=sc.dalpha,
-                   duration_s=float(self.result.t[-1]), samples=int(self.result.t.size),
-                   t_motor_on_s=self.result.t_on, t_motor_off_s=self.result.t_off,
-                   warnings=list(self.result.warnings),
-                   store=str(self.store) if self.store else None)
+        rec.update(
+            scenario=sc.kind,
+            control=sc.control,
+            dalpha_rad=sc.dalpha,
+            duration_s=float(self.result.t[-1]),
+            samples=int(self.result.t.size),
+            t_motor_on_s=self.result.t_on,
+            t_motor_off_s=self.result.t_off,
+            warnings=list(self.result.warnings),
+            store=str(self.store) if self.store else None,
+        )
         return rec
 
 
 def _dataset(group: h5py.Group, name: str, data: np.ndarray, unit: str, doc: str) -> None:
     data = np.ascontiguousarray(data, dtype=np.float64)
     chunk = (min(data.shape[0], 65536),) + data.shape[1:] if data.size else None
-    ds = group.create_dataset(name, data=data, chunks=chunk, compression="gzip",
-                              compression_opts=4, shuffle=True, fletcher32=True)
+    ds = group.create_dataset(
+        name,
+        data=data,
+        chunks=chunk,
+        compression="gzip",
+        compression_opts=4,
+        shuffle=True,
+        fletcher32=True,
+    )
     ds.attrs["unit"] = unit
     ds.attrs["description"] = doc
 
 
-def write_simulation(result: SimulationResult, path: Path, summary: SteadyState | None = None,
-                     command: str = "") -> None:
+def write_simulation(
+    result: SimulationResult, path: Path, summary: SteadyState | None = None, command: str = ""
+) -> None:
     """Write a simulation to HDF5 atomically; layout in ``docs/simulation-store.md``."""
     with atomic_path(Path(path)) as tmp, h5py.File(tmp, "w") as h5:
         h5.attrs["vscreen_version"] = vscreen_version()
@@ -94,10 +108,16 @@ def write_simulation(result: SimulationResult, path: Path, summary: SteadyState 
         _dataset(g, "alpha_e", result.X[:, 3], "rad", "exciter angle relative to the riddle")
         _dataset(g, "speed", result.exciter_speed, "rad/s", "alpha_e_dot + phi_s_dot")
         _dataset(g, "motor_speed", result.motor_speed, "rad/s", "alpha_m_dot, Sec. 2.1")
-        _dataset(g, "motor_torque_kloss", result.motor_torque[:, 0], "N m",
-                 "electromagnetic torque, Eq. (1)")
-        _dataset(g, "motor_torque", result.motor_torque[:, 1], "N m",
-                 "net torque M_m = Kloss - friction")
+        _dataset(
+            g,
+            "motor_torque_kloss",
+            result.motor_torque[:, 0],
+            "N m",
+            "electromagnetic torque, Eq. (1)",
+        )
+        _dataset(
+            g, "motor_torque", result.motor_torque[:, 1], "N m", "net torque M_m = Kloss - friction"
+        )
         g = h5.create_group("sensors/averaged")
         ax, az = result.point_acceleration(result.params.l_a, result.params.h_a)
         g.attrs["l_m"], g.attrs["h_m"] = result.params.l_a, result.params.h_a
@@ -112,14 +132,23 @@ def write_simulation(result: SimulationResult, path: Path, summary: SteadyState 
             _dataset(g, "desired", f[:, 1], "N", "controller force F_alg, Eq. (12)")
             _dataset(g, "lower_bound_0A", f[:, 2], "N", "0 A Bouc-Wen force, Eq. (11)")
             _dataset(g, "upper_bound_1A", f[:, 3], "N", "1 A Bouc-Wen force, Eq. (11)")
-            _dataset(g, "piston_displacement", result.piston[:, j, 0], "m",
-                     "along the damper axis, from the zero pose")
+            _dataset(
+                g,
+                "piston_displacement",
+                result.piston[:, j, 0],
+                "m",
+                "along the damper axis, from the zero pose",
+            )
             _dataset(g, "piston_velocity", result.piston[:, j, 1], "m/s", "v_mr of Eq. (11)")
 
 
-def run_simulation(params_file: Path | None = None, scenario: Scenario | None = None,
-                   output: Path | None = None, params: ModelParams | None = None,
-                   command: str = "") -> SimulationRun:
+def run_simulation(
+    params_file: Path | None = None,
+    scenario: Scenario | None = None,
+    output: Path | None = None,
+    params: ModelParams | None = None,
+    command: str = "",
+) -> SimulationRun:
     """Load parameters, simulate, summarise, and optionally store.
 
     Parameters
