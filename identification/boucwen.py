@@ -100,10 +100,11 @@ def _up(p: float, du: float, alpha: float, beta: float, A: float, n: float) -> f
             du -= u0
             p = 0.0
         return _quad_solve(p, du, alpha + beta, A)
-    # General n: RK4 in displacement, step a tenth of the yield displacement.
+    # General n: RK4 in displacement, step 1/40 of the yield displacement (the slope
+    # has a kink in its second derivative at p = 0, which costs RK4 its order there).
     kmax = abs(alpha) + abs(beta)
     ell = (A / kmax) ** (1.0 / n) / A if kmax > 0.0 else du
-    m = min(int(du / (0.1 * ell)) + 1, 100000)
+    m = min(int(du / (0.025 * ell)) + 1, 1000000)
     h = du / m
     for _ in range(m):
         k1 = _slope(p, alpha, beta, A, n)

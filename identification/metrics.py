@@ -14,6 +14,7 @@ __all__ = [
     "mse_ft_max",
     "phase_lag",
     "semi_major_axis",
+    "trajectory_ellipse",
 ]
 
 
@@ -23,14 +24,30 @@ def half_peak_to_peak(x: np.ndarray) -> float:
     return 0.5 * float(np.max(x) - np.min(x))
 
 
-def semi_major_axis(x: np.ndarray, z: np.ndarray) -> float:
-    """Semi-major axis of a harmonic trajectory (x, z): sqrt(2 lambda_max(cov)).
+def trajectory_ellipse(x: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
+    """Semi-axes and inclination of a harmonic trajectory (x, z).
 
-    Exact for an ellipse traced uniformly in phase; robust to noise, unlike a
-    maximum of the radius.
+    From the covariance: an ellipse traced uniformly in phase has semi-axes
+    sqrt(2 lambda) for the eigenvalues lambda; robust to noise, unlike extrema
+    of the radius.
+
+    Returns
+    -------
+    semi-major, semi-minor (unit of x), angle of the major axis from the
+    horizontal [rad], in (-pi/2, pi/2]
     """
-    cov = np.cov(np.vstack([x, z]))
-    return float(math.sqrt(2.0 * np.linalg.eigvalsh(cov)[-1]))
+    w, v = np.linalg.eigh(np.cov(np.vstack([x, z])))
+    angle = math.atan2(v[1, 1], v[0, 1])
+    if angle <= -math.pi / 2:
+        angle += math.pi
+    elif angle > math.pi / 2:
+        angle -= math.pi
+    return math.sqrt(2.0 * max(w[1], 0.0)), math.sqrt(2.0 * max(w[0], 0.0)), angle
+
+
+def semi_major_axis(x: np.ndarray, z: np.ndarray) -> float:
+    """Semi-major axis of a harmonic trajectory (x, z), see :func:`trajectory_ellipse`."""
+    return trajectory_ellipse(x, z)[0]
 
 
 def phase_lag(x: np.ndarray, z: np.ndarray, fs: float, f0: float) -> float:
