@@ -32,20 +32,21 @@ def parse_angle(text: str) -> float:
         For anything else, with the accepted forms in the message.
     """
     s = text.strip().lower().replace(" ", "").replace("π", "pi")
+    value = math.nan
     try:
         if s.endswith("deg"):
-            return math.radians(float(s[:-3]))
-        if "pi" not in s:
-            return float(s)
-    except ValueError:
+            value = math.radians(float(s[:-3]))
+        elif "pi" not in s:
+            value = float(s)
+        elif m := _ANGLE.match(s):
+            sign, num, den1, den2 = m.groups()
+            coef = float(num) if num not in (None, "", ".") else 1.0
+            value = coef * math.pi / float(den1 or 1) / float(den2 or 1)
+            value = -value if sign == "-" else value
+    except (ValueError, ZeroDivisionError):
         pass
-    m = _ANGLE.match(s)
-    if m:
-        sign, num, den1, den2 = m.groups()
-        coef = float(num) if num not in (None, "", ".") else 1.0
-        value = coef * math.pi / float(den1 or 1) / float(den2 or 1)
-        if math.isfinite(value):
-            return -value if sign == "-" else value
+    if math.isfinite(value):
+        return value
     raise ValueError(
         f"--dalpha: cannot read {text!r} as an angle; use radians (-2.356), "
         "multiples of pi (-0.75pi, -3/4pi, pi/4) or degrees (45deg)"
@@ -125,19 +126,17 @@ def simulate(
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
-    from vscreen.identification.params import ParameterError
+    from vscreen.identification.params import ModelParams
     from vscreen.identification.simulator import Scenario
+    from vscreen.pipeline.paramfile import load_params
     from vscreen.pipeline.simulation import run_simulation
 
-    try:
-        sc = Scenario(
-            kind=scenario, control=control, dalpha=parse_angle(dalpha), t_nominal=t_nominal
-        )
-    except ValueError as exc:
-        raise ParameterError(str(exc)) from None
+    sc = Scenario(kind=scenario, control=control, dalpha=parse_angle(dalpha), t_nominal=t_nominal)
+    model = load_params(params) if params else ModelParams()
     if not as_json:
         typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
-    run = run_simulation(params, sc, output, command=shlex.join(["vscreen"] + sys.argv[1:]))
+    command = shlex.join(["vscreen"] + sys.argv[1:])
+    run = run_simulation(scenario=sc, output=output, params=model, command=command)
     record = run.to_json()
     if plot is not None:
         from vscreen.reports.simfigures import plot_simulation

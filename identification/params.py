@@ -88,7 +88,7 @@ class MotorParams:
     """Rated motor power [W]."""
     f_m0: float = _p(25.0, "Hz", "Table 1 (4 poles, 50 Hz mains)")
     """Synchronous motor speed alpha_dot_m0 / 2 pi [Hz]."""
-    f_mn: float = _p(23.3, "Hz", "Table 1 (nameplate)")
+    f_mn: float = _p(1400 / 60, "Hz", "Table 1 (1400 rpm nameplate, printed as 23.3 Hz)")
     """Nominal motor speed alpha_dot_mn / 2 pi [Hz]."""
     M_n: float = _p(5.12, "N m", "Table 1")
     """Nominal torque [N m]."""
@@ -227,7 +227,10 @@ def validate(obj, prefix: str = "") -> None:
         raise ParameterError(f"{prefix}substeps: must be a whole number, got {obj.substeps!r}")
     if isinstance(obj, MotorParams) and not obj.f_mn < obj.f_m0:
         raise ParameterError(f"{prefix}f_mn: nominal speed must be below synchronous f_m0")
-    if isinstance(obj, MotorParams) and not obj.I_er > obj.m_e * obj.r_e**2:
+    if isinstance(obj, NumericsParams) and not 1 <= obj.substeps <= 64:
+        raise ParameterError(f"{prefix}substeps: must be between 1 and 64, got {obj.substeps!r}")
+    if isinstance(obj, MotorParams) and not obj.I_er > obj.m_e * obj.r_e * obj.r_e:
         raise ParameterError(
-            f"{prefix}I_er: must exceed m_e r_e^2 (inverted Steiner gives I_em > 0)"
+            f"{prefix}I_er: must exceed m_e r_e^2 = {obj.m_e * obj.r_e * obj.r_e:g} kg m^2 "
+            "(inverted Steiner gives I_em > 0)"
         )

@@ -28,7 +28,7 @@ from vscreen.identification.controller import (
 from vscreen.identification.kinematics import point_acceleration, point_position
 from vscreen.identification.metrics import half_peak_to_peak, j_tl, semi_major_axis
 from vscreen.identification.motor import MOTOR_OFF, kloss_branch
-from vscreen.identification.params import ModelParams
+from vscreen.identification.params import ModelParams, ParameterError
 
 __all__ = [
     "CONTROL_MODES",
@@ -347,17 +347,18 @@ def _run_impl(
     n_done = n_out
     for i in range(n_out):
         on = i_on <= i < i_off
-        _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
         o_x[i, :] = X
         o_p[i, :] = p
-        for j in range(4):
-            o_f[i, j, 0] = fmr[j]
-            o_f[i, j, 1] = falg[j]
-            o_f[i, j, 2] = flb[j]
-            o_f[i, j, 3] = fub[j]
-            u, v = S.damper_kinematics(P, X, j)
-            o_pis[i, j, 0] = u
-            o_pis[i, j, 1] = v
+        if mode != 0:  # without dampers the force arrays stay NaN
+            _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
+            for j in range(4):
+                o_f[i, j, 0] = fmr[j]
+                o_f[i, j, 1] = falg[j]
+                o_f[i, j, 2] = flb[j]
+                o_f[i, j, 3] = fub[j]
+                u, v = S.damper_kinematics(P, X, j)
+                o_pis[i, j, 0] = u
+                o_pis[i, j, 1] = v
         if stop_at_rest and i >= i_off:
             if i_stop < 0 and abs(X[6] + X[7]) < w_stop:
                 i_stop = i
@@ -432,17 +433,17 @@ class Scenario:
 
     def __post_init__(self):
         if self.kind not in ("full", "nominal"):
-            raise ValueError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")
+            raise ParameterError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")
         if self.control not in CONTROL_MODES:
-            raise ValueError(
+            raise ParameterError(
                 f"control: expected one of {', '.join(CONTROL_MODES)}, got {self.control!r}"
             )
         for name in ("t_rest", "t_startup", "t_nominal", "t_rundown_max", "t_preroll"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name}: must be a finite time >= 0 s, got {v!r}")
+                raise ParameterError(f"{name}: must be a finite time >= 0 s, got {v!r}")
         if not math.isfinite(self.dalpha):
-            raise ValueError(f"dalpha: must be finite, got {self.dalpha!r}")
+            raise ParameterError(f"dalpha: must be finite, got {self.dalpha!r}")
 
 
 @dataclass(frozen=True)
@@ -508,8 +509,8 @@ def _allocate(n):
         np.empty((n, 8)),
         np.empty((n, 4)),
         np.empty((n, 2)),
-        np.empty((n, 4, 4)),
-        np.empty((n, 4, 2)),
+        np.full((n, 4, 4), np.nan),
+        np.full((n, 4, 2), np.nan),
         np.empty((n, 8)),
     )
 
@@ -686,7 +687,9 @@ def steady_state(result: SimulationResult, window: float = 5.0) -> SteadyState:
     w = min(window, 0.5 * sc.t_nominal)
     sl = result.window(t_end - w, t_end)
     if sl.stop - sl.start < 10:
-        raise ValueError("steady_state: nominal phase too short to summarise")
+        raise ParameterError(
+            "nominal phase too short to summarise (at least 0.02 s, better several seconds)"
+        )
     p = result.params
     f0 = float(np.mean(result.exciter_speed[sl])) / (2 * math.pi)
     ax, az = result.point_acceleration(p.l_a, p.h_a)

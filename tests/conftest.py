@@ -5,12 +5,11 @@ from __future__ import annotations
 import functools
 
 import pytest
-
 from vscreen.identification.params import ModelParams
 from vscreen.identification.simulator import Scenario, simulate, steady_state
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def run(kind: str = "full", control: str = "none", dalpha: float = 0.0, t_nominal: float = 20.0):
     """Simulate with Table 1 parameters (memoised: the results are immutable)."""
     sc = Scenario(kind=kind, control=control, dalpha=dalpha, t_nominal=t_nominal)

@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
-
 from vscreen.identification import screen as S
 from vscreen.identification.boucwen import bw_advance, bw_path, bw_rate, bw_response
 from vscreen.identification.controller import (
@@ -42,7 +41,7 @@ def test_energy_conserved_without_losses():
     m = dc.replace(TABLE1.motor, f_alpha_m=0.0)
     p = dc.replace(TABLE1, screen=s, motor=m)
     P = S.pack(p)
-    from vscreen.identification.simulator import _integrate, Scenario
+    from vscreen.identification.simulator import Scenario, _integrate
 
     X0 = S.static_equilibrium(p)
     X0[0] += 2e-3
@@ -60,7 +59,7 @@ def test_energy_conserved_without_losses():
 def test_losses_only_remove_energy():
     """With damping and friction and the motor off, T + V never increases."""
     P = S.pack(TABLE1)
-    from vscreen.identification.simulator import _integrate, Scenario
+    from vscreen.identification.simulator import Scenario, _integrate
 
     X0 = S.static_equilibrium(TABLE1)
     X0[1] += 3e-3
@@ -106,8 +105,12 @@ def test_kloss_characteristic_points():
     assert kloss_torque(w0 * (1 - 0.067), *args) == pytest.approx(m.M_n, rel=0.01)
 
 
-@given(alpha=st.floats(-10, 10), phi=st.floats(-0.1, 0.1), dth=st.floats(0, 200),
-       dalpha=st.floats(-4, 4))
+@given(
+    alpha=st.floats(-10, 10),
+    phi=st.floats(-0.1, 0.1),
+    dth=st.floats(0, 200),
+    dalpha=st.floats(-4, 4),
+)
 def test_virtual_exciter_force_magnitude(alpha, phi, dth, dalpha):
     """|F_alg| = F_e / N for each damper pair, Eq. (12)."""
     fe = exciter_force(TABLE1.motor.m_e, TABLE1.motor.r_e, dth)
@@ -134,8 +137,14 @@ def test_semi_active_simulation_stays_in_bounds(sim):
 def _bw_ode(bw, p0, du, v=1.0):
     """Reference: Eq. (11) integrated in time at constant piston velocity v over |du|."""
     T = abs(du / v)
-    sol = solve_ivp(lambda t, p: [bw_rate(p[0], v, bw.alpha, bw.beta, bw.A, bw.n)], (0, T),
-                    [p0], method="LSODA", rtol=1e-11, atol=1e-14)
+    sol = solve_ivp(
+        lambda t, p: [bw_rate(p[0], v, bw.alpha, bw.beta, bw.A, bw.n)],
+        (0, T),
+        [p0],
+        method="LSODA",
+        rtol=1e-11,
+        atol=1e-14,
+    )
     return sol.y[0, -1]
 
 
@@ -146,10 +155,12 @@ def test_bw_exact_step_matches_ode(bw, p0, du):
     psat = math.sqrt(bw.A / (bw.alpha + bw.beta))
     p = p0 * psat
     assert bw_advance(p, du, bw.alpha, bw.beta, bw.A, bw.n) == pytest.approx(
-        _bw_ode(bw, p, du), rel=1e-7, abs=1e-9 * psat)
+        _bw_ode(bw, p, du), rel=1e-7, abs=1e-9 * psat
+    )
     # and downward, by the model's odd symmetry
     assert bw_advance(p, -du, bw.alpha, bw.beta, bw.A, bw.n) == pytest.approx(
-        _bw_ode(bw, p, du, v=-1.0), rel=1e-7, abs=1e-9 * psat)
+        _bw_ode(bw, p, du, v=-1.0), rel=1e-7, abs=1e-9 * psat
+    )
 
 
 def test_bw_general_n_branch_agrees_with_closed_form():
@@ -163,15 +174,20 @@ def test_bw_general_n_branch_agrees_with_closed_form():
 
 
 @settings(max_examples=200, deadline=None)
-@given(p=st.floats(-1.0, 1.0), a=st.floats(0, 2e-3), b=st.floats(0, 2e-3),
-       up=st.booleans())
+@given(p=st.floats(-1.0, 1.0), a=st.floats(0, 2e-3), b=st.floats(0, 2e-3), up=st.booleans())
 def test_bw_steps_compose(p, a, b, up):
     """Rate independence: two monotonic steps equal one step of their sum."""
     s = 1.0 if up else -1.0
     for bw in (LB, UB):
         one = bw_advance(p, s * (a + b), bw.alpha, bw.beta, bw.A, bw.n)
-        two = bw_advance(bw_advance(p, s * a, bw.alpha, bw.beta, bw.A, bw.n), s * b,
-                         bw.alpha, bw.beta, bw.A, bw.n)
+        two = bw_advance(
+            bw_advance(p, s * a, bw.alpha, bw.beta, bw.A, bw.n),
+            s * b,
+            bw.alpha,
+            bw.beta,
+            bw.A,
+            bw.n,
+        )
         assert two == pytest.approx(one, rel=1e-9, abs=1e-12)
 
 
@@ -195,8 +211,9 @@ def test_point_acceleration_is_second_derivative(paper_run):
     l, h = 0.559, -0.035
     sl = r.window(10.0, 10.5)
     x, z = point_position(l, h, r.X[sl, 0], r.X[sl, 1], r.X[sl, 2])
-    ax, az = point_acceleration(l, h, r.qdd[sl, 0], r.qdd[sl, 1], r.X[sl, 2], r.X[sl, 6],
-                                r.qdd[sl, 2])
+    ax, az = point_acceleration(
+        l, h, r.qdd[sl, 0], r.qdd[sl, 1], r.X[sl, 2], r.X[sl, 6], r.qdd[sl, 2]
+    )
     dt = 1.0 / r.params.fs
     num_x = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
     num_z = (z[2:] - 2 * z[1:-1] + z[:-2]) / dt**2

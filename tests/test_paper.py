@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 import pytest
-
 from vscreen.identification.frequency import frequency_response
 from vscreen.identification.metrics import mse_ft, trajectory_ellipse
 
@@ -111,8 +110,9 @@ def test_active_control_linear_and_doubled(sim, dalpha):
     assert 1.7 < ratio < 2.3
 
 
-@pytest.mark.parametrize(("dalpha", "good"), [(-0.75 * PI, True), (0.25 * PI, True),
-                                                (-PI, False), (0.0, False)])
+@pytest.mark.parametrize(
+    ("dalpha", "good"), [(-0.75 * PI, True), (0.25 * PI, True), (-PI, False), (0.0, False)]
+)
 def test_semi_active_linearity(sim, dalpha, good):
     # paper Fig. 26: J_TL ~0.8 at -3/4 pi and 1/4 pi, worst at -pi and 0
     _, s = sim(kind="nominal", control="semi", dalpha=dalpha, t_nominal=6.0)
