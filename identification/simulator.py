@@ -201,15 +201,25 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     return mk, mm
 
 
+@njit
+def _redo_split(P, X, p, h, mode, dalpha, branch, W, M, Xb, pb, g0, g1):
+    """Redo a step from (Xb, pb) in two parts split where the speed crosses the threshold."""
+    frac = min(max(g0 / (g0 - g1), 0.0), 1.0)
+    X[:] = Xb
+    p[:] = pb
+    _rk4(P, X, p, frac * h, mode, dalpha, branch, False, W, M)
+    _rk4(P, X, p, (1.0 - frac) * h, mode, dalpha, 3 - branch, False, W, M)
+
+
 @njit(inline=True)
 def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
     """Advance one step; with the motor on, stop at the branch switch of Eq. (1).
 
     The Kloss branch is held fixed within a step, so the right-hand side is
     smooth there; if the speed crosses the threshold, the step is redone in
-    two parts split at the (linearly located) crossing. One call site of
-    :func:`_rk4`, so it is inlined once. Leaves the slope at the step start in
-    ``dX0`` and returns the motor torques there.
+    two parts split at the (linearly located) crossing (:func:`_redo_split`,
+    kept out of line: it runs once per start-up). Leaves the slope at the step
+    start in ``dX0`` and returns the motor torques there.
     """
     motor = MOTOR_OFF
     near = False
@@ -221,32 +231,13 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
         if near:
             Xb[:] = X
             pb[:] = p
-    hh = h
-    part = 0
-    frac = 1.0
-    mk0, mm0 = 0.0, 0.0
-    while True:
-        mk, mm = _rk4(P, X, p, hh, mode, dalpha, motor, prescribed, W, M)
-        if part == 0:
-            mk0, mm0 = mk, mm
-            dX0[:] = W[1]
-            if not near:
-                break
-            g1 = P[S.P_E] * (X[6] + X[7]) - w_th
-            if kloss_branch(g1 + w_th, w_th) == motor:
-                break
-            frac = min(max(g0 / (g0 - g1), 0.0), 1.0)
-            X[:] = Xb
-            p[:] = pb
-            hh = frac * h
-            part = 1
-        elif part == 1:
-            motor = 3 - motor  # the other branch
-            hh = (1.0 - frac) * h
-            part = 2
-        else:
-            break
-    return mk0, mm0
+    mk, mm = _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M)
+    dX0[:] = W[1]
+    if near:
+        g1 = P[S.P_E] * (X[6] + X[7]) - w_th
+        if kloss_branch(g1 + w_th, w_th) != motor:
+            _redo_split(P, X, p, h, mode, dalpha, motor, W, M, Xb, pb, g0, g1)
+    return mk, mm
 
 
 @njit
