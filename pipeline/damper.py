@@ -1,0 +1,240 @@
+"""MTS damper records: channels to SI, segmentation by current, piston velocity.
+
+Each record of the manifest is read (:mod:`vscreen.pipeline.rawio`), its force
+and displacement channels are scaled (``value = scale (raw - offset)``), split
+into one segment per current level, and within each segment the steady
+excitation window is found: the span where the moving RMS of the displacement
+over one period stays above half its maximum, less one period at each end (the
+test machine's ramps). The piston velocity is a Savitzky-Golay derivative
+(cubic, window about 1/8 of the excitation period, at least 5 samples), which
+differentiates without the noise gain of a finite difference and without a
+phase shift. Amplitudes are medians over whole periods of each period's half
+peak-to-peak range; the force's is taken after the same Savitzky-Golay
+smoothing, so load-cell noise does not inflate it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from vscreen.pipeline.manifest import DamperTest, ManifestError
+from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
+
+__all__ = ["DamperRecord", "DamperSegment", "amplitude", "process_damper_test"]
+
+
+def amplitude(x: np.ndarray, period: int | None = None) -> float:
+    """Robust amplitude of a periodic signal [unit of x].
+
+    With ``period`` (samples): the median over whole periods of each period's
+    half peak-to-peak range, so that a start-up transient or a drifting offset
+    does not count. Without: half the 0.5-99.5 percentile range.
+    """
+    x = np.asarray(x, float)
+    if period and x.size >= 2 * period:
+        n = x.size // period
+        cycles = x[: n * period].reshape(n, period)
+        return 0.5 * float(np.median(np.ptp(cycles, axis=1)))
+    lo, hi = np.percentile(x, [0.5, 99.5])
+    return 0.5 * float(hi - lo)
+
+
+def dominant_frequency(x: np.ndarray, fs: float) -> float:
+    """Frequency of the largest spectral peak, parabola-refined on the log spectrum [Hz]."""
+    x = np.asarray(x, float) - np.mean(x)
+    n = x.size
+    spec = np.abs(np.fft.rfft(x * np.hanning(n)))
+    k = int(np.argmax(spec[1:])) + 1
+    if 1 <= k < spec.size - 1:
+        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        k = k + 0.5 * (a - c) / (a - 2 * b + c)
+    return float(k * fs / n)
+
+
+@dataclass(frozen=True)
+class DamperSegment:
+    """One current level of one record, steady window only. SI units."""
+
+    current_a: float
+    index: tuple[int, int]
+    """Row range [start, stop) of the steady window in the raw file."""
+    time: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    amplitude_m: float
+    frequency_hz: float
+    force_amplitude_n: float
+    displacement_offset_m: float
+    force_offset_n: float
+
+
+@dataclass(frozen=True)
+class DamperRecord:
+    """A processed MTS record: its segments, the raw table, and what was noticed."""
+
+    test: DamperTest
+    raw: RawTable
+    segments: tuple[DamperSegment, ...]
+    fs: float
+    savgol_window: int
+    warnings: tuple[str, ...] = field(default=())
+
+
+def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
+    if name not in raw.columns:
+        raise ManifestError(f"{test.file}: damper_test {test.name!r}: channel {name!r} not in "
+                            f"the file (it has {', '.join(raw.columns)})")
+    return raw.columns[name]
+
+
+def _fill_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
+    bad = np.isnan(x)
+    if not bad.any():
+        return x
+    rows = np.flatnonzero(bad)
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
+    if rows.size > 0.001 * x.size or max(len(r) for r in runs) > 3:
+        raise RawFormatError(f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
+                             f"{rows.size} NaN samples, too many to repair")
+    good = ~bad
+    x = x.copy()
+    x[bad] = np.interp(rows, np.flatnonzero(good), x[good])
+    lines = ", ".join(str(raw.line(int(r))) for r in rows[:10])
+    warnings.append(f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
+                    f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated")
+    return x
+
+
+def _check_clipping(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> None:
+    """Flat runs at the extremes are a saturated channel (rail or range limit)."""
+    for value, side in ((x.max(), "upper"), (x.min(), "lower")):
+        at = x == value
+        if at.sum() < max(5, 0.001 * x.size):
+            continue
+        longest = max(len(r) for r in np.split(np.flatnonzero(at),
+                                               np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1))
+        if longest >= 3:
+            r = int(np.argmax(at))
+            raise RawFormatError(f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
+                                 f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
+                                 "test saturated the sensor or the logger range")
+
+
+def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
+    bounds = []
+    start = 0
+    for row, text in raw.events:
+        t = text.lower()
+        if "pause" in t or "stop" in t:
+            bounds.append((start, row + 1))
+        elif "resume" in t or "start" in t:
+            start = row
+    if raw.events and not ("pause" in raw.events[-1][1].lower()
+                           or "stop" in raw.events[-1][1].lower()):
+        bounds.append((start, len(raw.time)))
+    if not bounds:
+        raise ManifestError(f"{test.file}: damper_test {test.name!r}: segmentation = 'events' "
+                            "but the file has no DAQ Pause/Resume events")
+    return bounds
+
+
+def _segments_by_current(i: np.ndarray, fs: float) -> list[tuple[int, int, float]]:
+    """Runs of constant commanded current (steps > 0.02 A), shorter than 1 s ignored."""
+    level = np.round(i / 0.05) * 0.05
+    edges = np.flatnonzero(np.abs(np.diff(level)) > 0.02) + 1
+    cuts = np.concatenate([[0], edges, [i.size]])
+    out = []
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        if b - a >= fs:
+            out.append((int(a), int(b), float(np.median(i[a:b]))))
+    return out
+
+
+def _steady_window(x: np.ndarray, period: int) -> tuple[int, int] | None:
+    if x.size < 3 * period:
+        return None
+    d = x - np.median(x)
+    kernel = np.ones(period) / period
+    rms = np.sqrt(np.convolve(d * d, kernel, mode="same"))
+    on = rms > 0.5 * rms.max()
+    idx = np.flatnonzero(on)
+    a, b = int(idx[0]) + period, int(idx[-1]) + 1 - period
+    return (a, b) if b - a >= 2 * period else None
+
+
+def process_damper_test(test: DamperTest) -> DamperRecord:
+    """Read, check, scale and segment one MTS record of the manifest."""
+    raw = read_raw(test.file, test.format)
+    warnings = list(raw.warnings)
+    fs = 1.0 / float(np.median(np.diff(raw.time)))
+    if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:
+        raise ManifestError(f"{test.file}: damper_test {test.name!r}: the file samples at "
+                            f"{fs:g} Hz, the manifest says sample_rate_hz = "
+                            f"{test.sample_rate_hz:g}")
+    fraw = _fill_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
+    xraw = _fill_nan(_column(raw, test.displacement_channel, test), test.displacement_channel,
+                     raw, warnings)
+    if test.force_channel == test.displacement_channel or np.array_equal(fraw, xraw):
+        raise ManifestError(f"{test.file}: damper_test {test.name!r}: force and displacement "
+                            "channels carry identical data (duplicated channel?)")
+    for name, col in ((test.force_channel, fraw), (test.displacement_channel, xraw)):
+        _check_clipping(col, name, raw, warnings)
+    force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
+    disp = test.displacement_scale * (xraw - (test.displacement_offset or 0.0))
+    period = max(int(round(fs / test.frequency_hz)), 4)
+    window = max(5, int(round(period / 8)) | 1)
+
+    if test.segmentation == "events":
+        bounds = _segments_by_events(raw, test)
+        if len(bounds) != len(test.currents_a):
+            raise ManifestError(f"{test.file}: damper_test {test.name!r}: the file has "
+                                f"{len(bounds)} segments between DAQ events, the manifest lists "
+                                f"{len(test.currents_a)} currents")
+        spans = [(a, b, c) for (a, b), c in zip(bounds, test.currents_a, strict=True)]
+    elif test.segmentation == "schedule":
+        spans = []
+        for (t0, t1), c in zip(test.schedule_s, test.currents_a, strict=True):
+            a, b = np.searchsorted(raw.time, [t0, t1])
+            spans.append((int(a), int(b), c))
+    else:
+        cur = test.current_scale * _column(raw, test.current_channel, test)
+        spans = _segments_by_current(cur, fs)
+        if test.currents_a and len(spans) != len(test.currents_a):
+            raise ManifestError(f"{test.file}: damper_test {test.name!r}: current channel shows "
+                                f"{len(spans)} levels, the manifest lists {len(test.currents_a)}")
+
+    segments = []
+    for a, b, current in spans:
+        w = _steady_window(disp[a:b], period)
+        if w is None:
+            raise RawFormatError(f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
+                                 f"excitation of at least two periods in the {current:g} A "
+                                 "segment")
+        i0, i1 = a + w[0], a + w[1]
+        x = disp[i0:i1]
+        x0 = float(np.median(x)) if test.displacement_offset is None else 0.0
+        f = force[i0:i1]
+        f0 = float(np.median(f)) if test.force_offset is None else 0.0
+        x = x - x0
+        f = f - f0
+        v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0]:w[1]]
+        freq = dominant_frequency(x, fs)
+        if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
+            warnings.append(f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
+                            f" the manifest says {test.frequency_hz:g} Hz")
+        amp = amplitude(x, period)
+        if abs(amp - 1e-3 * test.amplitude_mm) > 0.2 * 1e-3 * test.amplitude_mm:
+            warnings.append(f"{raw.path.name}: {current:g} A segment has amplitude "
+                            f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
+                            "(check displacement_scale)")
+        segments.append(DamperSegment(
+            current_a=float(current), index=(i0, i1), time=raw.time[i0:i1] - raw.time[i0],
+            displacement=x, velocity=v, force=f, amplitude_m=amp, frequency_hz=freq,
+            force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
+            displacement_offset_m=x0, force_offset_n=f0))
+    return DamperRecord(test=test, raw=raw, segments=tuple(segments), fs=fs,
+                        savgol_window=window, warnings=tuple(warnings))

@@ -1,0 +1,368 @@
+"""Readers for raw logger and test-machine files, with the checks a raw file needs.
+
+Three formats, each also read from ``.gz`` transparently (``docs/formats.md``):
+
+``logger_csv``
+    A data logger's CSV export: ``Key: value`` header lines (``Header Size``,
+    ``Sampling Interval``, ``Sample Count``, ...), one line of column names
+    (``Sample Number, Date/Time, CHANNEL0, ..., Events``), then rows.
+``csv``
+    Plain CSV: one line of column names, units in brackets or parentheses
+    (``time [s]``, ``acc (V)``), numeric rows.
+``mts_text``
+    A test machine's text export: optional preamble lines, tab-, comma- or
+    semicolon-separated columns with unit-annotated names (``Time (s)``,
+    ``Displacement (mm)``, ``Force (kN)``).
+
+Units in column names are parsed and converted to SI here, at the edge:
+every :class:`RawTable` column is in SI (or volts), and ``units`` records what
+the file said. Raw files are opened read-only and never modified.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["RawFormatError", "RawTable", "read_raw", "si_factor"]
+
+
+class RawFormatError(ValueError):
+    """A raw file cannot be read as it claims; the message names file and line."""
+
+
+# unit -> (SI unit, factor)
+_UNITS = {
+    "s": ("s", 1.0), "sec": ("s", 1.0), "ms": ("s", 1e-3), "min": ("s", 60.0),
+    "m": ("m", 1.0), "mm": ("m", 1e-3), "um": ("m", 1e-6), "µm": ("m", 1e-6),
+    "cm": ("m", 1e-2), "in": ("m", 0.0254),
+    "n": ("N", 1.0), "kn": ("N", 1e3), "lbf": ("N", 4.4482216152605), "kip": ("N", 4448.2216152605),
+    "v": ("V", 1.0), "mv": ("V", 1e-3),
+    "a": ("A", 1.0), "ma": ("A", 1e-3),
+    "m/s^2": ("m/s^2", 1.0), "m/s2": ("m/s^2", 1.0), "g": ("m/s^2", 9.80665),
+    "m/s": ("m/s", 1.0), "mm/s": ("m/s", 1e-3),
+    "hz": ("Hz", 1.0),
+}
+_UNIT_IN_NAME = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$")
+
+
+def si_factor(unit: str, where: str = "") -> tuple[str, float]:
+    """SI unit and multiplier for a unit string from a file header.
+
+    Raises
+    ------
+    RawFormatError
+        For a unit vscreen does not know (rather than assuming one).
+    """
+    key = unit.strip().lower().replace(" ", "").replace("²", "^2")
+    if key not in _UNITS:
+        raise RawFormatError(f"{where}unknown unit {unit!r} (known: "
+                             f"{', '.join(sorted({k for k in _UNITS}))})")
+    return _UNITS[key]
+
+
+def split_unit(name: str) -> tuple[str, str]:
+    """``'Force (kN)'`` -> ``('Force', 'kN')``; no unit -> ``(name, '')``."""
+    m = _UNIT_IN_NAME.match(name)
+    return (m.group(1).strip(), m.group(2).strip()) if m else (name.strip(), "")
+
+
+@dataclass(frozen=True)
+class RawTable:
+    """Columns of one raw file, numeric, in SI units (or V).
+
+    Attributes
+    ----------
+    path, format : where it came from and how it was read
+    columns : name -> float64 array (names without their unit)
+    units : name -> unit as written in the file ('' when none)
+    header : header key -> value (logger_csv) or preamble lines
+    events : (row index, text) of logger events such as 'DAQ Pause'
+    time : sample times [s] (from a time column or the sample interval)
+    line_of_row : file line number (1-based) of each row, for messages
+    warnings : what was repaired or is suspicious, for the store
+    """
+
+    path: Path
+    format: str
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+    header: dict[str, str]
+    events: list[tuple[int, str]]
+    time: np.ndarray
+    first_data_line: int
+    warnings: list[str] = field(default_factory=list)
+
+    def line(self, row: int) -> int:
+        """1-based line number in the file of data row ``row``."""
+        return self.first_data_line + row
+
+
+def _open_text(path: Path):
+    raw = open(path, "rb")  # read-only, never modified
+    if path.suffix == ".gz":
+        return io.TextIOWrapper(gzip.GzipFile(fileobj=raw), encoding="utf-8", errors="replace")
+    return io.TextIOWrapper(raw, encoding="utf-8", errors="replace")
+
+
+def _last_line_truncated(path: Path) -> bool:
+    """True when the file does not end with a newline (an interrupted write)."""
+    if path.suffix == ".gz":
+        with gzip.open(path, "rb") as fh:
+            tail = b""
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                tail = chunk[-1:] or tail
+        return tail not in (b"\n", b"")
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        if fh.tell() == 0:
+            return False
+        fh.seek(-1, 2)
+        return fh.read(1) != b"\n"
+
+
+def _sniff_delimiter(line: str) -> str:
+    for d in ("\t", ";", ","):
+        if d in line:
+            return d
+    return r"\s+"
+
+
+def _read_numeric(path: Path, skip: int, names: list[str], sep: str, numeric: list[str],
+                  where: str) -> pd.DataFrame:
+    """Read the data rows with pandas' C parser; on a bad value, find its line."""
+    try:
+        with _open_text(path) as fh:
+            df = pd.read_csv(fh, sep=sep, skiprows=skip, header=None, names=names,
+                             skipinitialspace=True, engine="c" if sep != r"\s+" else "c",
+                             dtype={n: np.float64 for n in numeric}, na_values=["nan", "NaN", ""],
+                             keep_default_na=False, on_bad_lines="error")
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise RawFormatError(f"{where}{_locate_bad_value(path, skip, names, sep, numeric)}"
+                             f" ({exc.__class__.__name__})") from None
+    return df
+
+
+def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str,
+                      numeric: list[str]) -> str:
+    idx = [names.index(n) for n in numeric]
+    splitter = re.compile(sep) if sep == r"\s+" else None
+    with _open_text(path) as fh:
+        for lineno, line in enumerate(fh, start=1):
+            if lineno <= skip or not line.strip():
+                continue
+            parts = splitter.split(line.strip()) if splitter else line.rstrip("\r\n").split(sep)
+            if len(parts) > len(names):
+                return f"line {lineno}: {len(parts)} fields, the header names {len(names)}"
+            for i in idx:
+                if i >= len(parts):
+                    return f"line {lineno}: missing field {names[i]!r}"
+                text = parts[i].strip()
+                if text in ("", "nan", "NaN"):
+                    continue
+                try:
+                    float(text)
+                except ValueError:
+                    return f"line {lineno}: {names[i]!r} is not a number: {text!r}"
+    return "unreadable data rows"
+
+
+def _finish(path, fmt, df, numeric, units, header, events, time, first_line, where, warnings,
+            truncated):
+    n = len(df)
+    if truncated and n:
+        # An interrupted write leaves a partial last line that parses as a
+        # shorter number ("2." for "2.3491") or a NaN: never trust it.
+        warnings.append(f"{path.name}: line {first_line + n - 1} has no line end (truncated "
+                        "write); that last row was dropped")
+        df = df.iloc[:-1]
+        time = time[:-1]
+        events = [(r, t) for r, t in events if r < n - 1]
+        n -= 1
+    if n < 2:
+        raise RawFormatError(f"{where}fewer than two data rows")
+    cols = {}
+    for name in numeric:
+        unit = units.get(name, "")
+        col = df[name].to_numpy(dtype=np.float64, copy=True)
+        if unit:
+            _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
+            col *= factor
+        cols[name] = col
+    return RawTable(path=path, format=fmt, columns=cols, units=units, header=header,
+                    events=events, time=np.asarray(time, dtype=np.float64),
+                    first_data_line=first_line, warnings=warnings)
+
+
+def _read_logger_csv(path: Path, where: str) -> RawTable:
+    header: dict[str, str] = {}
+    with _open_text(path) as fh:
+        lines = [fh.readline() for _ in range(64)]
+    size = None
+    for i, line in enumerate(lines):
+        key, sep, value = line.partition(":")
+        if key.strip().lower() == "header size" and sep:
+            size = int(value.strip())
+            break
+    if size is None:
+        raise RawFormatError(f"{where}no 'Header Size:' line in the first lines (not a logger "
+                             "CSV export?)")
+    # 'Header Size' counts the header lines including the column names (the last).
+    for line in lines[: size - 1]:
+        key, sep, value = line.partition(":")
+        if sep:
+            header[key.strip()] = value.strip()
+    names = [n.strip() for n in lines[size - 1].split(",")]
+    if not names or names[0].lower() != "sample number":
+        raise RawFormatError(f"{where}line {size}: expected the column names "
+                             f"'Sample Number, ...', got {lines[size - 1].strip()!r}")
+    numeric = [n for n in names if n not in ("Date/Time", "Events")]
+    df = _read_numeric(path, size, names, ",", numeric, where)
+    try:
+        interval = float(header["Sampling Interval"])
+    except (KeyError, ValueError):
+        raise RawFormatError(f"{where}header has no valid 'Sampling Interval'") from None
+    first = size + 1
+    warnings: list[str] = []
+    sn = df["Sample Number"].to_numpy()
+    if np.isnan(sn).any():
+        r = int(np.argmax(np.isnan(sn)))
+        raise RawFormatError(f"{where}line {first + r}: no sample number")
+    steps = np.diff(sn)
+    if np.any(steps <= 0):
+        r = int(np.argmax(steps <= 0)) + 1
+        raise RawFormatError(f"{where}line {first + r}: sample number {sn[r]:g} does not "
+                             f"increase (previous {sn[r - 1]:g})")
+    if np.any(steps != 1):
+        r = int(np.argmax(steps != 1)) + 1
+        warnings.append(f"{path.name}: line {first + r}: {int(steps[r - 1]) - 1} samples "
+                        "missing (sample-number gap); time follows the sample numbers")
+    events = []
+    if "Events" in df:
+        ev = df["Events"]
+        for r in np.flatnonzero(ev.notna().to_numpy()):
+            text = str(ev.iloc[r]).strip()
+            if text:
+                events.append((int(r), text))
+    count = header.get("Sample Count")
+    truncated = _last_line_truncated(path)
+    if count and count.strip().isdigit() and int(count) != len(df) - int(truncated):
+        warnings.append(f"{path.name}: header says Sample Count {count}, the file has "
+                        f"{len(df) - int(truncated)} rows")
+    time = (sn - sn[0]) * interval
+    return _finish(path, "logger_csv", df, numeric, {}, header, events, time, first, where,
+                   warnings, truncated)
+
+
+def _read_table(path: Path, fmt: str, where: str) -> RawTable:
+    """Plain CSV and MTS-style text: find the names line, then numbers."""
+    with _open_text(path) as fh:
+        head = [fh.readline() for _ in range(64)]
+    names_line = None
+    for i, line in enumerate(head):
+        if not line.strip():
+            continue
+        cells = [c.strip().strip('"') for c in re.split(r"[\t;,]", line.strip())]
+        if all(_is_number(c) for c in cells if c):
+            break
+        names_line = i
+    if names_line is None:
+        raise RawFormatError(f"{where}no line of column names before the data")
+    sep = _sniff_delimiter(head[names_line])
+    raw_names = [c.strip().strip('"') for c in
+                 (re.split(sep, head[names_line].strip()) if sep == r"\s+"
+                  else head[names_line].rstrip("\r\n").split(sep))]
+    names, units = [], {}
+    for rn in raw_names:
+        name, unit = split_unit(rn)
+        if name in names:
+            raise RawFormatError(f"{where}line {names_line + 1}: column name {name!r} twice")
+        names.append(name)
+        units[name] = unit
+    preamble = {f"line {i + 1}": head[i].strip() for i in range(names_line) if head[i].strip()}
+    df = _read_numeric(path, names_line + 1, names, sep, names, where)
+    first = names_line + 2
+    tcol = next((n for n in names if n.lower() in ("time", "t")), None)
+    if tcol is None:
+        raise RawFormatError(f"{where}no time column (expected 'Time (s)' or 'time [s]')")
+    if not units[tcol]:
+        raise RawFormatError(f"{where}time column {tcol!r} has no unit; write e.g. 'Time (s)'")
+    truncated = _last_line_truncated(path)
+    table = _finish(path, fmt, df, names, units, preamble, [], np.zeros(len(df)), first, where,
+                    [], truncated)
+    t = table.columns.pop(tcol)
+    return RawTable(path=table.path, format=fmt, columns=table.columns,
+                    units={k: v for k, v in units.items() if k != tcol}, header=preamble,
+                    events=[], time=t, first_data_line=first, warnings=table.warnings)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
+    """Read one raw file; see the module docstring for the formats.
+
+    Raises
+    ------
+    RawFormatError
+        One line naming the file (and the line, where there is one).
+    FileNotFoundError
+        When the file is missing.
+    """
+    path = Path(path)
+    where = f"{path}: "
+    if not path.is_file():
+        raise FileNotFoundError(2, "raw file not found", str(path))
+    if fmt == "auto":
+        with _open_text(path) as fh:
+            first = fh.readline()
+        fmt = "logger_csv" if first.lower().startswith("header size") else "csv"
+        if "(" in first or "\t" in first:
+            fmt = "mts_text" if fmt == "csv" else fmt
+    if fmt == "logger_csv":
+        table = _read_logger_csv(path, where)
+    elif fmt in ("csv", "mts_text"):
+        table = _read_table(path, fmt, where)
+    else:
+        raise RawFormatError(f"{where}unknown format {fmt!r} (logger_csv, csv, mts_text)")
+    _check_time(table, where)
+    return table
+
+
+def _check_time(table: RawTable, where: str) -> None:
+    t = table.time
+    if np.isnan(t).any():
+        r = int(np.argmax(np.isnan(t)))
+        raise RawFormatError(f"{where}line {table.line(r)}: time is not a number")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        r = int(np.argmax(dt <= 0)) + 1
+        raise RawFormatError(f"{where}line {table.line(r)}: time {t[r]:.6g} s does not increase "
+                             f"(previous {t[r - 1]:.6g} s); the file is not in time order")
+    med = float(np.median(dt))
+    jitter = np.abs(dt - med) > 0.05 * med
+    if jitter.any():
+        r = int(np.argmax(jitter)) + 1
+        big = dt > 1.5 * med
+        if big.any():
+            r = int(np.argmax(big)) + 1
+            table.warnings.append(f"{table.path.name}: line {table.line(r)}: gap of "
+                                  f"{dt[r - 1]:.6g} s in time (sampling interval {med:.6g} s)")
+        else:
+            raise RawFormatError(
+                f"{where}line {table.line(r)}: sampling interval {dt[r - 1]:.6g} s differs from "
+                f"the median {med:.6g} s by more than 5 % (jittery time base); resample first")
+    if not math.isfinite(med) or med <= 0:
+        raise RawFormatError(f"{where}no valid sampling interval")
