@@ -75,11 +75,9 @@ def user_errors(func):
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        from vscreen.identification.params import ParameterError
-
         try:
             return func(*args, **kwargs)
-        except (ParameterError, ValueError) as exc:
+        except ValueError as exc:  # ParameterError, ManifestError, RawFormatError
             typer.echo(f"error: {exc}", err=True)
         except OSError as exc:
             where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
@@ -204,6 +202,39 @@ def frequency_response_cmd(
         typer.echo(f"resonance {k:<4} {fr.resonance_hz[k]:6.2f} Hz, peak {peaks[i]:6.2f} x A_n")
     if "figure" in record:
         typer.echo(f"figure         {record['figure']}")
+
+
+@app.command()
+@user_errors
+def ingest(
+    raw_dir: Annotated[
+        Path, typer.Argument(help="Folder with campaign.toml and the raw files.", file_okay=False)
+    ],
+    store: Annotated[
+        Path | None,
+        typer.Option("--store", help="HDF5 store to write (default: campaign.h5 here)."),
+    ] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Read, check and convert a raw campaign into one HDF5 store."""
+    from vscreen.pipeline.ingest import run_ingest
+
+    if not as_json:
+        typer.echo(f"ingesting {raw_dir} ...", err=True)
+    res = run_ingest(raw_dir, store, command=shlex.join(["vscreen"] + sys.argv[1:]))
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    for rec in res.damper_records:
+        typer.echo(f"damper test {rec.test.name}: {len(rec.segments)} segments")
+        for s in rec.segments:
+            typer.echo(
+                f"  {s.current_a:5.2f} A  {1e3 * s.amplitude_m:6.3f} mm  "
+                f"{s.frequency_hz:6.3f} Hz  force {s.force_amplitude_n:8.1f} N"
+            )
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
 
 
 def main() -> None:  # pragma: no cover

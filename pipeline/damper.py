@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import savgol_filter
-
 from vscreen.pipeline.manifest import DamperTest, ManifestError
 from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
 
@@ -43,13 +42,22 @@ def amplitude(x: np.ndarray, period: int | None = None) -> float:
 
 
 def dominant_frequency(x: np.ndarray, fs: float) -> float:
-    """Frequency of the largest spectral peak, parabola-refined on the log spectrum [Hz]."""
-    x = np.asarray(x, float) - np.mean(x)
+    """Frequency of a near-sinusoidal signal [Hz].
+
+    From the mean spacing of its rising zero crossings (linearly interpolated)
+    when there are at least three; else the largest spectral peak,
+    parabola-refined on the log spectrum.
+    """
+    x = np.asarray(x, float) - np.median(x)
     n = x.size
+    up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    if up.size >= 3:
+        tc = up + x[up] / (x[up] - x[up + 1])
+        return float((up.size - 1) * fs / (tc[-1] - tc[0]))
     spec = np.abs(np.fft.rfft(x * np.hanning(n)))
     k = int(np.argmax(spec[1:])) + 1
     if 1 <= k < spec.size - 1:
-        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        a, b, c = np.log(spec[k - 1 : k + 2] + 1e-300)
         k = k + 0.5 * (a - c) / (a - 2 * b + c)
     return float(k * fs / n)
 
@@ -86,8 +94,10 @@ class DamperRecord:
 
 def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
     if name not in raw.columns:
-        raise ManifestError(f"{test.file}: damper_test {test.name!r}: channel {name!r} not in "
-                            f"the file (it has {', '.join(raw.columns)})")
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: channel {name!r} not in "
+            f"the file (it has {', '.join(raw.columns)})"
+        )
     return raw.columns[name]
 
 
@@ -98,14 +108,18 @@ def _fill_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> n
     rows = np.flatnonzero(bad)
     runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
     if rows.size > 0.001 * x.size or max(len(r) for r in runs) > 3:
-        raise RawFormatError(f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
-                             f"{rows.size} NaN samples, too many to repair")
+        raise RawFormatError(
+            f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
+            f"{rows.size} NaN samples, too many to repair"
+        )
     good = ~bad
     x = x.copy()
     x[bad] = np.interp(rows, np.flatnonzero(good), x[good])
     lines = ", ".join(str(raw.line(int(r))) for r in rows[:10])
-    warnings.append(f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
-                    f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated")
+    warnings.append(
+        f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
+        f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated"
+    )
     return x
 
 
@@ -115,13 +129,19 @@ def _check_clipping(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]
         at = x == value
         if at.sum() < max(5, 0.001 * x.size):
             continue
-        longest = max(len(r) for r in np.split(np.flatnonzero(at),
-                                               np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1))
+        longest = max(
+            len(r)
+            for r in np.split(
+                np.flatnonzero(at), np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1
+            )
+        )
         if longest >= 3:
             r = int(np.argmax(at))
-            raise RawFormatError(f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
-                                 f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
-                                 "test saturated the sensor or the logger range")
+            raise RawFormatError(
+                f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
+                f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
+                "test saturated the sensor or the logger range"
+            )
 
 
 def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
@@ -133,12 +153,15 @@ def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]
             bounds.append((start, row + 1))
         elif "resume" in t or "start" in t:
             start = row
-    if raw.events and not ("pause" in raw.events[-1][1].lower()
-                           or "stop" in raw.events[-1][1].lower()):
+    if raw.events and not (
+        "pause" in raw.events[-1][1].lower() or "stop" in raw.events[-1][1].lower()
+    ):
         bounds.append((start, len(raw.time)))
     if not bounds:
-        raise ManifestError(f"{test.file}: damper_test {test.name!r}: segmentation = 'events' "
-                            "but the file has no DAQ Pause/Resume events")
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: segmentation = 'events' "
+            "but the file has no DAQ Pause/Resume events"
+        )
     return bounds
 
 
@@ -172,15 +195,20 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:
-        raise ManifestError(f"{test.file}: damper_test {test.name!r}: the file samples at "
-                            f"{fs:g} Hz, the manifest says sample_rate_hz = "
-                            f"{test.sample_rate_hz:g}")
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: the file samples at "
+            f"{fs:g} Hz, the manifest says sample_rate_hz = "
+            f"{test.sample_rate_hz:g}"
+        )
     fraw = _fill_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
-    xraw = _fill_nan(_column(raw, test.displacement_channel, test), test.displacement_channel,
-                     raw, warnings)
+    xraw = _fill_nan(
+        _column(raw, test.displacement_channel, test), test.displacement_channel, raw, warnings
+    )
     if test.force_channel == test.displacement_channel or np.array_equal(fraw, xraw):
-        raise ManifestError(f"{test.file}: damper_test {test.name!r}: force and displacement "
-                            "channels carry identical data (duplicated channel?)")
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: force and displacement "
+            "channels carry identical data (duplicated channel?)"
+        )
     for name, col in ((test.force_channel, fraw), (test.displacement_channel, xraw)):
         _check_clipping(col, name, raw, warnings)
     force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
@@ -191,9 +219,11 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
     if test.segmentation == "events":
         bounds = _segments_by_events(raw, test)
         if len(bounds) != len(test.currents_a):
-            raise ManifestError(f"{test.file}: damper_test {test.name!r}: the file has "
-                                f"{len(bounds)} segments between DAQ events, the manifest lists "
-                                f"{len(test.currents_a)} currents")
+            raise ManifestError(
+                f"{test.file}: damper_test {test.name!r}: the file has "
+                f"{len(bounds)} segments between DAQ events, the manifest lists "
+                f"{len(test.currents_a)} currents"
+            )
         spans = [(a, b, c) for (a, b), c in zip(bounds, test.currents_a, strict=True)]
     elif test.segmentation == "schedule":
         spans = []
@@ -204,16 +234,20 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         cur = test.current_scale * _column(raw, test.current_channel, test)
         spans = _segments_by_current(cur, fs)
         if test.currents_a and len(spans) != len(test.currents_a):
-            raise ManifestError(f"{test.file}: damper_test {test.name!r}: current channel shows "
-                                f"{len(spans)} levels, the manifest lists {len(test.currents_a)}")
+            raise ManifestError(
+                f"{test.file}: damper_test {test.name!r}: current channel shows "
+                f"{len(spans)} levels, the manifest lists {len(test.currents_a)}"
+            )
 
     segments = []
     for a, b, current in spans:
         w = _steady_window(disp[a:b], period)
         if w is None:
-            raise RawFormatError(f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
-                                 f"excitation of at least two periods in the {current:g} A "
-                                 "segment")
+            raise RawFormatError(
+                f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
+                f"excitation of at least two periods in the {current:g} A "
+                "segment"
+            )
         i0, i1 = a + w[0], a + w[1]
         x = disp[i0:i1]
         x0 = float(np.median(x)) if test.displacement_offset is None else 0.0
@@ -221,20 +255,40 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         f0 = float(np.median(f)) if test.force_offset is None else 0.0
         x = x - x0
         f = f - f0
-        v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0]:w[1]]
+        v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
         freq = dominant_frequency(x, fs)
         if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
-            warnings.append(f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
-                            f" the manifest says {test.frequency_hz:g} Hz")
+            warnings.append(
+                f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
+                f" the manifest says {test.frequency_hz:g} Hz"
+            )
         amp = amplitude(x, period)
         if abs(amp - 1e-3 * test.amplitude_mm) > 0.2 * 1e-3 * test.amplitude_mm:
-            warnings.append(f"{raw.path.name}: {current:g} A segment has amplitude "
-                            f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
-                            "(check displacement_scale)")
-        segments.append(DamperSegment(
-            current_a=float(current), index=(i0, i1), time=raw.time[i0:i1] - raw.time[i0],
-            displacement=x, velocity=v, force=f, amplitude_m=amp, frequency_hz=freq,
-            force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
-            displacement_offset_m=x0, force_offset_n=f0))
-    return DamperRecord(test=test, raw=raw, segments=tuple(segments), fs=fs,
-                        savgol_window=window, warnings=tuple(warnings))
+            warnings.append(
+                f"{raw.path.name}: {current:g} A segment has amplitude "
+                f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
+                "(check displacement_scale)"
+            )
+        segments.append(
+            DamperSegment(
+                current_a=float(current),
+                index=(i0, i1),
+                time=raw.time[i0:i1] - raw.time[i0],
+                displacement=x,
+                velocity=v,
+                force=f,
+                amplitude_m=amp,
+                frequency_hz=freq,
+                force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
+                displacement_offset_m=x0,
+                force_offset_n=f0,
+            )
+        )
+    return DamperRecord(
+        test=test,
+        raw=raw,
+        segments=tuple(segments),
+        fs=fs,
+        savgol_window=window,
+        warnings=tuple(warnings),
+    )

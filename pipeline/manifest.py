@@ -92,10 +92,26 @@ def _offset(table, key, where):
 
 def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     where = f"{where0}damper_test[{k}]."
-    known = {"name", "file", "format", "force_channel", "displacement_channel", "amplitude_mm",
-             "frequency_hz", "force_scale", "force_offset", "force_sign", "displacement_scale",
-             "displacement_offset", "sample_rate_hz", "segmentation", "currents_a",
-             "current_channel", "current_scale", "schedule_s"}
+    known = {
+        "name",
+        "file",
+        "format",
+        "force_channel",
+        "displacement_channel",
+        "amplitude_mm",
+        "frequency_hz",
+        "force_scale",
+        "force_offset",
+        "force_sign",
+        "displacement_scale",
+        "displacement_offset",
+        "sample_rate_hz",
+        "segmentation",
+        "currents_a",
+        "current_channel",
+        "current_scale",
+        "schedule_s",
+    }
     for key in t:
         if key not in known:
             raise ManifestError(f"{where}{key}: unknown key (known: {', '.join(sorted(known))})")
@@ -107,20 +123,23 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         raise ManifestError(f"{where}segmentation: expected one of {', '.join(SEGMENTATIONS)}")
     currents = t.get("currents_a", [])
     if not isinstance(currents, list) or not all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 10
-            for c in currents):
+        isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 10 for c in currents
+    ):
         raise ManifestError(f"{where}currents_a: expected a list of currents in A (0 to 10)")
     if seg != "current_channel" and not currents:
-        raise ManifestError(f"{where}currents_a: required unless segmentation = "
-                            "'current_channel'")
+        raise ManifestError(f"{where}currents_a: required unless segmentation = 'current_channel'")
     schedule = t.get("schedule_s", [])
     if seg == "schedule":
-        if (not isinstance(schedule, list) or len(schedule) != len(currents)
-                or not all(isinstance(w, list) and len(w) == 2 and w[0] < w[1] for w in schedule)):
+        if (
+            not isinstance(schedule, list)
+            or len(schedule) != len(currents)
+            or not all(isinstance(w, list) and len(w) == 2 and w[0] < w[1] for w in schedule)
+        ):
             raise ManifestError(f"{where}schedule_s: expected one [start, end] in s per current")
     if seg == "current_channel" and "current_channel" not in t:
-        raise ManifestError(f"{where}current_channel: required with segmentation = "
-                            "'current_channel'")
+        raise ManifestError(
+            f"{where}current_channel: required with segmentation = 'current_channel'"
+        )
     sign = _get(t, "force_sign", where, float, False, 1.0)
     if sign not in (1.0, -1.0):
         raise ManifestError(f"{where}force_sign: must be 1 or -1")
@@ -173,8 +192,9 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         if key not in ("campaign", "damper_test", "logger", "accelerometer", "screen_run"):
             raise ManifestError(f"{where}{key}: unknown table")
     camp = data.get("campaign", {})
-    tests = tuple(_damper_test(t, k, root, where) for k, t in enumerate(data.get("damper_test",
-                                                                                   [])))
+    tests = tuple(
+        _damper_test(t, k, root, where) for k, t in enumerate(data.get("damper_test", []))
+    )
     names = [t.name for t in tests]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
@@ -184,5 +204,11 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
             raise ManifestError(f"{where}damper_test[{k}].file: {t.file} does not exist")
     if not tests:
         raise ManifestError(f"{where}the manifest lists no damper_test and no screen_run")
-    return Manifest(path=path, root=root, name=str(camp.get("name", root.name)),
-                    description=str(camp.get("description", "")), damper_tests=tests, text=text)
+    return Manifest(
+        path=path,
+        root=root,
+        name=str(camp.get("name", root.name)),
+        description=str(camp.get("description", "")),
+        damper_tests=tests,
+        text=text,
+    )

@@ -40,14 +40,29 @@ class RawFormatError(ValueError):
 
 # unit -> (SI unit, factor)
 _UNITS = {
-    "s": ("s", 1.0), "sec": ("s", 1.0), "ms": ("s", 1e-3), "min": ("s", 60.0),
-    "m": ("m", 1.0), "mm": ("m", 1e-3), "um": ("m", 1e-6), "µm": ("m", 1e-6),
-    "cm": ("m", 1e-2), "in": ("m", 0.0254),
-    "n": ("N", 1.0), "kn": ("N", 1e3), "lbf": ("N", 4.4482216152605), "kip": ("N", 4448.2216152605),
-    "v": ("V", 1.0), "mv": ("V", 1e-3),
-    "a": ("A", 1.0), "ma": ("A", 1e-3),
-    "m/s^2": ("m/s^2", 1.0), "m/s2": ("m/s^2", 1.0), "g": ("m/s^2", 9.80665),
-    "m/s": ("m/s", 1.0), "mm/s": ("m/s", 1e-3),
+    "s": ("s", 1.0),
+    "sec": ("s", 1.0),
+    "ms": ("s", 1e-3),
+    "min": ("s", 60.0),
+    "m": ("m", 1.0),
+    "mm": ("m", 1e-3),
+    "um": ("m", 1e-6),
+    "µm": ("m", 1e-6),
+    "cm": ("m", 1e-2),
+    "in": ("m", 0.0254),
+    "n": ("N", 1.0),
+    "kn": ("N", 1e3),
+    "lbf": ("N", 4.4482216152605),
+    "kip": ("N", 4448.2216152605),
+    "v": ("V", 1.0),
+    "mv": ("V", 1e-3),
+    "a": ("A", 1.0),
+    "ma": ("A", 1e-3),
+    "m/s^2": ("m/s^2", 1.0),
+    "m/s2": ("m/s^2", 1.0),
+    "g": ("m/s^2", 9.80665),
+    "m/s": ("m/s", 1.0),
+    "mm/s": ("m/s", 1e-3),
     "hz": ("Hz", 1.0),
 }
 _UNIT_IN_NAME = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$")
@@ -63,8 +78,9 @@ def si_factor(unit: str, where: str = "") -> tuple[str, float]:
     """
     key = unit.strip().lower().replace(" ", "").replace("²", "^2")
     if key not in _UNITS:
-        raise RawFormatError(f"{where}unknown unit {unit!r} (known: "
-                             f"{', '.join(sorted({k for k in _UNITS}))})")
+        raise RawFormatError(
+            f"{where}unknown unit {unit!r} (known: {', '.join(sorted({k for k in _UNITS}))})"
+        )
     return _UNITS[key]
 
 
@@ -135,23 +151,34 @@ def _sniff_delimiter(line: str) -> str:
     return r"\s+"
 
 
-def _read_numeric(path: Path, skip: int, names: list[str], sep: str, numeric: list[str],
-                  where: str) -> pd.DataFrame:
+def _read_numeric(
+    path: Path, skip: int, names: list[str], sep: str, numeric: list[str], where: str
+) -> pd.DataFrame:
     """Read the data rows with pandas' C parser; on a bad value, find its line."""
     try:
         with _open_text(path) as fh:
-            df = pd.read_csv(fh, sep=sep, skiprows=skip, header=None, names=names,
-                             skipinitialspace=True, engine="c" if sep != r"\s+" else "c",
-                             dtype={n: np.float64 for n in numeric}, na_values=["nan", "NaN", ""],
-                             keep_default_na=False, on_bad_lines="error")
+            df = pd.read_csv(
+                fh,
+                sep=sep,
+                skiprows=skip,
+                header=None,
+                names=names,
+                skipinitialspace=True,
+                engine="c" if sep != r"\s+" else "c",
+                dtype={n: np.float64 for n in numeric},
+                na_values=["nan", "NaN", ""],
+                keep_default_na=False,
+                on_bad_lines="error",
+            )
     except (ValueError, pd.errors.ParserError) as exc:
-        raise RawFormatError(f"{where}{_locate_bad_value(path, skip, names, sep, numeric)}"
-                             f" ({exc.__class__.__name__})") from None
+        raise RawFormatError(
+            f"{where}{_locate_bad_value(path, skip, names, sep, numeric)}"
+            f" ({exc.__class__.__name__})"
+        ) from None
     return df
 
 
-def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str,
-                      numeric: list[str]) -> str:
+def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric: list[str]) -> str:
     idx = [names.index(n) for n in numeric]
     splitter = re.compile(sep) if sep == r"\s+" else None
     with _open_text(path) as fh:
@@ -174,14 +201,17 @@ def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str,
     return "unreadable data rows"
 
 
-def _finish(path, fmt, df, numeric, units, header, events, time, first_line, where, warnings,
-            truncated):
+def _finish(
+    path, fmt, df, numeric, units, header, events, time, first_line, where, warnings, truncated
+):
     n = len(df)
     if truncated and n:
         # An interrupted write leaves a partial last line that parses as a
         # shorter number ("2." for "2.3491") or a NaN: never trust it.
-        warnings.append(f"{path.name}: line {first_line + n - 1} has no line end (truncated "
-                        "write); that last row was dropped")
+        warnings.append(
+            f"{path.name}: line {first_line + n - 1} has no line end (truncated "
+            "write); that last row was dropped"
+        )
         df = df.iloc[:-1]
         time = time[:-1]
         events = [(r, t) for r, t in events if r < n - 1]
@@ -196,9 +226,17 @@ def _finish(path, fmt, df, numeric, units, header, events, time, first_line, whe
             _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
             col *= factor
         cols[name] = col
-    return RawTable(path=path, format=fmt, columns=cols, units=units, header=header,
-                    events=events, time=np.asarray(time, dtype=np.float64),
-                    first_data_line=first_line, warnings=warnings)
+    return RawTable(
+        path=path,
+        format=fmt,
+        columns=cols,
+        units=units,
+        header=header,
+        events=events,
+        time=np.asarray(time, dtype=np.float64),
+        first_data_line=first_line,
+        warnings=warnings,
+    )
 
 
 def _read_logger_csv(path: Path, where: str) -> RawTable:
@@ -212,8 +250,9 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             size = int(value.strip())
             break
     if size is None:
-        raise RawFormatError(f"{where}no 'Header Size:' line in the first lines (not a logger "
-                             "CSV export?)")
+        raise RawFormatError(
+            f"{where}no 'Header Size:' line in the first lines (not a logger CSV export?)"
+        )
     # 'Header Size' counts the header lines including the column names (the last).
     for line in lines[: size - 1]:
         key, sep, value = line.partition(":")
@@ -221,8 +260,10 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             header[key.strip()] = value.strip()
     names = [n.strip() for n in lines[size - 1].split(",")]
     if not names or names[0].lower() != "sample number":
-        raise RawFormatError(f"{where}line {size}: expected the column names "
-                             f"'Sample Number, ...', got {lines[size - 1].strip()!r}")
+        raise RawFormatError(
+            f"{where}line {size}: expected the column names "
+            f"'Sample Number, ...', got {lines[size - 1].strip()!r}"
+        )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
     df = _read_numeric(path, size, names, ",", numeric, where)
     try:
@@ -238,12 +279,16 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     steps = np.diff(sn)
     if np.any(steps <= 0):
         r = int(np.argmax(steps <= 0)) + 1
-        raise RawFormatError(f"{where}line {first + r}: sample number {sn[r]:g} does not "
-                             f"increase (previous {sn[r - 1]:g})")
+        raise RawFormatError(
+            f"{where}line {first + r}: sample number {sn[r]:g} does not "
+            f"increase (previous {sn[r - 1]:g})"
+        )
     if np.any(steps != 1):
         r = int(np.argmax(steps != 1)) + 1
-        warnings.append(f"{path.name}: line {first + r}: {int(steps[r - 1]) - 1} samples "
-                        "missing (sample-number gap); time follows the sample numbers")
+        warnings.append(
+            f"{path.name}: line {first + r}: {int(steps[r - 1]) - 1} samples "
+            "missing (sample-number gap); time follows the sample numbers"
+        )
     events = []
     if "Events" in df:
         ev = df["Events"]
@@ -254,11 +299,14 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     count = header.get("Sample Count")
     truncated = _last_line_truncated(path)
     if count and count.strip().isdigit() and int(count) != len(df) - int(truncated):
-        warnings.append(f"{path.name}: header says Sample Count {count}, the file has "
-                        f"{len(df) - int(truncated)} rows")
+        warnings.append(
+            f"{path.name}: header says Sample Count {count}, the file has "
+            f"{len(df) - int(truncated)} rows"
+        )
     time = (sn - sn[0]) * interval
-    return _finish(path, "logger_csv", df, numeric, {}, header, events, time, first, where,
-                   warnings, truncated)
+    return _finish(
+        path, "logger_csv", df, numeric, {}, header, events, time, first, where, warnings, truncated
+    )
 
 
 def _read_table(path: Path, fmt: str, where: str) -> RawTable:
@@ -276,9 +324,14 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     if names_line is None:
         raise RawFormatError(f"{where}no line of column names before the data")
     sep = _sniff_delimiter(head[names_line])
-    raw_names = [c.strip().strip('"') for c in
-                 (re.split(sep, head[names_line].strip()) if sep == r"\s+"
-                  else head[names_line].rstrip("\r\n").split(sep))]
+    raw_names = [
+        c.strip().strip('"')
+        for c in (
+            re.split(sep, head[names_line].strip())
+            if sep == r"\s+"
+            else head[names_line].rstrip("\r\n").split(sep)
+        )
+    ]
     names, units = [], {}
     for rn in raw_names:
         name, unit = split_unit(rn)
@@ -287,6 +340,8 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
         names.append(name)
         units[name] = unit
     preamble = {f"line {i + 1}": head[i].strip() for i in range(names_line) if head[i].strip()}
+    if fmt == "auto":  # a preamble or tabs: a test machine's export; else plain CSV
+        fmt = "mts_text" if preamble or sep == "\t" else "csv"
     df = _read_numeric(path, names_line + 1, names, sep, names, where)
     first = names_line + 2
     tcol = next((n for n in names if n.lower() in ("time", "t")), None)
@@ -295,12 +350,21 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     if not units[tcol]:
         raise RawFormatError(f"{where}time column {tcol!r} has no unit; write e.g. 'Time (s)'")
     truncated = _last_line_truncated(path)
-    table = _finish(path, fmt, df, names, units, preamble, [], np.zeros(len(df)), first, where,
-                    [], truncated)
+    table = _finish(
+        path, fmt, df, names, units, preamble, [], np.zeros(len(df)), first, where, [], truncated
+    )
     t = table.columns.pop(tcol)
-    return RawTable(path=table.path, format=fmt, columns=table.columns,
-                    units={k: v for k, v in units.items() if k != tcol}, header=preamble,
-                    events=[], time=t, first_data_line=first, warnings=table.warnings)
+    return RawTable(
+        path=table.path,
+        format=fmt,
+        columns=table.columns,
+        units={k: v for k, v in units.items() if k != tcol},
+        header=preamble,
+        events=[],
+        time=t,
+        first_data_line=first,
+        warnings=table.warnings,
+    )
 
 
 def _is_number(text: str) -> bool:
@@ -328,12 +392,10 @@ def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
     if fmt == "auto":
         with _open_text(path) as fh:
             first = fh.readline()
-        fmt = "logger_csv" if first.lower().startswith("header size") else "csv"
-        if "(" in first or "\t" in first:
-            fmt = "mts_text" if fmt == "csv" else fmt
+        fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
     if fmt == "logger_csv":
         table = _read_logger_csv(path, where)
-    elif fmt in ("csv", "mts_text"):
+    elif fmt in ("csv", "mts_text", "auto"):
         table = _read_table(path, fmt, where)
     else:
         raise RawFormatError(f"{where}unknown format {fmt!r} (logger_csv, csv, mts_text)")
@@ -349,8 +411,10 @@ def _check_time(table: RawTable, where: str) -> None:
     dt = np.diff(t)
     if np.any(dt <= 0):
         r = int(np.argmax(dt <= 0)) + 1
-        raise RawFormatError(f"{where}line {table.line(r)}: time {t[r]:.6g} s does not increase "
-                             f"(previous {t[r - 1]:.6g} s); the file is not in time order")
+        raise RawFormatError(
+            f"{where}line {table.line(r)}: time {t[r]:.6g} s does not increase "
+            f"(previous {t[r - 1]:.6g} s); the file is not in time order"
+        )
     med = float(np.median(dt))
     jitter = np.abs(dt - med) > 0.05 * med
     if jitter.any():
@@ -358,11 +422,14 @@ def _check_time(table: RawTable, where: str) -> None:
         big = dt > 1.5 * med
         if big.any():
             r = int(np.argmax(big)) + 1
-            table.warnings.append(f"{table.path.name}: line {table.line(r)}: gap of "
-                                  f"{dt[r - 1]:.6g} s in time (sampling interval {med:.6g} s)")
+            table.warnings.append(
+                f"{table.path.name}: line {table.line(r)}: gap of "
+                f"{dt[r - 1]:.6g} s in time (sampling interval {med:.6g} s)"
+            )
         else:
             raise RawFormatError(
                 f"{where}line {table.line(r)}: sampling interval {dt[r - 1]:.6g} s differs from "
-                f"the median {med:.6g} s by more than 5 % (jittery time base); resample first")
+                f"the median {med:.6g} s by more than 5 % (jittery time base); resample first"
+            )
     if not math.isfinite(med) or med <= 0:
         raise RawFormatError(f"{where}no valid sampling interval")

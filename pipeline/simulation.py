@@ -7,11 +7,9 @@ import math
 import platform
 from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import h5py
-import numpy as np
 from vscreen.identification.params import ModelParams
 from vscreen.identification.screen import DAMPER_NAMES
 from vscreen.identification.simulator import (
@@ -22,17 +20,10 @@ from vscreen.identification.simulator import (
     steady_state,
 )
 from vscreen.pipeline.atomic import atomic_path
+from vscreen.pipeline.h5store import vscreen_version, write_dataset
 from vscreen.pipeline.paramfile import dumps, load_params
 
-__all__ = ["SimulationRun", "run_simulation", "vscreen_version", "write_simulation"]
-
-
-def vscreen_version() -> str:
-    """Installed vscreen version, or 'unknown' when run from an uninstalled tree."""
-    try:
-        return version("vscreen")
-    except PackageNotFoundError:  # pragma: no cover
-        return "unknown"
+__all__ = ["SimulationRun", "run_simulation", "write_simulation"]
 
 
 @dataclass(frozen=True)
@@ -62,22 +53,6 @@ class SimulationRun:
         return rec
 
 
-def _dataset(group: h5py.Group, name: str, data: np.ndarray, unit: str, doc: str) -> None:
-    data = np.ascontiguousarray(data, dtype=np.float64)
-    chunk = (min(data.shape[0], 65536),) + data.shape[1:] if data.size else None
-    ds = group.create_dataset(
-        name,
-        data=data,
-        chunks=chunk,
-        compression="gzip",
-        compression_opts=4,
-        shuffle=True,
-        fletcher32=True,
-    )
-    ds.attrs["unit"] = unit
-    ds.attrs["description"] = doc
-
-
 def write_simulation(
     result: SimulationResult, path: Path, summary: SteadyState | None = None, command: str = ""
 ) -> None:
@@ -97,49 +72,51 @@ def write_simulation(
         h5.attrs["sample_rate_hz"] = result.params.fs
         if summary is not None:
             h5.attrs["summary_json"] = json.dumps(asdict(summary))
-        _dataset(h5, "time", result.t, "s", "time from the first sample")
+        write_dataset(h5, "time", result.t, "s", "time from the first sample")
         g = h5.create_group("riddle")
         names = (("x_s", "m"), ("z_s", "m"), ("phi_s", "rad"))
         for k, (name, unit) in enumerate(names):
-            _dataset(g, name, result.X[:, k], unit, f"{name} of the riddle's centre of mass")
-            _dataset(g, name + "_dot", result.X[:, 4 + k], unit + "/s", f"rate of {name}")
-            _dataset(g, name + "_ddot", result.qdd[:, k], unit + "/s^2", f"acceleration of {name}")
+            write_dataset(g, name, result.X[:, k], unit, f"{name} of the riddle's centre of mass")
+            write_dataset(g, name + "_dot", result.X[:, 4 + k], unit + "/s", f"rate of {name}")
+            write_dataset(
+                g, name + "_ddot", result.qdd[:, k], unit + "/s^2", f"acceleration of {name}"
+            )
         g = h5.create_group("exciter")
-        _dataset(g, "alpha_e", result.X[:, 3], "rad", "exciter angle relative to the riddle")
-        _dataset(g, "speed", result.exciter_speed, "rad/s", "alpha_e_dot + phi_s_dot")
-        _dataset(g, "motor_speed", result.motor_speed, "rad/s", "alpha_m_dot, Sec. 2.1")
-        _dataset(
+        write_dataset(g, "alpha_e", result.X[:, 3], "rad", "exciter angle relative to the riddle")
+        write_dataset(g, "speed", result.exciter_speed, "rad/s", "alpha_e_dot + phi_s_dot")
+        write_dataset(g, "motor_speed", result.motor_speed, "rad/s", "alpha_m_dot, Sec. 2.1")
+        write_dataset(
             g,
             "motor_torque_kloss",
             result.motor_torque[:, 0],
             "N m",
             "electromagnetic torque, Eq. (1)",
         )
-        _dataset(
+        write_dataset(
             g, "motor_torque", result.motor_torque[:, 1], "N m", "net torque M_m = Kloss - friction"
         )
         g = h5.create_group("sensors/averaged")
         ax, az = result.point_acceleration(result.params.l_a, result.params.h_a)
         g.attrs["l_m"], g.attrs["h_m"] = result.params.l_a, result.params.h_a
-        _dataset(g, "acc_x", ax, "m/s^2", "horizontal acceleration at (l_a, h_a), Eq. (9)")
-        _dataset(g, "acc_z", az, "m/s^2", "vertical acceleration at (l_a, h_a), Eq. (9)")
+        write_dataset(g, "acc_x", ax, "m/s^2", "horizontal acceleration at (l_a, h_a), Eq. (9)")
+        write_dataset(g, "acc_z", az, "m/s^2", "vertical acceleration at (l_a, h_a), Eq. (9)")
         dg = h5.create_group("dampers")
         for j, name in enumerate(DAMPER_NAMES):
             g = dg.create_group(name)
             g.attrs["axis"] = "x" if j % 2 == 0 else "z"
             f = result.damper_force[:, j]
-            _dataset(g, "force", f[:, 0], "N", "actual damper force on the riddle, F_mr")
-            _dataset(g, "desired", f[:, 1], "N", "controller force F_alg, Eq. (12)")
-            _dataset(g, "lower_bound_0A", f[:, 2], "N", "0 A Bouc-Wen force, Eq. (11)")
-            _dataset(g, "upper_bound_1A", f[:, 3], "N", "1 A Bouc-Wen force, Eq. (11)")
-            _dataset(
+            write_dataset(g, "force", f[:, 0], "N", "actual damper force on the riddle, F_mr")
+            write_dataset(g, "desired", f[:, 1], "N", "controller force F_alg, Eq. (12)")
+            write_dataset(g, "lower_bound_0A", f[:, 2], "N", "0 A Bouc-Wen force, Eq. (11)")
+            write_dataset(g, "upper_bound_1A", f[:, 3], "N", "1 A Bouc-Wen force, Eq. (11)")
+            write_dataset(
                 g,
                 "piston_displacement",
                 result.piston[:, j, 0],
                 "m",
                 "along the damper axis, from the zero pose",
             )
-            _dataset(g, "piston_velocity", result.piston[:, j, 1], "m/s", "v_mr of Eq. (11)")
+            write_dataset(g, "piston_velocity", result.piston[:, j, 1], "m/s", "v_mr of Eq. (11)")
 
 
 def run_simulation(

@@ -1,0 +1,85 @@
+"""HDF5 helpers shared by every store vscreen writes (h5py).
+
+Datasets are float64 (or the raw dtype), chunked, gzip-compressed with the
+shuffle filter and a fletcher32 checksum, and carry ``unit`` and
+``description`` attributes. Files are written to a temporary path and renamed
+(:mod:`vscreen.pipeline.atomic`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+__all__ = ["StoreError", "file_sha256", "open_existing", "vscreen_version", "write_dataset"]
+
+
+class StoreError(OSError):
+    """A store cannot be read or replaced; the message says which and why."""
+
+
+def vscreen_version() -> str:
+    """Installed vscreen version, or 'unknown' when run from an uninstalled tree."""
+    try:
+        return version("vscreen")
+    except PackageNotFoundError:  # pragma: no cover
+        return "unknown"
+
+
+def write_dataset(group: h5py.Group, name: str, data, unit: str, doc: str) -> h5py.Dataset:
+    """Write one compressed, checksummed dataset with its unit and description."""
+    data = np.ascontiguousarray(data)
+    if data.dtype.kind == "f":
+        data = data.astype(np.float64, copy=False)
+    chunk = (min(max(data.shape[0], 1), 65536),) + data.shape[1:] if data.ndim else None
+    ds = group.create_dataset(
+        name,
+        data=data,
+        chunks=chunk if data.size else None,
+        compression="gzip" if data.size else None,
+        compression_opts=4 if data.size else None,
+        shuffle=bool(data.size),
+        fletcher32=bool(data.size),
+    )
+    ds.attrs["unit"] = unit
+    ds.attrs["description"] = doc
+    return ds
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def open_existing(path: Path) -> h5py.File | None:
+    """Open an existing store read-only; None when there is none.
+
+    Raises
+    ------
+    StoreError
+        When the file is not readable HDF5 (corrupt, truncated) or another
+        program holds it open for writing (HDF5's file lock).
+    """
+    if not path.exists():
+        return None
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        text = str(exc).lower()
+        if "lock" in text or "already open" in text:
+            raise StoreError(
+                f"{path}: the store is open in another program (HDF5 file lock); "
+                "close it and run again"
+            ) from None
+        raise StoreError(
+            f"{path}: not a readable HDF5 store (corrupt or truncated?); move it "
+            "away or choose another --store"
+        ) from None

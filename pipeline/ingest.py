@@ -1,0 +1,180 @@
+"""The ``ingest`` stage: raw campaign folder -> one HDF5 campaign store.
+
+Layout of the store: ``docs/formats.md``, section "Campaign store". The write is
+atomic, and re-ingesting unchanged inputs with the same vscreen version leaves
+the store untouched (the fingerprint of manifest, inputs and version matches).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import h5py
+from vscreen.pipeline.atomic import atomic_path
+from vscreen.pipeline.damper import DamperRecord, process_damper_test
+from vscreen.pipeline.h5store import (
+    file_sha256,
+    open_existing,
+    vscreen_version,
+    write_dataset,
+)
+from vscreen.pipeline.manifest import Manifest, load_manifest
+
+__all__ = ["IngestResult", "run_ingest"]
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """What ``vscreen ingest`` did."""
+
+    store: Path
+    manifest: Manifest
+    damper_records: tuple[DamperRecord, ...]
+    warnings: tuple[str, ...]
+    unchanged: bool
+    inputs: dict[str, str] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        """The ``--json`` record."""
+        return {
+            "store": str(self.store),
+            "unchanged": self.unchanged,
+            "campaign": self.manifest.name,
+            "runs": [],
+            "damper_tests": [
+                {
+                    "name": r.test.name,
+                    "file": str(r.test.file.relative_to(self.manifest.root)),
+                    "sample_rate_hz": r.fs,
+                    "segments": [
+                        {
+                            "current_a": s.current_a,
+                            "amplitude_mm": 1e3 * s.amplitude_m,
+                            "frequency_hz": s.frequency_hz,
+                            "force_amplitude_n": s.force_amplitude_n,
+                            "samples": s.index[1] - s.index[0],
+                        }
+                        for s in r.segments
+                    ],
+                }
+                for r in self.damper_records
+            ],
+            "warnings": list(self.warnings),
+            "inputs": self.inputs,
+        }
+
+
+def _fingerprint(manifest: Manifest, inputs: dict[str, str]) -> str:
+    h = hashlib.sha256()
+    h.update(manifest.text.encode())
+    h.update(json.dumps(inputs, sort_keys=True).encode())
+    h.update(vscreen_version().encode())
+    return h.hexdigest()
+
+
+def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
+    t = rec.test
+    g = h5.require_group("damper_tests").create_group(t.name)
+    g.attrs.update(
+        file=str(t.file.relative_to(root)),
+        amplitude_mm=t.amplitude_mm,
+        frequency_hz=t.frequency_hz,
+        sample_rate_hz=rec.fs,
+        force_channel=t.force_channel,
+        displacement_channel=t.displacement_channel,
+        force_scale=t.force_scale,
+        force_sign=t.force_sign,
+        displacement_scale=t.displacement_scale,
+        segmentation=t.segmentation,
+        velocity_method=f"Savitzky-Golay derivative, cubic, {rec.savgol_window} samples",
+        warnings_json=json.dumps(list(rec.warnings)),
+    )
+    raw = g.create_group("raw")
+    write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
+    for name, col in rec.raw.columns.items():
+        unit = "V" if rec.raw.format == "logger_csv" and name.upper().startswith("CH") else ""
+        write_dataset(
+            raw,
+            name,
+            col,
+            unit or "SI",
+            f"column {name!r} as read (converted to SI when the file gave a unit)",
+        )
+    raw.attrs["events_json"] = json.dumps(rec.raw.events)
+    for k, s in enumerate(rec.segments):
+        sg = g.create_group(f"segments/{k:02d}")
+        sg.attrs.update(
+            current_a=s.current_a,
+            row_start=s.index[0],
+            row_stop=s.index[1],
+            amplitude_m=s.amplitude_m,
+            frequency_hz=s.frequency_hz,
+            force_amplitude_n=s.force_amplitude_n,
+            displacement_offset_m=s.displacement_offset_m,
+            force_offset_n=s.force_offset_n,
+        )
+        write_dataset(sg, "time", s.time, "s", "from the start of the steady window")
+        write_dataset(sg, "displacement", s.displacement, "m", "piston, offset removed")
+        write_dataset(sg, "velocity", s.velocity, "m/s", "piston, Savitzky-Golay derivative")
+        write_dataset(sg, "force", s.force, "N", "damper force, offset removed, sign per manifest")
+
+
+def run_ingest(
+    raw_dir: str | Path, store: str | Path | None = None, command: str = ""
+) -> IngestResult:
+    """Read and check a raw campaign folder and write its HDF5 store.
+
+    Parameters
+    ----------
+    raw_dir : folder holding ``campaign.toml`` and the raw files
+    store : HDF5 file to write; ``campaign.h5`` in the current folder by default
+
+    Raises
+    ------
+    ManifestError, RawFormatError, StoreError, FileNotFoundError
+        One line each, naming the file and line, channel or key.
+    """
+    manifest = load_manifest(raw_dir)
+    store = Path(store) if store else Path("campaign.h5")
+    inputs = {
+        str(p.relative_to(manifest.root)): file_sha256(p)
+        for p in sorted({t.file for t in manifest.damper_tests})
+    }
+    fingerprint = _fingerprint(manifest, inputs)
+    existing = open_existing(store)
+    if existing is not None:
+        with existing:
+            same = existing.attrs.get("fingerprint") == fingerprint
+    else:
+        same = False
+    records = tuple(process_damper_test(t) for t in manifest.damper_tests)
+    warnings = tuple(w for r in records for w in r.warnings)
+    if not same:
+        with atomic_path(store) as tmp, h5py.File(tmp, "w") as h5:
+            h5.attrs.update(
+                kind="campaign",
+                campaign=manifest.name,
+                description=manifest.description,
+                vscreen_version=vscreen_version(),
+                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                command=command,
+                manifest_toml=manifest.text,
+                manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
+                inputs_json=json.dumps(inputs),
+                warnings_json=json.dumps(list(warnings)),
+                fingerprint=fingerprint,
+            )
+            for rec in records:
+                _write_damper(h5, rec, manifest.root)
+    return IngestResult(
+        store=store,
+        manifest=manifest,
+        damper_records=records,
+        warnings=warnings,
+        unchanged=same,
+        inputs=inputs,
+    )

@@ -1,0 +1,302 @@
+"""Ingest of MTS damper records: the real UTFSM files, the store, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from vscreen.pipeline.damper import amplitude
+from vscreen.pipeline.h5store import StoreError, file_sha256
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.manifest import ManifestError
+from vscreen.pipeline.rawio import RawFormatError, read_raw
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "mts_utfsm"
+CURRENTS = [0.0, 0.25, 0.5, 0.75, 1.0]
+TAGS = {0.0: "0A", 0.25: "0x25A", 0.5: "0x5A", 0.75: "0x75A", 1.0: "1A"}
+
+
+@pytest.fixture(scope="module")
+def real(tmp_path_factory):
+    store = tmp_path_factory.mktemp("store") / "campaign.h5"
+    return run_ingest(SAMPLE, store)
+
+
+def test_real_files_five_segments_with_their_currents(real):
+    assert [r.test.name for r in real.damper_records] == ["2mm_5Hz", "5mm_3Hz"]
+    for rec in real.damper_records:
+        assert [s.current_a for s in rec.segments] == CURRENTS
+        for s in rec.segments:
+            assert s.frequency_hz == pytest.approx(rec.test.frequency_hz, rel=0.05)
+
+
+@pytest.mark.parametrize(("test", "prefix"), [(0, "2mm5Hz"), (1, "5mm3Hz")])
+def test_real_force_amplitude_matches_authors_segmentation(real, test, prefix):
+    rec = real.damper_records[test]
+    for s in rec.segments:
+        d = np.loadtxt(SAMPLE / "preprocessed" / f"{prefix}{TAGS[s.current_a]}.txt")
+        period = int(round(rec.fs / s.frequency_hz))
+        theirs = amplitude(d[:, 3], period)
+        assert s.force_amplitude_n == pytest.approx(theirs, rel=0.02), s.current_a
+        assert 1e3 * s.amplitude_m == pytest.approx(amplitude(d[:, 1], period), rel=0.02)
+
+
+def test_store_contents(real):
+    with h5py.File(real.store, "r") as h5:
+        assert h5.attrs["kind"] == "campaign"
+        inputs = json.loads(h5.attrs["inputs_json"])
+        assert inputs["raw/ME2mm5Hz.txt"] == file_sha256(SAMPLE / "raw" / "ME2mm5Hz.txt")
+        seg = h5["damper_tests/5mm_3Hz/segments/04"]
+        assert seg.attrs["current_a"] == 1.0
+        assert seg["force"].attrs["unit"] == "N" and seg["force"].fletcher32
+        assert h5["damper_tests/2mm_5Hz/raw/CHANNEL0"].attrs["unit"] == "V"
+        assert "Savitzky-Golay" in h5["damper_tests/2mm_5Hz"].attrs["velocity_method"]
+
+
+def _campaign(tmp_path, edit=None, manifest_edit=None):
+    """A copy of the real campaign with one raw file edited as text."""
+    root = tmp_path / "raw"
+    shutil.copytree(SAMPLE, root, ignore=shutil.ignore_patterns("preprocessed"))
+    f = root / "raw" / "ME2mm5Hz.txt"
+    if edit:
+        lines = f.read_text().splitlines(keepends=True)
+        f.write_text("".join(edit(lines)))
+    if manifest_edit:
+        m = root / "campaign.toml"
+        m.write_text(manifest_edit(m.read_text()))
+    return root
+
+
+def test_idempotent_and_atomic(tmp_path, monkeypatch):
+    root = _campaign(tmp_path)
+    store = tmp_path / "c.h5"
+    first = run_ingest(root, store)
+    before = store.read_bytes()
+    second = run_ingest(root, store)
+    assert not first.unchanged and second.unchanged
+    assert store.read_bytes() == before
+    # a killed write leaves the previous store as it was, and no temp file
+    (root / "campaign.toml").write_text((root / "campaign.toml").read_text() + "\n# edited\n")
+    import vscreen.pipeline.ingest as ing
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ing, "_write_damper", boom)
+    with pytest.raises(KeyboardInterrupt):
+        run_ingest(root, store)
+    assert store.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_raw_files_untouched(tmp_path):
+    root = _campaign(tmp_path)
+    files = sorted((root / "raw").iterdir())
+    for f in files:
+        f.chmod(0o444)
+    sums = [file_sha256(f) for f in files]
+    run_ingest(root, tmp_path / "c.h5")
+    assert [file_sha256(f) for f in files] == sums
+
+
+def test_truncated_last_line_is_a_recorded_warning(tmp_path):
+    def cut(lines):
+        lines[-1] = lines[-1][: lines[-1].index(",", 40) + 4]  # "... 0.0" of "0.0778"
+        return lines
+
+    res = run_ingest(_campaign(tmp_path, cut), tmp_path / "c.h5")
+    assert any("truncated" in w and "line 7427" in w for w in res.warnings)
+    with h5py.File(tmp_path / "c.h5", "r") as h5:
+        assert "truncated" in h5.attrs["warnings_json"]
+
+
+def _nan_rows(lines):
+    for k in (3000, 3001):
+        parts = lines[k].split(",")
+        parts[2] = " nan"
+        lines[k] = ",".join(parts)
+    return lines
+
+
+def test_a_few_nan_samples_are_interpolated_with_a_warning(tmp_path):
+    res = run_ingest(_campaign(tmp_path, _nan_rows), tmp_path / "c.h5")
+    assert any("NaN" in w and "3001" in w for w in res.warnings)
+
+
+def test_many_nan_samples_are_an_error(tmp_path):
+    def many(lines):
+        for k in range(3000, 3020):
+            parts = lines[k].split(",")
+            parts[2] = " nan"
+            lines[k] = ",".join(parts)
+        return lines
+
+    with pytest.raises(RawFormatError, match="line 3001.*CHANNEL0.*NaN"):
+        run_ingest(_campaign(tmp_path, many), tmp_path / "c.h5")
+
+
+def test_non_monotonic_time_names_the_line(tmp_path):
+    def swap(lines):
+        lines[100], lines[101] = lines[101], lines[100]
+        return lines
+
+    with pytest.raises(RawFormatError, match="line 102: sample number 94 does not increase"):
+        run_ingest(_campaign(tmp_path, swap), tmp_path / "c.h5")
+
+
+def test_header_manifest_mismatch(tmp_path):
+    root = _campaign(
+        tmp_path, manifest_edit=lambda t: t.replace("sample_rate_hz = 200", "sample_rate_hz = 1000")
+    )
+    with pytest.raises(ManifestError, match="samples at 200 Hz.*sample_rate_hz = 1000"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_segment_count_mismatch(tmp_path):
+    root = _campaign(
+        tmp_path,
+        manifest_edit=lambda t: t.replace(
+            "currents_a = [0.0, 0.25, 0.5, 0.75, 1.0]", "currents_a = [0.0, 1.0]", 1
+        ),
+    )
+    with pytest.raises(ManifestError, match="5 segments.*lists 2 currents"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_missing_channel(tmp_path):
+    root = _campaign(
+        tmp_path,
+        manifest_edit=lambda t: t.replace(
+            'force_channel = "CHANNEL0"', 'force_channel = "CHANNEL7"'
+        ),
+    )
+    with pytest.raises(ManifestError, match="channel 'CHANNEL7' not in the file"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_clipped_channel(tmp_path):
+    def clip(lines):
+        for k in range(8, len(lines)):
+            parts = lines[k].split(",")
+            if float(parts[2]) > 1.2:
+                parts[2] = " 1.2000"
+            lines[k] = ",".join(parts)
+        return lines
+
+    with pytest.raises(RawFormatError, match="channel 'CHANNEL0' is clipped at its upper limit"):
+        run_ingest(_campaign(tmp_path, clip), tmp_path / "c.h5")
+
+
+def test_missing_file(tmp_path):
+    root = _campaign(tmp_path)
+    (root / "raw" / "ME5mm3Hz.txt").unlink()
+    with pytest.raises(ManifestError, match=r"damper_test\[1\].file: .*ME5mm3Hz.txt does not"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_bad_number_names_line_and_column(tmp_path):
+    def garble(lines):
+        lines[500] = lines[500].replace(", -2.99", ", -2.9x9", 1)
+        return lines
+
+    with pytest.raises(RawFormatError, match="line 501: 'CHANNEL1' is not a number"):
+        run_ingest(_campaign(tmp_path, garble), tmp_path / "c.h5")
+
+
+def test_corrupt_store(tmp_path):
+    store = tmp_path / "c.h5"
+    store.write_bytes(b"not hdf5 at all")
+    with pytest.raises(StoreError, match="not a readable HDF5 store"):
+        run_ingest(_campaign(tmp_path), store)
+    assert store.read_bytes() == b"not hdf5 at all"
+
+
+def test_store_open_for_writing(tmp_path):
+    store = tmp_path / "c.h5"
+    root = _campaign(tmp_path)
+    run_ingest(root, store)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import h5py, sys, time; f = h5py.File(sys.argv[1], 'a'); "
+            "print('open', flush=True); time.sleep(60)",
+            str(store),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        (root / "campaign.toml").write_text((root / "campaign.toml").read_text() + "\n#\n")
+        with pytest.raises(StoreError, match="open in another program"):
+            run_ingest(root, store)
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_gz_and_units(tmp_path):
+    import gzip
+
+    p = tmp_path / "mts.txt.gz"
+    t = np.arange(2000) / 500.0
+    body = "Time (s)\tDisplacement (mm)\tForce (kN)\n" + "".join(
+        f"{a:.4f}\t{2 * np.sin(2 * np.pi * 3 * a):.5f}\t{0.5 * np.cos(2 * np.pi * 3 * a):.5f}\n"
+        for a in t
+    )
+    with gzip.open(p, "wt") as fh:
+        fh.write("MTS TestSuite export\nSpecimen: damper 1\n" + body)
+    raw = read_raw(p)
+    assert raw.format == "mts_text"
+    assert raw.units == {"Displacement": "mm", "Force": "kN"}
+    assert np.max(raw.columns["Displacement"]) == pytest.approx(2e-3, rel=1e-3)
+    assert np.max(raw.columns["Force"]) == pytest.approx(500.0, rel=1e-3)
+    assert raw.time[1] == pytest.approx(0.002)
+
+
+def test_unknown_unit_is_refused(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("time [s],force [furlong]\n0,1\n0.1,2\n0.2,3\n")
+    with pytest.raises(RawFormatError, match="unknown unit 'furlong'"):
+        read_raw(p)
+
+
+def test_cli_ingest_json(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "ingest",
+            str(SAMPLE),
+            "--store",
+            str(tmp_path / "c.h5"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout)
+    assert rec["store"].endswith("c.h5") and rec["runs"] == []
+    seg = rec["damper_tests"][0]["segments"][4]
+    assert set(seg) >= {"current_a", "amplitude_mm", "frequency_hz", "force_amplitude_n"}
+
+
+def test_cli_ingest_error_is_one_line(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", "ingest", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2
+    assert "no campaign manifest" in proc.stderr and "Traceback" not in proc.stderr
