@@ -244,7 +244,7 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     with _open_text(path) as fh:
         lines = [fh.readline() for _ in range(64)]
     size = None
-    for i, line in enumerate(lines):
+    for line in lines:
         key, sep, value = line.partition(":")
         if key.strip().lower() == "header size" and sep:
             size = int(value.strip())
