@@ -206,6 +206,31 @@ def frequency_response_cmd(
 
 @app.command()
 @user_errors
+def twin(
+    out_dir: Annotated[
+        Path, typer.Argument(help="Folder to write the campaign into.", file_okay=False)
+    ],
+    seed: Annotated[int, typer.Option(help="Random seed: same seed, same bytes.")] = 0,
+    params: ParamsOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Write a digital twin of the paper's campaign (raw files, manifest, truth)."""
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+    from vscreen.pipeline.twin import write_twin
+
+    model = load_params(params) if params else ModelParams()
+    with typer.progressbar(length=6, label="twin", file=sys.stderr) as bar:
+        res = write_twin(out_dir, seed, model, progress=lambda done, total: bar.update(1))
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    for p in res.files:
+        typer.echo(str(p))
+
+
+@app.command()
+@user_errors
 def ingest(
     raw_dir: Annotated[
         Path, typer.Argument(help="Folder with campaign.toml and the raw files.", file_okay=False)
@@ -225,6 +250,13 @@ def ingest(
     if as_json:
         _emit_json(res.to_json())
         return
+    for rec in res.screen_records:
+        s = rec.summary
+        typer.echo(
+            f"screen run {s.name}: {s.nominal_frequency_hz:.3f} Hz, x_a {s.amplitude_x_mm:.3f}"
+            f" mm, z_a {s.amplitude_z_mm:.3f} mm, phi {s.amplitude_phi_deg:.4f} deg, "
+            f"J_TL {s.j_tl:.3f}"
+        )
     for rec in res.damper_records:
         typer.echo(f"damper test {rec.test.name}: {len(rec.segments)} segments")
         for s in rec.segments:

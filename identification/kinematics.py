@@ -35,3 +35,45 @@ def point_acceleration(l, h, ddx_s, ddz_s, phi, dphi, ddphi):
     ax = ddx_s - h * (w2 * s - ddphi * c) - l * (w2 * c + ddphi * s)
     az = ddz_s - h * (w2 * c + ddphi * s) + l * (w2 * s - ddphi * c)
     return ax, az
+
+
+def phi_eq10(x1, x4, l1, h1, l4, h4):
+    """Riddle angle from two sensors' horizontal displacements, Eq. (10) as printed [rad].
+
+    ``arcsin((h1 - h4)(x1 - x4) / ((l1 - l4)^2 + (h1 - h4)^2))``. For small angles
+    x1 - x4 = (h1 - h4) phi, so this returns phi (h1 - h4)^2 / d^2: with the
+    paper's extreme sensors about a tenth of the angle. Kept as printed, for
+    comparison; :func:`phi_rigid_fit` is the estimator to use.
+    """
+    d2 = (l1 - l4) ** 2 + (h1 - h4) ** 2
+    return np.arcsin(np.clip((h1 - h4) * (x1 - x4) / d2, -1.0, 1.0))
+
+
+def rigid_fit_matrix(positions) -> np.ndarray:
+    """Least-squares map from sensor displacements to (x, z, phi) of the riddle origin.
+
+    Small-angle rigid-body model: a riddle point (l, h) moves by
+    ``(dx + h phi, dz - l phi)``. With sensors j at ``positions[j] = (l_j, h_j)``
+    and measurements stacked as ``(x_1..x_n, z_1..z_n)``, returns the 3 x 2n
+    pseudo-inverse of the design matrix, so that ``(dx, dz, phi) = W @ m``.
+    """
+    pos = np.asarray(positions, float)
+    n = pos.shape[0]
+    A = np.zeros((2 * n, 3))
+    A[:n, 0] = 1.0
+    A[:n, 2] = pos[:, 1]
+    A[n:, 1] = 1.0
+    A[n:, 2] = -pos[:, 0]
+    return np.linalg.pinv(A)
+
+
+def phi_rigid_fit(x: np.ndarray, z: np.ndarray, positions) -> np.ndarray:
+    """Riddle angle by a least-squares rigid-body fit over all sensors and both axes [rad].
+
+    Parameters
+    ----------
+    x, z : displacements of the sensors, shape (n_sensors, n_samples) [m]
+    positions : sensor positions (l, h) [m], shape (n_sensors, 2)
+    """
+    W = rigid_fit_matrix(positions)
+    return W[2] @ np.vstack([x, z])

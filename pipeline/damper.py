@@ -238,6 +238,15 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
                 f"{test.file}: damper_test {test.name!r}: current channel shows "
                 f"{len(spans)} levels, the manifest lists {len(test.currents_a)}"
             )
+        if test.currents_a:  # the manifest names the set-points; the channel must agree
+            for (a, b, measured), listed in zip(spans, test.currents_a, strict=True):
+                if abs(measured - listed) > 0.05:
+                    raise ManifestError(
+                        f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
+                        f"{raw.line(b - 1)}: current channel reads {measured:.3f} A, the "
+                        f"manifest lists {listed:g} A"
+                    )
+            spans = [(a, b, c) for (a, b, _), c in zip(spans, test.currents_a, strict=True)]
 
     segments = []
     for a, b, current in spans:

@@ -23,6 +23,7 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.manifest import Manifest, load_manifest
+from vscreen.pipeline.screenrun import TIME_DOMAIN, TRAJECTORY, ScreenRecord, process_screen_run
 
 __all__ = ["IngestResult", "run_ingest"]
 
@@ -34,6 +35,7 @@ class IngestResult:
     store: Path
     manifest: Manifest
     damper_records: tuple[DamperRecord, ...]
+    screen_records: tuple[ScreenRecord, ...]
     warnings: tuple[str, ...]
     unchanged: bool
     inputs: dict[str, str] = field(default_factory=dict)
@@ -44,7 +46,23 @@ class IngestResult:
             "store": str(self.store),
             "unchanged": self.unchanged,
             "campaign": self.manifest.name,
-            "runs": [],
+            "runs": [
+                {
+                    "name": r.run.name,
+                    "nominal_frequency_hz": r.summary.nominal_frequency_hz,
+                    "amplitude_x_mm": r.summary.amplitude_x_mm,
+                    "amplitude_z_mm": r.summary.amplitude_z_mm,
+                    "amplitude_phi_deg": r.summary.amplitude_phi_deg,
+                    "amplitude_phi_eq10_deg": r.summary.amplitude_phi_eq10_deg,
+                    "ellipse_mm": list(r.summary.ellipse_mm),
+                    "ellipse_angle_deg": r.summary.ellipse_angle_deg,
+                    "acceleration_amplitude_ms2": r.summary.acceleration_amplitude_ms2,
+                    "j_tl": r.summary.j_tl,
+                    "window_s": list(r.summary.window_s),
+                    "warnings": list(r.summary.warnings),
+                }
+                for r in self.screen_records
+            ],
             "damper_tests": [
                 {
                     "name": r.test.name,
@@ -123,6 +141,53 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         write_dataset(sg, "force", s.force, "N", "damper force, offset removed, sign per manifest")
 
 
+def _write_screen(h5: h5py.File, rec: ScreenRecord, root: Path) -> None:
+    g = h5.require_group("screen_runs").create_group(rec.run.name)
+    s = rec.summary
+    g.attrs.update(
+        file=str(rec.run.file.relative_to(root)),
+        sample_rate_hz=rec.fs,
+        summary_json=json.dumps({k: v for k, v in s.__dict__.items()}),
+        filters_time_domain=TIME_DOMAIN.describe(),
+        filters_trajectory=TRAJECTORY.describe(),
+        warnings_json=json.dumps(list(rec.warnings)),
+    )
+    raw = g.create_group("raw")
+    write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
+    for name, col in rec.raw.columns.items():
+        write_dataset(raw, name, col, "V", f"logger channel {name!r} as read")
+    for sg in rec.sensors:
+        sgr = g.create_group(f"sensors/{sg.sensor.id}")
+        sgr.attrs.update(
+            model=sg.sensor.model,
+            position_m=sg.sensor.position_m,
+            mount_angle_deg=sg.sensor.mount_angle_deg,
+            sensitivity_v_per_g=sg.sensor.sensitivity_v_per_g,
+            calibration=sg.sensor.calibration,
+            zero_g_x_v=sg.zero_v[0],
+            zero_g_y_v=sg.zero_v[1],
+            channel_x=sg.sensor.channel_x,
+            channel_y=sg.sensor.channel_y,
+            impulsive_events=sg.spikes,
+        )
+        write_dataset(sgr, "acc_x", sg.acc[0], "m/s^2", "horizontal, gravity removed")
+        write_dataset(sgr, "acc_z", sg.acc[1], "m/s^2", "vertical, gravity removed")
+        write_dataset(sgr, "x", sg.disp[0], "m", "horizontal displacement, Eq. (8), 4 Hz")
+        write_dataset(sgr, "z", sg.disp[1], "m", "vertical displacement, Eq. (8), 4 Hz")
+    a = g.create_group("averaged")
+    write_dataset(a, "acc_x", rec.acc_a[0], "m/s^2", "mean of the sensors, low-pass 50 Hz")
+    write_dataset(a, "acc_z", rec.acc_a[1], "m/s^2", "mean of the sensors, low-pass 50 Hz")
+    write_dataset(a, "x_a", rec.disp_a[0], "m", "x at (l_a, h_a), Eq. (8) with 4 Hz high-pass")
+    write_dataset(a, "z_a", rec.disp_a[1], "m", "z at (l_a, h_a), Eq. (8) with 4 Hz high-pass")
+    write_dataset(a, "x_a_18hz", rec.traj_a[0], "m", "trajectory signal, 18 Hz high-pass")
+    write_dataset(a, "z_a_18hz", rec.traj_a[1], "m", "trajectory signal, 18 Hz high-pass")
+    p = g.create_group("phi_s")
+    write_dataset(
+        p, "rigid_fit", rec.phi_rigid, "rad", "least-squares rigid-body fit, all sensors, both axes"
+    )
+    write_dataset(p, "eq10", rec.phi_eq10, "rad", "Eq. (10) as printed (extreme sensors)")
+
+
 def run_ingest(
     raw_dir: str | Path, store: str | Path | None = None, command: str = ""
 ) -> IngestResult:
@@ -152,7 +217,8 @@ def run_ingest(
     else:
         same = False
     records = tuple(process_damper_test(t) for t in manifest.damper_tests)
-    warnings = tuple(w for r in records for w in r.warnings)
+    screens = tuple(process_screen_run(r, manifest) for r in manifest.screen_runs)
+    warnings = tuple(w for r in records + screens for w in r.warnings)
     if not same:
         with atomic_path(store) as tmp, h5py.File(tmp, "w") as h5:
             h5.attrs.update(
@@ -170,10 +236,13 @@ def run_ingest(
             )
             for rec in records:
                 _write_damper(h5, rec, manifest.root)
+            for rec in screens:
+                _write_screen(h5, rec, manifest.root)
     return IngestResult(
         store=store,
         manifest=manifest,
         damper_records=records,
+        screen_records=screens,
         warnings=warnings,
         unchanged=same,
         inputs=inputs,

@@ -16,9 +16,19 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["DamperTest", "Manifest", "ManifestError", "load_manifest"]
+__all__ = [
+    "Accelerometer",
+    "DamperTest",
+    "Logger",
+    "Manifest",
+    "ManifestError",
+    "ScreenRun",
+    "load_manifest",
+]
 
 FORMATS = ("auto", "logger_csv", "csv", "mts_text")
+# Datasheet values at 3.0 V supply: range [g], sensitivity [V/g], zero-g [V].
+SENSOR_MODELS = {"ADXL325": (5.0, 0.174, 1.5), "ADXL326": (16.0, 0.057, 1.5)}
 SEGMENTATIONS = ("events", "current_channel", "schedule")
 
 
@@ -54,6 +64,54 @@ class DamperTest:
 
 
 @dataclass(frozen=True)
+class Logger:
+    """The data logger of the screen runs."""
+
+    sample_rate_hz: float
+    adc_range_v: tuple[float, float] = (0.0, 3.3)
+    adc_bits: int = 16
+
+
+@dataclass(frozen=True)
+class Accelerometer:
+    """One ADXL325/326 on the riddle's side wall. Volts -> g: (V - zero_g) / sensitivity."""
+
+    id: str
+    model: str
+    supply_v: float
+    sensitivity_v_per_g: float
+    """Nominal (ratiometric datasheet value scaled to the supply) or calibrated."""
+    zero_g_v: float | None
+    """None: estimated from the rest window of each run (nominal supply/2 otherwise)."""
+    calibration: str
+    position_m: tuple[float, float]
+    mount_angle_deg: float
+    """Angle of the sensor's X axis from the riddle's l axis, counter-clockwise [deg]."""
+    channel_x: str
+    channel_y: str
+    sign_x: float = 1.0
+    sign_y: float = 1.0
+    aa_filter_hz: float | None = 50.0
+    """Corner of the board's first-order anti-aliasing filter [Hz]; None: no filter."""
+
+    @property
+    def range_g(self) -> float:
+        return SENSOR_MODELS[self.model][0]
+
+
+@dataclass(frozen=True)
+class ScreenRun:
+    """One accelerometer recording of the screen."""
+
+    name: str
+    file: Path
+    format: str
+    rest_s: tuple[float, float] | None
+    motor_on_s: float | None
+    motor_off_s: float | None
+
+
+@dataclass(frozen=True)
 class Manifest:
     """A campaign: its folder, its name and what it holds."""
 
@@ -63,6 +121,9 @@ class Manifest:
     description: str
     damper_tests: tuple[DamperTest, ...] = field(default=())
     text: str = ""
+    logger: Logger | None = None
+    accelerometers: tuple[Accelerometer, ...] = field(default=())
+    screen_runs: tuple[ScreenRun, ...] = field(default=())
 
 
 def _get(table: dict, key: str, where: str, kind, required: bool = True, default=None):
@@ -169,6 +230,110 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     )
 
 
+def _known(t: dict, known: set, where: str) -> None:
+    for key in t:
+        if key not in known:
+            raise ManifestError(f"{where}{key}: unknown key (known: {', '.join(sorted(known))})")
+
+
+def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
+    where = f"{where0}accelerometer[{k}]."
+    _known(
+        t,
+        {
+            "id",
+            "model",
+            "supply_v",
+            "sensitivity_v_per_g",
+            "zero_g_v",
+            "calibration",
+            "position_m",
+            "mount_angle_deg",
+            "channel_x",
+            "channel_y",
+            "sign_x",
+            "sign_y",
+            "aa_filter_hz",
+        },
+        where,
+    )
+    model = _get(t, "model", where, str)
+    if model not in SENSOR_MODELS:
+        raise ManifestError(
+            f"{where}model: unknown sensor model {model!r} (known: {', '.join(SENSOR_MODELS)})"
+        )
+    supply = _get(t, "supply_v", where, float, False, 3.0)
+    if not 2.0 <= supply <= 3.6:
+        raise ManifestError(
+            f"{where}supply_v: {supply:g} V is outside the ADXL325/326 supply range 2.0-3.6 V"
+        )
+    _, sens_3v, _ = SENSOR_MODELS[model]
+    sens = _get(t, "sensitivity_v_per_g", where, float, False, sens_3v * supply / 3.0)
+    calibration = _get(
+        t,
+        "calibration",
+        where,
+        str,
+        False,
+        "calibrated" if "sensitivity_v_per_g" in t else "nominal",
+    )
+    pos = t.get("position_m")
+    if not (
+        isinstance(pos, list)
+        and len(pos) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)
+    ):
+        raise ManifestError(f"{where}position_m: expected [l, h] in metres")
+    signs = []
+    for key in ("sign_x", "sign_y"):
+        v = _get(t, key, where, float, False, 1.0)
+        if v not in (1.0, -1.0):
+            raise ManifestError(f"{where}{key}: must be 1 or -1")
+        signs.append(v)
+    zero = t.get("zero_g_v")
+    aa = t.get("aa_filter_hz", 50.0)
+    if aa != "none":
+        aa = _get(t, "aa_filter_hz", where, float, False, 50.0)
+        if aa <= 0:
+            raise ManifestError(f'{where}aa_filter_hz: must be > 0 Hz or "none"')
+    return Accelerometer(
+        id=_get(t, "id", where, str),
+        model=model,
+        supply_v=supply,
+        sensitivity_v_per_g=sens,
+        zero_g_v=None if zero in (None, "auto") else _get(t, "zero_g_v", where, float),
+        calibration=calibration,
+        position_m=(float(pos[0]), float(pos[1])),
+        mount_angle_deg=_get(t, "mount_angle_deg", where, float),
+        channel_x=_get(t, "channel_x", where, str),
+        channel_y=_get(t, "channel_y", where, str),
+        sign_x=signs[0],
+        sign_y=signs[1],
+        aa_filter_hz=None if aa == "none" else aa,
+    )
+
+
+def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:
+    where = f"{where0}screen_run[{k}]."
+    _known(t, {"name", "file", "format", "rest_s", "motor_on_s", "motor_off_s"}, where)
+    fmt = _get(t, "format", where, str, False, "auto")
+    if fmt not in FORMATS:
+        raise ManifestError(f"{where}format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    rest = t.get("rest_s")
+    if rest is not None and not (
+        isinstance(rest, list) and len(rest) == 2 and 0 <= rest[0] < rest[1]
+    ):
+        raise ManifestError(f"{where}rest_s: expected [start, end] in s")
+    return ScreenRun(
+        name=_get(t, "name", where, str),
+        file=root / _get(t, "file", where, str),
+        format=fmt,
+        rest_s=tuple(float(v) for v in rest) if rest else None,
+        motor_on_s=_get(t, "motor_on_s", where, float, False, None),
+        motor_off_s=_get(t, "motor_off_s", where, float, False, None),
+    )
+
+
 def load_manifest(raw_dir: str | Path) -> Manifest:
     """Read ``RAW_DIR/campaign.toml`` and check that every file it names exists.
 
@@ -195,14 +360,37 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
     tests = tuple(
         _damper_test(t, k, root, where) for k, t in enumerate(data.get("damper_test", []))
     )
-    names = [t.name for t in tests]
-    dup = {n for n in names if names.count(n) > 1}
-    if dup:
-        raise ManifestError(f"{where}damper_test names must be unique: {', '.join(sorted(dup))}")
-    for k, t in enumerate(tests):
-        if not t.file.is_file():
-            raise ManifestError(f"{where}damper_test[{k}].file: {t.file} does not exist")
-    if not tests:
+    sensors = tuple(
+        _accelerometer(t, k, where) for k, t in enumerate(data.get("accelerometer", []))
+    )
+    runs = tuple(_screen_run(t, k, root, where) for k, t in enumerate(data.get("screen_run", [])))
+    logger = None
+    if "logger" in data:
+        lg = data["logger"]
+        _known(lg, {"sample_rate_hz", "adc_range_v", "adc_bits"}, f"{where}logger.")
+        adc = lg.get("adc_range_v", [0.0, 3.3])
+        logger = Logger(
+            sample_rate_hz=_get(lg, "sample_rate_hz", f"{where}logger.", float),
+            adc_range_v=(float(adc[0]), float(adc[1])),
+            adc_bits=int(lg.get("adc_bits", 16)),
+        )
+    for kind, names in (
+        ("damper_test", [t.name for t in tests]),
+        ("screen_run", [r.name for r in runs]),
+        ("accelerometer", [s.id for s in sensors]),
+    ):
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ManifestError(f"{where}{kind} names must be unique: {', '.join(sorted(dup))}")
+    for kind, items in (("damper_test", tests), ("screen_run", runs)):
+        for k, t in enumerate(items):
+            if not t.file.is_file():
+                raise ManifestError(f"{where}{kind}[{k}].file: {t.file} does not exist")
+    if runs and not sensors:
+        raise ManifestError(f"{where}screen_run needs [[accelerometer]] entries")
+    if runs and logger is None:
+        raise ManifestError(f"{where}screen_run needs a [logger] table (sample_rate_hz)")
+    if not tests and not runs:
         raise ManifestError(f"{where}the manifest lists no damper_test and no screen_run")
     return Manifest(
         path=path,
@@ -211,4 +399,7 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         description=str(camp.get("description", "")),
         damper_tests=tests,
         text=text,
+        logger=logger,
+        accelerometers=sensors,
+        screen_runs=runs,
     )

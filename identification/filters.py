@@ -1,0 +1,90 @@
+"""Signal conditioning of Sec. 3.2: Eq. (8) low-pass, double integration, high-pass.
+
+Eq. (8): ``z(i) = H_b(z^-1) (T_s / (1 - z^-1))^2 a(i)`` with Butterworth
+filters: low-pass 50 Hz on the acceleration; high-pass 4 Hz for displacements
+used in time-domain analysis, 18 Hz for trajectory analysis. vscreen applies
+the high-pass after each integration (velocity and displacement) and once to
+the acceleration, so that neither an acceleration offset nor the integration
+constant can grow into a ramp; zero-phase (forward-backward, ``sosfiltfilt``)
+by default, which leaves the phase between channels intact — what J_TL and the
+trajectories need. ``causal=True`` gives the one-pass form of Eq. (8) (with its
+phase lag), for comparison with an online implementation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import butter, sosfilt, sosfiltfilt
+
+__all__ = ["FilterSettings", "double_integrate", "highpass", "lowpass"]
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """Eq. (8) filter choices; cut-offs in Hz, Butterworth orders."""
+
+    lowpass_hz: float = 50.0
+    lowpass_order: int = 4
+    highpass_hz: float = 4.0
+    highpass_order: int = 4
+    causal: bool = False
+
+    def describe(self) -> str:
+        kind = "causal (one pass)" if self.causal else "zero-phase (forward-backward)"
+        return (
+            f"Butterworth low-pass {self.lowpass_hz:g} Hz order {self.lowpass_order}, "
+            f"high-pass {self.highpass_hz:g} Hz order {self.highpass_order} after each "
+            f"integration, {kind}"
+        )
+
+
+def _apply(sos, x, causal):
+    return sosfilt(sos, x) if causal else sosfiltfilt(sos, x)
+
+
+def lowpass(x: np.ndarray, fs: float, fc: float, order: int = 4, causal: bool = False):
+    """Butterworth low-pass [unit of x]."""
+    return _apply(butter(order, fc, "lowpass", fs=fs, output="sos"), x, causal)
+
+
+def highpass(x: np.ndarray, fs: float, fc: float, order: int = 4, causal: bool = False):
+    """Butterworth high-pass [unit of x]."""
+    return _apply(butter(order, fc, "highpass", fs=fs, output="sos"), x, causal)
+
+
+def _cumtrapz(x: np.ndarray, dt: float) -> np.ndarray:
+    out = np.empty_like(x)
+    out[0] = 0.0
+    np.cumsum(0.5 * (x[1:] + x[:-1]) * dt, out=out[1:])
+    return out
+
+
+def double_integrate(a: np.ndarray, fs: float, settings: FilterSettings = FilterSettings()):
+    """Velocity [m/s] and displacement [m] from acceleration [m/s^2] by Eq. (8).
+
+    Returns
+    -------
+    (a_filtered, v, x): the low-passed acceleration and the two integrals.
+    """
+    c = settings.causal
+    dt = 1.0 / fs
+    a = lowpass(np.asarray(a, float), fs, settings.lowpass_hz, settings.lowpass_order, c)
+    hp = butter(settings.highpass_order, settings.highpass_hz, "highpass", fs=fs, output="sos")
+    a_hp = _apply(hp, a, c)
+    v = _apply(hp, _cumtrapz(a_hp, dt), c)
+    x = _apply(hp, _cumtrapz(v, dt), c)
+    return a, v, x
+
+
+def undo_first_order_lowpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
+    """Invert an analog first-order low-pass of corner fc: ``x + x_dot / (2 pi fc)``.
+
+    The ADXL evaluation boards' 50 Hz RC anti-aliasing filter delays a 19 Hz
+    vibration by 21 deg and attenuates it by 7 %: enough to spoil any comparison
+    with the mechanics. The derivative is a central difference; apply the
+    inverse to signals already low-passed well below fs/2 (its gain grows with
+    frequency).
+    """
+    return x + np.gradient(x) * fs / (2.0 * np.pi * fc)

@@ -1,0 +1,285 @@
+"""Accelerometer runs of the screen: volts -> accelerations -> displacements and phi_s.
+
+Per sensor (Sec. 3.2, 3.3; docs/formats.md):
+
+1. ``g = sign (V - V0) / S`` per axis, with the manifest's sensitivity S
+   (nominal ratiometric or calibrated). The zero levels V0 come from the rest
+   window: at rest the sensor reads gravity only, ``(sin mu, cos mu)`` g on its
+   X/Y axes for the mount angle mu of the manifest; without a rest window, the
+   manifest's zero_g_v or the nominal supply/2 (with a warning).
+2. Rotation by -mu to horizontal/vertical, gravity removed (the rest-window
+   mean, which is 1 g vertical by construction). The riddle's own small pitch
+   is neglected in this rotation (0.04 deg nominal; at most ~0.07 m/s^2 of
+   gravity leaking into x during the resonance passages).
+3. Eq. (8): low-pass 50 Hz, double integration with a 4 Hz high-pass
+   (time-domain signals) and an 18 Hz high-pass (trajectory signals),
+   zero-phase.
+
+Before step 3 the evaluation board's first-order anti-aliasing filter
+(manifest ``aa_filter_hz``, 50 Hz) is undone in-band: uncorrected it delays a
+19 Hz vibration by 21 deg and attenuates it by 7 %.
+
+Then the averaged location (l_a, h_a) is the mean of the sensors (Eq. 9 is
+linear in l, h), phi_s comes from Eq. (10) as printed and from a least-squares
+rigid-body fit over all sensors and both axes, and the nominal phase is
+summarised: frequency, amplitudes and trajectory ellipse from the 4 Hz
+signals; J_TL from the 18 Hz ones (a zero-phase filter leaves the x-z phase
+alone, but an 18 Hz high-pass takes ~40 % off a 19 Hz amplitude, so
+amplitudes are not read from them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from vscreen.identification.filters import (
+    FilterSettings,
+    double_integrate,
+    lowpass,
+    undo_first_order_lowpass,
+)
+from vscreen.identification.kinematics import phi_eq10, phi_rigid_fit
+from vscreen.identification.metrics import j_tl, trajectory_ellipse
+from vscreen.pipeline.damper import _check_clipping, _fill_nan, amplitude, dominant_frequency
+from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
+from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
+
+__all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
+
+G0 = 9.80665
+TIME_DOMAIN = FilterSettings(highpass_hz=4.0)
+TRAJECTORY = FilterSettings(highpass_hz=18.0)
+
+
+@dataclass(frozen=True)
+class SensorSignals:
+    """One sensor's conditioned signals (horizontal, vertical), SI units."""
+
+    sensor: Accelerometer
+    zero_v: tuple[float, float]
+    acc: tuple[np.ndarray, np.ndarray]
+    disp: tuple[np.ndarray, np.ndarray]
+    """4 Hz high-pass displacements [m]."""
+    spikes: int
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """Nominal-phase steady state of a run (``--json`` record of ``vscreen ingest``)."""
+
+    name: str
+    window_s: tuple[float, float]
+    nominal_frequency_hz: float
+    amplitude_x_mm: float
+    amplitude_z_mm: float
+    amplitude_phi_deg: float
+    amplitude_phi_eq10_deg: float
+    ellipse_mm: tuple[float, float]
+    ellipse_angle_deg: float
+    acceleration_amplitude_ms2: float
+    j_tl: float
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ScreenRecord:
+    """A processed screen run."""
+
+    run: ScreenRun
+    raw: RawTable
+    fs: float
+    sensors: tuple[SensorSignals, ...]
+    acc_a: tuple[np.ndarray, np.ndarray]
+    disp_a: tuple[np.ndarray, np.ndarray]
+    traj_a: tuple[np.ndarray, np.ndarray]
+    phi_eq10: np.ndarray
+    phi_rigid: np.ndarray
+    summary: RunSummary
+    warnings: tuple[str, ...] = field(default=())
+
+
+def _count_spikes(ax: np.ndarray, az: np.ndarray, fs: float) -> int:
+    """Impulsive events: bursts far outside the 50 Hz band (robust 8 sigma on either
+    axis), counted once when closer than 20 ms."""
+    hit = np.zeros(ax.size, bool)
+    for a in (ax, az):
+        resid = a - lowpass(a, fs, 50.0)
+        mad = np.median(np.abs(resid - np.median(resid))) * 1.4826
+        if mad > 0:
+            hit |= np.abs(resid) > 8 * mad
+    hits = np.flatnonzero(hit)
+    if hits.size == 0:
+        return 0
+    return int(1 + np.count_nonzero(np.diff(hits) > 0.02 * fs))
+
+
+def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int, str]:
+    """Samples of the steady nominal phase: from the manifest's motor times or detected."""
+    n = ax.size
+    if run.motor_on_s is not None and run.motor_off_s is not None:
+        a = int((run.motor_on_s + 3.0) * fs)
+        b = int((run.motor_off_s - 0.5) * fs)
+        if b - a > 2 * fs:
+            return a, min(b, n), "manifest motor times"
+    # Dominant frequency in 0.5-s windows; nominal: within 1 % of the top plateau.
+    w = int(0.5 * fs)
+    k = n // w
+    freqs = np.array([dominant_frequency(ax[i * w : (i + 1) * w], fs) for i in range(k)])
+    rms = np.array([np.std(ax[i * w : (i + 1) * w]) for i in range(k)])
+    live = rms > 0.2 * np.max(rms)
+    if not live.any():
+        raise RawFormatError("no vibration found")
+    top = np.median(np.sort(freqs[live])[-max(3, live.sum() // 4) :])
+    good = live & (np.abs(freqs - top) < 0.01 * top)
+    best, cur, best_span = 0, 0, (0, 0)
+    for i, g in enumerate(good):
+        cur = cur + 1 if g else 0
+        if cur > best:
+            best, best_span = cur, (i - cur + 1, i + 1)
+    a, b = (best_span[0] + 2) * w, (best_span[1] - 1) * w  # drop a second at the start
+    if b - a < 2 * fs:
+        raise RawFormatError("no steady nominal phase of at least 2 s found")
+    return a, b, "detected from the frequency plateau"
+
+
+def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
+    """Read, check, calibrate and condition one screen run."""
+    raw = read_raw(run.file, run.format)
+    warnings = list(raw.warnings)
+    fs = 1.0 / float(np.median(np.diff(raw.time)))
+    lg = manifest.logger
+    if abs(fs - lg.sample_rate_hz) > 1e-3 * fs:
+        raise ManifestError(
+            f"{run.file}: screen_run {run.name!r}: the file samples at {fs:g} Hz,"
+            f" the manifest's logger says {lg.sample_rate_hz:g} Hz"
+        )
+    if raw.format == "logger_csv" and "Sampling Rate" in raw.header:
+        head_fs = float(raw.header["Sampling Rate"])
+        if abs(head_fs - fs) > 1e-3 * fs:
+            raise RawFormatError(
+                f"{run.file}: header Sampling Rate {head_fs:g} Hz disagrees "
+                f"with the sample times ({fs:g} Hz)"
+            )
+    used = set()
+    rest = None
+    if run.rest_s is not None:
+        rest = slice(*np.searchsorted(raw.time, run.rest_s))
+        if rest.stop - rest.start < 0.1 * fs:
+            raise ManifestError(
+                f"{run.file}: screen_run {run.name!r}: rest_s covers fewer than 0.1 s of samples"
+            )
+    sensors = []
+    for s in manifest.accelerometers:
+        chans = []
+        for axis, name in (("x", s.channel_x), ("y", s.channel_y)):
+            if name not in raw.columns:
+                raise ManifestError(
+                    f"{run.file}: accelerometer {s.id!r}: channel {name!r} "
+                    f"(axis {axis}) not in the file (it has "
+                    f"{', '.join(raw.columns)})"
+                )
+            if name in used:
+                raise ManifestError(f"{manifest.path}: channel {name!r} is assigned twice")
+            used.add(name)
+            v = _fill_nan(raw.columns[name], name, raw, warnings)
+            _check_clipping(v, name, raw, warnings)
+            lo, hi = lg.adc_range_v
+            if v.min() < lo - 0.01 or v.max() > hi + 0.01:
+                raise RawFormatError(
+                    f"{run.file}: channel {name!r} has values outside the "
+                    f"logger's range {lo:g}-{hi:g} V: wrong units?"
+                )
+            chans.append(v)
+        mu = math.radians(s.mount_angle_deg)
+        sens = s.sensitivity_v_per_g
+        if rest is not None:
+            vx0 = float(np.mean(chans[0][rest])) - s.sign_x * sens * math.sin(mu)
+            vy0 = float(np.mean(chans[1][rest])) - s.sign_y * sens * math.cos(mu)
+            if max(abs(vx0 - s.supply_v / 2), abs(vy0 - s.supply_v / 2)) > 0.25:
+                warnings.append(
+                    f"{run.name}: sensor {s.id}: zero-g levels {vx0:.3f}/{vy0:.3f} V "
+                    "from the rest window are far from supply/2: check the mount "
+                    "angle and the axis signs"
+                )
+        elif s.zero_g_v is not None:
+            vx0 = vy0 = s.zero_g_v
+        else:
+            vx0 = vy0 = s.supply_v / 2
+            warnings.append(
+                f"{run.name}: sensor {s.id}: no rest window and no zero_g_v; using "
+                "the nominal supply/2, offsets will leak into the accelerations"
+            )
+        for v, name in zip(chans, (s.channel_x, s.channel_y), strict=True):
+            g = np.abs(v - (vx0 if name == s.channel_x else vy0)) / sens
+            if np.max(g) > 0.98 * s.range_g:
+                warnings.append(
+                    f"{run.name}: sensor {s.id} channel {name}: reaches "
+                    f"{np.max(g):.1f} g of its {s.range_g:g} g range"
+                )
+        gx = s.sign_x * (chans[0] - vx0) / sens * G0
+        gy = s.sign_y * (chans[1] - vy0) / sens * G0
+        ax = gx * math.cos(mu) - gy * math.sin(mu)
+        az = gx * math.sin(mu) + gy * math.cos(mu)
+        if rest is not None:
+            ax = ax - np.mean(ax[rest])
+            az = az - np.mean(az[rest])
+        else:
+            az = az - G0
+        spikes = _count_spikes(ax, az, fs)
+        if spikes:
+            warnings.append(
+                f"{run.name}: sensor {s.id}: {spikes} impulsive events above the "
+                "50 Hz band (material impacts?); attenuated by the 50 Hz low-pass"
+            )
+        if s.aa_filter_hz is not None:  # the board's RC filter, undone in-band
+            ax = undo_first_order_lowpass(lowpass(ax, fs, 50.0), fs, s.aa_filter_hz)
+            az = undo_first_order_lowpass(lowpass(az, fs, 50.0), fs, s.aa_filter_hz)
+        _, _, dx = double_integrate(ax, fs, TIME_DOMAIN)
+        _, _, dz = double_integrate(az, fs, TIME_DOMAIN)
+        sensors.append(
+            SensorSignals(sensor=s, zero_v=(vx0, vy0), acc=(ax, az), disp=(dx, dz), spikes=spikes)
+        )
+    acc_a = tuple(np.mean([sg.acc[k] for sg in sensors], axis=0) for k in range(2))
+    lp_a = tuple(lowpass(acc_a[k], fs, 50.0) for k in range(2))
+    disp_a = tuple(np.mean([sg.disp[k] for sg in sensors], axis=0) for k in range(2))
+    traj_a = tuple(double_integrate(acc_a[k], fs, TRAJECTORY)[2] for k in range(2))
+    pos = np.array([sg.sensor.position_m for sg in sensors])
+    front, rear = int(np.argmax(pos[:, 0])), int(np.argmin(pos[:, 0]))
+    phi10 = phi_eq10(sensors[rear].disp[0], sensors[front].disp[0], *pos[rear], *pos[front])
+    phi_fit = phi_rigid_fit(
+        np.array([sg.disp[0] for sg in sensors]), np.array([sg.disp[1] for sg in sensors]), pos
+    )
+    a, b, how = _nominal_window(lp_a[0], fs, run)
+    sl = slice(a, b)
+    f0 = dominant_frequency(traj_a[0][sl], fs)
+    period = max(int(round(fs / f0)), 4)
+    major, minor, ang = trajectory_ellipse(disp_a[0][sl], disp_a[1][sl])
+    summary = RunSummary(
+        name=run.name,
+        window_s=(float(raw.time[a]), float(raw.time[b - 1])),
+        nominal_frequency_hz=f0,
+        amplitude_x_mm=1e3 * amplitude(disp_a[0][sl], period),
+        amplitude_z_mm=1e3 * amplitude(disp_a[1][sl], period),
+        amplitude_phi_deg=math.degrees(amplitude(phi_fit[sl], period)),
+        amplitude_phi_eq10_deg=math.degrees(amplitude(phi10[sl], period)),
+        ellipse_mm=(1e3 * major, 1e3 * minor),
+        ellipse_angle_deg=math.degrees(ang),
+        acceleration_amplitude_ms2=trajectory_ellipse(lp_a[0][sl], lp_a[1][sl])[0],
+        j_tl=j_tl(traj_a[0][sl], traj_a[1][sl], fs, f0),
+        warnings=tuple(warnings + [f"{run.name}: nominal window {how}"]),
+    )
+    return ScreenRecord(
+        run=run,
+        raw=raw,
+        fs=fs,
+        sensors=tuple(sensors),
+        acc_a=lp_a,
+        disp_a=disp_a,
+        traj_a=traj_a,
+        phi_eq10=phi10,
+        phi_rigid=phi_fit,
+        summary=summary,
+        warnings=tuple(warnings),
+    )

@@ -1,0 +1,374 @@
+"""A digital twin of the paper's measurement campaign, written as raw files.
+
+``vscreen twin OUT_DIR`` simulates the screen (Table 1 or ``--params``) and the
+Bouc-Wen damper, passes the results through models of the sensors and the
+data logger, and writes exactly what ``vscreen ingest`` reads: a
+``campaign.toml`` manifest, logger CSV files (gzip) of accelerometer volts for
+the screen runs, and MTS-style text exports of the damper tests. What the
+pipeline must not see — the parameters and the sensors' true calibration, the
+simulated truth signals — goes to ``truth/`` (``truth.toml``, ``truth.h5``).
+
+Sensor model (ADXL325/326 datasheets, Sec. 3.2): ratiometric sensitivity and
+zero-g level with part-to-part spread, white noise at the datasheet noise
+density, gravity and the riddle's specific force projected on the sensor's X/Y
+axes mounted on the side wall at about 18 deg, a few impulsive spikes from
+material, the evaluation board's first-order 50 Hz anti-aliasing filter (applied
+to the 4 kHz simulation before sampling), output rails, then the logger's ADC
+quantisation at 1 kHz. Same seed, same bytes (fixed clock, gzip mtime 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import gzip
+import io
+import math
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import h5py
+import numpy as np
+from scipy.signal import butter, lfilter, lfilter_zi
+from vscreen.identification.boucwen import bw_response
+from vscreen.identification.kinematics import point_position
+from vscreen.identification.params import ModelParams
+from vscreen.identification.simulator import Scenario, simulate
+from vscreen.pipeline.atomic import atomic_path, atomic_write_text
+from vscreen.pipeline.h5store import write_dataset
+from vscreen.pipeline.paramfile import dumps
+
+__all__ = ["SENSOR_MODELS", "TwinResult", "write_twin"]
+
+G0 = 9.80665
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Datasheet values at 3.0 V supply (typical)."""
+
+    range_g: float
+    sensitivity_v_per_g: float
+    noise_ug_per_rthz: float
+
+
+SENSOR_MODELS = {
+    "ADXL325": SensorModel(5.0, 0.174, 250.0),
+    "ADXL326": SensorModel(16.0, 0.057, 300.0),
+}
+# Sensor positions (l, h) [m] of Sec. 3.2; the extreme ones are the +-16 g parts.
+TWIN_SENSORS = (
+    ("S1", "ADXL326", (-0.501, 0.304)),
+    ("S2", "ADXL325", (-0.191, 0.185)),
+    ("S3", "ADXL325", (0.339, 0.015)),
+    ("S4", "ADXL326", (0.559, -0.035)),
+)
+MOUNT_DEG = 18.0
+SUPPLY_V = 3.0
+ADC_RANGE = (0.0, 3.3)
+ADC_BITS = 16
+FS_SIM = 4000.0
+FS_LOG = 1000.0
+# (name, rest [s], nominal [s], motor times in the manifest?)
+TWIN_RUNS = (("run1", 0.5, 20.0, True), ("run2", 0.6, 20.0, True), ("run3", 0.7, 20.0, False))
+MTS_CASES = ((1.5, 15.0), (6.0, 5.0), (20.0, 2.0))  # (Hz, mm), Sec. 3.6
+
+
+@dataclass(frozen=True)
+class TwinResult:
+    out_dir: Path
+    files: tuple[Path, ...]
+    seed: int
+
+    def to_json(self) -> dict:
+        return {
+            "out_dir": str(self.out_dir),
+            "seed": self.seed,
+            "files": [str(p.relative_to(self.out_dir)) for p in self.files],
+        }
+
+
+def _gzip_bytes(text: str) -> bytes:
+    buf = io.BytesIO()
+    with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0) as gz:
+        gz.write(text.encode())
+    return buf.getvalue()
+
+
+def _logger_csv(volts: np.ndarray, fs: float, start: datetime) -> str:
+    n = volts.shape[1]
+    lines = [
+        "Header Size:  7",
+        "Version:  2",
+        f"Sampling Interval:  {1 / fs:g}",
+        f"Sampling Rate:  {fs:g}",
+        f"Sample Count:  {n}",
+        "Device Serial Number:  0",
+        "Sample Number, Date/Time, "
+        + ", ".join(f"CHANNEL{k}" for k in range(volts.shape[0]))
+        + ", Events",
+    ]
+    fmt = " ".join(["{:.4f},"] * volts.shape[0])
+    for i in range(n):
+        stamp = (start + timedelta(seconds=i / fs)).strftime("%m/%d/%Y %I:%M:%S.%f")[:-3]
+        ampm = "PM" if (start + timedelta(seconds=i / fs)).hour >= 12 else "AM"
+        row = fmt.format(*volts[:, i]).rstrip(",")
+        event = ", DAQ Start" if i == 0 else (", DAQ Stop" if i == n - 1 else "")
+        lines.append(f"{i + 1:>10},   {stamp} {ampm}, {row}{event}")
+    return "\n".join(lines) + "\n"
+
+
+def _sensor_volts(res, l, h, mount, sens, v0x, v0y, noise_v, rng, n_spikes):
+    """Sensor X/Y output [V] at FS_SIM before the anti-aliasing filter."""
+    ax, az = res.point_acceleration(l, h)
+    fx, fz = ax, az + res.params.screen.g  # specific force: gravity counts
+    ang = mount - res.X[:, 2]  # the sensor turns with the riddle
+    c, s = np.cos(ang), np.sin(ang)
+    f_x = fx * c + fz * s
+    f_y = -fx * s + fz * c
+    vx = v0x + sens * f_x / G0 + rng.normal(0, noise_v, f_x.size)
+    vy = v0y + sens * f_y / G0 + rng.normal(0, noise_v, f_y.size)
+    t = np.arange(vx.size) / FS_SIM
+    for _ in range(n_spikes):  # material hitting the deck: a 400-Hz structural ring-down
+        k = int(rng.integers(int(0.2 * vx.size), int(0.9 * vx.size)))
+        target = vx if rng.random() < 0.5 else vy
+        tau = t[k : k + int(0.01 * FS_SIM)] - t[k]
+        target[k : k + tau.size] += (
+            rng.uniform(15, 30) * sens * np.sin(2 * math.pi * 400 * tau) * np.exp(-tau / 1.5e-3)
+        )
+    return vx, vy
+
+
+def _screen_run(params, name, t_rest, t_nominal, seed, sensors, rng):
+    p = dc.replace(params, fs=FS_SIM, numerics=dc.replace(params.numerics, substeps=1.0))
+    res = simulate(p, Scenario(t_rest=t_rest, t_nominal=t_nominal))
+    b, a = butter(1, 50.0, fs=FS_SIM)  # evaluation board RC filter, bilinear transform
+    lsb = (ADC_RANGE[1] - ADC_RANGE[0]) / 2**ADC_BITS
+    chans = []
+    for s in sensors:
+        vx, vy = _sensor_volts(
+            res,
+            *s["position_m"],
+            math.radians(s["mount_deg"]),
+            s["sensitivity_v_per_g"],
+            s["zero_g_x_v"],
+            s["zero_g_y_v"],
+            s["noise_v"],
+            rng,
+            2,
+        )
+        for v in (vx, vy):
+            v = lfilter(b, a, v, zi=lfilter_zi(b, a) * v[0])[0]  # starts settled at rest
+            v = np.clip(v, 0.05, s["supply_v"] - 0.05)  # output rails
+            v = v[:: int(FS_SIM / FS_LOG)]
+            v = np.clip(np.round((v - ADC_RANGE[0]) / lsb) * lsb + ADC_RANGE[0], *ADC_RANGE)
+            chans.append(v)
+    step = int(FS_SIM / FS_LOG)
+    truth = {"t": res.t[::step], "t_on": res.t_on, "t_off": res.t_off, "t_stop": res.t_stop}
+    la, ha = params.l_a, params.h_a
+    xa, za = point_position(la, ha, res.X[:, 0], res.X[:, 1], res.X[:, 2])
+    truth["x_a"] = (xa - la)[::step]
+    truth["z_a"] = (za - ha)[::step]
+    truth["phi_s"] = res.X[::step, 2]
+    truth["exciter_hz"] = res.exciter_speed[::step] / (2 * math.pi)
+    return np.vstack(chans), truth
+
+
+def _mts_record(bw_lb, bw_ub, f, amp_mm, rng):
+    """One MTS text export: 0 A then 1 A, ramps, a pause, noise and a static offset."""
+    fs_fine, fs = 10000.0, 1000.0
+    n_cyc = max(5, int(round(4 * f)))
+    t_move = n_cyc / f
+    rest, pause = 0.5, 1.0
+    seg = rest + t_move + rest
+    total = 2 * seg + pause
+    t = np.arange(int(round(total * fs_fine))) / fs_fine
+    x = np.zeros_like(t)
+    v = np.zeros_like(t)
+    cur = np.zeros_like(t)
+    w = 2 * math.pi * f
+    a = 1e-3 * amp_mm
+    for t0 in (rest, seg + pause + rest):
+        m = (t >= t0) & (t < t0 + t_move)
+        tau = t[m] - t0
+        env = np.clip(np.minimum(tau, t_move - tau) * f, 0, 1)  # one-cycle ramps
+        env = 0.5 - 0.5 * np.cos(math.pi * env)
+        x[m] = a * env * np.sin(w * tau)
+        v[m] = np.gradient(x[m], 1 / fs_fine)
+    cur[t >= seg + 0.5 * pause] = 1.0
+    force = np.empty_like(t)
+    for level, bw in ((0.0, bw_lb), (1.0, bw_ub)):
+        m = cur == level
+        force[m], _ = bw_response(bw, x[m], v[m], 1 / fs_fine)
+    step = int(fs_fine / fs)
+    t, x, force, cur = t[::step], x[::step], force[::step], cur[::step]
+    x_meas = 0.0123 + x + rng.normal(0, 1e-6, x.size)  # LVDT: static offset, noise
+    f_meas = force + rng.normal(0, 3.0, x.size)  # load cell noise [N]
+    i_meas = cur + rng.normal(0, 0.003, x.size)
+    lines = [
+        "MTS TestSuite text export (vscreen digital twin)",
+        f"Test: sinusoid {f:g} Hz, {amp_mm:g} mm; currents 0 A then 1 A",
+        "Time (s)\tDisplacement (mm)\tForce (kN)\tCurrent (A)",
+    ]
+    lines += [
+        f"{a_:.4f}\t{1e3 * b_:.5f}\t{1e-3 * c_:.6f}\t{d_:.4f}"
+        for a_, b_, c_, d_ in zip(t, x_meas, f_meas, i_meas, strict=True)
+    ]
+    truth = {"t": t, "displacement": x, "force": force, "current": cur}
+    return "\n".join(lines) + "\n", truth
+
+
+def _manifest(sensors, runs) -> str:
+    out = [
+        "# vscreen digital twin of the paper's campaign (vscreen twin). The true sensor",
+        "# calibration and model parameters are in truth/, which ingest never reads.",
+        "",
+        "[campaign]",
+        'name = "twin"',
+        'description = "Simulated screen runs (Table 1) and MTS damper tests"',
+        "",
+        "[logger]",
+        f"sample_rate_hz = {FS_LOG:g}",
+        f"adc_range_v = [{ADC_RANGE[0]:g}, {ADC_RANGE[1]:g}]",
+        f"adc_bits = {ADC_BITS}",
+        "",
+    ]
+    for k, s in enumerate(sensors):
+        out += [
+            "[[accelerometer]]",
+            f'id = "{s["id"]}"',
+            f'model = "{s["model"]}"',
+            f"supply_v = {SUPPLY_V:g}",
+            'calibration = "nominal"',
+            f"position_m = [{s['position_m'][0]:g}, {s['position_m'][1]:g}]",
+            f"mount_angle_deg = {MOUNT_DEG:g}",
+            f'channel_x = "CHANNEL{2 * k}"',
+            f'channel_y = "CHANNEL{2 * k + 1}"',
+            "",
+        ]
+    for name, t_rest, _t_nom, known, t_on, t_off in runs:
+        out += [
+            "[[screen_run]]",
+            f'name = "{name}"',
+            f'file = "screen/{name}.csv.gz"',
+            'format = "logger_csv"',
+            f"rest_s = [0.0, {t_rest - 0.1:g}]",
+        ]
+        if known:
+            out += [f"motor_on_s = {t_on:g}", f"motor_off_s = {t_off:g}"]
+        out.append("")
+    for f, amp in MTS_CASES:
+        tag = f"{amp:g}mm_{f:g}Hz".replace(".", "p")
+        out += [
+            "[[damper_test]]",
+            f'name = "{tag}"',
+            f'file = "damper/{tag}.txt"',
+            'format = "mts_text"',
+            'force_channel = "Force"',
+            'displacement_channel = "Displacement"',
+            f"amplitude_mm = {amp:g}",
+            f"frequency_hz = {f:g}",
+            'segmentation = "current_channel"',
+            'current_channel = "Current"',
+            "currents_a = [0.0, 1.0]",
+            "",
+        ]
+    return "\n".join(out)
+
+
+def write_twin(
+    out_dir: str | Path, seed: int = 0, params: ModelParams | None = None, progress=None
+) -> TwinResult:
+    """Write the twin campaign to ``out_dir`` (created; existing files replaced atomically)."""
+    params = params or ModelParams()
+    out = Path(out_dir)
+    rng = np.random.default_rng(seed)
+    sensors = []
+    for sid, model, pos in TWIN_SENSORS:
+        m = SENSOR_MODELS[model]
+        sens = m.sensitivity_v_per_g * SUPPLY_V / 3.0 * (1 + rng.normal(0, 0.03))
+        sensors.append(
+            {
+                "id": sid,
+                "model": model,
+                "position_m": pos,
+                "supply_v": SUPPLY_V,
+                "sensitivity_v_per_g": sens,
+                "zero_g_x_v": SUPPLY_V / 2 + rng.normal(0, 0.04),
+                "zero_g_y_v": SUPPLY_V / 2 + rng.normal(0, 0.04),
+                "mount_deg": MOUNT_DEG + rng.normal(0, 0.3),
+                "noise_v": m.noise_ug_per_rthz * 1e-6 * math.sqrt(FS_SIM / 2) * sens,
+            }
+        )
+    files: list[Path] = []
+    truth_runs = {}
+    run_rows = []
+    start = datetime(2026, 1, 12, 10, 0, 0)
+    steps = len(TWIN_RUNS) + len(MTS_CASES)
+    for k, (name, t_rest, t_nom, known) in enumerate(TWIN_RUNS):
+        volts, truth = _screen_run(params, name, t_rest, t_nom, seed, sensors, rng)
+        path = out / "screen" / f"{name}.csv.gz"
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(_gzip_bytes(_logger_csv(volts, FS_LOG, start + timedelta(hours=k))))
+        files.append(path)
+        truth_runs[name] = truth
+        run_rows.append((name, t_rest, t_nom, known, truth["t_on"], truth["t_off"]))
+        if progress:
+            progress(k + 1, steps)
+    truth_mts = {}
+    for k, (f, amp) in enumerate(MTS_CASES):
+        text, truth = _mts_record(params.damper.lb, params.damper.ub, f, amp, rng)
+        tag = f"{amp:g}mm_{f:g}Hz".replace(".", "p")
+        path = out / "damper" / f"{tag}.txt"
+        atomic_write_text(path, text)
+        files.append(path)
+        truth_mts[tag] = truth
+        if progress:
+            progress(len(TWIN_RUNS) + k + 1, steps)
+    manifest = out / "campaign.toml"
+    atomic_write_text(manifest, _manifest(sensors, run_rows))
+    files.append(manifest)
+    # Truth: what the pipeline must recover, never read by it.
+    lines = [f"# truth of the vscreen twin, seed {seed}; ingest never reads this file", ""]
+    for s in sensors:
+        lines += [
+            f"[sensors.{s['id']}]",
+            f'model = "{s["model"]}"',
+            f"sensitivity_v_per_g = {s['sensitivity_v_per_g']!r}",
+            f"zero_g_x_v = {s['zero_g_x_v']!r}",
+            f"zero_g_y_v = {s['zero_g_y_v']!r}",
+            f"mount_angle_deg = {s['mount_deg']!r}",
+            f"noise_v_rms = {s['noise_v']!r}",
+            "",
+        ]
+    for name, _t_rest, _t_nom, known, t_on, t_off in run_rows:
+        lines += [
+            f"[runs.{name}]",
+            f"motor_on_s = {t_on!r}",
+            f"motor_off_s = {t_off!r}",
+            f"times_in_manifest = {'true' if known else 'false'}",
+            "",
+        ]
+    model = ["[model]"] + [
+        ("[model." + ln[1:]) if ln.startswith("[") else ln
+        for ln in dumps(params).splitlines()[1:]
+        if ln.strip()
+    ]
+    truth_toml = out / "truth" / "truth.toml"
+    atomic_write_text(truth_toml, "\n".join(lines + model) + "\n")
+    truth_h5 = out / "truth" / "truth.h5"
+    with atomic_path(truth_h5) as tmp, h5py.File(tmp, "w", track_order=True) as h5:
+        h5.attrs["seed"] = seed
+        for name, tr in truth_runs.items():
+            g = h5.create_group(f"screen_runs/{name}")
+            for key in ("t", "x_a", "z_a", "phi_s", "exciter_hz"):
+                unit = {"t": "s", "x_a": "m", "z_a": "m", "phi_s": "rad", "exciter_hz": "Hz"}[key]
+                write_dataset(g, key, tr[key], unit, f"simulated truth: {key}")
+            for key in ("t_on", "t_off", "t_stop"):
+                g.attrs[key + "_s"] = math.nan if tr[key] is None else tr[key]
+        for tag, tr in truth_mts.items():
+            g = h5.create_group(f"damper_tests/{tag}")
+            for key, unit in (("t", "s"), ("displacement", "m"), ("force", "N"), ("current", "A")):
+                write_dataset(g, key, tr[key], unit, f"noise-free truth: {key}")
+    files += [truth_toml, truth_h5]
+    return TwinResult(out_dir=out, files=tuple(files), seed=seed)
