@@ -1,0 +1,164 @@
+"""Tier 2 on the digital twin: the pipeline recovers what the simulation put in."""
+
+from __future__ import annotations
+
+import filecmp
+import math
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from vscreen.pipeline.damper import amplitude
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.manifest import ManifestError
+from vscreen.pipeline.rawio import RawFormatError
+from vscreen.pipeline.twin import write_twin
+
+TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory):
+    return run_ingest(TWIN, tmp_path_factory.mktemp("s") / "twin.h5")
+
+
+def _truth(name):
+    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
+        g = h5[f"screen_runs/{name}"]
+        return {k: g[k][...] for k in g}
+
+
+def test_recovers_averaged_displacements(ingested):
+    """x_a, z_a within 5 % RMS of the simulated truth over the nominal phase."""
+    assert len(ingested.screen_records) == 3
+    for rec in ingested.screen_records:
+        tr = _truth(rec.run.name)
+        a, b = (int(round(v * rec.fs)) for v in rec.summary.window_s)
+        for est, true in ((rec.disp_a[0], tr["x_a"]), (rec.disp_a[1], tr["z_a"])):
+            t = true[a:b] - true[a:b].mean()
+            e = est[a:b]
+            assert np.sqrt(np.mean((e - t) ** 2)) <= 0.05 * np.sqrt(np.mean(t**2))
+
+
+def test_recovers_nominal_frequency(ingested):
+    for rec in ingested.screen_records:
+        tr = _truth(rec.run.name)
+        a, b = (int(round(v * rec.fs)) for v in rec.summary.window_s)
+        assert rec.summary.nominal_frequency_hz == pytest.approx(
+            tr["exciter_hz"][a:b].mean(), abs=0.05
+        )
+
+
+def test_phi_estimators(ingested):
+    """The rigid-body fit within 15 %; Eq. (10) as printed is far off (it underestimates)."""
+    for rec in ingested.screen_records:
+        tr = _truth(rec.run.name)
+        a, b = (int(round(v * rec.fs)) for v in rec.summary.window_s)
+        period = int(round(rec.fs / rec.summary.nominal_frequency_hz))
+        true = math.degrees(amplitude(tr["phi_s"][a:b] - tr["phi_s"][a:b].mean(), period))
+        assert rec.summary.amplitude_phi_deg == pytest.approx(true, rel=0.15)
+        err_fit = abs(rec.summary.amplitude_phi_deg / true - 1)
+        err_eq10 = abs(rec.summary.amplitude_phi_eq10_deg / true - 1)
+        assert err_fit < err_eq10
+
+
+def test_nominal_window_detected_without_motor_times(ingested):
+    rec = {r.run.name: r for r in ingested.screen_records}["run3"]
+    assert rec.run.motor_on_s is None
+    assert any("detected" in w for w in rec.summary.warnings)
+    t0, t1 = rec.summary.window_s
+    assert t1 - t0 > 15.0
+
+
+def test_circular_trajectory_and_impulses(ingested):
+    for rec in ingested.screen_records:
+        assert rec.summary.j_tl < 0.15  # the single exciter's circle
+        assert sum(sg.spikes for sg in rec.sensors) == 8  # the twin puts 2 per sensor
+
+
+def test_twin_damper_records(ingested):
+    names = [r.test.name for r in ingested.damper_records]
+    assert names == ["15mm_1p5Hz", "5mm_6Hz", "2mm_20Hz"]
+    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
+        for rec in ingested.damper_records:
+            assert [s.current_a for s in rec.segments] == [0.0, 1.0]
+            g = h5[f"damper_tests/{rec.test.name}"]
+            force = g["force"][...]
+            for s in rec.segments:
+                true = amplitude(force[slice(*s.index)], int(round(rec.fs / s.frequency_hz)))
+                assert s.force_amplitude_n == pytest.approx(true, rel=0.03)
+
+
+def test_same_seed_same_bytes(tmp_path):
+    a = write_twin(tmp_path / "a", seed=5)
+    b = write_twin(tmp_path / "b", seed=5)
+    for fa, fb in zip(a.files, b.files, strict=True):
+        assert filecmp.cmp(fa, fb, shallow=False), fa.name
+    c = write_twin(tmp_path / "c", seed=6)
+    assert not filecmp.cmp(a.files[0], c.files[0], shallow=False)
+
+
+def test_shipped_twin_is_seed_0(tmp_path):
+    fresh = write_twin(tmp_path / "t", seed=0)
+    for f in fresh.files:
+        rel = f.relative_to(tmp_path / "t")
+        assert filecmp.cmp(f, TWIN / rel, shallow=False), rel
+
+
+def _copy(tmp_path, edit):
+    root = tmp_path / "twin"
+    shutil.copytree(TWIN, root, ignore=shutil.ignore_patterns("truth"))
+    m = root / "campaign.toml"
+    m.write_text(edit(m.read_text()))
+    return root
+
+
+@pytest.mark.parametrize(
+    ("edit", "error", "message"),
+    [
+        (
+            lambda t: t.replace('model = "ADXL325"', 'model = "ADXL999"', 1),
+            ManifestError,
+            r"accelerometer\[1\].model: unknown sensor model 'ADXL999'",
+        ),
+        (
+            lambda t: t.replace("sample_rate_hz = 1000", "sample_rate_hz = 500", 1),
+            ManifestError,
+            "samples at 1000 Hz, the manifest's logger says 500 Hz",
+        ),
+        (
+            lambda t: t.replace('channel_y = "CHANNEL7"', 'channel_y = "CHANNEL9"'),
+            ManifestError,
+            "channel 'CHANNEL9' \\(axis y\\) not in the file",
+        ),
+        (
+            lambda t: t.replace('channel_y = "CHANNEL7"', 'channel_y = "CHANNEL6"'),
+            ManifestError,
+            "channel 'CHANNEL6' is assigned twice",
+        ),
+        (
+            lambda t: t.replace("adc_range_v = [0, 3.3]", "adc_range_v = [0, 1]"),
+            RawFormatError,
+            "outside the logger's range 0-1 V: wrong units",
+        ),
+        (
+            lambda t: t.replace("supply_v = 3", "supply_v = 5", 1),
+            ManifestError,
+            "supply_v: 5 V is outside",
+        ),
+    ],
+)
+def test_bad_screen_manifests(tmp_path, edit, error, message):
+    with pytest.raises(error, match=message):
+        run_ingest(_copy(tmp_path, edit), tmp_path / "s.h5")
+
+
+def test_flipped_axis_is_flagged(tmp_path):
+    root = _copy(
+        tmp_path,
+        lambda t: t.replace('channel_y = "CHANNEL3"', 'channel_y = "CHANNEL3"\nsign_y = -1'),
+    )
+    res = run_ingest(root, tmp_path / "s.h5")
+    assert any("far from supply/2" in w for w in res.warnings)
