@@ -7,6 +7,7 @@ the store untouched (the fingerprint of manifest, inputs and version matches).
 
 from __future__ import annotations
 
+import dataclasses as dc
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -141,39 +142,50 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         write_dataset(sg, "force", s.force, "N", "damper force, offset removed, sign per manifest")
 
 
-def _write_screen(h5: h5py.File, rec: ScreenRecord, root: Path) -> None:
-    g = h5.require_group("screen_runs").create_group(rec.run.name)
+def _screen_sink(h5: h5py.File, run_name: str):
+    """Write a screen run's raw table and sensor signals as they are produced."""
+    g = h5.require_group("screen_runs").create_group(run_name)
+
+    def sink(kind, item):
+        if kind == "raw":
+            raw = g.create_group("raw")
+            write_dataset(raw, "time", item.time, "s", "sample times from the file")
+            for name, col in item.columns.items():
+                write_dataset(raw, name, col, "V", f"logger channel {name!r} as read")
+            return
+        s = item.sensor
+        sgr = g.create_group(f"sensors/{s.id}")
+        sgr.attrs.update(
+            model=s.model,
+            position_m=s.position_m,
+            mount_angle_deg=s.mount_angle_deg,
+            sensitivity_v_per_g=s.sensitivity_v_per_g,
+            calibration=s.calibration,
+            zero_g_x_v=item.zero_v[0],
+            zero_g_y_v=item.zero_v[1],
+            channel_x=s.channel_x,
+            channel_y=s.channel_y,
+            aa_filter_hz=s.aa_filter_hz or 0.0,
+            impulsive_events=item.spikes,
+        )
+        write_dataset(sgr, "acc_x", item.acc[0], "m/s^2", "horizontal, gravity removed")
+        write_dataset(sgr, "acc_z", item.acc[1], "m/s^2", "vertical, gravity removed")
+        write_dataset(sgr, "x", item.disp[0], "m", "horizontal displacement, Eq. (8), 4 Hz")
+        write_dataset(sgr, "z", item.disp[1], "m", "vertical displacement, Eq. (8), 4 Hz")
+
+    return g, sink
+
+
+def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
     s = rec.summary
     g.attrs.update(
         file=str(rec.run.file.relative_to(root)),
         sample_rate_hz=rec.fs,
-        summary_json=json.dumps({k: v for k, v in s.__dict__.items()}),
+        summary_json=json.dumps(dc.asdict(s)),
         filters_time_domain=TIME_DOMAIN.describe(),
         filters_trajectory=TRAJECTORY.describe(),
         warnings_json=json.dumps(list(rec.warnings)),
     )
-    raw = g.create_group("raw")
-    write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
-    for name, col in rec.raw.columns.items():
-        write_dataset(raw, name, col, "V", f"logger channel {name!r} as read")
-    for sg in rec.sensors:
-        sgr = g.create_group(f"sensors/{sg.sensor.id}")
-        sgr.attrs.update(
-            model=sg.sensor.model,
-            position_m=sg.sensor.position_m,
-            mount_angle_deg=sg.sensor.mount_angle_deg,
-            sensitivity_v_per_g=sg.sensor.sensitivity_v_per_g,
-            calibration=sg.sensor.calibration,
-            zero_g_x_v=sg.zero_v[0],
-            zero_g_y_v=sg.zero_v[1],
-            channel_x=sg.sensor.channel_x,
-            channel_y=sg.sensor.channel_y,
-            impulsive_events=sg.spikes,
-        )
-        write_dataset(sgr, "acc_x", sg.acc[0], "m/s^2", "horizontal, gravity removed")
-        write_dataset(sgr, "acc_z", sg.acc[1], "m/s^2", "vertical, gravity removed")
-        write_dataset(sgr, "x", sg.disp[0], "m", "horizontal displacement, Eq. (8), 4 Hz")
-        write_dataset(sgr, "z", sg.disp[1], "m", "vertical displacement, Eq. (8), 4 Hz")
     a = g.create_group("averaged")
     write_dataset(a, "acc_x", rec.acc_a[0], "m/s^2", "mean of the sensors, low-pass 50 Hz")
     write_dataset(a, "acc_z", rec.acc_a[1], "m/s^2", "mean of the sensors, low-pass 50 Hz")
@@ -216,11 +228,28 @@ def run_ingest(
             same = existing.attrs.get("fingerprint") == fingerprint
     else:
         same = False
-    records = tuple(process_damper_test(t) for t in manifest.damper_tests)
-    screens = tuple(process_screen_run(r, manifest) for r in manifest.screen_runs)
-    warnings = tuple(w for r in records + screens for w in r.warnings)
-    if not same:
+
+    def process(h5: h5py.File | None):
+        recs = []
+        for t in manifest.damper_tests:
+            recs.append(process_damper_test(t))
+            if h5 is not None:
+                _write_damper(h5, recs[-1], manifest.root)
+        scr = []
+        for r in manifest.screen_runs:
+            if h5 is None:
+                scr.append(process_screen_run(r, manifest, sink=lambda *_: None))
+                continue
+            group, sink = _screen_sink(h5, r.name)
+            scr.append(process_screen_run(r, manifest, sink=sink))
+            _write_screen(group, scr[-1], manifest.root)
+        return tuple(recs), tuple(scr)
+
+    if same:
+        records, screens = process(None)
+    else:
         with atomic_path(store) as tmp, h5py.File(tmp, "w") as h5:
+            records, screens = process(h5)
             h5.attrs.update(
                 kind="campaign",
                 campaign=manifest.name,
@@ -231,13 +260,10 @@ def run_ingest(
                 manifest_toml=manifest.text,
                 manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
                 inputs_json=json.dumps(inputs),
-                warnings_json=json.dumps(list(warnings)),
+                warnings_json=json.dumps([w for r in records + screens for w in r.warnings]),
                 fingerprint=fingerprint,
             )
-            for rec in records:
-                _write_damper(h5, rec, manifest.root)
-            for rec in screens:
-                _write_screen(h5, rec, manifest.root)
+    warnings = tuple(w for r in records + screens for w in r.warnings)
     return IngestResult(
         store=store,
         manifest=manifest,

@@ -153,29 +153,51 @@ def _sniff_delimiter(line: str) -> str:
 
 def _read_numeric(
     path: Path, skip: int, names: list[str], sep: str, numeric: list[str], where: str
-) -> pd.DataFrame:
-    """Read the data rows with pandas' C parser; on a bad value, find its line."""
+) -> tuple[dict[str, np.ndarray], list[tuple[int, str]]]:
+    """Read the data rows with pandas' C parser in chunks; on a bad value, find its line.
+
+    Returns the numeric columns as float64 arrays and the non-empty ``Events``
+    cells as (row, text). Chunks keep the peak memory near one copy of the data.
+    """
+    parts: dict[str, list[np.ndarray]] = {n: [] for n in numeric}
+    events: list[tuple[int, str]] = []
+    row0 = 0
     try:
         with _open_text(path) as fh:
-            df = pd.read_csv(
+            reader = pd.read_csv(
                 fh,
                 sep=sep,
                 skiprows=skip,
                 header=None,
                 names=names,
+                usecols=[n for n in names if n in numeric or n == "Events"],
                 skipinitialspace=True,
-                engine="c" if sep != r"\s+" else "c",
-                dtype={n: np.float64 for n in numeric},
+                engine="c",
+                dtype={**{n: np.float64 for n in numeric}, "Events": str},
                 na_values=["nan", "NaN", ""],
                 keep_default_na=False,
                 on_bad_lines="error",
+                chunksize=1 << 19,
             )
+            for chunk in reader:
+                for n in numeric:
+                    parts[n].append(chunk[n].to_numpy(dtype=np.float64))
+                if "Events" in chunk:
+                    ev = chunk["Events"]
+                    for r in np.flatnonzero(ev.notna().to_numpy()):
+                        text = str(ev.iloc[r]).strip()
+                        if text:
+                            events.append((row0 + int(r), text))
+                row0 += len(chunk)
     except (ValueError, pd.errors.ParserError) as exc:
         raise RawFormatError(
             f"{where}{_locate_bad_value(path, skip, names, sep, numeric)}"
             f" ({exc.__class__.__name__})"
         ) from None
-    return df
+    cols = {}
+    for n in numeric:
+        cols[n] = np.concatenate(parts.pop(n)) if row0 else np.empty(0)
+    return cols, events
 
 
 def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric: list[str]) -> str:
@@ -201,10 +223,8 @@ def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric
     return "unreadable data rows"
 
 
-def _finish(
-    path, fmt, df, numeric, units, header, events, time, first_line, where, warnings, truncated
-):
-    n = len(df)
+def _finish(path, fmt, cols, units, header, events, time, first_line, where, warnings, truncated):
+    n = len(time)
     if truncated and n:
         # An interrupted write leaves a partial last line that parses as a
         # shorter number ("2." for "2.3491") or a NaN: never trust it.
@@ -212,20 +232,17 @@ def _finish(
             f"{path.name}: line {first_line + n - 1} has no line end (truncated "
             "write); that last row was dropped"
         )
-        df = df.iloc[:-1]
+        cols = {k: v[:-1] for k, v in cols.items()}
         time = time[:-1]
         events = [(r, t) for r, t in events if r < n - 1]
         n -= 1
     if n < 2:
         raise RawFormatError(f"{where}fewer than two data rows")
-    cols = {}
-    for name in numeric:
+    for name, col in cols.items():
         unit = units.get(name, "")
-        col = df[name].to_numpy(dtype=np.float64, copy=True)
         if unit:
             _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
             col *= factor
-        cols[name] = col
     return RawTable(
         path=path,
         format=fmt,
@@ -265,14 +282,14 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"'Sample Number, ...', got {lines[size - 1].strip()!r}"
         )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
-    df = _read_numeric(path, size, names, ",", numeric, where)
+    cols, events = _read_numeric(path, size, names, ",", numeric, where)
     try:
         interval = float(header["Sampling Interval"])
     except (KeyError, ValueError):
         raise RawFormatError(f"{where}header has no valid 'Sampling Interval'") from None
     first = size + 1
     warnings: list[str] = []
-    sn = df["Sample Number"].to_numpy()
+    sn = cols.pop("Sample Number")  # becomes the time base, not a channel
     if np.isnan(sn).any():
         r = int(np.argmax(np.isnan(sn)))
         raise RawFormatError(f"{where}line {first + r}: no sample number")
@@ -289,23 +306,16 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"{path.name}: line {first + r}: {int(steps[r - 1]) - 1} samples "
             "missing (sample-number gap); time follows the sample numbers"
         )
-    events = []
-    if "Events" in df:
-        ev = df["Events"]
-        for r in np.flatnonzero(ev.notna().to_numpy()):
-            text = str(ev.iloc[r]).strip()
-            if text:
-                events.append((int(r), text))
     count = header.get("Sample Count")
     truncated = _last_line_truncated(path)
-    if count and count.strip().isdigit() and int(count) != len(df) - int(truncated):
+    if count and count.strip().isdigit() and int(count) != sn.size - int(truncated):
         warnings.append(
             f"{path.name}: header says Sample Count {count}, the file has "
-            f"{len(df) - int(truncated)} rows"
+            f"{sn.size - int(truncated)} rows"
         )
     time = (sn - sn[0]) * interval
     return _finish(
-        path, "logger_csv", df, numeric, {}, header, events, time, first, where, warnings, truncated
+        path, "logger_csv", cols, {}, header, events, time, first, where, warnings, truncated
     )
 
 
@@ -342,7 +352,7 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     preamble = {f"line {i + 1}": head[i].strip() for i in range(names_line) if head[i].strip()}
     if fmt == "auto":  # a preamble or tabs: a test machine's export; else plain CSV
         fmt = "mts_text" if preamble or sep == "\t" else "csv"
-    df = _read_numeric(path, names_line + 1, names, sep, names, where)
+    cols, _ = _read_numeric(path, names_line + 1, names, sep, names, where)
     first = names_line + 2
     tcol = next((n for n in names if n.lower() in ("time", "t")), None)
     if tcol is None:
@@ -350,9 +360,8 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     if not units[tcol]:
         raise RawFormatError(f"{where}time column {tcol!r} has no unit; write e.g. 'Time (s)'")
     truncated = _last_line_truncated(path)
-    table = _finish(
-        path, fmt, df, names, units, preamble, [], np.zeros(len(df)), first, where, [], truncated
-    )
+    n = len(next(iter(cols.values())))
+    table = _finish(path, fmt, cols, units, preamble, [], np.zeros(n), first, where, [], truncated)
     t = table.columns.pop(tcol)
     return RawTable(
         path=table.path,

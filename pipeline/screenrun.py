@@ -30,6 +30,7 @@ amplitudes are not read from them).
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 from dataclasses import dataclass, field
 
@@ -40,11 +41,11 @@ from vscreen.identification.filters import (
     lowpass,
     undo_first_order_lowpass,
 )
-from vscreen.identification.kinematics import phi_eq10, phi_rigid_fit
+from vscreen.identification.kinematics import phi_eq10, rigid_fit_matrix
 from vscreen.identification.metrics import j_tl, trajectory_ellipse
 from vscreen.pipeline.damper import _check_clipping, _fill_nan, amplitude, dominant_frequency
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
-from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
+from vscreen.pipeline.rawio import RawFormatError, read_raw
 
 __all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
 
@@ -59,9 +60,9 @@ class SensorSignals:
 
     sensor: Accelerometer
     zero_v: tuple[float, float]
-    acc: tuple[np.ndarray, np.ndarray]
-    disp: tuple[np.ndarray, np.ndarray]
-    """4 Hz high-pass displacements [m]."""
+    acc: tuple[np.ndarray, np.ndarray] | None
+    disp: tuple[np.ndarray, np.ndarray] | None
+    """4 Hz high-pass displacements [m]; None once handed to a sink."""
     spikes: int
 
 
@@ -88,7 +89,7 @@ class ScreenRecord:
     """A processed screen run."""
 
     run: ScreenRun
-    raw: RawTable
+    time: np.ndarray
     fs: float
     sensors: tuple[SensorSignals, ...]
     acc_a: tuple[np.ndarray, np.ndarray]
@@ -144,9 +145,19 @@ def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int
     return a, b, "detected from the frequency plateau"
 
 
-def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
-    """Read, check, calibrate and condition one screen run."""
+def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenRecord:
+    """Read, check, calibrate and condition one screen run.
+
+    Parameters
+    ----------
+    sink : optional callable ``sink(kind, *arrays)`` that receives the raw table
+        (``"raw", table``) and each sensor's signals as soon as they exist
+        (``"sensor", signals``), e.g. to write them to a store; the record then
+        keeps neither, so memory stays bounded by a few channels for long logs.
+    """
     raw = read_raw(run.file, run.format)
+    if sink is not None:
+        sink("raw", raw)
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     lg = manifest.logger
@@ -170,20 +181,27 @@ def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
             raise ManifestError(
                 f"{run.file}: screen_run {run.name!r}: rest_s covers fewer than 0.1 s of samples"
             )
-    sensors = []
+    sensors: list[SensorSignals] = []
+    pos = np.array([s.position_m for s in manifest.accelerometers])
+    n_s = len(pos)
+    W = rigid_fit_matrix(pos)
+    front, rear = int(np.argmax(pos[:, 0])), int(np.argmin(pos[:, 0]))
+    x_ends: dict[int, np.ndarray | None] = {}
+    acc_sum = disp_sum = phi_fit = None
     for s in manifest.accelerometers:
         chans = []
         for axis, name in (("x", s.channel_x), ("y", s.channel_y)):
+            if name in used:
+                raise ManifestError(f"{manifest.path}: channel {name!r} is assigned twice")
             if name not in raw.columns:
                 raise ManifestError(
                     f"{run.file}: accelerometer {s.id!r}: channel {name!r} "
                     f"(axis {axis}) not in the file (it has "
                     f"{', '.join(raw.columns)})"
                 )
-            if name in used:
-                raise ManifestError(f"{manifest.path}: channel {name!r} is assigned twice")
             used.add(name)
-            v = _fill_nan(raw.columns[name], name, raw, warnings)
+            col = raw.columns.pop(name) if sink is not None else raw.columns[name]
+            v = _fill_nan(col, name, raw, warnings)
             _check_clipping(v, name, raw, warnings)
             lo, hi = lg.adc_range_v
             if v.min() < lo - 0.01 or v.max() > hi + 0.01:
@@ -220,13 +238,15 @@ def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
                 )
         gx = s.sign_x * (chans[0] - vx0) / sens * G0
         gy = s.sign_y * (chans[1] - vy0) / sens * G0
+        del chans
         ax = gx * math.cos(mu) - gy * math.sin(mu)
         az = gx * math.sin(mu) + gy * math.cos(mu)
+        del gx, gy
         if rest is not None:
-            ax = ax - np.mean(ax[rest])
-            az = az - np.mean(az[rest])
+            ax -= np.mean(ax[rest])
+            az -= np.mean(az[rest])
         else:
-            az = az - G0
+            az -= G0
         spikes = _count_spikes(ax, az, fs)
         if spikes:
             warnings.append(
@@ -236,21 +256,41 @@ def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
         if s.aa_filter_hz is not None:  # the board's RC filter, undone in-band
             ax = undo_first_order_lowpass(lowpass(ax, fs, 50.0), fs, s.aa_filter_hz)
             az = undo_first_order_lowpass(lowpass(az, fs, 50.0), fs, s.aa_filter_hz)
-        _, _, dx = double_integrate(ax, fs, TIME_DOMAIN)
-        _, _, dz = double_integrate(az, fs, TIME_DOMAIN)
-        sensors.append(
-            SensorSignals(sensor=s, zero_v=(vx0, vy0), acc=(ax, az), disp=(dx, dz), spikes=spikes)
+        dx = double_integrate(ax, fs, TIME_DOMAIN)[2]
+        dz = double_integrate(az, fs, TIME_DOMAIN)[2]
+        # Running sums instead of every sensor's arrays: Eq. (9) is linear, so the
+        # mean of the sensors is the averaged location, and the rigid fit is a
+        # fixed linear combination of all sensors' displacements.
+        j = len(sensors)
+        if j == 0:
+            acc_sum, disp_sum = [ax.copy(), az.copy()], [dx.copy(), dz.copy()]
+            phi_fit = W[2, j] * dx + W[2, n_s + j] * dz
+        else:
+            for acc, new in (
+                (acc_sum[0], ax),
+                (acc_sum[1], az),
+                (disp_sum[0], dx),
+                (disp_sum[1], dz),
+            ):
+                acc += new
+            phi_fit += W[2, j] * dx + W[2, n_s + j] * dz
+        if j in (front, rear):
+            x_ends[j] = dx
+        signals = SensorSignals(
+            sensor=s, zero_v=(vx0, vy0), acc=(ax, az), disp=(dx, dz), spikes=spikes
         )
-    acc_a = tuple(np.mean([sg.acc[k] for sg in sensors], axis=0) for k in range(2))
-    lp_a = tuple(lowpass(acc_a[k], fs, 50.0) for k in range(2))
-    disp_a = tuple(np.mean([sg.disp[k] for sg in sensors], axis=0) for k in range(2))
-    traj_a = tuple(double_integrate(acc_a[k], fs, TRAJECTORY)[2] for k in range(2))
-    pos = np.array([sg.sensor.position_m for sg in sensors])
-    front, rear = int(np.argmax(pos[:, 0])), int(np.argmin(pos[:, 0]))
-    phi10 = phi_eq10(sensors[rear].disp[0], sensors[front].disp[0], *pos[rear], *pos[front])
-    phi_fit = phi_rigid_fit(
-        np.array([sg.disp[0] for sg in sensors]), np.array([sg.disp[1] for sg in sensors]), pos
-    )
+        if sink is not None:
+            sink("sensor", signals)
+            signals = dc.replace(signals, acc=None, disp=None)
+        sensors.append(signals)
+        del ax, az, dx, dz, signals
+    for arr in acc_sum + disp_sum:
+        arr /= n_s
+    traj_a = tuple(double_integrate(acc_sum[k], fs, TRAJECTORY)[2] for k in range(2))
+    lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
+    del acc_sum
+    disp_a = tuple(disp_sum)
+    phi10 = phi_eq10(x_ends[rear], x_ends[front], *pos[rear], *pos[front])
     a, b, how = _nominal_window(lp_a[0], fs, run)
     sl = slice(a, b)
     f0 = dominant_frequency(traj_a[0][sl], fs)
@@ -272,7 +312,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest) -> ScreenRecord:
     )
     return ScreenRecord(
         run=run,
-        raw=raw,
+        time=raw.time,
         fs=fs,
         sensors=tuple(sensors),
         acc_a=lp_a,
