@@ -300,3 +300,56 @@ def test_cli_ingest_error_is_one_line(tmp_path):
     )
     assert proc.returncode == 2
     assert "no campaign manifest" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _plain_damper(tmp_path, t):
+    """A plain-CSV damper record (units in brackets) and its manifest, schedule-segmented."""
+    root = tmp_path / "plain"
+    root.mkdir()
+    x = 0.004 * np.sin(2 * np.pi * 2.0 * t) * ((t > 1) & (t < 5) | (t > 7) & (t < 11))
+    f = 300 * np.cos(2 * np.pi * 2.0 * t) * (1 + 2 * (t > 6)) * (x != 0)
+    rows = "".join(f"{a:.6f},{b * 1e3:.5f},{c:.3f}\n" for a, b, c in zip(t, x, f, strict=True))
+    (root / "rec.csv").write_text("time [s],disp [mm],force [N]\n" + rows)
+    (root / "campaign.toml").write_text(
+        '[[damper_test]]\nname = "plain"\nfile = "rec.csv"\nformat = "csv"\n'
+        'force_channel = "force"\ndisplacement_channel = "disp"\namplitude_mm = 4\n'
+        'frequency_hz = 2\nsegmentation = "schedule"\ncurrents_a = [0.0, 1.0]\n'
+        "schedule_s = [[0.0, 6.0], [6.0, 12.0]]\n"
+    )
+    return root
+
+
+def test_schedule_segmentation_of_plain_csv(tmp_path):
+    res = run_ingest(_plain_damper(tmp_path, np.arange(12000) / 1000.0), tmp_path / "c.h5")
+    segs = res.damper_records[0].segments
+    assert [s.current_a for s in segs] == [0.0, 1.0]
+    assert [round(s.force_amplitude_n) for s in segs] == [300, 900]
+    assert segs[0].amplitude_m == pytest.approx(0.004, rel=0.01)
+
+
+def test_jittery_time_is_an_error(tmp_path):
+    t = np.arange(12000) / 1000.0
+    t[5000:] += 0.0003 * (np.arange(7000) % 2)  # every other step 30 % off
+    with pytest.raises(RawFormatError, match="jittery time base"):
+        run_ingest(_plain_damper(tmp_path, t), tmp_path / "c.h5")
+
+
+def test_cli_twin_json(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "twin",
+            str(tmp_path / "t"),
+            "--seed",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout)
+    assert "campaign.toml" in rec["files"] and "truth/truth.toml" in rec["files"]
