@@ -290,16 +290,8 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     first = size + 1
     warnings: list[str] = []
     sn = cols.pop("Sample Number")  # becomes the time base, not a channel
-    if np.isnan(sn).any():
-        r = int(np.argmax(np.isnan(sn)))
-        raise RawFormatError(f"{where}line {first + r}: no sample number")
+    _check_increasing(sn, "sample number", where, first)
     steps = np.diff(sn)
-    if np.any(steps <= 0):
-        r = int(np.argmax(steps <= 0)) + 1
-        raise RawFormatError(
-            f"{where}line {first + r}: sample number {sn[r]:g} does not "
-            f"increase (previous {sn[r - 1]:g})"
-        )
     if np.any(steps != 1):
         r = int(np.argmax(steps != 1)) + 1
         warnings.append(
@@ -412,18 +404,24 @@ def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
     return table
 
 
+def _check_increasing(x: np.ndarray, what: str, where: str, first_line: int) -> None:
+    """Refuse NaN or non-increasing values of a time base, naming the line."""
+    if np.isnan(x).any():
+        r = int(np.argmax(np.isnan(x)))
+        raise RawFormatError(f"{where}line {first_line + r}: {what} is not a number")
+    bad = np.diff(x) <= 0
+    if bad.any():
+        r = int(np.argmax(bad)) + 1
+        raise RawFormatError(
+            f"{where}line {first_line + r}: {what} {x[r]:.6g} does not increase (previous "
+            f"{x[r - 1]:.6g}); the file is not in time order"
+        )
+
+
 def _check_time(table: RawTable, where: str) -> None:
     t = table.time
-    if np.isnan(t).any():
-        r = int(np.argmax(np.isnan(t)))
-        raise RawFormatError(f"{where}line {table.line(r)}: time is not a number")
+    _check_increasing(t, "time [s]", where, table.first_data_line)
     dt = np.diff(t)
-    if np.any(dt <= 0):
-        r = int(np.argmax(dt <= 0)) + 1
-        raise RawFormatError(
-            f"{where}line {table.line(r)}: time {t[r]:.6g} s does not increase "
-            f"(previous {t[r - 1]:.6g} s); the file is not in time order"
-        )
     med = float(np.median(dt))
     jitter = np.abs(dt - med) > 0.05 * med
     if jitter.any():

@@ -139,7 +139,7 @@ def _sensor_volts(res, l, h, mount, sens, v0x, v0y, noise_v, rng, n_spikes):
     return vx, vy
 
 
-def _screen_run(params, name, t_rest, t_nominal, seed, sensors, rng):
+def _screen_run(params, t_rest, t_nominal, sensors, rng):
     p = dc.replace(params, fs=FS_SIM, numerics=dc.replace(params.numerics, substeps=1.0))
     res = simulate(p, Scenario(t_rest=t_rest, t_nominal=t_nominal))
     b, a = butter(1, 50.0, fs=FS_SIM)  # evaluation board RC filter, bilinear transform
@@ -306,7 +306,7 @@ def write_twin(
     start = datetime(2026, 1, 12, 10, 0, 0)
     steps = len(TWIN_RUNS) + len(MTS_CASES)
     for k, (name, t_rest, t_nom, known) in enumerate(TWIN_RUNS):
-        volts, truth = _screen_run(params, name, t_rest, t_nom, seed, sensors, rng)
+        volts, truth = _screen_run(params, t_rest, t_nom, sensors, rng)
         path = out / "screen" / f"{name}.csv.gz"
         with atomic_path(path) as tmp:
             tmp.write_bytes(_gzip_bytes(_logger_csv(volts, FS_LOG, start + timedelta(hours=k))))
