@@ -134,6 +134,9 @@ def _work():
 def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     """One RK4 step of X and the exact Bouc-Wen update of p, in place.
 
+    The four stages are written out: a loop over them makes numba iterate a
+    tuple of arrays and costs half the speed of the whole integrator.
+
     W is a tuple of work arrays (see :func:`_work`); on return W[1] holds the
     slope at the step start. Returns the motor torques there.
     """
@@ -144,29 +147,55 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     mk, mm = _deriv(
         P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k1
     )
-    for c, k_in, k_out in ((0.5, k1, k2), (0.5, k2, k3), (1.0, k3, k4)):
-        for k in range(8):
-            Xs[k] = X[k] + c * h * k_in[k]
-        _deriv(
-            P,
-            Xs,
-            p,
-            u_n,
-            v_n,
-            c * h,
-            mode,
-            dalpha,
-            motor,
-            prescribed,
-            ps,
-            fmr,
-            falg,
-            flb,
-            fub,
-            M,
-            qdd,
-            k_out,
-        )
+    for k in range(8):
+        Xs[k] = X[k] + 0.5 * h * k1[k]
+    _deriv(
+        P,
+        Xs,
+        p,
+        u_n,
+        v_n,
+        0.5 * h,
+        mode,
+        dalpha,
+        motor,
+        prescribed,
+        ps,
+        fmr,
+        falg,
+        flb,
+        fub,
+        M,
+        qdd,
+        k2,
+    )
+    for k in range(8):
+        Xs[k] = X[k] + 0.5 * h * k2[k]
+    _deriv(
+        P,
+        Xs,
+        p,
+        u_n,
+        v_n,
+        0.5 * h,
+        mode,
+        dalpha,
+        motor,
+        prescribed,
+        ps,
+        fmr,
+        falg,
+        flb,
+        fub,
+        M,
+        qdd,
+        k3,
+    )
+    for k in range(8):
+        Xs[k] = X[k] + h * k3[k]
+    _deriv(
+        P, Xs, p, u_n, v_n, h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k4
+    )
     for k in range(8):
         X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
     if mode != 0:
