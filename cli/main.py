@@ -269,6 +269,49 @@ def ingest(
     typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
 
 
+@app.command()
+@user_errors
+def identify(
+    target: Annotated[str, typer.Option(help="damper (Bouc-Wen per current) | screen")],
+    store: Annotated[
+        Path, typer.Option("--store", help="Campaign store from vscreen ingest.", dir_okay=False)
+    ] = Path("campaign.h5"),
+    free_n: Annotated[
+        bool, typer.Option("--free-n", help="Fit the Bouc-Wen exponent n too.")
+    ] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Identify model parameters from an ingested campaign (Sec. 3.3, 3.6)."""
+    if target == "screen":
+        raise ValueError(
+            "identify --target screen is not available yet: the screen estimator "
+            "is still being built; --target damper works"
+        )
+    if target != "damper":
+        raise ValueError(f"--target: expected damper or screen, got {target!r}")
+    from vscreen.pipeline.identify import identify_damper
+
+    with typer.progressbar(length=1, label="identify damper", file=sys.stderr) as bar:
+        res = identify_damper(
+            store,
+            free_n=free_n,
+            command=shlex.join(["vscreen"] + sys.argv[1:]),
+            progress=lambda done, total: bar.update(1),
+        )
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    for f in res.fits:
+        nr = ", ".join(f"{k} {v:.3f}" for k, v in f.nrmse.items())
+        typer.echo(f"{f.current_a:5.2f} A  NRMSE {nr}")
+        for p in f.parameters.values():
+            flag = "" if p.determined else "  (undetermined)"
+            typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"stored in {res.store} (identification/damper), {res.seconds:.1f} s")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

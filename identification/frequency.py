@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from vscreen.identification import screen as S
 from vscreen.identification.params import ModelParams
 from vscreen.identification.simulator import simulate_prescribed

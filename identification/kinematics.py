@@ -8,6 +8,7 @@ The functions work on floats and on numpy arrays alike.
 from __future__ import annotations
 
 import numpy as np
+
 from vscreen.identification._jit import njit
 
 __all__ = ["point_acceleration", "point_position", "point_velocity"]

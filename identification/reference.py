@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.integrate import solve_ivp
+
 from vscreen.identification import screen as S
 from vscreen.identification._jit import njit
 from vscreen.identification.boucwen import bw_rate

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from vscreen.identification._jit import njit
 from vscreen.identification.motor import (
     MOTOR_AUTO,

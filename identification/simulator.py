@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import literally
+
 from vscreen.identification import screen as S
 from vscreen.identification._jit import njit
 from vscreen.identification.boucwen import bw_path

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import savgol_filter
+
 from vscreen.pipeline.manifest import DamperTest, ManifestError
 from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
 
@@ -259,13 +260,16 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             )
         i0, i1 = a + w[0], a + w[1]
         x = disp[i0:i1]
-        x0 = float(np.median(x)) if test.displacement_offset is None else 0.0
         f = force[i0:i1]
-        f0 = float(np.median(f)) if test.force_offset is None else 0.0
+        freq = dominant_frequency(x, fs)
+        # Offsets: means over whole periods. A median would land on one plateau
+        # of a square-ish MR force (1.2 kN off at 1 A), a partial period biases a mean.
+        whole = max(int(round(int((i1 - i0) * freq / fs) * fs / freq)), 1)
+        x0 = float(np.mean(x[:whole])) if test.displacement_offset is None else 0.0
+        f0 = float(np.mean(f[:whole])) if test.force_offset is None else 0.0
         x = x - x0
         f = f - f0
         v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
-        freq = dominant_frequency(x, fs)
         if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
             warnings.append(
                 f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"

@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import h5py
+
 from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.damper import DamperRecord, process_damper_test
 from vscreen.pipeline.h5store import (

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from vscreen.identification.filters import (
     FilterSettings,
     double_integrate,

@@ -10,6 +10,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import h5py
+
 from vscreen.identification.params import ModelParams
 from vscreen.identification.screen import DAMPER_NAMES
 from vscreen.identification.simulator import (

@@ -30,6 +30,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
+
 from vscreen.identification.boucwen import bw_response
 from vscreen.identification.kinematics import point_position
 from vscreen.identification.params import ModelParams

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
 from vscreen.identification.screen import DAMPER_NAMES  # noqa: E402
 from vscreen.identification.simulator import SimulationResult, SteadyState  # noqa: E402
 from vscreen.pipeline.atomic import atomic_path  # noqa: E402

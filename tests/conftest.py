@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 
 import pytest
+
 from vscreen.identification.params import ModelParams
 from vscreen.identification.simulator import Scenario, simulate, steady_state
 

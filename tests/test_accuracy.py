@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from vscreen.identification.params import ModelParams
 from vscreen.identification.reference import solve_reference
 from vscreen.identification.simulator import Scenario, simulate

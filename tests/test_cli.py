@@ -10,6 +10,7 @@ import sys
 import h5py
 import numpy as np
 import pytest
+
 from vscreen.cli.main import parse_angle
 
 VSCREEN = [sys.executable, "-m", "vscreen.cli.main"]

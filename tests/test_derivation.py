@@ -14,6 +14,7 @@ import functools
 import numpy as np
 import pytest
 import sympy as sp
+
 from vscreen.identification import screen as S
 from vscreen.identification.params import ModelParams
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+
 from vscreen.pipeline.damper import amplitude
 from vscreen.pipeline.h5store import StoreError, file_sha256
 from vscreen.pipeline.ingest import run_ingest

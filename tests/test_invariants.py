@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
+
 from vscreen.identification import screen as S
 from vscreen.identification.boucwen import bw_advance, bw_path, bw_rate, bw_response
 from vscreen.identification.controller import (

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from vscreen.identification.metrics import (
     j_ft,
     j_tl,

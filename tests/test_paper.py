@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+
 from vscreen.identification.frequency import frequency_response
 from vscreen.identification.metrics import mse_ft, trajectory_ellipse
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+
 from vscreen.pipeline.damper import amplitude
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.manifest import ManifestError

@@ -1,0 +1,191 @@
+"""The ``identify`` stage: fit models to a campaign store and store the result.
+
+``--target damper``: the Bouc-Wen model (Eq. 11) per current level, jointly
+over all records at that level, with standard errors, correlations, per-record
+NRMSE, a leave-one-record-out check, and, with three or more levels, a
+current-dependent model. Results go to ``identification/damper`` in the store
+(rewritten atomically: the store is copied, updated and renamed).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from vscreen.identification.bw_fit import (
+    BWFit,
+    DamperRecordData,
+    current_model,
+    fit_bouc_wen,
+)
+from vscreen.pipeline.h5store import StoreError, open_existing, vscreen_version, write_dataset
+
+__all__ = ["DamperIdentification", "identify_damper", "read_damper_records"]
+
+
+@dataclass(frozen=True)
+class DamperIdentification:
+    """What ``vscreen identify --target damper`` did."""
+
+    store: Path
+    fits: tuple[BWFit, ...]
+    holdout: dict[float, dict[str, float]]
+    current_model: dict[str, list[float]] | None
+    warnings: tuple[str, ...]
+    seconds: float
+
+    def to_json(self) -> dict:
+        levels = []
+        for f in self.fits:
+            m = f.model
+            levels.append(
+                {
+                    "current_a": f.current_a,
+                    "parameters": {
+                        k: {
+                            "value": p.value,
+                            "stderr": p.stderr,
+                            "unit": p.unit,
+                            "lower": p.lower,
+                            "upper": p.upper,
+                            "at_bound": p.at_bound,
+                            "determined": p.determined,
+                        }
+                        for k, p in f.parameters.items()
+                    },
+                    "nrmse": f.nrmse,
+                    "holdout_nrmse": self.holdout.get(f.current_a, {}),
+                    "bouc_wen": {
+                        "alpha": m.alpha,
+                        "beta": m.beta,
+                        "A": m.A,
+                        "gamma": m.gamma,
+                        "c": m.c,
+                        "n": m.n,
+                        "scale": "p saturates at 1 (A = alpha + beta)",
+                    },
+                    "force_offset_n": f.force_offset_n,
+                    "correlation": f.correlation.tolist(),
+                    "converged": f.success,
+                }
+            )
+        return {
+            "target": "damper",
+            "store": str(self.store),
+            "levels": levels,
+            "current_model": self.current_model,
+            "warnings": list(self.warnings),
+            "seconds": self.seconds,
+        }
+
+
+def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
+    """Damper segments of a campaign store, grouped by current [A]."""
+    h5 = open_existing(store)
+    if h5 is None:
+        raise StoreError(f"{store}: no such store; run vscreen ingest first")
+    with h5:
+        if h5.attrs.get("kind") != "campaign":
+            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+        if "damper_tests" not in h5 or not len(h5["damper_tests"]):
+            raise StoreError(f"{store}: the store holds no damper tests to identify")
+        out: dict[float, list[DamperRecordData]] = {}
+        for name, g in h5["damper_tests"].items():
+            fs = float(g.attrs["sample_rate_hz"])
+            for seg in g["segments"].values():
+                cur = round(float(seg.attrs["current_a"]), 6)
+                out.setdefault(cur, []).append(
+                    DamperRecordData(
+                        name=name,
+                        x=seg["displacement"][...],
+                        v=seg["velocity"][...],
+                        force=seg["force"][...],
+                        dt=1.0 / fs,
+                        period=int(round(fs / float(seg.attrs["frequency_hz"]))),
+                    )
+                )
+    return dict(sorted(out.items()))
+
+
+def _write(store: Path, result: DamperIdentification, command: str) -> None:
+    tmp = store.with_name(f".{store.name}.identify.tmp")
+    shutil.copy2(store, tmp)
+    try:
+        with h5py.File(tmp, "a") as h5:
+            if "identification/damper" in h5:
+                del h5["identification/damper"]
+            g = h5.require_group("identification").create_group("damper")
+            g.attrs.update(
+                vscreen_version=vscreen_version(),
+                command=command,
+                json=json.dumps(result.to_json()),
+                warnings_json=json.dumps(list(result.warnings)),
+            )
+            recs = read_damper_records(store)
+            for f in result.fits:
+                lg = g.create_group(f"{f.current_a:g}A")
+                lg.attrs["current_a"] = f.current_a
+                for k, p in f.parameters.items():
+                    lg.attrs[f"{k}"] = p.value
+                    lg.attrs[f"{k}_stderr"] = p.stderr
+                    lg.attrs[f"{k}_unit"] = p.unit
+                for rec in recs[f.current_a]:
+                    write_dataset(
+                        lg,
+                        f"{rec.name}_model_force",
+                        f.predict(rec),
+                        "N",
+                        "fitted Bouc-Wen force along the record's motion",
+                    )
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, store)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def identify_damper(
+    store: str | Path = "campaign.h5",
+    free_n: bool = False,
+    offset: bool = True,
+    command: str = "",
+    progress=None,
+) -> DamperIdentification:
+    """Fit Eq. (11) per current level of a campaign store; write and return the result."""
+    store = Path(store)
+    t0 = time.perf_counter()
+    groups = read_damper_records(store)
+    fits, holdout, warnings = [], {}, []
+    for k, (cur, recs) in enumerate(groups.items()):
+        fit = fit_bouc_wen(recs, cur, free_n=free_n, offset=offset)
+        fits.append(fit)
+        warnings += fit.warnings
+        if len(recs) >= 2:  # leave one record out: fit the others, predict it
+            holdout[cur] = {}
+            for j, rec in enumerate(recs):
+                sub = fit_bouc_wen(recs[:j] + recs[j + 1 :], cur, free_n=free_n, offset=offset)
+                pred = sub.predict(rec)
+                holdout[cur][rec.name] = float(
+                    np.sqrt(np.mean((pred - rec.force) ** 2)) / np.std(rec.force)
+                )
+        if progress:
+            progress(k + 1, len(groups))
+    cm = current_model(fits) if len(fits) >= 3 else None
+    result = DamperIdentification(
+        store=store,
+        fits=tuple(fits),
+        holdout=holdout,
+        current_model=cm,
+        warnings=tuple(warnings),
+        seconds=time.perf_counter() - t0,
+    )
+    _write(store, result, command)
+    return result

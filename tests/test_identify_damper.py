@@ -1,0 +1,132 @@
+"""Damper identification: recovery on the twin (tier 2), the real records, bad stores."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from vscreen.identification.boucwen import invariants
+from vscreen.identification.bw_fit import model_at_current
+from vscreen.identification.params import ModelParams
+from vscreen.pipeline.h5store import StoreError
+from vscreen.pipeline.identify import identify_damper
+from vscreen.pipeline.ingest import run_ingest
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+KEYS = {
+    "hysteretic_force": "hysteretic_force_n",
+    "yield_displacement": "yield_displacement_m",
+    "shape": "shape",
+    "viscous": "viscous_ns_per_m",
+}
+
+
+@pytest.fixture(scope="module")
+def twin_fit(tmp_path_factory):
+    store = tmp_path_factory.mktemp("id") / "twin.h5"
+    run_ingest(SAMPLE / "twin", store)
+    return identify_damper(store), store
+
+
+def test_twin_invariants_recovered(twin_fit):
+    res, _ = twin_fit
+    truth = {0.0: ModelParams().damper.lb, 1.0: ModelParams().damper.ub}
+    assert [f.current_a for f in res.fits] == [0.0, 1.0]
+    for f in res.fits:
+        inv = invariants(truth[f.current_a])
+        for name, key in KEYS.items():
+            p = f.parameters[name]
+            if p.determined:
+                assert p.value == pytest.approx(inv[key], rel=0.05), (f.current_a, name)
+    # Table 1's 0 A model yields within one sample: flagged, not printed as precise
+    zero = res.fits[0].parameters["yield_displacement"]
+    assert not zero.determined
+    assert any("0 A: yield displacement" in w for w in res.warnings)
+    assert res.fits[1].parameters["yield_displacement"].determined
+
+
+def test_twin_noise_free_force_within_2_percent(twin_fit):
+    res, store = twin_fit
+    with (
+        h5py.File(SAMPLE / "twin" / "truth" / "truth.h5", "r") as truth,
+        h5py.File(store, "r") as h5,
+    ):
+        for f in res.fits:
+            for name in ("15mm_1p5Hz", "5mm_6Hz", "2mm_20Hz"):
+                seg = next(
+                    s
+                    for s in h5[f"damper_tests/{name}/segments"].values()
+                    if s.attrs["current_a"] == f.current_a
+                )
+                clean = truth[f"damper_tests/{name}/force"][
+                    seg.attrs["row_start"] : seg.attrs["row_stop"]
+                ]
+                model = h5[f"identification/damper/{f.current_a:g}A/{name}_model_force"][...]
+                assert np.sqrt(np.mean((model - clean) ** 2)) <= 0.02 * np.sqrt(np.mean(clean**2))
+
+
+def test_standard_errors_and_correlations(twin_fit):
+    res, _ = twin_fit
+    for f in res.fits:
+        assert f.correlation.shape == (5, 5)
+        np.testing.assert_allclose(np.diag(f.correlation), 1.0, atol=1e-9)
+        for p in f.parameters.values():
+            assert p.stderr >= 0 and np.isfinite(p.stderr)
+
+
+def test_real_campaign(tmp_path):
+    store = tmp_path / "mts.h5"
+    run_ingest(SAMPLE / "mts_utfsm", store)
+    res = identify_damper(store)
+    assert [f.current_a for f in res.fits] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    for f in res.fits:
+        assert all(v < 0.2 for v in f.nrmse.values())  # fitted, per record
+        assert set(res.holdout[f.current_a]) == {"2mm_5Hz", "5mm_3Hz"}
+        assert all(v < 0.5 for v in res.holdout[f.current_a].values())  # predicted
+    # hysteretic force grows with current; the current model interpolates it
+    fh = [f.parameters["hysteretic_force"].value for f in res.fits]
+    assert np.all(np.diff(fh) > 0)
+    mid = model_at_current(res.current_model, 0.6)
+    assert fh[2] < invariants(mid)["hysteretic_force_n"] < fh[3]
+    rec = json.loads(json.dumps(res.to_json()))
+    assert rec["levels"][4]["parameters"]["viscous"]["unit"] == "N s/m"
+
+
+def test_empty_store_is_an_error(tmp_path):
+    store = tmp_path / "c.h5"
+    with h5py.File(store, "w") as h5:
+        h5.attrs["kind"] = "campaign"
+    with pytest.raises(StoreError, match="no damper tests"):
+        identify_damper(store)
+    with pytest.raises(StoreError, match="no such store"):
+        identify_damper(tmp_path / "missing.h5")
+
+
+def test_cli_identify_json_and_errors(twin_fit, tmp_path):
+    _, store = twin_fit
+    cmd = [sys.executable, "-m", "vscreen.cli.main", "identify"]
+    proc = subprocess.run(
+        [*cmd, "--target", "damper", "--store", str(store), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout)
+    assert rec["target"] == "damper" and rec["seconds"] > 0
+    p = rec["levels"][1]["parameters"]["hysteretic_force"]
+    assert set(p) == {"value", "stderr", "unit", "lower", "upper", "at_bound", "determined"}
+    bad = subprocess.run(
+        [*cmd, "--target", "damper", "--store", str(tmp_path / "none.h5")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert bad.returncode == 2 and "no such store" in bad.stderr
+    assert "Traceback" not in bad.stderr
