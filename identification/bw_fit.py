@@ -46,6 +46,7 @@ __all__ = [
     "fit_bouc_wen",
     "from_invariants",
     "current_model",
+    "dissipative_domain",
     "model_at_current",
     "model_force",
 ]
@@ -332,3 +333,34 @@ def model_at_current(coeffs: dict[str, list[float]], current: float) -> BoucWenP
     r = float(np.clip(np.polyval(coeffs["shape"], current), -0.99, 0.99))
     c = max(float(np.polyval(coeffs["viscous"], current)), 0.0)
     return from_invariants(current, max(f_h, 0.0), x_y, r, c)
+
+
+def dissipative_domain(
+    lb: BoucWenParams,
+    ub: BoucWenParams,
+    frequency_hz: float = 18.85,
+    amplitude_m: float = 1.8e-3,
+    cycles: int = 3,
+    fs: float = 20000.0,
+):
+    """Force bounds over one steady cycle of a sinusoidal piston motion (Fig. 21).
+
+    Returns
+    -------
+    dict of arrays over the last cycle: ``time`` [s], ``displacement`` [m],
+    ``velocity`` [m/s], ``force_lb`` and ``force_ub`` [N] (the 0 A and 1 A
+    models of Eq. 13's dissipative domain).
+    """
+    t = np.arange(int(round(cycles * fs / frequency_hz))) / fs
+    w = 2 * np.pi * frequency_hz
+    x, v = amplitude_m * np.sin(w * t), amplitude_m * w * np.cos(w * t)
+    last = t >= t[-1] - 1.0 / frequency_hz
+    f_lb, _ = bw_response(lb, x, v, 1.0 / fs)
+    f_ub, _ = bw_response(ub, x, v, 1.0 / fs)
+    return {
+        "time": t[last] - t[last][0],
+        "displacement": x[last],
+        "velocity": v[last],
+        "force_lb": f_lb[last],
+        "force_ub": f_ub[last],
+    }

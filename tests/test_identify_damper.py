@@ -71,6 +71,16 @@ def test_twin_noise_free_force_within_2_percent(twin_fit):
                 assert np.sqrt(np.mean((model - clean) ** 2)) <= 0.02 * np.sqrt(np.mean(clean**2))
 
 
+def test_dissipative_domain_stored(twin_fit):
+    _, store = twin_fit
+    with h5py.File(store, "r") as h5:
+        dd = h5["identification/damper/dissipative_domain"]
+        f_lb, f_ub, v = dd["force_lb"][...], dd["force_ub"][...], dd["velocity"][...]
+        assert dd.attrs["frequency_hz"] == 18.85
+        assert np.abs(f_ub).max() > 4 * np.abs(f_lb).max()
+        assert np.mean(f_ub * v) < 0 and np.mean(f_lb * v) < 0  # both dissipate
+
+
 def test_standard_errors_and_correlations(twin_fit):
     res, _ = twin_fit
     for f in res.fits:
