@@ -23,6 +23,7 @@ from vscreen.identification.bw_fit import (
     BWFit,
     DamperRecordData,
     current_model,
+    dissipative_domain,
     fit_bouc_wen,
 )
 from vscreen.pipeline.h5store import StoreError, open_existing, vscreen_version, write_dataset
@@ -144,6 +145,24 @@ def _write(store: Path, result: DamperIdentification, command: str) -> None:
                         "N",
                         "fitted Bouc-Wen force along the record's motion",
                     )
+            if len(result.fits) >= 2:  # Fig. 21: the lowest and highest current bound it
+                dd = g.create_group("dissipative_domain")
+                dd.attrs.update(
+                    frequency_hz=18.85,
+                    amplitude_m=1.8e-3,
+                    lower_current_a=result.fits[0].current_a,
+                    upper_current_a=result.fits[-1].current_a,
+                )
+                dom = dissipative_domain(result.fits[0].model, result.fits[-1].model)
+                units = {
+                    "time": "s",
+                    "displacement": "m",
+                    "velocity": "m/s",
+                    "force_lb": "N",
+                    "force_ub": "N",
+                }
+                for key, arr in dom.items():
+                    write_dataset(dd, key, arr, units[key], f"{key}, one steady cycle")
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, store)
