@@ -1,0 +1,139 @@
+"""Exciter speed from measured accelerations, motor switch times and motor friction.
+
+The first part of the screen estimator (Sec. 2.4, 3.3): a 25-s time-domain fit
+of a 19 Hz oscillation fails on phase drift, so the motor is identified from
+the exciter *speed profile* instead, which carries no phase:
+
+1. speed: the averaged acceleration of a single-exciter screen rotates with
+   the exciter (circular trajectory), so the unwrapped angle of (a_x, a_z)
+   differentiated (Savitzky-Golay) is the exciter speed, wherever the
+   vibration is well above noise and away from the resonance passages (where
+   the riddle rings at its own frequencies);
+2. switch times: the speed profile is flat in the nominal phase and falls
+   linearly after switch-off (only friction acts): the kink of a hinge fit is
+   t_off; t_on is the start-up ramp extrapolated back to zero speed;
+3. motor friction f_alpha_m: the simulated run-down (the model with this
+   f_alpha_m, switched off at t_off) is matched to the measured speed where it
+   is reliable (7 Hz to 1 Hz below nominal), by a bounded scalar search.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.signal import savgol_filter
+
+from vscreen.identification.params import ModelParams
+from vscreen.identification.simulator import Scenario, simulate
+
+__all__ = ["MotorFit", "exciter_speed", "fit_motor_friction", "switch_times"]
+
+
+def exciter_speed(
+    ax: np.ndarray, az: np.ndarray, fs: float, min_acc: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exciter frequency [Hz] from the rotation of the acceleration vector.
+
+    Returns
+    -------
+    frequency [Hz] (absolute value), and a mask where the acceleration exceeds
+    ``min_acc`` [m/s^2] (elsewhere the estimate is noise).
+    """
+    ang = np.unwrap(np.arctan2(az, ax))
+    w = savgol_filter(ang, max(int(0.1 * fs) | 1, 5), 2, deriv=1, delta=1.0 / fs)
+    return np.abs(w) / (2 * math.pi), np.hypot(ax, az) > min_acc
+
+
+def switch_times(
+    t: np.ndarray, f: np.ndarray, ok: np.ndarray, nominal: tuple[float, float]
+) -> tuple[float, float, float]:
+    """Motor switch-on and switch-off times [s] and the nominal frequency [Hz].
+
+    ``nominal``: a window [s] inside the steady nominal phase.
+    """
+    sel = (t >= nominal[0]) & (t <= nominal[1]) & ok
+    f_n = float(np.median(f[sel]))
+    # switch-off: a line through the early run-down (1-6 Hz below nominal) meets f_n
+    after = (t > nominal[1]) & ok & (f < f_n - 1.0) & (f > f_n - 6.0)
+    first = np.flatnonzero(after)
+    if first.size < 10:
+        raise ValueError("no run-down found after the nominal window")
+    run = first[first < first[0] + int(3 * (1 / np.median(np.diff(t))))]
+    slope, icpt = np.polyfit(t[run], f[run], 1)
+    t_off = (f_n - icpt) / slope
+    # switch-on: the ramp between 40 % and 70 % of nominal, back to zero speed
+    before = (t < nominal[0]) & ok & (f > 0.4 * f_n) & (f < 0.7 * f_n)
+    if np.count_nonzero(before) < 10:
+        raise ValueError("no start-up found before the nominal window")
+    s_on, i_on = np.polyfit(t[before], f[before], 1)
+    return float(-i_on / s_on), float(t_off), f_n
+
+
+@dataclass(frozen=True)
+class MotorFit:
+    """Identified motor friction and switch times."""
+
+    f_alpha_m: float
+    """Rotary dry friction at the motor [N m]."""
+    f_alpha_m_stderr: float
+    t_on: float
+    t_off: float
+    nominal_frequency_hz: float
+    rms_speed_error_hz: float
+    window_hz: tuple[float, float]
+
+
+def fit_motor_friction(
+    params: ModelParams,
+    t: np.ndarray,
+    f: np.ndarray,
+    ok: np.ndarray,
+    nominal: tuple[float, float],
+    bounds=(0.2, 10.0),
+) -> MotorFit:
+    """Fit f_alpha_m by matching the simulated run-down speed to the measured one."""
+    t_on, t_off, f_n = switch_times(t, f, ok, nominal)
+    lo, hi = 7.0, f_n - 1.0
+    sel = (t > t_off) & ok & (f > lo) & (f < hi)
+    t_sel, f_sel = t[sel], f[sel]
+    t_rest = max(t_on, 0.0)
+
+    def speed_rms(fam: float) -> tuple[float, np.ndarray]:
+        p = dc.replace(params, motor=dc.replace(params.motor, f_alpha_m=float(fam)))
+        sc = Scenario(
+            t_rest=t_rest,
+            t_startup=0.0,
+            t_nominal=t_off - t_rest,
+            t_rundown_max=t[-1] - t_off + 0.5,
+        )
+        res = simulate(p, sc)
+        # align on the switch-off: compare the run-down shapes, not the times
+        f_sim = np.interp(t_sel - t_off + res.t_off, res.t, res.exciter_speed / (2 * math.pi))
+        return float(np.sqrt(np.mean((f_sim - f_sel) ** 2))), f_sim
+
+    opt = minimize_scalar(
+        lambda v: speed_rms(v)[0], bounds=bounds, method="bounded", options={"xatol": 1e-4}
+    )
+    fam = float(opt.x)
+    # standard error from the curvature of the sum of squares (n_eff: the speed is
+    # smoothed over 0.1 s, so about 10 independent values per second)
+    h = 0.01 * fam
+    r0, f0 = speed_rms(fam)
+    _, fp = speed_rms(fam + h)
+    jac = (fp - f0) / h
+    n_eff = max((t_sel[-1] - t_sel[0]) * 10.0, 1.0)
+    sigma2 = r0**2 * f_sel.size / max(n_eff - 1, 1)
+    se = math.sqrt(sigma2 / max(float(np.dot(jac, jac)) * n_eff / f_sel.size, 1e-300))
+    return MotorFit(
+        f_alpha_m=fam,
+        f_alpha_m_stderr=se,
+        t_on=t_on,
+        t_off=t_off,
+        nominal_frequency_hz=f_n,
+        rms_speed_error_hz=r0,
+        window_hz=(lo, hi),
+    )
