@@ -1,0 +1,76 @@
+"""Tier 2: suspension and motor parameters recovered from the twin's run-down."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+from pathlib import Path
+
+import h5py
+import pytest
+
+from vscreen.identification.params import ModelParams
+from vscreen.identification.screen_fit import fit_screen
+from vscreen.identification.simulator import Scenario, simulate, steady_state
+from vscreen.pipeline.ingest import run_ingest
+
+TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
+TOL = {"k_sx": 0.03, "k_sz": 0.03, "c_xs": 0.15, "c_zs": 0.15, "f_alpha_m": 0.05}
+
+
+@pytest.fixture(scope="module")
+def run1(tmp_path_factory):
+    path = tmp_path_factory.mktemp("s") / "twin.h5"
+    run_ingest(TWIN, path)
+    with h5py.File(path, "r") as h5:
+        g = h5["screen_runs/run1"]
+        data = {
+            k: g[v][...]
+            for k, v in (
+                ("t", "raw/time"),
+                ("ax", "averaged/acc_x"),
+                ("az", "averaged/acc_z"),
+                ("x", "averaged/x_a"),
+                ("z", "averaged/z_a"),
+            )
+        }
+        data["summary"] = json.loads(g.attrs["summary_json"])
+    return data
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("factor", [0.7, 1.3])
+def test_recovers_suspension_and_motor(run1, factor):
+    true = ModelParams()
+    s = true.screen
+    start = dc.replace(
+        true,
+        screen=dc.replace(
+            s,
+            k_sx=factor * s.k_sx,
+            k_sz=factor * s.k_sz,
+            c_xs=factor * s.c_xs,
+            c_zs=factor * s.c_zs,
+        ),
+        motor=dc.replace(true.motor, f_alpha_m=factor * true.motor.f_alpha_m),
+    )
+    fit = fit_screen(
+        start,
+        run1["t"],
+        run1["ax"],
+        run1["az"],
+        run1["x"],
+        run1["z"],
+        tuple(run1["summary"]["window_s"]),
+    )
+    truth = {
+        **{k: getattr(s, k) for k in ("k_sx", "k_sz", "c_xs", "c_zs")},
+        "f_alpha_m": true.motor.f_alpha_m,
+    }
+    for name, tol in TOL.items():
+        assert fit.values[name] == pytest.approx(truth[name], rel=tol), name
+        assert fit.stderr[name] > 0
+    # the identified model reproduces the measured nominal amplitude
+    ss = steady_state(simulate(fit.params, Scenario(kind="nominal", t_nominal=6.0)))
+    assert ss.amplitude_x_mm == pytest.approx(run1["summary"]["amplitude_x_mm"], rel=0.03)
+    assert ss.amplitude_z_mm == pytest.approx(run1["summary"]["amplitude_z_mm"], rel=0.03)
