@@ -279,17 +279,35 @@ def identify(
     free_n: Annotated[
         bool, typer.Option("--free-n", help="Fit the Bouc-Wen exponent n too.")
     ] = False,
+    params: ParamsOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Identify model parameters from an ingested campaign (Sec. 3.3, 3.6)."""
-    if target == "screen":
-        raise ValueError(
-            "identify --target screen is not available yet: the screen estimator "
-            "is still being built; --target damper works"
-        )
-    if target != "damper":
+    if target not in ("damper", "screen"):
         raise ValueError(f"--target: expected damper or screen, got {target!r}")
-    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.identify import identify_damper, identify_screen
+
+    if target == "screen":
+        from vscreen.identification.params import ModelParams
+        from vscreen.pipeline.paramfile import load_params
+
+        model = load_params(params) if params else ModelParams()
+        with typer.progressbar(length=1, label="identify screen", file=sys.stderr) as bar:
+            res = identify_screen(
+                store,
+                model,
+                command=shlex.join(["vscreen"] + sys.argv[1:]),
+                progress=lambda done, total: bar.update(1),
+            )
+        if as_json:
+            _emit_json(res.to_json())
+            return
+        for key, p in res.parameters.items():
+            typer.echo(f"{key:<10} {p['value']:12.5g} +- {p['stderr']:.2g} {p['unit']}")
+        for w in res.warnings:
+            typer.echo(f"warning: {w}", err=True)
+        typer.echo(f"stored in {res.store} (identification/screen), {res.seconds:.1f} s")
+        return
 
     with typer.progressbar(length=1, label="identify damper", file=sys.stderr) as bar:
         res = identify_damper(

@@ -9,6 +9,7 @@ current-dependent model. Results go to ``identification/damper`` in the store
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -26,9 +27,18 @@ from vscreen.identification.bw_fit import (
     dissipative_domain,
     fit_bouc_wen,
 )
+from vscreen.identification.params import ModelParams
+from vscreen.identification.screen_fit import ScreenFit, fit_screen
+from vscreen.identification.simulator import Scenario, simulate
 from vscreen.pipeline.h5store import StoreError, open_existing, vscreen_version, write_dataset
 
-__all__ = ["DamperIdentification", "identify_damper", "read_damper_records"]
+__all__ = [
+    "DamperIdentification",
+    "ScreenIdentification",
+    "identify_damper",
+    "identify_screen",
+    "read_damper_records",
+]
 
 
 @dataclass(frozen=True)
@@ -115,60 +125,67 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
     return dict(sorted(out.items()))
 
 
-def _write(store: Path, result: DamperIdentification, command: str) -> None:
+@contextlib.contextmanager
+def _rewrite(store: Path, target: str):
+    """Yield a fresh ``identification/<target>`` group of a copy of the store, then
+    replace the store with the copy (atomic: an interrupted run leaves it as it was)."""
     tmp = store.with_name(f".{store.name}.identify.tmp")
     shutil.copy2(store, tmp)
     try:
         with h5py.File(tmp, "a") as h5:
-            if "identification/damper" in h5:
-                del h5["identification/damper"]
-            g = h5.require_group("identification").create_group("damper")
-            g.attrs.update(
-                vscreen_version=vscreen_version(),
-                command=command,
-                json=json.dumps(result.to_json()),
-                warnings_json=json.dumps(list(result.warnings)),
-            )
-            recs = read_damper_records(store)
-            for f in result.fits:
-                lg = g.create_group(f"{f.current_a:g}A")
-                lg.attrs["current_a"] = f.current_a
-                for k, p in f.parameters.items():
-                    lg.attrs[f"{k}"] = p.value
-                    lg.attrs[f"{k}_stderr"] = p.stderr
-                    lg.attrs[f"{k}_unit"] = p.unit
-                for rec in recs[f.current_a]:
-                    write_dataset(
-                        lg,
-                        f"{rec.name}_model_force",
-                        f.predict(rec),
-                        "N",
-                        "fitted Bouc-Wen force along the record's motion",
-                    )
-            if len(result.fits) >= 2:  # Fig. 21: the lowest and highest current bound it
-                dd = g.create_group("dissipative_domain")
-                dd.attrs.update(
-                    frequency_hz=18.85,
-                    amplitude_m=1.8e-3,
-                    lower_current_a=result.fits[0].current_a,
-                    upper_current_a=result.fits[-1].current_a,
-                )
-                dom = dissipative_domain(result.fits[0].model, result.fits[-1].model)
-                units = {
-                    "time": "s",
-                    "displacement": "m",
-                    "velocity": "m/s",
-                    "force_lb": "N",
-                    "force_ub": "N",
-                }
-                for key, arr in dom.items():
-                    write_dataset(dd, key, arr, units[key], f"{key}, one steady cycle")
+            if f"identification/{target}" in h5:
+                del h5[f"identification/{target}"]
+            yield h5.require_group("identification").create_group(target)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, store)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _write(store: Path, result: DamperIdentification, command: str) -> None:
+    with _rewrite(store, "damper") as g:
+        g.attrs.update(
+            vscreen_version=vscreen_version(),
+            command=command,
+            json=json.dumps(result.to_json()),
+            warnings_json=json.dumps(list(result.warnings)),
+        )
+        recs = read_damper_records(store)
+        for f in result.fits:
+            lg = g.create_group(f"{f.current_a:g}A")
+            lg.attrs["current_a"] = f.current_a
+            for k, p in f.parameters.items():
+                lg.attrs[f"{k}"] = p.value
+                lg.attrs[f"{k}_stderr"] = p.stderr
+                lg.attrs[f"{k}_unit"] = p.unit
+            for rec in recs[f.current_a]:
+                write_dataset(
+                    lg,
+                    f"{rec.name}_model_force",
+                    f.predict(rec),
+                    "N",
+                    "fitted Bouc-Wen force along the record's motion",
+                )
+        if len(result.fits) >= 2:  # Fig. 21: the lowest and highest current bound it
+            dd = g.create_group("dissipative_domain")
+            dd.attrs.update(
+                frequency_hz=18.85,
+                amplitude_m=1.8e-3,
+                lower_current_a=result.fits[0].current_a,
+                upper_current_a=result.fits[-1].current_a,
+            )
+            dom = dissipative_domain(result.fits[0].model, result.fits[-1].model)
+            units = {
+                "time": "s",
+                "displacement": "m",
+                "velocity": "m/s",
+                "force_lb": "N",
+                "force_ub": "N",
+            }
+            for key, arr in dom.items():
+                write_dataset(dd, key, arr, units[key], f"{key}, one steady cycle")
 
 
 def identify_damper(
@@ -207,4 +224,149 @@ def identify_damper(
         seconds=time.perf_counter() - t0,
     )
     _write(store, result, command)
+    return result
+
+
+@dataclass(frozen=True)
+class ScreenIdentification:
+    """What ``vscreen identify --target screen`` did."""
+
+    store: Path
+    runs: dict[str, ScreenFit]
+    parameters: dict[str, dict]
+    warnings: tuple[str, ...]
+    seconds: float
+
+    def to_json(self) -> dict:
+        return {
+            "target": "screen",
+            "store": str(self.store),
+            "parameters": self.parameters,
+            "runs": [
+                {
+                    "name": name,
+                    "t_motor_on_s": f.t_on,
+                    "t_motor_off_s": f.t_off,
+                    "values": f.values,
+                    "stderr": f.stderr,
+                    "converged": f.success,
+                }
+                for name, f in self.runs.items()
+            ],
+            "warnings": list(self.warnings),
+            "seconds": self.seconds,
+        }
+
+
+_SCREEN_UNITS = {"k_sx": "N/m", "k_sz": "N/m", "c_xs": "N s/m", "c_zs": "N s/m", "f_alpha_m": "N m"}
+
+
+def identify_screen(
+    store: str | Path = "campaign.h5",
+    params: ModelParams | None = None,
+    command: str = "",
+    progress=None,
+) -> ScreenIdentification:
+    """Fit the suspension and motor friction to every screen run of a store.
+
+    ``params`` gives the fixed parameters (masses, inertias, geometry, motor
+    curve) and the starting values of the fitted ones; Table 1 by default.
+    Runs are combined by inverse-variance weighting.
+    """
+    store = Path(store)
+    params = params or ModelParams()
+    t0 = time.perf_counter()
+    h5 = open_existing(store)
+    if h5 is None:
+        raise StoreError(f"{store}: no such store; run vscreen ingest first")
+    runs_data = {}
+    with h5:
+        if h5.attrs.get("kind") != "campaign":
+            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+        if "screen_runs" not in h5 or not len(h5["screen_runs"]):
+            raise StoreError(f"{store}: the store holds no screen runs to identify")
+        for name, g in h5["screen_runs"].items():
+            if abs(float(g.attrs["sample_rate_hz"]) - params.fs) > 1e-6 * params.fs:
+                raise StoreError(
+                    f"{store}: run {name} is sampled at "
+                    f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at "
+                    f"{params.fs:g} Hz (set fs in the parameter file)"
+                )
+            runs_data[name] = (
+                g["raw/time"][...],
+                g["averaged/acc_x"][...],
+                g["averaged/acc_z"][...],
+                g["averaged/x_a"][...],
+                g["averaged/z_a"][...],
+                tuple(json.loads(g.attrs["summary_json"])["window_s"]),
+            )
+    fits, warnings = {}, []
+    for k, (name, (t, ax, az, x, z, window)) in enumerate(runs_data.items()):
+        try:
+            fits[name] = fit_screen(params, t, ax, az, x, z, window)
+        except ValueError as exc:
+            raise StoreError(
+                f"{store}: run {name}: {exc} (needs start-up, nominal phase and run-down)"
+            ) from None
+        if not fits[name].success:
+            warnings.append(f"run {name}: least squares did not converge")
+        if progress:
+            progress(k + 1, len(runs_data))
+    combined = {}
+    for key, unit in _SCREEN_UNITS.items():
+        v = np.array([f.values[key] for f in fits.values()])
+        se = np.array([f.stderr[key] for f in fits.values()])
+        w = 1.0 / np.maximum(se, 1e-12 * np.abs(v)) ** 2
+        value = float(np.sum(w * v) / np.sum(w))
+        err = float(1.0 / np.sqrt(np.sum(w)))
+        if v.size > 1:  # the runs' scatter, when larger than their stated errors
+            err = max(err, float(np.std(v, ddof=1) / np.sqrt(v.size)))
+        start = getattr(params.screen, key, None) if key != "f_alpha_m" else params.motor.f_alpha_m
+        lower, upper = start / 3.0, start * 3.0
+        at_bound = bool(min(abs(value - lower), abs(value - upper)) < 1e-6 * value)
+        if at_bound:
+            warnings.append(f"{key} stuck at its bound ({value:.4g} {unit})")
+        combined[key] = {
+            "value": value,
+            "stderr": err,
+            "unit": unit,
+            "lower": lower,
+            "upper": upper,
+            "at_bound": at_bound,
+        }
+    warnings.append(
+        "c_phi and f_phi are not identified yet: held at their parameter-file (Table 1) values"
+    )
+    result = ScreenIdentification(
+        store=store,
+        runs=fits,
+        parameters=combined,
+        warnings=tuple(warnings),
+        seconds=time.perf_counter() - t0,
+    )
+    with _rewrite(store, "screen") as g:
+        g.attrs.update(
+            vscreen_version=vscreen_version(),
+            command=command,
+            json=json.dumps(result.to_json()),
+            warnings_json=json.dumps(list(result.warnings)),
+        )
+        for name, f in fits.items():
+            sim = simulate(
+                f.params,
+                Scenario(
+                    t_rest=max(f.t_on, 0.0),
+                    t_startup=0.0,
+                    t_nominal=f.t_off - max(f.t_on, 0.0),
+                    t_rundown_max=float(runs_data[name][0][-1]) - f.t_off + 0.5,
+                ),
+            )
+            xa, za = sim.point_position(f.params.l_a, f.params.h_a)
+            rg = g.create_group(f"runs/{name}")
+            write_dataset(rg, "time", sim.t, "s", "simulated with the identified model")
+            write_dataset(rg, "x_a", xa - np.mean(xa), "m", "simulated x at (l_a, h_a)")
+            write_dataset(rg, "z_a", za - np.mean(za), "m", "simulated z at (l_a, h_a)")
+            write_dataset(
+                rg, "phi_s", sim.X[:, 2] - np.mean(sim.X[:, 2]), "rad", "simulated riddle angle"
+            )
     return result

@@ -140,3 +140,48 @@ def test_cli_identify_json_and_errors(twin_fit, tmp_path):
     )
     assert bad.returncode == 2 and "no such store" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+@pytest.mark.slow
+def test_cli_identify_screen_json(tmp_path):
+    store = tmp_path / "twin.h5"
+    run_ingest(SAMPLE / "twin", store)
+    params = tmp_path / "start.toml"  # starting values 30 % below Table 1
+    params.write_text(
+        "[screen]\nk_sx = 31476.2\nk_sz = 39965.8\nc_xs = 560\nc_zs = 560\n"
+        "[motor]\nf_alpha_m = 1.568\n"
+    )
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "identify",
+            "--target",
+            "screen",
+            "--store",
+            str(store),
+            "--params",
+            str(params),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout)
+    truth = ModelParams()
+    assert rec["parameters"]["k_sx"]["value"] == pytest.approx(truth.screen.k_sx, rel=0.03)
+    assert rec["parameters"]["f_alpha_m"]["value"] == pytest.approx(2.24, rel=0.05)
+    assert set(rec["parameters"]["c_zs"]) == {
+        "value",
+        "stderr",
+        "unit",
+        "lower",
+        "upper",
+        "at_bound",
+    }
+    assert len(rec["runs"]) == 3 and rec["seconds"] < 300
+    with h5py.File(store, "r") as h5:
+        assert h5["identification/screen/runs/run1/x_a"].attrs["unit"] == "m"
