@@ -126,8 +126,9 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
 
 
 @contextlib.contextmanager
-def _rewrite(store: Path, target: str):
-    """Yield a fresh ``identification/<target>`` group of a copy of the store, then
+def _rewrite(store: Path, target: str, result, command: str):
+    """Yield a fresh ``identification/<target>`` group of a copy of the store (with the
+    result's JSON record, warnings, version and command line as attributes), then
     replace the store with the copy (atomic: an interrupted run leaves it as it was)."""
     tmp = store.with_name(f".{store.name}.identify.tmp")
     shutil.copy2(store, tmp)
@@ -135,7 +136,14 @@ def _rewrite(store: Path, target: str):
         with h5py.File(tmp, "a") as h5:
             if f"identification/{target}" in h5:
                 del h5[f"identification/{target}"]
-            yield h5.require_group("identification").create_group(target)
+            g = h5.require_group("identification").create_group(target)
+            g.attrs.update(
+                vscreen_version=vscreen_version(),
+                command=command,
+                json=json.dumps(result.to_json()),
+                warnings_json=json.dumps(list(result.warnings)),
+            )
+            yield g
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, store)
@@ -144,15 +152,13 @@ def _rewrite(store: Path, target: str):
             tmp.unlink()
 
 
-def _write(store: Path, result: DamperIdentification, command: str) -> None:
-    with _rewrite(store, "damper") as g:
-        g.attrs.update(
-            vscreen_version=vscreen_version(),
-            command=command,
-            json=json.dumps(result.to_json()),
-            warnings_json=json.dumps(list(result.warnings)),
-        )
-        recs = read_damper_records(store)
+def _write(
+    store: Path,
+    result: DamperIdentification,
+    command: str,
+    recs: dict[float, list[DamperRecordData]],
+) -> None:
+    with _rewrite(store, "damper", result, command) as g:
         for f in result.fits:
             lg = g.create_group(f"{f.current_a:g}A")
             lg.attrs["current_a"] = f.current_a
@@ -223,7 +229,7 @@ def identify_damper(
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
     )
-    _write(store, result, command)
+    _write(store, result, command, groups)
     return result
 
 
@@ -344,13 +350,7 @@ def identify_screen(
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
     )
-    with _rewrite(store, "screen") as g:
-        g.attrs.update(
-            vscreen_version=vscreen_version(),
-            command=command,
-            json=json.dumps(result.to_json()),
-            warnings_json=json.dumps(list(result.warnings)),
-        )
+    with _rewrite(store, "screen", result, command) as g:
         for name, f in fits.items():
             sim = simulate(
                 f.params,
