@@ -21,7 +21,13 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from vscreen.pipeline.manifest import DamperTest, ManifestError
-from vscreen.pipeline.rawio import RawFormatError, RawTable, read_raw
+from vscreen.pipeline.rawio import (
+    RawFormatError,
+    RawTable,
+    check_clipping,
+    read_raw,
+    repair_nan,
+)
 
 __all__ = ["DamperRecord", "DamperSegment", "amplitude", "process_damper_test"]
 
@@ -102,49 +108,6 @@ def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
     return raw.columns[name]
 
 
-def _fill_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
-    bad = np.isnan(x)
-    if not bad.any():
-        return x
-    rows = np.flatnonzero(bad)
-    runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
-    if rows.size > 0.001 * x.size or max(len(r) for r in runs) > 3:
-        raise RawFormatError(
-            f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
-            f"{rows.size} NaN samples, too many to repair"
-        )
-    good = ~bad
-    x = x.copy()
-    x[bad] = np.interp(rows, np.flatnonzero(good), x[good])
-    lines = ", ".join(str(raw.line(int(r))) for r in rows[:10])
-    warnings.append(
-        f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
-        f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated"
-    )
-    return x
-
-
-def _check_clipping(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> None:
-    """Flat runs at the extremes are a saturated channel (rail or range limit)."""
-    for value, side in ((x.max(), "upper"), (x.min(), "lower")):
-        at = x == value
-        if at.sum() < max(5, 0.001 * x.size):
-            continue
-        longest = max(
-            len(r)
-            for r in np.split(
-                np.flatnonzero(at), np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1
-            )
-        )
-        if longest >= 3:
-            r = int(np.argmax(at))
-            raise RawFormatError(
-                f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
-                f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
-                "test saturated the sensor or the logger range"
-            )
-
-
 def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
     bounds = []
     start = 0
@@ -201,8 +164,8 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             f"{fs:g} Hz, the manifest says sample_rate_hz = "
             f"{test.sample_rate_hz:g}"
         )
-    fraw = _fill_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
-    xraw = _fill_nan(
+    fraw = repair_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
+    xraw = repair_nan(
         _column(raw, test.displacement_channel, test), test.displacement_channel, raw, warnings
     )
     if test.force_channel == test.displacement_channel or np.array_equal(fraw, xraw):
@@ -211,7 +174,7 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             "channels carry identical data (duplicated channel?)"
         )
     for name, col in ((test.force_channel, fraw), (test.displacement_channel, xraw)):
-        _check_clipping(col, name, raw, warnings)
+        check_clipping(col, name, raw)
     force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
     disp = test.displacement_scale * (xraw - (test.displacement_offset or 0.0))
     period = max(int(round(fs / test.frequency_hz)), 4)

@@ -31,7 +31,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["RawFormatError", "RawTable", "read_raw", "si_factor"]
+__all__ = [
+    "RawFormatError",
+    "RawTable",
+    "check_clipping",
+    "read_raw",
+    "repair_nan",
+    "si_factor",
+]
 
 
 class RawFormatError(ValueError):
@@ -440,3 +447,47 @@ def _check_time(table: RawTable, where: str) -> None:
             )
     if not math.isfinite(med) or med <= 0:
         raise RawFormatError(f"{where}no valid sampling interval")
+
+
+def repair_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
+    """Interpolate a few isolated NaN samples of channel ``name`` (with a warning); refuse many."""
+    bad = np.isnan(x)
+    if not bad.any():
+        return x
+    rows = np.flatnonzero(bad)
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
+    if rows.size > 0.001 * x.size or max(len(r) for r in runs) > 3:
+        raise RawFormatError(
+            f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
+            f"{rows.size} NaN samples, too many to repair"
+        )
+    good = ~bad
+    x = x.copy()
+    x[bad] = np.interp(rows, np.flatnonzero(good), x[good])
+    lines = ", ".join(str(raw.line(int(r))) for r in rows[:10])
+    warnings.append(
+        f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
+        f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated"
+    )
+    return x
+
+
+def check_clipping(x: np.ndarray, name: str, raw: RawTable) -> None:
+    """Flat runs at the extremes are a saturated channel (rail or range limit)."""
+    for value, side in ((x.max(), "upper"), (x.min(), "lower")):
+        at = x == value
+        if at.sum() < max(5, 0.001 * x.size):
+            continue
+        longest = max(
+            len(r)
+            for r in np.split(
+                np.flatnonzero(at), np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1
+            )
+        )
+        if longest >= 3:
+            r = int(np.argmax(at))
+            raise RawFormatError(
+                f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
+                f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
+                "test saturated the sensor or the logger range"
+            )

@@ -44,9 +44,9 @@ from vscreen.identification.filters import (
 )
 from vscreen.identification.kinematics import phi_eq10, rigid_fit_matrix
 from vscreen.identification.metrics import j_tl, trajectory_ellipse
-from vscreen.pipeline.damper import _check_clipping, _fill_nan, amplitude, dominant_frequency
+from vscreen.pipeline.damper import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
-from vscreen.pipeline.rawio import RawFormatError, read_raw
+from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_nan
 
 __all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
 
@@ -202,8 +202,8 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
                 )
             used.add(name)
             col = raw.columns.pop(name) if sink is not None else raw.columns[name]
-            v = _fill_nan(col, name, raw, warnings)
-            _check_clipping(v, name, raw, warnings)
+            v = repair_nan(col, name, raw, warnings)
+            check_clipping(v, name, raw)
             lo, hi = lg.adc_range_v
             if v.min() < lo - 0.01 or v.max() > hi + 0.01:
                 raise RawFormatError(
