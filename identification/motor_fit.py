@@ -100,16 +100,10 @@ def fit_motor_friction(
     lo, hi = 7.0, f_n - 1.0
     sel = (t > t_off) & ok & (f > lo) & (f < hi)
     t_sel, f_sel = t[sel], f[sel]
-    t_rest = max(t_on, 0.0)
+    sc = Scenario.switched(t_on, t_off, float(t[-1]))
 
     def speed_rms(fam: float) -> tuple[float, np.ndarray]:
         p = dc.replace(params, motor=dc.replace(params.motor, f_alpha_m=float(fam)))
-        sc = Scenario(
-            t_rest=t_rest,
-            t_startup=0.0,
-            t_nominal=t_off - t_rest,
-            t_rundown_max=t[-1] - t_off + 0.5,
-        )
         res = simulate(p, sc)
         # align on the switch-off: compare the run-down shapes, not the times
         f_sim = np.interp(t_sel - t_off + res.t_off, res.t, res.exciter_speed / (2 * math.pi))

@@ -15,8 +15,7 @@ go through the same Eq. (8) conditioning as the measurement, and the Hilbert
 envelopes of x_a and z_a over the run-down — normalised by their nominal
 plateau, so that sensor gain errors do not bias the damping — are matched to
 the measured ones together with the run-down speed, by bounded least squares
-in log parameters (:func:`fit_screen`). :func:`fit_structure` is the
-envelope-only fit with the motor held fixed.
+in log parameters (:func:`fit_screen`).
 """
 
 from __future__ import annotations
@@ -34,10 +33,9 @@ from vscreen.identification.kinematics import point_acceleration
 from vscreen.identification.params import ModelParams
 from vscreen.identification.simulator import Scenario, simulate
 
-__all__ = ["ScreenFit", "StructureFit", "envelope", "fit_screen", "fit_structure"]
+__all__ = ["ScreenFit", "envelope", "fit_screen"]
 
 NAMES = ("k_sx", "k_sz", "c_xs", "c_zs")
-UNITS = {"k_sx": "N/m", "k_sz": "N/m", "c_xs": "N s/m", "c_zs": "N s/m"}
 
 
 def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
@@ -47,26 +45,9 @@ def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
     return np.convolve(env, np.ones(n) / n, mode="same")
 
 
-@dataclass(frozen=True)
-class StructureFit:
-    """Identified suspension parameters with standard errors and correlation."""
-
-    values: dict[str, float]
-    stderr: dict[str, float]
-    correlation: np.ndarray
-    rms_envelope_error_m: float
-    params: ModelParams
-    success: bool
-
-
-def _simulated_xz(params: ModelParams, t_on: float, t_off: float, t_end: float):
-    sc = Scenario(
-        t_rest=max(t_on, 0.0),
-        t_startup=0.0,
-        t_nominal=t_off - max(t_on, 0.0),
-        t_rundown_max=t_end - t_off + 0.5,
-    )
-    res = simulate(params, sc)
+def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float):
+    """Replay a run with the model; x_a, z_a through the measurement's Eq. (8) conditioning."""
+    res = simulate(params, Scenario.switched(t_on, t_off, t_end))
     ax, az = point_acceleration(
         params.l_a,
         params.h_a,
@@ -76,92 +57,19 @@ def _simulated_xz(params: ModelParams, t_on: float, t_off: float, t_end: float):
         res.X[:, 6],
         res.qdd[:, 2],
     )
-    fs = params.fs
-    # The same conditioning as the measurement (Eq. 8, 4 Hz): compare like with like.
-    x = double_integrate(ax, fs, FilterSettings(highpass_hz=4.0))[2]
-    z = double_integrate(az, fs, FilterSettings(highpass_hz=4.0))[2]
-    return res.t, x, z
+    x = double_integrate(ax, params.fs, FilterSettings(highpass_hz=4.0))[2]
+    z = double_integrate(az, params.fs, FilterSettings(highpass_hz=4.0))[2]
+    return res, x, z
 
 
-def fit_structure(
-    params: ModelParams,
-    t: np.ndarray,
-    x_meas: np.ndarray,
-    z_meas: np.ndarray,
-    t_on: float,
-    t_off: float,
-    start: ModelParams | None = None,
-) -> StructureFit:
-    """Fit (k_sx, k_sz, c_xs, c_zs) to measured averaged-location displacements.
+def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
+    """Envelope relative to the nominal plateau (the 4.5 s before switch-off).
 
-    Parameters
-    ----------
-    params : everything else (masses, geometry, the identified motor)
-    t, x_meas, z_meas : the run's time [s] and conditioned x_a, z_a [m] (4 Hz)
-    t_on, t_off : identified motor switch times [s]
-    start : starting values (``params`` when None)
+    A sensor's gain error (+-3 % with nominal sensitivities) would otherwise bias
+    the damping that shapes the resonance peaks.
     """
-    fs = params.fs
-    start = start or params
-
-    def normalised(tt, x):
-        # Relative to the nominal plateau: a sensor's gain error (+-3 % with nominal
-        # sensitivities) would otherwise bias the damping that shapes the peaks.
-        env = envelope(x, fs)
-        return env / np.median(env[(tt > t_off - 5.0) & (tt < t_off - 0.5)])
-
-    env_x, env_z = normalised(t, x_meas), normalised(t, z_meas)
-    # The run-down, through the resonances until the riddle is quiet. (The start-up
-    # passage is left out: the identified switch-on time is only good to ~0.1 s.)
-    sel = (t > t_off) & (t < t_off + 7.0)
-    scale = 1.0
-    u0 = np.log([getattr(start.screen, n) for n in NAMES])
-
-    def with_u(u):
-        return dc.replace(
-            params, screen=dc.replace(params.screen, **dict(zip(NAMES, np.exp(u), strict=True)))
-        )
-
-    def residuals(u):
-        ts, xs, zs = _simulated_xz(with_u(u), t_on, t_off, float(t[-1]))
-        ex = np.interp(t[sel], ts, normalised(ts, xs))
-        ez = np.interp(t[sel], ts, normalised(ts, zs))
-        return np.concatenate([ex - env_x[sel], ez - env_z[sel]]) / scale
-
-    lo = u0 - math.log(3.0)
-    hi = u0 + math.log(3.0)
-    ls = least_squares(
-        residuals,
-        u0,
-        bounds=(lo, hi),
-        diff_step=1e-3,
-        x_scale=1.0,
-        xtol=1e-10,
-        ftol=1e-10,
-        max_nfev=200,
-    )
-    vals = np.exp(ls.x)
-    J = ls.jac / vals  # d r / d p
-    # The envelope is smooth over ~0.05 s: about 20 independent values per second.
-    n = ls.fun.size
-    n_eff = max(np.count_nonzero(sel) / fs * 20.0 * 2, len(NAMES) + 1)
-    s2 = float(np.sum(ls.fun**2)) / n * n / (n_eff - len(NAMES))
-    try:
-        cov = np.linalg.inv(J.T @ J) * s2 * n / n_eff
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-        corr = cov / np.outer(se, se)
-    except np.linalg.LinAlgError:
-        se = np.full(len(NAMES), np.inf)
-        corr = np.full((len(NAMES), len(NAMES)), np.nan)
-    fitted = with_u(ls.x)
-    return StructureFit(
-        values=dict(zip(NAMES, vals.tolist(), strict=True)),
-        stderr=dict(zip(NAMES, se.tolist(), strict=True)),
-        correlation=corr,
-        rms_envelope_error_m=float(np.sqrt(np.mean((ls.fun * scale) ** 2))),
-        params=fitted,
-        success=bool(ls.success),
-    )
+    env = envelope(x, fs)
+    return env / np.median(env[(t > t_off - 5.0) & (t < t_off - 0.5)])
 
 
 @dataclass(frozen=True)
@@ -203,11 +111,8 @@ def fit_screen(
     sel = (t > t_off) & (t < t_off + 7.0)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
 
-    def normalised(tt, x):
-        env = envelope(x, fs)
-        return env / np.median(env[(tt > t_off - 5.0) & (tt < t_off - 0.5)])
-
-    env_x, env_z = normalised(t, x_meas), normalised(t, z_meas)
+    env_x = _normalised_envelope(t, x_meas, fs, t_off)
+    env_z = _normalised_envelope(t, z_meas, fs, t_off)
     names = (*NAMES, "f_alpha_m")
     u0 = np.log([*(getattr(params.screen, n) for n in NAMES), mf.f_alpha_m])
 
@@ -219,21 +124,9 @@ def fit_screen(
         return dc.replace(p, motor=dc.replace(p.motor, f_alpha_m=float(v[4])))
 
     def residuals(u):
-        p = with_u(u)
-        sc = Scenario(
-            t_rest=max(t_on, 0.0),
-            t_startup=0.0,
-            t_nominal=t_off - max(t_on, 0.0),
-            t_rundown_max=float(t[-1]) - t_off + 0.5,
-        )
-        res = simulate(p, sc)
-        axs, azs = point_acceleration(
-            p.l_a, p.h_a, res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6], res.qdd[:, 2]
-        )
-        xs = double_integrate(axs, fs, FilterSettings(highpass_hz=4.0))[2]
-        zs = double_integrate(azs, fs, FilterSettings(highpass_hz=4.0))[2]
-        ex = np.interp(t[sel], res.t, normalised(res.t, xs))
-        ez = np.interp(t[sel], res.t, normalised(res.t, zs))
+        res, xs, zs = _simulated_run(with_u(u), t_on, t_off, float(t[-1]))
+        ex = np.interp(t[sel], res.t, _normalised_envelope(res.t, xs, fs, t_off))
+        ez = np.interp(t[sel], res.t, _normalised_envelope(res.t, zs, fs, t_off))
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, res.exciter_speed / (2 * math.pi))
         return np.concatenate([ex - env_x[sel], ez - env_z[sel], (f_sim - f[spd]) / 2.0])
 

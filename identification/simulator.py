@@ -426,6 +426,22 @@ class Scenario:
     t_hold: float = 0.2
     """... continuously for this long [s]."""
 
+    @classmethod
+    def switched(cls, t_on: float, t_off: float, t_end: float, **kw) -> Scenario:
+        """The ``full`` scenario with the motor switched at given times, to ``t_end`` [s].
+
+        For replaying a measured run: rest until ``t_on``, motor on until ``t_off``
+        (no separate start-up allowance), run-down to at least ``t_end``.
+        """
+        t_rest = max(t_on, 0.0)
+        return cls(
+            t_rest=t_rest,
+            t_startup=0.0,
+            t_nominal=t_off - t_rest,
+            t_rundown_max=t_end - t_off + 0.5,
+            **kw,
+        )
+
     def __post_init__(self):
         if self.kind not in ("full", "nominal"):
             raise ParameterError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")

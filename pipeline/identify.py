@@ -352,15 +352,7 @@ def identify_screen(
     )
     with _rewrite(store, "screen", result, command) as g:
         for name, f in fits.items():
-            sim = simulate(
-                f.params,
-                Scenario(
-                    t_rest=max(f.t_on, 0.0),
-                    t_startup=0.0,
-                    t_nominal=f.t_off - max(f.t_on, 0.0),
-                    t_rundown_max=float(runs_data[name][0][-1]) - f.t_off + 0.5,
-                ),
-            )
+            sim = simulate(f.params, Scenario.switched(f.t_on, f.t_off, runs_data[name][0][-1]))
             xa, za = sim.point_position(f.params.l_a, f.params.h_a)
             rg = g.create_group(f"runs/{name}")
             write_dataset(rg, "time", sim.t, "s", "simulated with the identified model")
