@@ -1,7 +1,8 @@
 """Identification time and accuracy on the shipped twin (``sample_data/twin``).
 
 Damper: Bouc-Wen per current level. Screen: suspension and motor friction from
-all three runs, started 30 % below and 30 % above Table 1 (the twin's truth).
+all three runs, all seven parameters started 30 % below and 30 % above Table 1
+(the twin's truth).
 
 Usage: python benchmarks/identify.py
 """
@@ -18,6 +19,7 @@ from vscreen.identification.params import ModelParams
 from vscreen.pipeline.identify import identify_damper, identify_screen
 from vscreen.pipeline.ingest import run_ingest
 
+FREE = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
 
 
@@ -54,19 +56,13 @@ def main() -> None:
             s = truth.screen
             start = dc.replace(
                 truth,
-                screen=dc.replace(
-                    s,
-                    k_sx=factor * s.k_sx,
-                    k_sz=factor * s.k_sz,
-                    c_xs=factor * s.c_xs,
-                    c_zs=factor * s.c_zs,
-                ),
+                screen=dc.replace(s, **{k: factor * getattr(s, k) for k in FREE}),
                 motor=dc.replace(truth.motor, f_alpha_m=factor * truth.motor.f_alpha_m),
             )
             t0 = time.perf_counter()
             scr = identify_screen(store, start)
             true = {
-                **{k: getattr(s, k) for k in ("k_sx", "k_sz", "c_xs", "c_zs")},
+                **{k: getattr(s, k) for k in FREE},
                 "f_alpha_m": truth.motor.f_alpha_m,
             }
             print(

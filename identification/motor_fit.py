@@ -11,10 +11,20 @@ the exciter *speed profile* instead, which carries no phase:
    the riddle rings at its own frequencies);
 2. switch times: the speed profile is flat in the nominal phase and falls
    linearly after switch-off (only friction acts): the kink of a hinge fit is
-   t_off; t_on is the start-up ramp extrapolated back to zero speed;
+   t_off; t_on is the start-up ramp extrapolated back to zero speed. Both
+   estimators are biased (the ramp is not linear, the run-down bends): the
+   bias is measured on the model's replay of the run and removed;
 3. motor friction f_alpha_m: the simulated run-down (the model with this
    f_alpha_m, switched off at t_off) is matched to the measured speed where it
-   is reliable (7 Hz to 1 Hz below nominal), by a bounded scalar search.
+   is reliable (7 Hz to 1 Hz below nominal), by a bounded scalar search. The
+   model's speed goes through the same estimator (1.) as the measurement's,
+   so that the estimator's errors near the resonances cancel;
+4. exciter phase: the run-down through the resonances depends on the
+   exciter's angle at switch-off (the unbalanced mass's weight brakes and
+   drives it within each turn at low speed), so the model's switch-on time is
+   shifted, by less than half a turn, until its acceleration vector turns in
+   phase with the measured one over the nominal phase
+   (:func:`match_exciter_phase`).
 """
 
 from __future__ import annotations
@@ -27,10 +37,18 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
+from vscreen.identification.kinematics import point_acceleration
 from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import Scenario, simulate
+from vscreen.identification.simulator import Scenario, SimulationResult, simulate
 
-__all__ = ["MotorFit", "exciter_speed", "fit_motor_friction", "switch_times"]
+__all__ = [
+    "MotorFit",
+    "exciter_speed",
+    "fit_motor_friction",
+    "match_exciter_phase",
+    "model_speed",
+    "switch_times",
+]
 
 
 def exciter_speed(
@@ -46,6 +64,28 @@ def exciter_speed(
     ang = np.unwrap(np.arctan2(az, ax))
     w = savgol_filter(ang, max(int(0.1 * fs) | 1, 5), 2, deriv=1, delta=1.0 / fs)
     return np.abs(w) / (2 * math.pi), np.hypot(ax, az) > min_acc
+
+
+def model_speed(
+    params: ModelParams, res: SimulationResult
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the measurement chain reports for a simulated run.
+
+    Returns
+    -------
+    a_x, a_z at the averaged location (l_a, h_a) [m/s^2], and the exciter
+    frequency [Hz] with its mask, estimated from them by :func:`exciter_speed`.
+    """
+    ax, az = point_acceleration(
+        params.l_a,
+        params.h_a,
+        res.qdd[:, 0],
+        res.qdd[:, 1],
+        res.X[:, 2],
+        res.X[:, 6],
+        res.qdd[:, 2],
+    )
+    return ax, az, *exciter_speed(ax, az, params.fs)
 
 
 def switch_times(
@@ -95,29 +135,45 @@ def fit_motor_friction(
     nominal: tuple[float, float],
     bounds=(0.2, 10.0),
 ) -> MotorFit:
-    """Fit f_alpha_m by matching the simulated run-down speed to the measured one."""
-    t_on, t_off, f_n = switch_times(t, f, ok, nominal)
-    lo, hi = 7.0, f_n - 1.0
-    sel = (t > t_off) & ok & (f > lo) & (f < hi)
-    t_sel, f_sel = t[sel], f[sel]
-    sc = Scenario.switched(t_on, t_off, float(t[-1]))
+    """Fit f_alpha_m by matching the simulated run-down speed to the measured one.
 
-    def speed_rms(fam: float) -> tuple[float, np.ndarray]:
-        p = dc.replace(params, motor=dc.replace(params.motor, f_alpha_m=float(fam)))
-        res = simulate(p, sc)
+    The switch times come from :func:`switch_times`, corrected by the bias that
+    the same estimator shows on the model's replay of the run.
+    """
+    t_on0, t_off0, f_n = switch_times(t, f, ok, nominal)
+    lo, hi = 7.0, f_n - 1.0
+    sel = (t > t_off0) & ok & (f > lo) & (f < hi)
+    t_sel, f_sel = t[sel], f[sel]
+
+    def with_fam(fam: float) -> ModelParams:
+        return dc.replace(params, motor=dc.replace(params.motor, f_alpha_m=float(fam)))
+
+    def speed_rms(fam: float, t_on: float, t_off: float) -> tuple[float, np.ndarray]:
+        res = simulate(with_fam(fam), Scenario.switched(t_on, t_off, float(t[-1])))
         # align on the switch-off: compare the run-down shapes, not the times
-        f_sim = np.interp(t_sel - t_off + res.t_off, res.t, res.exciter_speed / (2 * math.pi))
+        f_sim = np.interp(t_sel - t_off + res.t_off, res.t, model_speed(params, res)[2])
         return float(np.sqrt(np.mean((f_sim - f_sel) ** 2))), f_sim
 
-    opt = minimize_scalar(
-        lambda v: speed_rms(v)[0], bounds=bounds, method="bounded", options={"xatol": 1e-4}
-    )
-    fam = float(opt.x)
+    def best(t_on: float, t_off: float) -> float:
+        opt = minimize_scalar(
+            lambda v: speed_rms(v, t_on, t_off)[0],
+            bounds=bounds,
+            method="bounded",
+            options={"xatol": 1e-4},
+        )
+        return float(opt.x)
+
+    fam = best(t_on0, t_off0)
+    res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
+    _, _, fm, okm = model_speed(params, res)
+    b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
+    t_on, t_off = 2 * t_on0 - b_on, 2 * t_off0 - b_off
+    fam = best(t_on, t_off)
     # standard error from the curvature of the sum of squares (n_eff: the speed is
     # smoothed over 0.1 s, so about 10 independent values per second)
     h = 0.01 * fam
-    r0, f0 = speed_rms(fam)
-    _, fp = speed_rms(fam + h)
+    r0, f0 = speed_rms(fam, t_on, t_off)
+    _, fp = speed_rms(fam + h, t_on, t_off)
     jac = (fp - f0) / h
     n_eff = max((t_sel[-1] - t_sel[0]) * 10.0, 1.0)
     sigma2 = r0**2 * f_sel.size / max(n_eff - 1, 1)
@@ -131,3 +187,38 @@ def fit_motor_friction(
         rms_speed_error_hz=r0,
         window_hz=(lo, hi),
     )
+
+
+def match_exciter_phase(
+    params: ModelParams,
+    t: np.ndarray,
+    ax: np.ndarray,
+    az: np.ndarray,
+    t_on: float,
+    t_off: float,
+    nominal: tuple[float, float],
+    iterations: int = 3,
+) -> float:
+    """Switch-on time [s] that puts the model's exciter in phase with the measurement.
+
+    Compares the angle of the averaged acceleration vector, measured and
+    simulated, over the last 2 s of the nominal window (model and measurement
+    share the lag between exciter and acceleration) and shifts ``t_on`` by the
+    phase difference over the signed nominal angular speed. The result is
+    within half an exciter turn of the input: only the phase is observable.
+    """
+    sel = (t > nominal[1] - 2.0) & (t < nominal[1])
+    ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
+    t_start = t_on
+    for _ in range(iterations):
+        res = simulate(params, Scenario.switched(t_on, t_off, float(t[-1])))
+        axs, azs, _, _ = model_speed(params, res)
+        ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
+        d = np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim))))
+        w = (ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0])
+        t_on -= d / w
+        if abs(d) < 1e-3:
+            break
+    # shifting the whole run by one turn changes nothing: stay near the input
+    turn = 2 * math.pi / abs(w)
+    return float(t_start + (t_on - t_start + turn / 2) % turn - turn / 2)

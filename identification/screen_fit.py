@@ -3,19 +3,26 @@
 Second part of the screen estimator. A time-domain fit of the 19 Hz oscillation
 over 25 s fails on phase drift: a 0.1 % error in the exciter speed puts the
 simulation half a cycle off within a few seconds. Envelopes carry no phase.
-The start-up and run-down sweep the exciter frequency through the riddle's
-resonances, so the displacement envelopes over time are, in effect, the
-frequency response: the time of each peak tells the stiffness, its height and
-width the damping, the nominal plateau the mass-to-eccentricity ratio.
+The run-down sweeps the exciter frequency through the riddle's resonances, so
+the displacement envelopes over time are, in effect, the frequency response:
+the time of each peak tells the stiffness, its height and width the damping.
 
-So: the motor is identified first (:mod:`motor_fit`: switch times, and
-f_alpha_m from the run-down speed); then for candidate (k_sx, k_sz, c_xs, c_zs,
-f_alpha_m) the full scenario is simulated, its averaged-location displacements
-go through the same Eq. (8) conditioning as the measurement, and the Hilbert
-envelopes of x_a and z_a over the run-down — normalised by their nominal
-plateau, so that sensor gain errors do not bias the damping — are matched to
-the measured ones together with the run-down speed, by bounded least squares
+So: the motor is identified first (:mod:`motor_fit`: switch times, f_alpha_m
+from the run-down speed, the exciter phase); then for candidate (k_sx, k_sz,
+c_xs, c_zs, c_phi, f_phi, f_alpha_m) the run is simulated, the displacements
+at every sensor go through the same Eq. (8) conditioning as the measurement,
+and the Hilbert envelopes over the run-down and the free decay are matched to
+the measured ones, together with the run-down speed, by bounded least squares
 in log parameters (:func:`fit_screen`).
+
+Each channel's envelope is divided by its own nominal plateau, which removes
+that sensor's gain error exactly. Averaging the sensors first would not: with
+gains a few per cent apart, the average picks up a share of the pitch motion,
+whose resonance peaks ten times above its plateau, and that biases c_xs by
+tens of per cent. The pitch mode's passage (about 5 Hz) carries c_phi; the dry
+friction f_phi shows mainly as the amplitude dependence of the pitch peak and
+the linear (not exponential) end of the free decay, so it is the least
+determined of the seven, and its standard error says so.
 """
 
 from __future__ import annotations
@@ -30,12 +37,18 @@ from scipy.signal import hilbert
 
 from vscreen.identification.filters import FilterSettings, double_integrate
 from vscreen.identification.kinematics import point_acceleration
+from vscreen.identification.motor_fit import (
+    exciter_speed,
+    fit_motor_friction,
+    match_exciter_phase,
+    model_speed,
+)
 from vscreen.identification.params import ModelParams
 from vscreen.identification.simulator import Scenario, simulate
 
 __all__ = ["ScreenFit", "envelope", "fit_screen"]
 
-NAMES = ("k_sx", "k_sz", "c_xs", "c_zs")
+NAMES = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
 
 
 def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
@@ -45,21 +58,22 @@ def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
     return np.convolve(env, np.ones(n) / n, mode="same")
 
 
-def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float):
-    """Replay a run with the model; x_a, z_a through the measurement's Eq. (8) conditioning."""
+def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float, positions):
+    """Replay a run with the model through the measurement's conditioning.
+
+    Returns the simulation, the exciter speed [Hz] as :func:`exciter_speed`
+    estimates it, and for each (l, h) in ``positions`` the x and z
+    displacements [m] by Eq. (8) with a 4 Hz high-pass.
+    """
     res = simulate(params, Scenario.switched(t_on, t_off, t_end))
-    ax, az = point_acceleration(
-        params.l_a,
-        params.h_a,
-        res.qdd[:, 0],
-        res.qdd[:, 1],
-        res.X[:, 2],
-        res.X[:, 6],
-        res.qdd[:, 2],
-    )
-    x = double_integrate(ax, params.fs, FilterSettings(highpass_hz=4.0))[2]
-    z = double_integrate(az, params.fs, FilterSettings(highpass_hz=4.0))[2]
-    return res, x, z
+    f = model_speed(params, res)[2]
+    fset = FilterSettings(highpass_hz=4.0)
+    q = (res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6], res.qdd[:, 2])
+    disp = []
+    for l_j, h_j in positions:
+        for a in point_acceleration(l_j, h_j, *q):
+            disp.append(double_integrate(a, params.fs, fset)[2])
+    return res, f, disp
 
 
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
@@ -89,59 +103,81 @@ def fit_screen(
     t: np.ndarray,
     ax: np.ndarray,
     az: np.ndarray,
-    x_meas: np.ndarray,
-    z_meas: np.ndarray,
+    sensors,
     nominal: tuple[float, float],
 ) -> ScreenFit:
-    """Joint fit of f_alpha_m and (k_sx, k_sz, c_xs, c_zs) to speed and envelopes.
+    """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
-    The two parts are coupled: the run-down speed depends a little on the
-    riddle's losses, the times of the resonance passages on the speed. Fitted
-    one after the other from a structure 30 % off, f_alpha_m is biased by a few
-    per cent and the stiffness absorbs the timing error; so both residuals —
-    the run-down speed where it is reliable, and the normalised envelopes —
-    go into one least-squares problem, started from the motor-only fit.
+    The parts are coupled: the run-down speed depends a little on the riddle's
+    losses, the times of the resonance passages on the speed. Fitted one after
+    the other from a structure 30 % off, f_alpha_m is biased by a few per cent
+    and the stiffness absorbs the timing error; so all residuals — the
+    run-down speed where it is reliable, and the normalised envelopes — go
+    into one least-squares problem, started from the motor-only fit.
+
+    Parameters
+    ----------
+    params
+        Fixed parameters and the starting values of the fitted ones.
+    t, ax, az
+        Sample times [s] and averaged accelerations [m/s^2] (exciter speed and
+        phase).
+    sensors
+        ``[(l, h, x, z), ...]``: each sensor's position on the riddle [m] and
+        its displacements [m], Eq. (8) with a 4 Hz high-pass.
+    nominal
+        Start and end [s] of the nominal phase.
     """
-    from vscreen.identification.motor_fit import exciter_speed, fit_motor_friction
-
     fs = params.fs
     f, ok = exciter_speed(ax, az, fs)
     mf = fit_motor_friction(params, t, f, ok, nominal)
-    t_on, t_off = mf.t_on, mf.t_off
+    t_off = mf.t_off
     sel = (t > t_off) & (t < t_off + 7.0)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
-
-    env_x = _normalised_envelope(t, x_meas, fs, t_off)
-    env_z = _normalised_envelope(t, z_meas, fs, t_off)
+    positions = [(s[0], s[1]) for s in sensors]
+    measured = [_normalised_envelope(t, d, fs, t_off)[sel] for s in sensors for d in s[2:4]]
     names = (*NAMES, "f_alpha_m")
-    u0 = np.log([*(getattr(params.screen, n) for n in NAMES), mf.f_alpha_m])
 
     def with_u(u):
         v = np.exp(u)
         p = dc.replace(
-            params, screen=dc.replace(params.screen, **dict(zip(NAMES, v[:4], strict=True)))
+            params, screen=dc.replace(params.screen, **dict(zip(NAMES, v[:-1], strict=True)))
         )
-        return dc.replace(p, motor=dc.replace(p.motor, f_alpha_m=float(v[4])))
+        return dc.replace(p, motor=dc.replace(p.motor, f_alpha_m=float(v[-1])))
 
-    def residuals(u):
-        res, xs, zs = _simulated_run(with_u(u), t_on, t_off, float(t[-1]))
-        ex = np.interp(t[sel], res.t, _normalised_envelope(res.t, xs, fs, t_off))
-        ez = np.interp(t[sel], res.t, _normalised_envelope(res.t, zs, fs, t_off))
-        f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, res.exciter_speed / (2 * math.pi))
-        return np.concatenate([ex - env_x[sel], ez - env_z[sel], (f_sim - f[spd]) / 2.0])
+    def residuals(u, t_on):
+        res, f_sim, disp = _simulated_run(with_u(u), t_on, t_off, float(t[-1]), positions)
+        parts = [
+            np.interp(t[sel], res.t, _normalised_envelope(res.t, d, fs, t_off)) - m
+            for d, m in zip(disp, measured, strict=True)
+        ]
+        f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
+        return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
-    ls = least_squares(
-        residuals,
-        u0,
-        bounds=(u0 - math.log(3.0), u0 + math.log(3.0)),
-        diff_step=1e-3,
-        xtol=1e-10,
-        ftol=1e-10,
-        max_nfev=200,
-    )
+    u0 = np.log([*(getattr(params.screen, n) for n in NAMES), mf.f_alpha_m])
+    bounds = (u0 - math.log(3.0), u0 + math.log(3.0))
+    u, t_on = u0, mf.t_on
+    # the exciter phase at switch-off is matched with the model at hand; after
+    # the first fit the model has changed, so match again and refit
+    for _ in range(2):
+        t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
+        ls = least_squares(
+            residuals,
+            u,
+            bounds=bounds,
+            args=(t_on,),
+            diff_step=1e-3,
+            xtol=1e-8,
+            ftol=1e-8,
+            max_nfev=100,
+        )
+        u = ls.x
     vals = np.exp(ls.x)
     J = ls.jac / vals
-    n_eff = max((np.count_nonzero(sel) * 2 + np.count_nonzero(spd)) / fs * 20.0, len(names) + 1)
+    # envelopes smoothed over 50 ms and speed estimates are correlated over
+    # about that: count 20 independent samples per second, and the 2 x n
+    # sensor channels as three (the riddle's rigid-body degrees of freedom)
+    n_eff = max((np.count_nonzero(sel) * 3 + np.count_nonzero(spd)) / fs * 20.0, len(names) + 1)
     s2 = float(np.sum(ls.fun**2)) / (n_eff - len(names))
     try:
         cov = np.linalg.inv(J.T @ J) * s2 * ls.fun.size / n_eff

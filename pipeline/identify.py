@@ -264,7 +264,17 @@ class ScreenIdentification:
         }
 
 
-_SCREEN_UNITS = {"k_sx": "N/m", "k_sz": "N/m", "c_xs": "N s/m", "c_zs": "N s/m", "f_alpha_m": "N m"}
+_SCREEN_UNITS = {
+    "k_sx": "N/m",
+    "k_sz": "N/m",
+    "c_xs": "N s/m",
+    "c_zs": "N s/m",
+    "c_phi": "N m s/rad",
+    "f_phi": "N m",
+    "f_alpha_m": "N m",
+}
+# relative standard error above which a parameter is reported as poorly determined
+POORLY_DETERMINED = 0.25
 
 
 def identify_screen(
@@ -298,18 +308,21 @@ def identify_screen(
                     f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at "
                     f"{params.fs:g} Hz (set fs in the parameter file)"
                 )
+            sensors = [
+                (*map(float, sg.attrs["position_m"]), sg["x"][...], sg["z"][...])
+                for sg in g["sensors"].values()
+            ]
             runs_data[name] = (
                 g["raw/time"][...],
                 g["averaged/acc_x"][...],
                 g["averaged/acc_z"][...],
-                g["averaged/x_a"][...],
-                g["averaged/z_a"][...],
+                sensors,
                 tuple(json.loads(g.attrs["summary_json"])["window_s"]),
             )
     fits, warnings = {}, []
-    for k, (name, (t, ax, az, x, z, window)) in enumerate(runs_data.items()):
+    for k, (name, (t, ax, az, sensors, window)) in enumerate(runs_data.items()):
         try:
-            fits[name] = fit_screen(params, t, ax, az, x, z, window)
+            fits[name] = fit_screen(params, t, ax, az, sensors, window)
         except ValueError as exc:
             raise StoreError(
                 f"{store}: run {name}: {exc} (needs start-up, nominal phase and run-down)"
@@ -332,6 +345,10 @@ def identify_screen(
         at_bound = bool(min(abs(value - lower), abs(value - upper)) < 1e-6 * value)
         if at_bound:
             warnings.append(f"{key} stuck at its bound ({value:.4g} {unit})")
+        if not err < POORLY_DETERMINED * value:
+            warnings.append(
+                f"{key} poorly determined by these runs: {value:.4g} +- {err:.2g} {unit}"
+            )
         combined[key] = {
             "value": value,
             "stderr": err,
@@ -340,9 +357,6 @@ def identify_screen(
             "upper": upper,
             "at_bound": at_bound,
         }
-    warnings.append(
-        "c_phi and f_phi are not identified yet: held at their parameter-file (Table 1) values"
-    )
     result = ScreenIdentification(
         store=store,
         runs=fits,

@@ -15,7 +15,18 @@ from vscreen.identification.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.ingest import run_ingest
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
-TOL = {"k_sx": 0.03, "k_sz": 0.03, "c_xs": 0.15, "c_zs": 0.15, "f_alpha_m": 0.05}
+# the tolerances; c_phi like the other dampings; f_phi (dry friction, the
+# least determined: about 15 % standard error per run) within twice that
+TOL = {
+    "k_sx": 0.03,
+    "k_sz": 0.03,
+    "c_xs": 0.15,
+    "c_zs": 0.15,
+    "c_phi": 0.15,
+    "f_phi": 0.30,
+    "f_alpha_m": 0.05,
+}
+FREE = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +41,11 @@ def run1(tmp_path_factory):
                 ("t", "raw/time"),
                 ("ax", "averaged/acc_x"),
                 ("az", "averaged/acc_z"),
-                ("x", "averaged/x_a"),
-                ("z", "averaged/z_a"),
             )
         }
+        data["sensors"] = [
+            (*sg.attrs["position_m"], sg["x"][...], sg["z"][...]) for sg in g["sensors"].values()
+        ]
         data["summary"] = json.loads(g.attrs["summary_json"])
     return data
 
@@ -45,13 +57,7 @@ def test_recovers_suspension_and_motor(run1, factor):
     s = true.screen
     start = dc.replace(
         true,
-        screen=dc.replace(
-            s,
-            k_sx=factor * s.k_sx,
-            k_sz=factor * s.k_sz,
-            c_xs=factor * s.c_xs,
-            c_zs=factor * s.c_zs,
-        ),
+        screen=dc.replace(s, **{k: factor * getattr(s, k) for k in FREE}),
         motor=dc.replace(true.motor, f_alpha_m=factor * true.motor.f_alpha_m),
     )
     fit = fit_screen(
@@ -59,12 +65,11 @@ def test_recovers_suspension_and_motor(run1, factor):
         run1["t"],
         run1["ax"],
         run1["az"],
-        run1["x"],
-        run1["z"],
+        run1["sensors"],
         tuple(run1["summary"]["window_s"]),
     )
     truth = {
-        **{k: getattr(s, k) for k in ("k_sx", "k_sz", "c_xs", "c_zs")},
+        **{k: getattr(s, k) for k in FREE},
         "f_alpha_m": true.motor.f_alpha_m,
     }
     for name, tol in TOL.items():
