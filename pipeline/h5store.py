@@ -8,14 +8,25 @@ shuffle filter and a fletcher32 checksum, and carry ``unit`` and
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
+import os
+import shutil
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-__all__ = ["StoreError", "file_sha256", "open_existing", "vscreen_version", "write_dataset"]
+__all__ = [
+    "StoreError",
+    "file_sha256",
+    "open_existing",
+    "rewrite_group",
+    "vscreen_version",
+    "write_dataset",
+]
 
 
 class StoreError(OSError):
@@ -83,3 +94,34 @@ def open_existing(path: Path) -> h5py.File | None:
             f"{path}: not a readable HDF5 store (corrupt or truncated?); move it "
             "away or choose another --store"
         ) from None
+
+
+@contextlib.contextmanager
+def rewrite_group(store: Path, group: str, result, command: str):
+    """Yield a fresh ``group`` of a copy of the store, then replace the store with it.
+
+    The group gets the result's JSON record (``result.to_json()``), its
+    warnings, the vscreen version and the command line as attributes. Atomic:
+    an interrupted run leaves the store as it was; a re-run replaces the group.
+    """
+    store = Path(store)
+    tmp = store.with_name(f".{store.name}.rewrite.tmp")
+    shutil.copy2(store, tmp)
+    try:
+        with h5py.File(tmp, "a") as h5:
+            if group in h5:
+                del h5[group]
+            g = h5.require_group(group)
+            g.attrs.update(
+                vscreen_version=vscreen_version(),
+                command=command,
+                json=json.dumps(result.to_json()),
+                warnings_json=json.dumps(list(result.warnings)),
+            )
+            yield g
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, store)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

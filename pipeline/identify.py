@@ -9,15 +9,11 @@ current-dependent model. Results go to ``identification/damper`` in the store
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from vscreen.identification.bw_fit import (
@@ -30,7 +26,7 @@ from vscreen.identification.bw_fit import (
 from vscreen.identification.params import ModelParams
 from vscreen.identification.screen_fit import ScreenFit, fit_screen
 from vscreen.identification.simulator import Scenario, simulate
-from vscreen.pipeline.h5store import StoreError, open_existing, vscreen_version, write_dataset
+from vscreen.pipeline.h5store import StoreError, open_existing, rewrite_group, write_dataset
 
 __all__ = [
     "DamperIdentification",
@@ -125,40 +121,13 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
     return dict(sorted(out.items()))
 
 
-@contextlib.contextmanager
-def _rewrite(store: Path, target: str, result, command: str):
-    """Yield a fresh ``identification/<target>`` group of a copy of the store (with the
-    result's JSON record, warnings, version and command line as attributes), then
-    replace the store with the copy (atomic: an interrupted run leaves it as it was)."""
-    tmp = store.with_name(f".{store.name}.identify.tmp")
-    shutil.copy2(store, tmp)
-    try:
-        with h5py.File(tmp, "a") as h5:
-            if f"identification/{target}" in h5:
-                del h5[f"identification/{target}"]
-            g = h5.require_group("identification").create_group(target)
-            g.attrs.update(
-                vscreen_version=vscreen_version(),
-                command=command,
-                json=json.dumps(result.to_json()),
-                warnings_json=json.dumps(list(result.warnings)),
-            )
-            yield g
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, store)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def _write(
     store: Path,
     result: DamperIdentification,
     command: str,
     recs: dict[float, list[DamperRecordData]],
 ) -> None:
-    with _rewrite(store, "damper", result, command) as g:
+    with rewrite_group(store, "identification/damper", result, command) as g:
         for f in result.fits:
             lg = g.create_group(f"{f.current_a:g}A")
             lg.attrs["current_a"] = f.current_a
@@ -364,7 +333,7 @@ def identify_screen(
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
     )
-    with _rewrite(store, "screen", result, command) as g:
+    with rewrite_group(store, "identification/screen", result, command) as g:
         for name, f in fits.items():
             sim = simulate(f.params, Scenario.switched(f.t_on, f.t_off, runs_data[name][0][-1]))
             xa, za = sim.point_position(f.params.l_a, f.params.h_a)
