@@ -330,6 +330,142 @@ def identify(
     typer.echo(f"stored in {res.store} (identification/damper), {res.seconds:.1f} s")
 
 
+StoreOpt = Annotated[
+    Path, typer.Option("--store", help="Campaign store from vscreen ingest.", dir_okay=False)
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Dask scheduler address (tcp://host:8786) to run the simulations on; "
+        "needs vscreen[dask]. Local processes by default.",
+    ),
+]
+
+
+def _command() -> str:
+    return shlex.join(["vscreen"] + sys.argv[1:])
+
+
+def _validate(store: Path, params: Path | None, scheduler: str | None):
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+    from vscreen.pipeline.validate import run_validation
+
+    base = load_params(params) if params else ModelParams()
+    with typer.progressbar(length=1, label="validate", file=sys.stderr) as bar:
+        state = {"total": None}
+
+        def progress(done, total):
+            if state["total"] is None:
+                state["total"] = bar.length = total
+            bar.update(1)
+
+        return run_validation(
+            store, base, scheduler=scheduler, progress=progress, command=_command()
+        )
+
+
+@app.command()
+@user_errors
+def validate(
+    store: StoreOpt = Path("campaign.h5"),
+    params: ParamsOpt = None,
+    scheduler: SchedulerOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Validate the trajectory controller in simulation with the identified models (Sec. 4)."""
+    res = _validate(store, params, scheduler)
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    for d, j in sorted(res.j_tl.items()):
+        typer.echo(f"semi-active dalpha {d / math.pi:+.4f} pi: J_TL {j:.3f}")
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"stored in {res.store} (validation), {res.seconds:.1f} s")
+
+
+@app.command()
+@user_errors
+def report(
+    store: StoreOpt = Path("campaign.h5"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="HTML file to write.", dir_okay=False)
+    ] = Path("report.html"),
+    truth: Annotated[
+        Path | None,
+        typer.Option(
+            "--truth",
+            help="Parameters to compare with in Table 1 (a twin's truth/truth.toml).",
+            exists=True,
+            dir_okay=False,
+        ),
+    ] = None,
+    params: ParamsOpt = None,
+    scheduler: SchedulerOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Validate the controller (unless the store's validation is current) and write the report."""
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+    from vscreen.pipeline.validate import validation_is_current
+    from vscreen.reports.html import write_report
+
+    base = load_params(params) if params else ModelParams()
+    validated = None
+    if not validation_is_current(store, base):
+        validated = _validate(store, params, scheduler)
+    res = write_report(store, output, truth, command=_command())
+    if as_json:
+        rec = res.to_json()
+        if validated is not None:
+            rec["validate"] = validated.to_json()
+        _emit_json(rec)
+        return
+    for stage, items in res.warnings.items():
+        for w in items:
+            typer.echo(f"warning ({stage}): {w}", err=True)
+    typer.echo(f"wrote {res.report} ({len(res.figures)} figures)")
+
+
+@app.command()
+@user_errors
+def run(
+    raw_dir: Annotated[
+        Path,
+        typer.Argument(
+            help="Folder with campaign.toml and the raw files.", exists=True, file_okay=False
+        ),
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", help="Folder for campaign.h5 and report.html.")
+    ] = Path("vscreen-out"),
+    params: ParamsOpt = None,
+    scheduler: SchedulerOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Ingest, identify damper and screen, validate and report, in one go."""
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+    from vscreen.reports.campaign import run_campaign
+
+    res = run_campaign(
+        raw_dir,
+        out,
+        load_params(params) if params else ModelParams(),
+        scheduler=scheduler,
+        command=_command(),
+        log=lambda msg: typer.echo(f"[vscreen run] {msg} ...", err=True),
+    )
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    for stage, items in res.report.warnings.items():
+        typer.echo(f"{stage}: {len(items)} warning(s) (listed in the report)", err=True)
+    typer.echo(f"wrote {res.report.report} in {res.seconds:.0f} s")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

@@ -22,6 +22,8 @@ import numpy as np
 __all__ = [
     "StoreError",
     "file_sha256",
+    "h5_key",
+    "h5_name",
     "open_existing",
     "rewrite_group",
     "vscreen_version",
@@ -31,6 +33,20 @@ __all__ = [
 
 class StoreError(OSError):
     """A store cannot be read or replaced; the message says which and why."""
+
+
+def h5_key(name: str) -> str:
+    """An HDF5 link name for a user's name (sensor id, run, channel): '/' would nest groups.
+
+    Percent-encodes '%', '/' and a leading '.'; :func:`h5_name` reverses it.
+    """
+    key = name.replace("%", "%25").replace("/", "%2F")
+    return "%2E" + key[1:] if key.startswith(".") else key
+
+
+def h5_name(key: str) -> str:
+    """The user's name behind an :func:`h5_key` link name."""
+    return key.replace("%2E", ".").replace("%2F", "/").replace("%25", "%")
 
 
 def vscreen_version() -> str:

@@ -26,7 +26,14 @@ from vscreen.identification.bw_fit import (
 from vscreen.identification.params import ModelParams
 from vscreen.identification.screen_fit import ScreenFit, fit_screen
 from vscreen.identification.simulator import Scenario, simulate
-from vscreen.pipeline.h5store import StoreError, open_existing, rewrite_group, write_dataset
+from vscreen.pipeline.h5store import (
+    StoreError,
+    h5_key,
+    h5_name,
+    open_existing,
+    rewrite_group,
+    write_dataset,
+)
 
 __all__ = [
     "DamperIdentification",
@@ -110,7 +117,7 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
                 cur = round(float(seg.attrs["current_a"]), 6)
                 out.setdefault(cur, []).append(
                     DamperRecordData(
-                        name=name,
+                        name=h5_name(name),
                         x=seg["displacement"][...],
                         v=seg["velocity"][...],
                         force=seg["force"][...],
@@ -138,7 +145,7 @@ def _write(
             for rec in recs[f.current_a]:
                 write_dataset(
                     lg,
-                    f"{rec.name}_model_force",
+                    f"{h5_key(rec.name)}_model_force",
                     f.predict(rec),
                     "N",
                     "fitted Bouc-Wen force along the record's motion",
@@ -219,7 +226,7 @@ class ScreenIdentification:
             "parameters": self.parameters,
             "runs": [
                 {
-                    "name": name,
+                    "name": h5_name(name),
                     "t_motor_on_s": f.t_on,
                     "t_motor_off_s": f.t_off,
                     "values": f.values,

@@ -20,6 +20,7 @@ from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.damper import DamperRecord, process_damper_test
 from vscreen.pipeline.h5store import (
     file_sha256,
+    h5_key,
     open_existing,
     vscreen_version,
     write_dataset,
@@ -98,7 +99,7 @@ def _fingerprint(manifest: Manifest, inputs: dict[str, str]) -> str:
 
 def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     t = rec.test
-    g = h5.require_group("damper_tests").create_group(t.name)
+    g = h5.require_group("damper_tests").create_group(h5_key(t.name))
     g.attrs.update(
         file=str(t.file.relative_to(root)),
         amplitude_mm=t.amplitude_mm,
@@ -119,7 +120,7 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         unit = "V" if rec.raw.format == "logger_csv" and name.upper().startswith("CH") else ""
         write_dataset(
             raw,
-            name,
+            h5_key(name),
             col,
             unit or "SI",
             f"column {name!r} as read (converted to SI when the file gave a unit)",
@@ -145,17 +146,17 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
 
 def _screen_sink(h5: h5py.File, run_name: str):
     """Write a screen run's raw table and sensor signals as they are produced."""
-    g = h5.require_group("screen_runs").create_group(run_name)
+    g = h5.require_group("screen_runs").create_group(h5_key(run_name))
 
     def sink(kind, item):
         if kind == "raw":
             raw = g.create_group("raw")
             write_dataset(raw, "time", item.time, "s", "sample times from the file")
             for name, col in item.columns.items():
-                write_dataset(raw, name, col, "V", f"logger channel {name!r} as read")
+                write_dataset(raw, h5_key(name), col, "V", f"logger channel {name!r} as read")
             return
         s = item.sensor
-        sgr = g.create_group(f"sensors/{s.id}")
+        sgr = g.create_group(f"sensors/{h5_key(s.id)}")
         sgr.attrs.update(
             model=s.model,
             position_m=s.position_m,

@@ -37,7 +37,14 @@ from vscreen.identification.screen import DAMPER_NAMES
 from vscreen.identification.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.h5store import StoreError, open_existing, rewrite_group, write_dataset
 
-__all__ = ["Case", "ValidationResult", "run_case", "run_validation", "validation_params"]
+__all__ = [
+    "Case",
+    "ValidationResult",
+    "run_case",
+    "run_validation",
+    "validation_is_current",
+    "validation_params",
+]
 
 PI = math.pi
 ACTIVE_DALPHA = (0.0, PI / 4, PI, 5 * PI / 4)
@@ -109,8 +116,8 @@ def run_case(params: ModelParams, case: Case) -> dict:
     return out
 
 
-def _frequency_task(params: ModelParams, control: str):
-    return control, frequency_response(params, control=control)
+def _frequency_task(params: ModelParams, control: str, frequencies=None):
+    return control, frequency_response(params, frequencies, control=control)
 
 
 @dataclass(frozen=True)
@@ -199,8 +206,12 @@ def validation_params(
     return params, prov, warnings
 
 
-def _cases() -> list[Case]:
-    fine = tuple(-PI + 2 * PI * k / FINE_STEPS for k in range(FINE_STEPS))
+def _cases(fine_steps: int) -> list[Case]:
+    if fine_steps % 8:
+        raise ValueError(
+            f"fine_steps: must be a multiple of 8 (to contain pi/4 steps), got {fine_steps}"
+        )
+    fine = tuple(-PI + 2 * PI * k / fine_steps for k in range(fine_steps))
     return [
         *(Case("passive", "full", c) for c in ("none", "0A", "1A")),
         *(Case("active", "nominal", "active", d) for d in ACTIVE_DALPHA),
@@ -230,6 +241,8 @@ def run_validation(
     scheduler: str | None = None,
     progress=None,
     command: str = "",
+    fine_steps: int = FINE_STEPS,
+    frequencies=None,
 ) -> ValidationResult:
     """Simulate every validation case and write the ``validation`` group of the store.
 
@@ -241,11 +254,13 @@ def run_validation(
     scheduler : address of a Dask scheduler (``tcp://host:8786``); its
         client's executor is used (needs ``vscreen[dask]``)
     progress : optional callable(done, total)
+    fine_steps : points of the semi-active sweep over [-pi, pi), a multiple of 8
+    frequencies : exciter frequencies of the frequency response [Hz] (default grid when None)
     """
     store = Path(store)
     t0 = time.perf_counter()
     params, prov, warnings = validation_params(store, base)
-    cases = _cases()
+    cases = _cases(fine_steps)
     own, client = None, None
     if executor is None and scheduler:
         try:
@@ -260,7 +275,9 @@ def run_validation(
         executor = own = cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
     try:
         futures = [executor.submit(run_case, params, c) for c in cases]
-        futures += [executor.submit(_frequency_task, params, c) for c in ("none", "0A", "1A")]
+        futures += [
+            executor.submit(_frequency_task, params, c, frequencies) for c in ("none", "0A", "1A")
+        ]
         total = len(futures)
         for k, _ in enumerate(cf.as_completed(futures)):
             if progress:
@@ -356,3 +373,13 @@ def run_validation(
             write_dataset(sg, "time", t, "s", "segment centres")
             write_dataset(sg, "psd", sxx, "(m/s^2)^2/Hz", "averaged horizontal acceleration")
     return result
+
+
+def validation_is_current(store: str | Path, base: ModelParams | None = None) -> bool:
+    """Whether the store's validation was run with the model the store now identifies."""
+    params, _, _ = validation_params(Path(store), base)
+    with open_existing(Path(store)) as h5:
+        if "validation" not in h5:
+            return False
+        stored = h5["validation"].attrs.get("params_json")
+    return stored == json.dumps(dc.asdict(params))

@@ -1,0 +1,420 @@
+"""The report's figures, drawn from what a campaign store holds (PNG, base64).
+
+Each function takes the open store and returns a :class:`Figure` (image and
+caption naming the paper's figure and the processing), or None when the store
+lacks the data. Nothing here simulates or fits: it only draws stored results.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vscreen.identification.screen import DAMPER_NAMES  # noqa: E402
+from vscreen.pipeline.h5store import h5_name  # noqa: E402
+
+__all__ = ["Figure", "all_figures"]
+
+PI = math.pi
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One embedded figure."""
+
+    key: str
+    title: str
+    caption: str
+    png_base64: str
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=90, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _pi_label(d: float) -> str:
+    q = round(d / (PI / 4))
+    if abs(q * PI / 4 - d) > 1e-9:
+        return f"{d / PI:+.3f}π"
+    return {0: "0", 4: "π", -4: "−π"}.get(q, f"{'−' if q < 0 else ''}{abs(q)}/4 π")
+
+
+def motor_curve(h5):
+    g = h5.get("validation/motor_curve")
+    if g is None:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(g["speed"][...], g["torque"][...])
+    ax.set(xlabel="motor speed [Hz]", ylabel="torque [N m]")
+    ax.grid(alpha=0.3)
+    return Figure(
+        "fig4",
+        "Motor torque curve",
+        "Paper Fig. 4: Kloss curve, Eq. (1), of the model used.",
+        _png(fig),
+    )
+
+
+def spectrogram(h5):
+    g = h5.get("validation/spectrogram")
+    if g is None:
+        return None
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    psd = np.maximum(g["psd"][...], 1e-12)
+    m = ax.pcolormesh(g["time"][...], g["frequency"][...], 10 * np.log10(psd), shading="auto")
+    fig.colorbar(m, ax=ax, label="PSD [dB re 1 (m/s²)²/Hz]")
+    ax.set(xlabel="time [s]", ylabel="frequency [Hz]")
+    return Figure(
+        "fig6",
+        "Spectrogram of the measured horizontal acceleration",
+        f"Paper Fig. 6: run {h5_name(g.attrs['run'])}, averaged horizontal acceleration (sensors "
+        "rotated to the horizontal, gravity removed, 50 Hz low-pass), 1-s Hann segments, "
+        "75 % overlap.",
+        _png(fig),
+    )
+
+
+_FIG7_9 = (
+    "Measured: Eq. (8), zero-phase, 50 Hz low-pass and 4 Hz high-pass; phi_s by the "
+    "rigid-body fit over all sensors. Simulated: the identified model with the identified "
+    "switch times, displacement about its mean (no filter). At 19 Hz the two drift apart "
+    "in phase; their envelopes are what the fit matched."
+)
+
+
+def screen_time_series(h5):
+    ident = h5.get("identification/screen/runs")
+    if ident is None or not len(ident):
+        return None
+    name = next(iter(ident))
+    sim, meas = ident[name], h5[f"screen_runs/{name}"]
+    t = meas["raw/time"][...]
+    series = (
+        ("x_a [mm]", meas["averaged/x_a"][...] * 1e3, sim["x_a"][...] * 1e3),
+        ("z_a [mm]", meas["averaged/z_a"][...] * 1e3, sim["z_a"][...] * 1e3),
+        ("φ_s [mrad]", meas["phi_s/rigid_fit"][...] * 1e3, sim["phi_s"][...] * 1e3),
+    )
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for ax, (label, m, s) in zip(axs, series, strict=True):
+        ax.plot(t, m, lw=0.3, label="measured")
+        ax.plot(sim["time"][...], s, lw=0.3, alpha=0.7, label="identified model")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axs[0].legend(loc="upper right")
+    axs[-1].set_xlabel("time [s]")
+    return Figure(
+        "fig7_9",
+        "Measured and simulated displacements and pitch",
+        f"Paper Fig. 7-9: run {h5_name(name)}. " + _FIG7_9,
+        _png(fig),
+    )
+
+
+def screen_trajectories(h5):
+    ident = h5.get("identification/screen/runs")
+    if ident is None or not len(ident):
+        return None
+    name = next(iter(ident))
+    sim, meas = ident[name], h5[f"screen_runs/{name}"]
+    summary = json.loads(meas.attrs["summary_json"])
+    t0, t1 = summary["window_s"]
+    fs = float(meas.attrs["sample_rate_hz"])
+    n = int(round(2 * fs / summary["nominal_frequency_hz"]))
+    t = meas["raw/time"][...]
+    i = int(np.searchsorted(t, 0.5 * (t0 + t1)))
+    ts = sim["time"][...]
+    j = int(np.searchsorted(ts, 0.5 * (t0 + t1)))
+    xs, zs = sim["x_a"][j : j + n], sim["z_a"][j : j + n]
+    fig, ax = plt.subplots(figsize=(4.5, 4.5))
+    xm, zm = meas["averaged/x_a"][i : i + n], meas["averaged/z_a"][i : i + n]
+    ax.plot((xm - xm.mean()) * 1e3, (zm - zm.mean()) * 1e3, label="measured")
+    ax.plot((xs - xs.mean()) * 1e3, (zs - zs.mean()) * 1e3, "--", label="identified model")
+    ax.set(xlabel="x_a [mm]", ylabel="z_a [mm]", aspect="equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    return Figure(
+        "fig10_11",
+        "Nominal trajectory at the averaged sensor location",
+        f"Paper Fig. 10-11: run {h5_name(name)}, two periods in the middle of the nominal window. "
+        "Measured: Eq. (8), zero-phase, 4 Hz high-pass (the 18 Hz trajectory setting "
+        "attenuates the 19 Hz motion itself). Simulated: identified model, about its mean.",
+        _png(fig),
+    )
+
+
+def frequency_response(h5):
+    g = h5.get("validation/frequency_response")
+    if g is None:
+        return None
+    fig, axs = plt.subplots(1, 3, figsize=(11, 3.3), sharey=True)
+    for control, cg in g.items():
+        f, a = cg["frequency"][...], cg["normalised"][...]
+        for k, ax in enumerate(axs):
+            ax.plot(f, a[k], label={"none": "no dampers"}.get(control, f"dampers {control}"))
+    for ax, lab in zip(axs, ("x_s", "z_s", "φ_s"), strict=True):
+        ax.set(xlabel="exciter frequency [Hz]", title=lab, yscale="log")
+        ax.grid(alpha=0.3)
+    axs[0].set_ylabel("A / A_n")
+    axs[0].legend(fontsize=8)
+    res = json.loads(g["none"].attrs["resonance_json"]) if "none" in g else {}
+    peaks = ", ".join(f"{k} {v:.2f} Hz" for k, v in res.items())
+    return Figure(
+        "fig12",
+        "Frequency response",
+        "Paper Fig. 12: RMS over five steady cycles with the exciter held at each speed, "
+        "normalised by the amplitude at 19.2 Hz (validated model). "
+        f"Peaks without dampers: {peaks}.",
+        _png(fig),
+    )
+
+
+def damper_overlays(h5):
+    ident = h5.get("identification/damper")
+    if ident is None or "damper_tests" not in h5:
+        return None
+    levels = sorted((g.attrs["current_a"], g) for g in ident.values() if "current_a" in g.attrs)
+    if not levels:
+        return None
+    tests = list(h5["damper_tests"].items())
+    fig, axs = plt.subplots(len(tests), 2, figsize=(10, 3 * len(tests)), squeeze=False)
+    for row, (name, tg) in enumerate(tests):
+        for cur, lg in (levels[0], levels[-1]) if len(levels) > 1 else levels:
+            seg = next(
+                (s for s in tg["segments"].values() if abs(s.attrs["current_a"] - cur) < 1e-6),
+                None,
+            )
+            key = f"{name}_model_force"
+            if seg is None or key not in lg:
+                continue
+            x, v, f = seg["displacement"][...], seg["velocity"][...], seg["force"][...]
+            fm = lg[key][...]
+            for ax, u, scale, lab in (
+                (axs[row, 0], v, 1e3, "velocity [mm/s]"),
+                (axs[row, 1], x, 1e3, "displacement [mm]"),
+            ):
+                ax.plot(u * scale, f, ".", ms=1, alpha=0.4, label=f"measured {cur:g} A")
+                ax.plot(u * scale, fm, lw=0.8, label=f"model {cur:g} A")
+                ax.set(xlabel=lab, ylabel="force [N]", title=h5_name(name))
+                ax.grid(alpha=0.3)
+    axs[0, 0].legend(fontsize=7, markerscale=8)
+    return Figure(
+        "fig14_16",
+        "MR damper: measured and fitted force",
+        "Paper Fig. 14-16: force-velocity and force-displacement loops of each excitation "
+        "case at the lowest and highest current; model: Eq. (11) fitted jointly over the "
+        "cases of each current. Velocity by Savitzky-Golay differentiation of the measured "
+        "displacement.",
+        _png(fig),
+    )
+
+
+def passive(h5):
+    g = h5.get("validation/passive")
+    if g is None:
+        return None
+    fig = plt.figure(figsize=(11, 6.5))
+    grid = fig.add_gridspec(3, 3)
+    tax = fig.add_subplot(grid[:, 2])
+    order = [c for c in ("none", "0A", "1A") if c in g]
+    for k, name in enumerate(order):
+        cg = g[name]
+        ax = fig.add_subplot(grid[k, :2])
+        t = cg["time"][...]
+        ax.plot(t, cg["x_s"][...] * 1e3, lw=0.3, label="x_s")
+        ax.plot(t, cg["z_s"][...] * 1e3, lw=0.3, alpha=0.7, label="z_s")
+        ax.set(ylabel="[mm]", title={"none": "no dampers"}.get(name, f"dampers at {name}"))
+        ax.grid(alpha=0.3)
+        tr = cg["trajectory"][...] * 1e3
+        tax.plot(tr[0], tr[1], label={"none": "no dampers"}.get(name, name))
+    ax.set_xlabel("time [s]")
+    tax.set(xlabel="x_s [mm]", ylabel="z_s [mm]", aspect="equal", title="nominal")
+    tax.legend(fontsize=8)
+    tax.grid(alpha=0.3)
+    return Figure(
+        "fig18_19",
+        "Passive suspension: start-up, nominal and stop",
+        "Paper Fig. 18-19: simulated x_s, z_s of the centre of mass from the static "
+        "equilibrium, without dampers and with the four dampers at constant 0 A and 1 A; "
+        "right: two nominal periods.",
+        _png(fig),
+    )
+
+
+def dissipative_domain(h5):
+    g = h5.get("validation/dissipative_domain")
+    if g is None:
+        return None
+    v = g["velocity"][...]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(v, g["force_lb"][...], label="lower current model")
+    ax.plot(v, g["force_ub"][...], label="upper current model")
+    ax.fill_between(v, g["force_lb"][...], g["force_ub"][...], alpha=0.15)
+    ax.set(xlabel="piston velocity [m/s]", ylabel="force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return Figure(
+        "fig21",
+        "Dissipative domain",
+        f"Paper Fig. 21: one steady cycle of a sinusoidal piston motion at "
+        f"{g.attrs['frequency_hz']:g} Hz and {1e3 * g.attrs['amplitude_m']:g} mm; the "
+        "semi-active damper can produce any force between the two curves (Eq. 13).",
+        _png(fig),
+    )
+
+
+def _trajectory_grid(groups, title_fn):
+    n = len(groups)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False)
+    lim = max(np.abs(cg["trajectory"][...]).max() for cg in groups) * 1.1e3
+    for ax, cg in zip(axs.flat, groups, strict=False):
+        tr = cg["trajectory"][...] * 1e3
+        ax.plot(tr[0], tr[1])
+        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), aspect="equal", title=title_fn(cg))
+        ax.grid(alpha=0.3)
+    for ax in axs.flat[n:]:
+        ax.set_visible(False)
+    for ax in axs[-1]:
+        ax.set_xlabel("x_s [mm]")
+    for ax in axs[:, 0]:
+        ax.set_ylabel("z_s [mm]")
+    return fig
+
+
+def active(h5):
+    g = h5.get("validation/active")
+    if g is None:
+        return None
+    groups = sorted(g.values(), key=lambda c: c.attrs["dalpha_rad"])
+    fig = _trajectory_grid(
+        groups, lambda c: f"Δα = {_pi_label(c.attrs['dalpha_rad'])}, J_TL {c.attrs['j_tl']:.2f}"
+    )
+    return Figure(
+        "fig22_23",
+        "Active control: nominal trajectories",
+        "Paper Fig. 22-23: the four dampers produce F_alg of Eq. (12) unclipped; two "
+        "nominal periods of the centre of mass.",
+        _png(fig),
+    )
+
+
+def _semi_table(h5):
+    from vscreen.pipeline.validate import SEMI_DALPHA
+
+    g = h5["validation/semi"]
+    out = []
+    for d in SEMI_DALPHA:
+        cg = min(g.values(), key=lambda c: abs(c.attrs["dalpha_rad"] - d))
+        out.append(cg)
+    return out
+
+
+def semi_trajectories(h5):
+    if "validation/semi" not in h5:
+        return None
+    fig = _trajectory_grid(
+        _semi_table(h5),
+        lambda c: f"Δα = {_pi_label(c.attrs['dalpha_rad'])}, J_TL {c.attrs['j_tl']:.2f}",
+    )
+    return Figure(
+        "fig24_25",
+        "Semi-active control: nominal trajectories",
+        "Paper Fig. 24-25: F_alg of Eq. (12) clipped to the dissipative domain of the lower "
+        "and upper current models (Eq. 13); two nominal periods.",
+        _png(fig),
+    )
+
+
+def j_tl_curve(h5):
+    g = h5.get("validation/semi")
+    if g is None:
+        return None
+    pts = sorted((c.attrs["dalpha_rad"], c.attrs["j_tl"]) for c in g.values())
+    d, j = np.array(pts).T
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(d / PI, j, "o-", ms=3)
+    ax.set(xlabel="Δα [π rad]", ylabel="J_TL", ylim=(0, 1.05))
+    ax.grid(alpha=0.3)
+    return Figure(
+        "fig26",
+        "Trajectory linearity over the controller phase",
+        "Paper Fig. 26: J_TL of Eq. (14) (lag of the cross-correlation maximum of steady x_s "
+        f"and z_s, last 3 s of a 6-s nominal run) at {len(d)} values of Δα.",
+        _png(fig),
+    )
+
+
+def force_tracking(h5):
+    if "validation/semi" not in h5:
+        return None
+    cases = [
+        c
+        for d in (-0.75 * PI, 0.25 * PI)
+        for c in _semi_table(h5)
+        if abs(c.attrs["dalpha_rad"] - d) < 1e-6
+    ]
+    fs = json.loads(h5["validation"].attrs["params_json"])["fs"]
+    fig, axs = plt.subplots(4, len(cases), figsize=(5 * len(cases), 9), squeeze=False, sharex=True)
+    for col, cg in enumerate(cases):
+        f = cg["forces"][...]
+        t = np.arange(f.shape[2]) / fs
+        for j, name in enumerate(DAMPER_NAMES):
+            ax = axs[j, col]
+            ax.fill_between(
+                t,
+                np.minimum(f[j, 2], f[j, 3]),
+                np.maximum(f[j, 2], f[j, 3]),
+                alpha=0.2,
+                label="bounds (Eq. 13)",
+            )
+            ax.plot(t, f[j, 1], "--", lw=0.8, label="F_alg")
+            ax.plot(t, f[j, 0], lw=0.8, label="F_mr")
+            jft = cg["j_ft"][j] if "j_ft" in cg else float("nan")
+            ax.set(
+                title=f"Δα = {_pi_label(cg.attrs['dalpha_rad'])}: {name}, J_FT {jft:.2f}",
+                ylabel="[N]",
+            )
+            ax.grid(alpha=0.3)
+        axs[-1, col].set_xlabel("time [s]")
+    axs[0, 0].legend(fontsize=7)
+    return Figure(
+        "fig27_28",
+        "Semi-active force tracking",
+        "Paper Fig. 27-28: desired force F_alg (Eq. 12), realised force F_mr and the bounds "
+        "of the lower and upper current models, over the last 0.3 s of the nominal run.",
+        _png(fig),
+    )
+
+
+FIGURES = (
+    motor_curve,
+    spectrogram,
+    screen_time_series,
+    screen_trajectories,
+    frequency_response,
+    damper_overlays,
+    passive,
+    dissipative_domain,
+    active,
+    semi_trajectories,
+    j_tl_curve,
+    force_tracking,
+)
+
+
+def all_figures(h5) -> list[Figure]:
+    """Every figure the store has data for, in the paper's order."""
+    return [f for f in (fn(h5) for fn in FIGURES) if f is not None]
