@@ -9,7 +9,9 @@ current-dependent model. Results go to ``identification/damper`` in the store
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -296,17 +298,27 @@ def identify_screen(
                 tuple(json.loads(g.attrs["summary_json"])["window_s"]),
             )
     fits, warnings = {}, []
-    for k, (name, (t, ax, az, sensors, window)) in enumerate(runs_data.items()):
-        try:
-            fits[name] = fit_screen(params, t, ax, az, sensors, window)
-        except ValueError as exc:
-            raise StoreError(
-                f"{store}: run {name}: {exc} (needs start-up, nominal phase and run-down)"
-            ) from None
-        if not fits[name].success:
-            warnings.append(f"run {name}: least squares did not converge")
-        if progress:
-            progress(k + 1, len(runs_data))
+    # the runs are independent: fit them in parallel on the local cores
+    workers = min(len(runs_data), os.cpu_count() or 1)
+    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(fit_screen, params, *data): name for name, data in runs_data.items()}
+        for k, fut in enumerate(cf.as_completed(futures)):
+            name = futures[fut]
+            try:
+                fits[name] = fut.result()
+            except ValueError as exc:
+                raise StoreError(
+                    f"{store}: run {h5_name(name)}: {exc} "
+                    "(needs start-up, nominal phase and run-down)"
+                ) from None
+            if progress:
+                progress(k + 1, len(runs_data))
+    fits = {name: fits[name] for name in runs_data}
+    warnings += [
+        f"run {h5_name(n)}: least squares did not converge"
+        for n, f in fits.items()
+        if not f.success
+    ]
     combined = {}
     for key, unit in _SCREEN_UNITS.items():
         v = np.array([f.values[key] for f in fits.values()])

@@ -269,7 +269,13 @@ def run_validation(
             raise StoreError(
                 "--scheduler needs Dask distributed: pip install 'vscreen[dask]'"
             ) from None
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=15)
+        except (OSError, TimeoutError) as exc:
+            raise ConnectionError(
+                f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc}); "
+                "start one (dask scheduler) or leave --scheduler out to run locally"
+            ) from None
         executor = client.get_executor()
     if executor is None:
         executor = own = cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
