@@ -24,6 +24,7 @@ __all__ = [
     "file_sha256",
     "h5_key",
     "h5_name",
+    "open_campaign",
     "open_existing",
     "rewrite_group",
     "vscreen_version",
@@ -141,3 +142,15 @@ def rewrite_group(store: Path, group: str, result, command: str):
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def open_campaign(store: Path) -> h5py.File:
+    """Open a campaign store for reading, or raise one clear :class:`StoreError`."""
+    h5 = open_existing(Path(store))
+    if h5 is None:
+        raise StoreError(f"{store}: no such store; run vscreen ingest first")
+    if h5.attrs.get("kind") != "campaign":
+        kind = h5.attrs.get("kind")
+        h5.close()
+        raise StoreError(f"{store}: not a campaign store (kind = {kind!r})")
+    return h5

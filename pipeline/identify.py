@@ -32,7 +32,7 @@ from vscreen.pipeline.h5store import (
     StoreError,
     h5_key,
     h5_name,
-    open_existing,
+    open_campaign,
     rewrite_group,
     write_dataset,
 )
@@ -104,12 +104,7 @@ class DamperIdentification:
 
 def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
     """Damper segments of a campaign store, grouped by current [A]."""
-    h5 = open_existing(store)
-    if h5 is None:
-        raise StoreError(f"{store}: no such store; run vscreen ingest first")
-    with h5:
-        if h5.attrs.get("kind") != "campaign":
-            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+    with open_campaign(store) as h5:
         if "damper_tests" not in h5 or not len(h5["damper_tests"]):
             raise StoreError(f"{store}: the store holds no damper tests to identify")
         out: dict[float, list[DamperRecordData]] = {}
@@ -270,13 +265,8 @@ def identify_screen(
     store = Path(store)
     params = params or ModelParams()
     t0 = time.perf_counter()
-    h5 = open_existing(store)
-    if h5 is None:
-        raise StoreError(f"{store}: no such store; run vscreen ingest first")
     runs_data = {}
-    with h5:
-        if h5.attrs.get("kind") != "campaign":
-            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+    with open_campaign(store) as h5:
         if "screen_runs" not in h5 or not len(h5["screen_runs"]):
             raise StoreError(f"{store}: the store holds no screen runs to identify")
         for name, g in h5["screen_runs"].items():

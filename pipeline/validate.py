@@ -35,7 +35,7 @@ from vscreen.identification.motor import motor_torque_curve
 from vscreen.identification.params import BoucWenParams, ModelParams
 from vscreen.identification.screen import DAMPER_NAMES
 from vscreen.identification.simulator import Scenario, simulate, steady_state
-from vscreen.pipeline.h5store import StoreError, open_existing, rewrite_group, write_dataset
+from vscreen.pipeline.h5store import StoreError, open_campaign, rewrite_group, write_dataset
 
 __all__ = [
     "Case",
@@ -162,12 +162,7 @@ def validation_params(
     parameters, and warnings naming what fell back to ``base`` (Table 1).
     """
     params = base or ModelParams()
-    h5 = open_existing(Path(store))
-    if h5 is None:
-        raise StoreError(f"{store}: no such store; run vscreen ingest first")
-    with h5:
-        if h5.attrs.get("kind") != "campaign":
-            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+    with open_campaign(store) as h5:
         screen = _identified(h5, "screen")
         damper = _identified(h5, "damper")
     prov, warnings = {}, []
@@ -221,7 +216,7 @@ def _cases(fine_steps: int) -> list[Case]:
 
 def _spectrogram(store: Path):
     """Spectrogram of the first screen run's averaged horizontal acceleration (Fig. 6)."""
-    with open_existing(store) as h5:
+    with open_campaign(store) as h5:
         runs = h5.get("screen_runs")
         if runs is None or not len(runs):
             return None
@@ -384,7 +379,7 @@ def run_validation(
 def validation_is_current(store: str | Path, base: ModelParams | None = None) -> bool:
     """Whether the store's validation was run with the model the store now identifies."""
     params, _, _ = validation_params(Path(store), base)
-    with open_existing(Path(store)) as h5:
+    with open_campaign(store) as h5:
         if "validation" not in h5:
             return False
         stored = h5["validation"].attrs.get("params_json")

@@ -26,7 +26,7 @@ from vscreen.identification.boucwen import invariants
 from vscreen.identification.params import ModelParams, field_info
 from vscreen.identification.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
-from vscreen.pipeline.h5store import StoreError, h5_name, open_existing, vscreen_version
+from vscreen.pipeline.h5store import StoreError, h5_name, open_campaign, vscreen_version
 from vscreen.pipeline.paramfile import load_params, params_from_dict
 from vscreen.reports.figures import all_figures
 
@@ -165,12 +165,7 @@ def write_report(
     store, output = Path(store), Path(output)
     if truth is not None and not isinstance(truth, ModelParams):
         truth = load_truth(truth)
-    h5 = open_existing(store)
-    if h5 is None:
-        raise StoreError(f"{store}: no such store; run vscreen ingest first")
-    with h5:
-        if h5.attrs.get("kind") != "campaign":
-            raise StoreError(f"{store}: not a campaign store (kind = {h5.attrs.get('kind')!r})")
+    with open_campaign(store) as h5:
         if "validation" not in h5:
             raise StoreError(f"{store}: no validation results; run vscreen validate first")
         ctx = _context(h5, store, truth)
