@@ -92,6 +92,10 @@ class ScreenFit:
 
     values: dict[str, float]
     stderr: dict[str, float]
+    correlation: np.ndarray
+    """Correlation matrix of the fitted parameters, in the order of ``values``."""
+    rms_residual: float
+    """RMS of the residual vector (normalised envelopes, speed in half-Hz) [-]."""
     t_on: float
     t_off: float
     params: ModelParams
@@ -182,11 +186,15 @@ def fit_screen(
     try:
         cov = np.linalg.inv(J.T @ J) * s2 * ls.fun.size / n_eff
         se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        corr = cov / np.outer(se, se)
     except np.linalg.LinAlgError:
         se = np.full(len(names), np.inf)
+        corr = np.full((len(names), len(names)), np.nan)
     return ScreenFit(
         values=dict(zip(names, vals.tolist(), strict=True)),
         stderr=dict(zip(names, se.tolist(), strict=True)),
+        correlation=corr,
+        rms_residual=float(np.sqrt(np.mean(ls.fun**2))),
         t_on=t_on,
         t_off=t_off,
         params=with_u(ls.x),

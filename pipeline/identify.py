@@ -228,6 +228,8 @@ class ScreenIdentification:
                     "t_motor_off_s": f.t_off,
                     "values": f.values,
                     "stderr": f.stderr,
+                    "correlation": f.correlation.tolist(),
+                    "rms_residual": f.rms_residual,
                     "converged": f.success,
                 }
                 for name, f in self.runs.items()

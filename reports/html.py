@@ -236,6 +236,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             "t_on": r["t_motor_on_s"],
             "t_off": r["t_motor_off_s"],
             "cells": [_fmt(r["values"][k]) for k in SCREEN_ROWS],
+            "rms": _fmt(r.get("rms_residual"), 3),
             "converged": "yes" if r["converged"] else "NO",
         }
         for r in (screen or {}).get("runs", [])
