@@ -12,6 +12,7 @@ import io
 import json
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import matplotlib
 
@@ -48,7 +49,10 @@ def _pi_label(d: float) -> str:
     q = round(d / (PI / 4))
     if abs(q * PI / 4 - d) > 1e-9:
         return f"{d / PI:+.3f}π"
-    return {0: "0", 4: "π", -4: "−π"}.get(q, f"{'−' if q < 0 else ''}{abs(q)}/4 π")
+    if q == 0:
+        return "0"
+    sign, r = ("−" if q < 0 else ""), Fraction(abs(q), 4)
+    return f"{sign}π" if r == 1 else f"{sign}{r} π"
 
 
 def motor_curve(h5):
@@ -106,7 +110,7 @@ def screen_time_series(h5):
         ("z_a [mm]", meas["averaged/z_a"][...] * 1e3, sim["z_a"][...] * 1e3),
         ("φ_s [mrad]", meas["phi_s/rigid_fit"][...] * 1e3, sim["phi_s"][...] * 1e3),
     )
-    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True, layout="constrained")
     for ax, (label, m, s) in zip(axs, series, strict=True):
         ax.plot(t, m, lw=0.3, label="measured")
         ax.plot(sim["time"][...], s, lw=0.3, alpha=0.7, label="identified model")
@@ -158,7 +162,7 @@ def frequency_response(h5):
     g = h5.get("validation/frequency_response")
     if g is None:
         return None
-    fig, axs = plt.subplots(1, 3, figsize=(11, 3.3), sharey=True)
+    fig, axs = plt.subplots(1, 3, figsize=(11, 3.3), sharey=True, layout="constrained")
     for control, cg in g.items():
         f, a = cg["frequency"][...], cg["normalised"][...]
         for k, ax in enumerate(axs):
@@ -188,7 +192,9 @@ def damper_overlays(h5):
     if not levels:
         return None
     tests = list(h5["damper_tests"].items())
-    fig, axs = plt.subplots(len(tests), 2, figsize=(10, 3 * len(tests)), squeeze=False)
+    fig, axs = plt.subplots(
+        len(tests), 2, figsize=(10, 3 * len(tests)), squeeze=False, layout="constrained"
+    )
     for row, (name, tg) in enumerate(tests):
         for cur, lg in (levels[0], levels[-1]) if len(levels) > 1 else levels:
             seg = next(
@@ -224,7 +230,7 @@ def passive(h5):
     g = h5.get("validation/passive")
     if g is None:
         return None
-    fig = plt.figure(figsize=(11, 6.5))
+    fig = plt.figure(figsize=(11, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 3)
     tax = fig.add_subplot(grid[:, 2])
     order = [c for c in ("none", "0A", "1A") if c in g]
@@ -278,7 +284,9 @@ def _trajectory_grid(groups, title_fn):
     n = len(groups)
     cols = min(n, 4)
     rows = math.ceil(n / cols)
-    fig, axs = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False)
+    fig, axs = plt.subplots(
+        rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False, layout="constrained"
+    )
     lim = max(np.abs(cg["trajectory"][...]).max() for cg in groups) * 1.1e3
     for ax, cg in zip(axs.flat, groups, strict=False):
         tr = cg["trajectory"][...] * 1e3
@@ -367,7 +375,9 @@ def force_tracking(h5):
         if abs(c.attrs["dalpha_rad"] - d) < 1e-6
     ]
     fs = json.loads(h5["validation"].attrs["params_json"])["fs"]
-    fig, axs = plt.subplots(4, len(cases), figsize=(5 * len(cases), 9), squeeze=False, sharex=True)
+    fig, axs = plt.subplots(
+        4, len(cases), figsize=(5 * len(cases), 9), squeeze=False, sharex=True, layout="constrained"
+    )
     for col, cg in enumerate(cases):
         f = cg["forces"][...]
         t = np.arange(f.shape[2]) / fs
