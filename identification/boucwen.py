@@ -103,12 +103,16 @@ def _up(p: float, du: float, alpha: float, beta: float, A: float, n: float) -> f
         return _quad_solve(p, du, alpha + beta, A)
     # General n: RK4 in displacement, step 1/40 of the yield displacement (the slope
     # has a kink in its second derivative at p = 0, which costs RK4 its order there).
+    # Most of a stroke is spent saturated, at the stable fixed point of the slope:
+    # once a step no longer moves p, the rest of the stroke would not either.
     kmax = abs(alpha) + abs(beta)
     ell = (A / kmax) ** (1.0 / n) / A if kmax > 0.0 else du
     m = min(int(du / (0.025 * ell)) + 1, 1000000)
     h = du / m
     for _ in range(m):
         k1 = _slope(p, alpha, beta, A, n)
+        if abs(h * k1) <= 1e-15 * abs(p):
+            break
         k2 = _slope(p + 0.5 * h * k1, alpha, beta, A, n)
         k3 = _slope(p + 0.5 * h * k2, alpha, beta, A, n)
         k4 = _slope(p + h * k3, alpha, beta, A, n)

@@ -199,19 +199,28 @@ def fit_bouc_wen(
 
     ulo = np.array([math.log(v) if lg else v for v, lg in zip(lo, logs, strict=True)])
     uhi = np.array([math.log(v) if lg else v for v, lg in zip(hi, logs, strict=True)])
-    de = differential_evolution(
-        lambda u: float(np.sum(residuals(u) ** 2)),
-        list(zip(ulo, uhi, strict=True)),
-        seed=seed,
-        maxiter=maxiter,
-        popsize=12,
-        tol=1e-8,
-        polish=False,
-        init="sobol",
-    )
+    if free_n:
+        # the global search runs with n = 2 (closed-form steps, ~100x cheaper than
+        # the numerical ones of a general n); n is then freed from that optimum
+        start = fit_bouc_wen(records, current, offset=offset, seed=seed, maxiter=maxiter)
+        x0 = [start.parameters[k].value if k in start.parameters else 2.0 for k in names]
+        x0 = np.clip([math.log(v) if lg else v for v, lg in zip(x0, logs, strict=True)], ulo, uhi)
+        nfev0 = start.evaluations
+    else:
+        de = differential_evolution(
+            lambda u: float(np.sum(residuals(u) ** 2)),
+            list(zip(ulo, uhi, strict=True)),
+            seed=seed,
+            maxiter=maxiter,
+            popsize=12,
+            tol=1e-8,
+            polish=False,
+            init="sobol",
+        )
+        x0, nfev0 = de.x, de.nfev
     ls = least_squares(
         residuals,
-        de.x,
+        x0,
         bounds=(ulo, uhi),
         x_scale="jac",
         method="trf",
@@ -303,7 +312,7 @@ def fit_bouc_wen(
         force_offset_n=float(f0),
         n_eff_ratio=ratio,
         success=bool(ls.success),
-        evaluations=int(de.nfev + ls.nfev),
+        evaluations=int(nfev0 + ls.nfev),
         warnings=tuple(warnings),
     )
 

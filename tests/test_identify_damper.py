@@ -185,3 +185,19 @@ def test_cli_identify_screen_json(tmp_path):
     assert len(rec["runs"]) == 3 and rec["seconds"] < 300
     with h5py.File(store, "r") as h5:
         assert h5["identification/screen/runs/run1/x_a"].attrs["unit"] == "m"
+
+
+@pytest.mark.slow
+def test_free_exponent_comes_back(twin_fit):
+    """--free-n: n (Table 1: 2) and the invariants of the 1 A model are recovered."""
+    from vscreen.identification.bw_fit import fit_bouc_wen
+    from vscreen.pipeline.identify import read_damper_records
+
+    _, store = twin_fit
+    fit = fit_bouc_wen(read_damper_records(store)[1.0], 1.0, free_n=True, offset=True)
+    assert fit.parameters["n"].value == pytest.approx(2.0, rel=0.02)
+    assert fit.parameters["n"].stderr > 0
+    inv = invariants(ModelParams().damper.ub)
+    for name, key in KEYS.items():
+        assert fit.parameters[name].value == pytest.approx(inv[key], rel=0.05), name
+    assert max(fit.nrmse.values()) < 0.02

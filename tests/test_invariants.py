@@ -165,10 +165,13 @@ def test_bw_exact_step_matches_ode(bw, p0, du):
 
 
 def test_bw_general_n_branch_agrees_with_closed_form():
-    """n = 2 through the numerical branch (n = 2 + 1e-12) matches the closed form."""
+    """n = 2 through the numerical branch (n = 2 + 1e-12) matches the closed form.
+
+    The long strokes saturate: the branch stops stepping at the fixed point.
+    """
     for bw in (LB, UB):
         for p0 in (-0.5, 0.0, 0.7):
-            for du in (1e-5, 1e-3):
+            for du in (1e-5, 1e-3, 3e-2):
                 exact = bw_advance(p0, du, bw.alpha, bw.beta, bw.A, 2.0)
                 num = bw_advance(p0, du, bw.alpha, bw.beta, bw.A, 2.0 + 1e-12)
                 assert num == pytest.approx(exact, rel=1e-6, abs=1e-9)
