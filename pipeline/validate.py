@@ -22,7 +22,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -132,7 +132,6 @@ class ValidationResult:
     active: dict[float, dict]
     warnings: tuple[str, ...]
     seconds: float
-    cases: dict[str, list[dict]] = field(repr=False, default_factory=dict)
 
     def to_json(self) -> dict:
         return {
@@ -314,7 +313,6 @@ def run_validation(
         active={o["case"].dalpha: {k: o[k] for k in summary} for o in by_group["active"]},
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
-        cases=by_group,
     )
     spec = _spectrogram(store)
     with rewrite_group(store, "validation", result, command) as g:
