@@ -70,6 +70,14 @@ def _emit_json(record: dict) -> None:
     sys.stdout.write(json.dumps(_clean(record), allow_nan=False) + "\n")
 
 
+def _model(params: Path | None):
+    """The parameter file's model, Table 1 for anything it omits (Table 1 without one)."""
+    from vscreen.identification.params import ModelParams
+    from vscreen.pipeline.paramfile import load_params
+
+    return load_params(params) if params else ModelParams()
+
+
 def user_errors(func):
     """Turn the errors a user can fix into one line on stderr and exit code 2."""
 
@@ -124,13 +132,11 @@ def simulate(
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
-    from vscreen.identification.params import ModelParams
     from vscreen.identification.simulator import Scenario
-    from vscreen.pipeline.paramfile import load_params
     from vscreen.pipeline.simulation import run_simulation
 
     sc = Scenario(kind=scenario, control=control, dalpha=parse_angle(dalpha), t_nominal=t_nominal)
-    model = load_params(params) if params else ModelParams()
+    model = _model(params)
     if not as_json:
         typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
     command = shlex.join(["vscreen"] + sys.argv[1:])
@@ -174,10 +180,8 @@ def frequency_response_cmd(
         frequency_response,
         natural_frequencies,
     )
-    from vscreen.identification.params import ModelParams
-    from vscreen.pipeline.paramfile import load_params
 
-    p = load_params(params) if params else ModelParams()
+    p = _model(params)
     n = default_frequencies().size + 1
     with typer.progressbar(length=n, label="frequency response", file=sys.stderr) as bar:
         fr = frequency_response(p, control=control, progress=lambda done, total: bar.update(1))
@@ -215,11 +219,9 @@ def twin(
     as_json: JsonOpt = False,
 ) -> None:
     """Write a digital twin of the paper's campaign (raw files, manifest, truth)."""
-    from vscreen.identification.params import ModelParams
-    from vscreen.pipeline.paramfile import load_params
     from vscreen.pipeline.twin import write_twin
 
-    model = load_params(params) if params else ModelParams()
+    model = _model(params)
     with typer.progressbar(length=6, label="twin", file=sys.stderr) as bar:
         res = write_twin(out_dir, seed, model, progress=lambda done, total: bar.update(1))
     if as_json:
@@ -288,10 +290,7 @@ def identify(
     from vscreen.pipeline.identify import identify_damper, identify_screen
 
     if target == "screen":
-        from vscreen.identification.params import ModelParams
-        from vscreen.pipeline.paramfile import load_params
-
-        model = load_params(params) if params else ModelParams()
+        model = _model(params)
         with typer.progressbar(length=1, label="identify screen", file=sys.stderr) as bar:
             res = identify_screen(
                 store,
@@ -347,18 +346,13 @@ def _command() -> str:
     return shlex.join(["vscreen"] + sys.argv[1:])
 
 
-def _validate(store: Path, params: Path | None, scheduler: str | None):
-    from vscreen.identification.params import ModelParams
-    from vscreen.pipeline.paramfile import load_params
+def _validate(store: Path, base, scheduler: str | None):
     from vscreen.pipeline.validate import run_validation
 
-    base = load_params(params) if params else ModelParams()
     with typer.progressbar(length=1, label="validate", file=sys.stderr) as bar:
-        state = {"total": None}
 
         def progress(done, total):
-            if state["total"] is None:
-                state["total"] = bar.length = total
+            bar.length = total
             bar.update(1)
 
         return run_validation(
@@ -375,7 +369,7 @@ def validate(
     as_json: JsonOpt = False,
 ) -> None:
     """Validate the trajectory controller in simulation with the identified models (Sec. 4)."""
-    res = _validate(store, params, scheduler)
+    res = _validate(store, _model(params), scheduler)
     if as_json:
         _emit_json(res.to_json())
         return
@@ -407,15 +401,13 @@ def report(
     as_json: JsonOpt = False,
 ) -> None:
     """Validate the controller (unless the store's validation is current) and write the report."""
-    from vscreen.identification.params import ModelParams
-    from vscreen.pipeline.paramfile import load_params
     from vscreen.pipeline.validate import validation_is_current
     from vscreen.reports.html import write_report
 
-    base = load_params(params) if params else ModelParams()
+    base = _model(params)
     validated = None
     if not validation_is_current(store, base):
-        validated = _validate(store, params, scheduler)
+        validated = _validate(store, base, scheduler)
     res = write_report(store, output, truth, command=_command())
     if as_json:
         rec = res.to_json()
@@ -446,14 +438,12 @@ def run(
     as_json: JsonOpt = False,
 ) -> None:
     """Ingest, identify damper and screen, validate and report, in one go."""
-    from vscreen.identification.params import ModelParams
-    from vscreen.pipeline.paramfile import load_params
     from vscreen.reports.campaign import run_campaign
 
     res = run_campaign(
         raw_dir,
         out,
-        load_params(params) if params else ModelParams(),
+        _model(params),
         scheduler=scheduler,
         command=_command(),
         log=lambda msg: typer.echo(f"[vscreen run] {msg} ...", err=True),

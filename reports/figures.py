@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from vscreen.identification.screen import DAMPER_NAMES  # noqa: E402
 from vscreen.pipeline.h5store import h5_name  # noqa: E402
+from vscreen.pipeline.validate import SEMI_DALPHA  # noqa: E402
 
 __all__ = ["Figure", "all_figures"]
 
@@ -98,12 +99,20 @@ _FIG7_9 = (
 )
 
 
-def screen_time_series(h5):
+def _identified_run(h5):
+    """(name, simulated group, measured group) of the first identified screen run, or None."""
     ident = h5.get("identification/screen/runs")
     if ident is None or not len(ident):
         return None
     name = next(iter(ident))
-    sim, meas = ident[name], h5[f"screen_runs/{name}"]
+    return name, ident[name], h5[f"screen_runs/{name}"]
+
+
+def screen_time_series(h5):
+    run = _identified_run(h5)
+    if run is None:
+        return None
+    name, sim, meas = run
     t = meas["raw/time"][...]
     series = (
         ("x_a [mm]", meas["averaged/x_a"][...] * 1e3, sim["x_a"][...] * 1e3),
@@ -127,11 +136,10 @@ def screen_time_series(h5):
 
 
 def screen_trajectories(h5):
-    ident = h5.get("identification/screen/runs")
-    if ident is None or not len(ident):
+    run = _identified_run(h5)
+    if run is None:
         return None
-    name = next(iter(ident))
-    sim, meas = ident[name], h5[f"screen_runs/{name}"]
+    name, sim, meas = run
     summary = json.loads(meas.attrs["summary_json"])
     t0, t1 = summary["window_s"]
     fs = float(meas.attrs["sample_rate_hz"])
@@ -320,14 +328,9 @@ def active(h5):
 
 
 def _semi_table(h5):
-    from vscreen.pipeline.validate import SEMI_DALPHA
-
+    """The semi-active cases of Table 2 (Delta alpha = -pi ... 3/4 pi in pi/4 steps)."""
     g = h5["validation/semi"]
-    out = []
-    for d in SEMI_DALPHA:
-        cg = min(g.values(), key=lambda c: abs(c.attrs["dalpha_rad"] - d))
-        out.append(cg)
-    return out
+    return [min(g.values(), key=lambda c: abs(c.attrs["dalpha_rad"] - d)) for d in SEMI_DALPHA]
 
 
 def semi_trajectories(h5):
