@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from vscreen.identification.boucwen import invariants
-from vscreen.identification.params import ModelParams
+from vscreen.model.boucwen import invariants
+from vscreen.model.params import ModelParams
 from vscreen.pipeline.identify import identify_damper, identify_screen
 from vscreen.pipeline.ingest import run_ingest
 

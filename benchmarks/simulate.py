@@ -39,15 +39,15 @@ ACCURACY_GOAL = 1e-4
 
 
 def _scenario(control, dalpha, t_nominal):
-    from vscreen.identification.simulator import Scenario
+    from vscreen.model.simulator import Scenario
 
     return Scenario(control=control, dalpha=dalpha, t_nominal=t_nominal)
 
 
 def worker(case: str, t_end: float, rtol: float, out: str) -> None:
     """Baseline run, executed with NUMBA_DISABLE_JIT=1 (plain Python)."""
-    from vscreen.identification.params import ModelParams
-    from vscreen.identification.reference import solve_reference
+    from vscreen.model.params import ModelParams
+    from vscreen.model.reference import solve_reference
 
     sc = _scenario(*CASES[case])
     t0 = time.perf_counter()
@@ -77,9 +77,9 @@ def main() -> None:
         worker(case, float(t_end), float(rtol), out)
         return
 
-    from vscreen.identification.params import ModelParams
-    from vscreen.identification.reference import solve_reference
-    from vscreen.identification.simulator import simulate
+    from vscreen.model.params import ModelParams
+    from vscreen.model.reference import solve_reference
+    from vscreen.model.simulator import simulate
 
     params = ModelParams()
     rows = []

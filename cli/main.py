@@ -2,23 +2,66 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
 import re
 import shlex
 import sys
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from vscreen.model.errors import VscreenError
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    # plain help: rich markup would eat the units in square brackets ("[s]")
+    rich_markup_mode=None,
     help="vscreen: vibrating screen with MR dampers, simulation, identification, reports.",
 )
+
+
+class OptionError(VscreenError, ValueError):
+    """A command-line option's value cannot be read; the message names the option."""
+
+
+class Control(str, Enum):
+    """Damper mode of a simulation."""
+
+    none = "none"
+    zero = "0A"
+    one = "1A"
+    active = "active"
+    semi = "semi"
+
+
+class PassiveControl(str, Enum):
+    """Damper mode of a frequency response (constant dampers or none)."""
+
+    none = "none"
+    zero = "0A"
+    one = "1A"
+
+
+class ScenarioKind(str, Enum):
+    """Simulated scenario."""
+
+    full = "full"
+    nominal = "nominal"
+
+
+class Target(str, Enum):
+    """What ``vscreen identify`` fits."""
+
+    damper = "damper"
+    screen = "screen"
+
 
 _ANGLE = re.compile(r"^([+-]?)(\d*\.?\d*(?:e[+-]?\d+)?)?(?:/(\d*\.?\d+))?\*?pi(?:/(\d*\.?\d+))?$")
 
@@ -47,7 +90,7 @@ def parse_angle(text: str) -> float:
         pass
     if math.isfinite(value):
         return value
-    raise ValueError(
+    raise OptionError(
         f"--dalpha: cannot read {text!r} as an angle; use radians (-2.356), "
         "multiples of pi (-0.75pi, -3/4pi, pi/4) or degrees (45deg)"
     )
@@ -72,20 +115,25 @@ def _emit_json(record: dict) -> None:
 
 def _model(params: Path | None):
     """The parameter file's model, Table 1 for anything it omits (Table 1 without one)."""
-    from vscreen.identification.params import ModelParams
+    from vscreen.model.params import ModelParams
     from vscreen.pipeline.paramfile import load_params
 
     return load_params(params) if params else ModelParams()
 
 
 def user_errors(func):
-    """Turn the errors a user can fix into one line on stderr and exit code 2."""
+    """Turn the errors a user can fix into one line on stderr and exit code 2.
+
+    Those are the project's own error types (:class:`VscreenError`: parameter,
+    manifest, raw-format and store errors) and the operating system's errors
+    about files and disks. Anything else is a bug and keeps its traceback.
+    """
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
-        except ValueError as exc:  # ParameterError, ManifestError, RawFormatError
+        except VscreenError as exc:
             typer.echo(f"error: {exc}", err=True)
         except OSError as exc:
             where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
@@ -93,6 +141,23 @@ def user_errors(func):
         raise typer.Exit(2)
 
     return wrapper
+
+
+def _command() -> str:
+    """The command line as typed, for the store's provenance."""
+    return shlex.join(["vscreen"] + sys.argv[1:])
+
+
+@contextlib.contextmanager
+def _progress(label: str):
+    """A progress bar on stderr; yields the ``progress(done, total)`` callback stages take."""
+    with typer.progressbar(length=1, label=label, file=sys.stderr) as bar:
+
+        def update(done: int, total: int) -> None:
+            bar.length = max(total, 1)
+            bar.update(done - bar.pos)
+
+        yield update
 
 
 ParamsOpt = Annotated[
@@ -111,11 +176,16 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON record on 
 def simulate(
     params: ParamsOpt = None,
     scenario: Annotated[
-        str,
+        ScenarioKind,
         typer.Option(help="full: rest, start-up, nominal, run-down; nominal: steady state only."),
-    ] = "full",
+    ] = ScenarioKind.full,
     t_nominal: Annotated[float, typer.Option("--t-nominal", help="Nominal phase [s].")] = 20.0,
-    control: Annotated[str, typer.Option(help="none | 0A | 1A | active | semi")] = "none",
+    control: Annotated[
+        Control,
+        typer.Option(
+            help="No dampers, constant 0 A or 1 A, active (Eq. 12), semi-active (Eq. 13)."
+        ),
+    ] = Control.none,
     dalpha: Annotated[
         str,
         typer.Option(
@@ -132,15 +202,19 @@ def simulate(
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
-    from vscreen.identification.simulator import Scenario
+    from vscreen.model.simulator import Scenario
     from vscreen.pipeline.simulation import run_simulation
 
-    sc = Scenario(kind=scenario, control=control, dalpha=parse_angle(dalpha), t_nominal=t_nominal)
+    sc = Scenario(
+        kind=scenario.value,
+        control=control.value,
+        dalpha=parse_angle(dalpha),
+        t_nominal=t_nominal,
+    )
     model = _model(params)
     if not as_json:
         typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
-    command = shlex.join(["vscreen"] + sys.argv[1:])
-    run = run_simulation(scenario=sc, output=output, params=model, command=command)
+    run = run_simulation(scenario=sc, output=output, params=model, command=_command())
     record = run.to_json()
     if plot is not None:
         from vscreen.reports.simfigures import plot_simulation
@@ -168,23 +242,23 @@ def simulate(
 @user_errors
 def frequency_response_cmd(
     params: ParamsOpt = None,
-    control: Annotated[str, typer.Option(help="none | 0A | 1A")] = "none",
+    control: Annotated[
+        PassiveControl, typer.Option(help="No dampers, or dampers at constant 0 A or 1 A.")
+    ] = PassiveControl.none,
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Write a PNG figure here.", file_okay=False)
     ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Steady-state normalised amplitudes over exciter frequency (Sec. 3.4, Fig. 12)."""
-    from vscreen.identification.frequency import (
-        default_frequencies,
+    from vscreen.model.frequency import (
         frequency_response,
         natural_frequencies,
     )
 
     p = _model(params)
-    n = default_frequencies().size + 1
-    with typer.progressbar(length=n, label="frequency response", file=sys.stderr) as bar:
-        fr = frequency_response(p, control=control, progress=lambda done, total: bar.update(1))
+    with _progress("frequency response") as progress:
+        fr = frequency_response(p, control=control.value, progress=progress)
     record = {
         "resonance_hz": fr.resonance_hz,
         "natural_frequency_hz": list(natural_frequencies(p)),
@@ -192,7 +266,7 @@ def frequency_response_cmd(
         "frequency_hz": fr.frequency_hz.tolist(),
         "normalised": {k: fr.normalised[i].tolist() for i, k in enumerate(("x", "z", "phi"))},
         "rms_nominal": dict(zip(("x_m", "z_m", "phi_rad"), fr.rms_nominal.tolist(), strict=True)),
-        "control": control,
+        "control": control.value,
     }
     if plot is not None:
         from vscreen.reports.simfigures import plot_frequency_response
@@ -222,8 +296,8 @@ def twin(
     from vscreen.pipeline.twin import write_twin
 
     model = _model(params)
-    with typer.progressbar(length=6, label="twin", file=sys.stderr) as bar:
-        res = write_twin(out_dir, seed, model, progress=lambda done, total: bar.update(1))
+    with _progress("twin") as progress:
+        res = write_twin(out_dir, seed, model, progress=progress)
     if as_json:
         _emit_json(res.to_json())
         return
@@ -248,7 +322,7 @@ def ingest(
 
     if not as_json:
         typer.echo(f"ingesting {raw_dir} ...", err=True)
-    res = run_ingest(raw_dir, store, command=shlex.join(["vscreen"] + sys.argv[1:]))
+    res = run_ingest(raw_dir, store, command=_command())
     if as_json:
         _emit_json(res.to_json())
         return
@@ -271,62 +345,58 @@ def ingest(
     typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
 
 
+FreeNOpt = Annotated[
+    bool, typer.Option("--free-n", help="Fit the Bouc-Wen exponent n too (default n = 2).")
+]
+
+
 @app.command()
 @user_errors
 def identify(
-    target: Annotated[str, typer.Option(help="damper (Bouc-Wen per current) | screen")],
+    target: Annotated[
+        Target, typer.Option(help="damper: Bouc-Wen per current level; screen: suspension + motor.")
+    ],
     store: Annotated[
         Path, typer.Option("--store", help="Campaign store from vscreen ingest.", dir_okay=False)
     ] = Path("campaign.h5"),
-    free_n: Annotated[
-        bool, typer.Option("--free-n", help="Fit the Bouc-Wen exponent n too.")
-    ] = False,
+    free_n: FreeNOpt = False,
     params: ParamsOpt = None,
+    report: Annotated[
+        bool, typer.Option("--report", help="Print each fit's full report (lmfit style).")
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Identify model parameters from an ingested campaign (Sec. 3.3, 3.6)."""
-    if target not in ("damper", "screen"):
-        raise ValueError(f"--target: expected damper or screen, got {target!r}")
     from vscreen.pipeline.identify import identify_damper, identify_screen
 
-    if target == "screen":
-        model = _model(params)
-        with typer.progressbar(length=1, label="identify screen", file=sys.stderr) as bar:
-            res = identify_screen(
-                store,
-                model,
-                command=shlex.join(["vscreen"] + sys.argv[1:]),
-                progress=lambda done, total: bar.update(1),
-            )
-        if as_json:
-            _emit_json(res.to_json())
-            return
-        for key, p in res.parameters.items():
-            typer.echo(f"{key:<10} {p['value']:12.5g} +- {p['stderr']:.2g} {p['unit']}")
-        for w in res.warnings:
-            typer.echo(f"warning: {w}", err=True)
-        typer.echo(f"stored in {res.store} (identification/screen), {res.seconds:.1f} s")
-        return
-
-    with typer.progressbar(length=1, label="identify damper", file=sys.stderr) as bar:
-        res = identify_damper(
-            store,
-            free_n=free_n,
-            command=shlex.join(["vscreen"] + sys.argv[1:]),
-            progress=lambda done, total: bar.update(1),
-        )
+    with _progress(f"identify {target.value}") as progress:
+        if target is Target.screen:
+            res = identify_screen(store, _model(params), command=_command(), progress=progress)
+        else:
+            res = identify_damper(store, free_n=free_n, command=_command(), progress=progress)
     if as_json:
         _emit_json(res.to_json())
         return
-    for f in res.fits:
-        nr = ", ".join(f"{k} {v:.3f}" for k, v in f.nrmse.items())
-        typer.echo(f"{f.current_a:5.2f} A  NRMSE {nr}")
-        for p in f.parameters.values():
-            flag = "" if p.determined else "  (undetermined)"
-            typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
+    if target is Target.screen:
+        if report:
+            for name, f in res.runs.items():
+                typer.echo(f"run {name}\n{f.fit_report()}")
+        for key, p in res.parameters.items():
+            flag = "" if p.determined else "  (poorly determined)"
+            typer.echo(f"{key:<10} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
+    else:
+        for f in res.fits:
+            if report:
+                typer.echo(f"{f.current_a:g} A\n{f.fit_report()}")
+                continue
+            nr = ", ".join(f"{k} {v:.3f}" for k, v in f.record_nrmse.items())
+            typer.echo(f"{f.current_a:5.2f} A  NRMSE {nr}")
+            for p in f.parameters.values():
+                flag = "" if p.determined else "  (undetermined)"
+                typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
-    typer.echo(f"stored in {res.store} (identification/damper), {res.seconds:.1f} s")
+    typer.echo(f"stored in {res.store} (identification/{target.value}), {res.seconds:.1f} s")
 
 
 StoreOpt = Annotated[
@@ -342,24 +412,6 @@ SchedulerOpt = Annotated[
 ]
 
 
-def _command() -> str:
-    return shlex.join(["vscreen"] + sys.argv[1:])
-
-
-def _validate(store: Path, base, scheduler: str | None):
-    from vscreen.pipeline.validate import run_validation
-
-    with typer.progressbar(length=1, label="validate", file=sys.stderr) as bar:
-
-        def progress(done, total):
-            bar.length = total
-            bar.update(1)
-
-        return run_validation(
-            store, base, scheduler=scheduler, progress=progress, command=_command()
-        )
-
-
 @app.command()
 @user_errors
 def validate(
@@ -369,7 +421,12 @@ def validate(
     as_json: JsonOpt = False,
 ) -> None:
     """Validate the trajectory controller in simulation with the identified models (Sec. 4)."""
-    res = _validate(store, _model(params), scheduler)
+    from vscreen.pipeline.validate import run_validation
+
+    with _progress("validate") as progress:
+        res = run_validation(
+            store, _model(params), scheduler=scheduler, progress=progress, command=_command()
+        )
     if as_json:
         _emit_json(res.to_json())
         return
@@ -397,28 +454,37 @@ def report(
         ),
     ] = None,
     params: ParamsOpt = None,
+    validate: Annotated[
+        bool,
+        typer.Option(
+            "--validate",
+            help="Run the validation first when the store's is missing or stale.",
+        ),
+    ] = False,
     scheduler: SchedulerOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Validate the controller (unless the store's validation is current) and write the report."""
-    from vscreen.pipeline.validate import validation_is_current
-    from vscreen.reports.html import write_report
+    """Write the HTML report of a validated campaign store (--validate: validate first)."""
+    from vscreen.reports.campaign import report_campaign
 
-    base = _model(params)
-    validated = None
-    if not validation_is_current(store, base):
-        validated = _validate(store, base, scheduler)
-    res = write_report(store, output, truth, command=_command())
+    with _progress("validate") if validate else contextlib.nullcontext() as progress:
+        res = report_campaign(
+            store,
+            output,
+            truth,
+            _model(params) if params else None,
+            validate=validate,
+            scheduler=scheduler,
+            command=_command(),
+            progress=progress,
+        )
     if as_json:
-        rec = res.to_json()
-        if validated is not None:
-            rec["validate"] = validated.to_json()
-        _emit_json(rec)
+        _emit_json(res.to_json())
         return
-    for stage, items in res.warnings.items():
+    for stage, items in res.report.warnings.items():
         for w in items:
             typer.echo(f"warning ({stage}): {w}", err=True)
-    typer.echo(f"wrote {res.report} ({len(res.figures)} figures)")
+    typer.echo(f"wrote {res.report.report} ({len(res.report.figures)} figures)")
 
 
 @app.command()
@@ -434,6 +500,7 @@ def run(
         Path, typer.Option("--out", help="Folder for campaign.h5 and report.html.")
     ] = Path("vscreen-out"),
     params: ParamsOpt = None,
+    free_n: FreeNOpt = False,
     scheduler: SchedulerOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -447,6 +514,7 @@ def run(
         scheduler=scheduler,
         command=_command(),
         log=lambda msg: typer.echo(f"[vscreen run] {msg} ...", err=True),
+        free_n=free_n,
     )
     if as_json:
         _emit_json(res.to_json())

@@ -18,36 +18,45 @@ current are fitted jointly; each record's residuals are divided by the square
 root of its length, so every excitation case weighs the same in the one
 mean-squared error (the paper's cost over its three cases).
 
-Uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 with the residual
-variance inflated by n / n_eff, where n_eff = n (1 - rho_1) / (1 + rho_1)
-from the lag-1 autocorrelation of the residuals (their model error is
-strongly correlated in time; white-noise formulas would be overconfident).
-A parameter is *undetermined* when its relative standard error exceeds 50 %,
-it sits on a bound, or (the yield displacement) it is shorter than the piston
-travel in one sample of the best-sampled record: Table 1's 0 A model yields
-over 23 um, a quarter of what a 1 kHz record of a 0.1 m/s stroke moves.
+Uncertainty (:mod:`vscreen.identification.fitrecord`): the sandwich
+covariance of the weighted fit with homoscedastic force residuals, inflated
+by n / n_eff, where n_eff = n (1 - rho_1) / (1 + rho_1) from the lag-1
+autocorrelation of the residuals (their model error is strongly correlated in
+time; white-noise formulas would be overconfident). A parameter is
+*undetermined* by the one rule of the fit record (relative standard error
+above 25 %, or at a bound; the force offset is judged against the force
+scale), or, the yield displacement, when it is shorter than the piston travel
+in one sample of the best-sampled record: Table 1's 0 A model yields over
+23 um, a quarter of what a 1 kHz record of a 0.1 m/s stroke moves.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import differential_evolution, least_squares
 
-from vscreen.identification.boucwen import bw_response
-from vscreen.identification.params import BoucWenParams
+from vscreen.identification.fitrecord import (
+    FitResult,
+    covariance,
+    effective_ratio,
+    fit_parameters,
+    nrmse,
+    residual_statistics,
+)
+from vscreen.model.boucwen import bw_response, from_invariants
+from vscreen.model.params import BoucWenParams
 
 __all__ = [
     "BWFit",
     "DamperRecordData",
-    "FitParameter",
-    "fit_bouc_wen",
-    "from_invariants",
+    "INVARIANT_NAMES",
     "current_model",
-    "dissipative_domain",
-    "model_at_current",
+    "fit_bouc_wen",
     "model_force",
 ]
 
@@ -80,50 +89,26 @@ def model_force(model: BoucWenParams, rec: DamperRecordData) -> np.ndarray:
     return f[k:]
 
 
-@dataclass(frozen=True)
-class FitParameter:
-    """An identified value with its uncertainty. Units in ``unit``."""
-
-    name: str
-    value: float
-    stderr: float
-    unit: str
-    lower: float
-    upper: float
-    at_bound: bool
-    determined: bool
-
-
-@dataclass(frozen=True)
-class BWFit:
-    """Result of :func:`fit_bouc_wen` for one current level."""
+@dataclass(frozen=True, kw_only=True)
+class BWFit(FitResult):
+    """Result of :func:`fit_bouc_wen` for one current level: a :class:`FitResult` and the model."""
 
     current_a: float
-    parameters: dict[str, FitParameter]
-    correlation: np.ndarray
-    nrmse: dict[str, float]
-    """Per record: RMS(F_model - F) / RMS(F) [-]."""
+    """Current level [A]."""
     model: BoucWenParams
+    """The Eq. (11) parameters, scale fixed by p saturating at 1 (A = alpha + beta)."""
     force_offset_n: float
-    n_eff_ratio: float
-    success: bool
-    evaluations: int
-    warnings: tuple[str, ...] = field(default=())
+    """Fitted constant force offset [N] (0 when not fitted)."""
+    record_nrmse: dict[str, float] = field(default_factory=dict)
+    """Per record: NRMSE of the fitted force [-]."""
 
     def predict(self, rec: DamperRecordData) -> np.ndarray:
         """Model force for a record's motion [N]."""
         return model_force(self.model, rec) + self.force_offset_n
 
 
-def from_invariants(
-    current: float, f_h: float, x_y: float, r: float, c: float, n: float = 2.0
-) -> BoucWenParams:
-    """Bouc-Wen parameters with saturation p = 1, from the scale-free combinations."""
-    A = 1.0 / x_y
-    return BoucWenParams(
-        current=current, alpha=A / (1.0 + r), beta=r * A / (1.0 + r), A=A, gamma=f_h, c=c, n=n
-    )
-
+INVARIANT_NAMES = ("hysteretic_force", "yield_displacement", "shape", "viscous")
+"""The scale-free combinations of Eq. (11) that the fit identifies."""
 
 _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "hysteretic_force": ("N", 1.0, 2e4, True),
@@ -135,14 +120,136 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
 }
 
 
-def _effective_ratio(res: np.ndarray) -> float:
-    r = res - res.mean()
-    den = float(np.dot(r, r))
-    if den == 0:
-        return 1.0
-    rho = float(np.dot(r[1:], r[:-1]) / den)
-    rho = min(max(rho, 0.0), 0.999)
-    return (1.0 - rho) / (1.0 + rho)
+@dataclass(frozen=True)
+class _Problem:
+    """The weighted least-squares problem of one current level, in search coordinates u."""
+
+    records: list[DamperRecordData]
+    current: float
+    names: tuple[str, ...]
+
+    @cached_property
+    def logs(self) -> np.ndarray:
+        return np.array([_SPEC[k][3] for k in self.names])
+
+    @cached_property
+    def f_scale(self) -> float:
+        f = np.concatenate([r.force for r in self.records])
+        return max(float(np.sqrt(np.mean(f**2))), 1e-9)
+
+    @cached_property
+    def weights(self) -> list[float]:
+        # each record weighs the same in the one mean-squared error
+        return [1.0 / math.sqrt(r.force.size) for r in self.records]
+
+    def to_u(self, p) -> np.ndarray:
+        return np.array([math.log(v) if lg else v for v, lg in zip(p, self.logs, strict=True)])
+
+    def physical(self, u) -> np.ndarray:
+        return np.array([math.exp(a) if lg else a for a, lg in zip(u, self.logs, strict=True)])
+
+    def bounds_u(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = self.to_u([_SPEC[k][1] for k in self.names])
+        hi = self.to_u([_SPEC[k][2] for k in self.names])
+        return lo, hi
+
+    def unpack(self, u) -> tuple[BoucWenParams, float]:
+        d = dict(zip(self.names, self.physical(u), strict=True))
+        model = from_invariants(self.current, *(d[k] for k in INVARIANT_NAMES), d.get("n", 2.0))
+        return model, d.get("force_offset", 0.0)
+
+    def raw_residuals(self, model: BoucWenParams, f0: float) -> list[np.ndarray]:
+        return [model_force(model, r) + f0 - r.force for r in self.records]
+
+    def residuals(self, u) -> np.ndarray:
+        model, f0 = self.unpack(u)
+        fs, w = self.f_scale, self.weights
+        res = np.concatenate(
+            [wk * r / fs for wk, r in zip(w, self.raw_residuals(model, f0), strict=True)]
+        )
+        return np.where(np.isfinite(res), res, 1e3)
+
+
+def _global_start(prob: _Problem, seed: int, maxiter: int) -> tuple[np.ndarray, int]:
+    """Differential evolution over the bounds: a start that never sees the truth."""
+    lo, hi = prob.bounds_u()
+    de = differential_evolution(
+        lambda u: float(np.sum(prob.residuals(u) ** 2)),
+        list(zip(lo, hi, strict=True)),
+        seed=seed,
+        maxiter=maxiter,
+        popsize=12,
+        tol=1e-8,
+        polish=False,
+        init="sobol",
+    )
+    return de.x, int(de.nfev)
+
+
+def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
+    """The fit record of a least-squares optimum: uncertainty, flags, statistics."""
+    model, f0 = prob.unpack(ls.x)
+    p_hat = prob.physical(ls.x)
+    names = prob.names
+    # Jacobian in the physical parameters: d/dp = d/du * du/dp (u = log p where logged)
+    J = ls.jac / np.where(prob.logs, p_hat, 1.0)
+    raw = prob.raw_residuals(model, f0)
+    raw_all = np.concatenate(raw)
+    n_obs = raw_all.size
+    n_eff = n_obs * effective_ratio(raw_all)
+    sigma2 = float(np.dot(raw_all, raw_all)) / max(n_obs - len(names), 1)
+    var_fun = np.concatenate(
+        [
+            np.full(r.force.size, (w / prob.f_scale) ** 2 * sigma2)
+            for r, w in zip(prob.records, prob.weights, strict=True)
+        ]
+    )
+    _, se, corr = covariance(J, var_fun, n_obs, n_eff)
+    label = f"{prob.current:g} A: "
+    warnings = []
+    if not np.all(np.isfinite(se)):
+        warnings.append(f"{label}the fit is singular (J^T J not invertible); no standard errors")
+    params, pw = fit_parameters(
+        names,
+        p_hat,
+        se,
+        units=[_SPEC[k][0] for k in names],
+        lower=[_SPEC[k][1] for k in names],
+        upper=[_SPEC[k][2] for k in names],
+        initial=prob.physical(u0),
+        # a force offset may well be ~0: judged against the force scale
+        scale=[prob.f_scale if k == "force_offset" else None for k in names],
+        label=label,
+    )
+    # Yielding within one sample of piston travel cannot be resolved (by the best-sampled record)
+    step = min(float(np.max(np.abs(r.v))) * r.dt for r in prob.records)
+    xy = params["yield_displacement"]
+    if xy.value < step:
+        params["yield_displacement"] = dataclasses.replace(xy, determined=False)
+        pw = [w for w in pw if "yield_displacement" not in w]
+        warnings.append(
+            f"{label}yield displacement {xy.value:.2g} m is below "
+            f"the piston travel per sample ({step:.2g} m): undetermined"
+        )
+    warnings += pw
+    if not ls.success:
+        warnings.append(f"{label}least squares did not converge ({ls.message})")
+    force = np.concatenate([r.force for r in prob.records])
+    return BWFit(
+        parameters=params,
+        correlation=corr,
+        **residual_statistics(ls.fun, raw_all, force, n_eff, len(names)),
+        success=bool(ls.success),
+        message=str(ls.message),
+        nfev=int(nfev + ls.nfev),
+        warnings=tuple(warnings),
+        current_a=prob.current,
+        model=model,
+        force_offset_n=float(f0),
+        record_nrmse={
+            r.name: nrmse(r.force + e, r.force) for r, e in zip(prob.records, raw, strict=True)
+        },
+    )
 
 
 def fit_bouc_wen(
@@ -158,70 +265,27 @@ def fit_bouc_wen(
     Parameters
     ----------
     records : the excitation cases measured at this current
+    current : the current level [A]
     free_n : fit the exponent n too (default n = 2, Table 1)
     offset : fit a constant force offset (real dampers: gas pre-load, load-cell zero)
     seed : seed of the differential-evolution start
+    maxiter : generations of the differential evolution
     """
-    names = ["hysteretic_force", "yield_displacement", "shape", "viscous"]
-    if free_n:
-        names.append("n")
-    if offset:
-        names.append("force_offset")
-    lo = np.array([_SPEC[k][1] for k in names])
-    hi = np.array([_SPEC[k][2] for k in names])
-    logs = np.array([_SPEC[k][3] for k in names])
-    f_scale = max(float(np.sqrt(np.mean(np.concatenate([r.force for r in records]) ** 2))), 1e-9)
-    weights = [1.0 / math.sqrt(r.force.size) for r in records]
-
-    def physical(u):
-        return np.array([math.exp(a) if lg else a for a, lg in zip(u, logs, strict=True)])
-
-    def unpack(u):
-        p = physical(u)
-        d = dict(zip(names, p, strict=True))
-        model = from_invariants(
-            current,
-            d["hysteretic_force"],
-            d["yield_displacement"],
-            d["shape"],
-            d["viscous"],
-            d.get("n", 2.0),
-        )
-        return model, d.get("force_offset", 0.0)
-
-    def residuals(u):
-        model, f0 = unpack(u)
-        out = []
-        for rec, w in zip(records, weights, strict=True):
-            out.append(w * (model_force(model, rec) + f0 - rec.force) / f_scale)
-        res = np.concatenate(out)
-        return np.where(np.isfinite(res), res, 1e3)
-
-    ulo = np.array([math.log(v) if lg else v for v, lg in zip(lo, logs, strict=True)])
-    uhi = np.array([math.log(v) if lg else v for v, lg in zip(hi, logs, strict=True)])
+    names = (*INVARIANT_NAMES, *(["n"] if free_n else []), *(["force_offset"] if offset else []))
+    prob = _Problem(list(records), current, names)
+    lo, hi = prob.bounds_u()
     if free_n:
         # the global search runs with n = 2 (closed-form steps, ~100x cheaper than
         # the numerical ones of a general n); n is then freed from that optimum
         start = fit_bouc_wen(records, current, offset=offset, seed=seed, maxiter=maxiter)
-        x0 = [start.parameters[k].value if k in start.parameters else 2.0 for k in names]
-        x0 = np.clip([math.log(v) if lg else v for v, lg in zip(x0, logs, strict=True)], ulo, uhi)
-        nfev0 = start.evaluations
+        x0 = np.clip(prob.to_u([start.values.get(k, 2.0) for k in names]), lo, hi)
+        nfev0 = start.nfev
     else:
-        de = differential_evolution(
-            lambda u: float(np.sum(residuals(u) ** 2)),
-            list(zip(ulo, uhi, strict=True)),
-            seed=seed,
-            maxiter=maxiter,
-            popsize=12,
-            tol=1e-8,
-            polish=False,
-            init="sobol",
-        )
-        x0, nfev0 = de.x, de.nfev
+        x0, nfev0 = _global_start(prob, seed, maxiter)
     ls = least_squares(
-        residuals,
+        prob.residuals,
         x0,
-        bounds=(ulo, uhi),
+        bounds=(lo, hi),
         x_scale="jac",
         method="trf",
         xtol=1e-12,
@@ -229,147 +293,24 @@ def fit_bouc_wen(
         gtol=1e-12,
         max_nfev=2000,
     )
-    model, f0 = unpack(ls.x)
-    warnings: list[str] = []
-    # Jacobian in the physical parameters: d/dp = d/du * du/dp (u = log p where logged).
-    p_hat = physical(ls.x)
-    J = ls.jac / np.where(logs, p_hat, 1.0)
-    n_obs = sum(r.force.size for r in records)
-    raw_res = np.concatenate([model_force(model, r) + f0 - r.force for r in records])
-    ratio = _effective_ratio(raw_res)
-    sigma2 = float(np.dot(raw_res, raw_res)) / max(n_obs - len(names), 1)
-    # Sandwich covariance for the weighted fit, inflated by n / n_eff.
-    var_fun = np.concatenate(
-        [
-            np.full(r.force.size, (w / f_scale) ** 2 * sigma2)
-            for r, w in zip(records, weights, strict=True)
-        ]
-    )
-    try:
-        bread = np.linalg.inv(J.T @ J)
-        cov = bread @ (J.T * var_fun) @ J @ bread / ratio
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            corr = cov / np.outer(se, se)
-    except np.linalg.LinAlgError:
-        se = np.full(len(names), np.inf)
-        corr = np.full((len(names), len(names)), np.nan)
-        warnings.append(
-            f"{current:g} A: the fit is singular (J^T J not invertible); no standard errors"
-        )
-    params = {}
-    for k, name in enumerate(names):
-        unit, lo_k, hi_k, _ = _SPEC[name]
-        at_bound = bool(
-            abs(p_hat[k] - lo_k) <= 1e-6 * max(abs(lo_k), 1e-12)
-            or abs(p_hat[k] - hi_k) <= 1e-6 * abs(hi_k)
-        )
-        rel = se[k] / abs(p_hat[k]) if p_hat[k] != 0 else np.inf
-        if name == "force_offset":  # judged against the force scale: it may well be ~0
-            rel = se[k] / f_scale
-        determined = bool(np.isfinite(se[k]) and rel <= 0.5 and not at_bound)
-        if name == "yield_displacement":
-            # Yielding within one sample of piston travel cannot be resolved (by the
-            # best-sampled record).
-            step = min(float(np.max(np.abs(r.v))) * r.dt for r in records)
-            if p_hat[k] < step:
-                determined = False
-                warnings.append(
-                    f"{current:g} A: yield displacement {p_hat[k]:.2g} m is below "
-                    f"the piston travel per sample ({step:.2g} m): undetermined"
-                )
-        if at_bound:
-            warnings.append(f"{current:g} A: {name} stuck at its bound ({p_hat[k]:.4g} {unit})")
-        elif not determined and name != "yield_displacement":
-            warnings.append(
-                f"{current:g} A: {name} is poorly determined (relative standard error {rel:.0%})"
-            )
-        params[name] = FitParameter(
-            name=name,
-            value=float(p_hat[k]),
-            stderr=float(se[k]),
-            unit=unit,
-            lower=float(lo_k),
-            upper=float(hi_k),
-            at_bound=at_bound,
-            determined=determined,
-        )
-    nrmse = {}
-    for rec in records:
-        f = model_force(model, rec)
-        nrmse[rec.name] = float(
-            np.sqrt(np.mean((f + f0 - rec.force) ** 2))
-            / np.sqrt(np.mean((rec.force - np.mean(rec.force)) ** 2))
-        )
-    if not ls.success:
-        warnings.append(f"{current:g} A: least squares did not converge ({ls.message})")
-    return BWFit(
-        current_a=current,
-        parameters=params,
-        correlation=corr,
-        nrmse=nrmse,
-        model=model,
-        force_offset_n=float(f0),
-        n_eff_ratio=ratio,
-        success=bool(ls.success),
-        evaluations=int(nfev0 + ls.nfev),
-        warnings=tuple(warnings),
-    )
+    return _summarise(prob, ls, x0, nfev0)
 
 
 def current_model(fits: list[BWFit], degree: int = 2) -> dict[str, list[float]]:
     """Invariants as polynomials in current (least squares, degree <= levels - 1).
 
     Returns coefficients, highest power first (``numpy.polyval``), for
-    hysteretic_force [N], log of yield_displacement [log m], shape [-] and
-    viscous [N s/m].
+    hysteretic_force [N], log of yield_displacement [log m], shape [-],
+    viscous [N s/m] and, when the fits identified it, the exponent n [-]
+    (:func:`vscreen.model.boucwen.model_at_current` evaluates them).
     """
     i = np.array([f.current_a for f in fits])
     deg = min(degree, len(fits) - 1)
+    names = [*INVARIANT_NAMES, *(["n"] if all("n" in f.parameters for f in fits) else [])]
     out = {}
-    for name in ("hysteretic_force", "yield_displacement", "shape", "viscous"):
+    for name in names:
         y = np.array([f.parameters[name].value for f in fits])
         if name == "yield_displacement":
             y = np.log(y)
         out[name] = np.polyfit(i, y, deg).tolist()
     return out
-
-
-def model_at_current(coeffs: dict[str, list[float]], current: float) -> BoucWenParams:
-    """Bouc-Wen parameters at any current from :func:`current_model` coefficients."""
-    f_h = float(np.polyval(coeffs["hysteretic_force"], current))
-    x_y = float(np.exp(np.polyval(coeffs["yield_displacement"], current)))
-    r = float(np.clip(np.polyval(coeffs["shape"], current), -0.99, 0.99))
-    c = max(float(np.polyval(coeffs["viscous"], current)), 0.0)
-    return from_invariants(current, max(f_h, 0.0), x_y, r, c)
-
-
-def dissipative_domain(
-    lb: BoucWenParams,
-    ub: BoucWenParams,
-    frequency_hz: float = 18.85,
-    amplitude_m: float = 1.8e-3,
-    cycles: int = 3,
-    fs: float = 20000.0,
-):
-    """Force bounds over one steady cycle of a sinusoidal piston motion (Fig. 21).
-
-    Returns
-    -------
-    dict of arrays over the last cycle: ``time`` [s], ``displacement`` [m],
-    ``velocity`` [m/s], ``force_lb`` and ``force_ub`` [N] (the 0 A and 1 A
-    models of Eq. 13's dissipative domain).
-    """
-    t = np.arange(int(round(cycles * fs / frequency_hz))) / fs
-    w = 2 * np.pi * frequency_hz
-    x, v = amplitude_m * np.sin(w * t), amplitude_m * w * np.cos(w * t)
-    last = t >= t[-1] - 1.0 / frequency_hz
-    f_lb, _ = bw_response(lb, x, v, 1.0 / fs)
-    f_ub, _ = bw_response(ub, x, v, 1.0 / fs)
-    return {
-        "time": t[last] - t[last][0],
-        "displacement": x[last],
-        "velocity": v[last],
-        "force_lb": f_lb[last],
-        "force_ub": f_ub[last],
-    }

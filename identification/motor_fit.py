@@ -37,9 +37,9 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
-from vscreen.identification.kinematics import point_acceleration
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import Scenario, SimulationResult, simulate
+from vscreen.model.kinematics import point_acceleration
+from vscreen.model.params import ModelParams
+from vscreen.model.simulator import Scenario, SimulationResult, simulate
 
 __all__ = [
     "MotorFit",

@@ -33,29 +33,62 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import hilbert
 
-from vscreen.identification.filters import FilterSettings, double_integrate
-from vscreen.identification.kinematics import point_acceleration
+from vscreen.identification.fitrecord import (
+    FitParameter,
+    FitResult,
+    covariance,
+    fit_parameters,
+    residual_statistics,
+)
 from vscreen.identification.motor_fit import (
     exciter_speed,
     fit_motor_friction,
     match_exciter_phase,
     model_speed,
 )
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import Scenario, simulate
+from vscreen.model.filters import FilterSettings, double_integrate
+from vscreen.model.kinematics import point_acceleration
+from vscreen.model.params import ModelParams, field_info
+from vscreen.model.signals import envelope
+from vscreen.model.simulator import Scenario, simulate
 
-__all__ = ["ScreenFit", "envelope", "fit_screen"]
+__all__ = [
+    "FITTED",
+    "ScreenFit",
+    "combine_runs",
+    "fit_screen",
+    "fitted_unit",
+    "fitted_value",
+    "with_fitted",
+]
 
-NAMES = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
+FITTED = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi", "f_alpha_m")
+"""The parameters the screen fit identifies: six of ``ModelParams.screen`` and the
+motor's ``f_alpha_m``."""
+_GROUP = {"f_alpha_m": "motor"}  # the others are fields of ModelParams.screen
+BOUND_FACTOR = 3.0
+"""Each fitted parameter is searched within [start / 3, start * 3]."""
 
 
-def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
-    """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds."""
-    env = np.abs(hilbert(x))
-    n = max(int(smooth_s * fs), 1)
-    return np.convolve(env, np.ones(n) / n, mode="same")
+def fitted_value(params: ModelParams, name: str) -> float:
+    """Value of one of :data:`FITTED` in a parameter record (its field's unit)."""
+    return getattr(getattr(params, _GROUP.get(name, "screen")), name)
+
+
+def fitted_unit(name: str) -> str:
+    """Unit of one of :data:`FITTED`, from the parameter record's field metadata."""
+    return field_info(type(getattr(ModelParams(), _GROUP.get(name, "screen"))), name)["unit"]
+
+
+def with_fitted(params: ModelParams, values: dict[str, float]) -> ModelParams:
+    """``params`` with some of :data:`FITTED` replaced."""
+    groups: dict[str, dict[str, float]] = {}
+    for k, v in values.items():
+        groups.setdefault(_GROUP.get(k, "screen"), {})[k] = float(v)
+    return dc.replace(
+        params, **{g: dc.replace(getattr(params, g), **kv) for g, kv in groups.items()}
+    )
 
 
 def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float, positions):
@@ -86,20 +119,20 @@ def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) 
     return env / np.median(env[(t > t_off - 5.0) & (t < t_off - 0.5)])
 
 
-@dataclass(frozen=True)
-class ScreenFit:
-    """Motor friction, switch times and suspension parameters of one run."""
+@dataclass(frozen=True, kw_only=True)
+class ScreenFit(FitResult):
+    """Motor friction, switch times and suspension parameters of one run.
 
-    values: dict[str, float]
-    stderr: dict[str, float]
-    correlation: np.ndarray
-    """Correlation matrix of the fitted parameters, in the order of ``values``."""
-    rms_residual: float
-    """RMS of the residual vector (normalised envelopes, speed in half-Hz) [-]."""
+    The residuals are the normalised envelopes [-] and the exciter speed in
+    half-Hz, so ``rms`` and ``chi2`` are in those units.
+    """
+
     t_on: float
+    """Motor switch-on time the model replays [s]."""
     t_off: float
+    """Motor switch-off time [s]."""
     params: ModelParams
-    success: bool
+    """The model with the identified values."""
 
 
 def fit_screen(
@@ -140,14 +173,9 @@ def fit_screen(
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
     positions = [(s[0], s[1]) for s in sensors]
     measured = [_normalised_envelope(t, d, fs, t_off)[sel] for s in sensors for d in s[2:4]]
-    names = (*NAMES, "f_alpha_m")
 
     def with_u(u):
-        v = np.exp(u)
-        p = dc.replace(
-            params, screen=dc.replace(params.screen, **dict(zip(NAMES, v[:-1], strict=True)))
-        )
-        return dc.replace(p, motor=dc.replace(p.motor, f_alpha_m=float(v[-1])))
+        return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
 
     def residuals(u, t_on):
         res, f_sim, disp = _simulated_run(with_u(u), t_on, t_off, float(t[-1]), positions)
@@ -158,11 +186,13 @@ def fit_screen(
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
-    u0 = np.log([*(getattr(params.screen, n) for n in NAMES), mf.f_alpha_m])
-    bounds = (u0 - math.log(3.0), u0 + math.log(3.0))
+    start = {k: fitted_value(params, k) for k in FITTED} | {"f_alpha_m": mf.f_alpha_m}
+    u0 = np.log([start[k] for k in FITTED])
+    bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
     u, t_on = u0, mf.t_on
     # the exciter phase at switch-off is matched with the model at hand; after
     # the first fit the model has changed, so match again and refit
+    nfev = 0
     for _ in range(2):
         t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
         ls = least_squares(
@@ -175,28 +205,76 @@ def fit_screen(
             ftol=1e-8,
             max_nfev=100,
         )
-        u = ls.x
+        u, nfev = ls.x, nfev + ls.nfev
     vals = np.exp(ls.x)
-    J = ls.jac / vals
     # envelopes smoothed over 50 ms and speed estimates are correlated over
     # about that: count 20 independent samples per second, and the 2 x n
     # sensor channels as three (the riddle's rigid-body degrees of freedom)
-    n_eff = max((np.count_nonzero(sel) * 3 + np.count_nonzero(spd)) / fs * 20.0, len(names) + 1)
-    s2 = float(np.sum(ls.fun**2)) / (n_eff - len(names))
-    try:
-        cov = np.linalg.inv(J.T @ J) * s2 * ls.fun.size / n_eff
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-        corr = cov / np.outer(se, se)
-    except np.linalg.LinAlgError:
-        se = np.full(len(names), np.inf)
-        corr = np.full((len(names), len(names)), np.nan)
+    k = len(FITTED)
+    n_eff = max((np.count_nonzero(sel) * 3 + np.count_nonzero(spd)) / fs * 20.0, k + 1)
+    s2 = float(np.sum(ls.fun**2)) / (n_eff - k)
+    _, se, corr = covariance(ls.jac / vals, s2, ls.fun.size, n_eff)
+    lower, upper = np.exp(bounds[0]), np.exp(bounds[1])
+    fitted, warnings = fit_parameters(
+        FITTED,
+        vals,
+        se,
+        units=[fitted_unit(n) for n in FITTED],
+        lower=lower,
+        upper=upper,
+        initial=np.exp(u0),
+    )
+    if not ls.success:
+        warnings.append(f"least squares did not converge ({ls.message})")
+    target = np.concatenate([*measured, f[spd] / 2.0])
     return ScreenFit(
-        values=dict(zip(names, vals.tolist(), strict=True)),
-        stderr=dict(zip(names, se.tolist(), strict=True)),
+        parameters=fitted,
         correlation=corr,
-        rms_residual=float(np.sqrt(np.mean(ls.fun**2))),
+        **residual_statistics(ls.fun, ls.fun, target, n_eff, k),
+        success=bool(ls.success),
+        message=str(ls.message),
+        nfev=int(nfev),
+        warnings=tuple(warnings),
         t_on=t_on,
         t_off=t_off,
         params=with_u(ls.x),
-        success=bool(ls.success),
     )
+
+
+def combine_runs(fits: dict[str, ScreenFit]) -> tuple[dict[str, FitParameter], list[str]]:
+    """Inverse-variance combination of the runs' parameters.
+
+    The standard error is the larger of the combined one and the runs' scatter
+    (standard error of their mean), since runs share the sensors' systematic
+    errors. Bounds: the widest of the runs'; at a bound when any run is.
+    """
+    values, errors, lower, upper, initial, stuck = [], [], [], [], [], {}
+    for key in FITTED:
+        ps = [f.parameters[key] for f in fits.values()]
+        v = np.array([p.value for p in ps])
+        se = np.array([p.stderr for p in ps])
+        w = 1.0 / np.maximum(se, 1e-12 * np.abs(v)) ** 2
+        err = float(1.0 / np.sqrt(np.sum(w)))
+        if v.size > 1:
+            err = max(err, float(np.std(v, ddof=1) / np.sqrt(v.size)))
+        values.append(float(np.sum(w * v) / np.sum(w)))
+        errors.append(err)
+        lower.append(min(p.lower for p in ps))
+        upper.append(max(p.upper for p in ps))
+        initial.append(float(np.mean([p.initial for p in ps])))
+        stuck[key] = any(p.at_bound for p in ps)
+    combined, warnings = fit_parameters(
+        FITTED,
+        values,
+        errors,
+        units=[fitted_unit(n) for n in FITTED],
+        lower=lower,
+        upper=upper,
+        initial=initial,
+        label="combined runs: ",
+    )
+    for key, at in stuck.items():
+        if at and not combined[key].at_bound:
+            combined[key] = dc.replace(combined[key], at_bound=True, determined=False)
+            warnings.append(f"combined runs: {key} is at its bound in at least one run")
+    return combined, warnings

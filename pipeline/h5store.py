@@ -19,6 +19,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from vscreen.model.errors import VscreenError
+
 __all__ = [
     "StoreError",
     "file_sha256",
@@ -26,13 +28,14 @@ __all__ = [
     "h5_name",
     "open_campaign",
     "open_existing",
+    "read_record",
     "rewrite_group",
     "vscreen_version",
     "write_dataset",
 ]
 
 
-class StoreError(OSError):
+class StoreError(VscreenError, OSError):
     """A store cannot be read or replaced; the message says which and why."""
 
 
@@ -154,3 +157,23 @@ def open_campaign(store: Path) -> h5py.File:
         h5.close()
         raise StoreError(f"{store}: not a campaign store (kind = {kind!r})")
     return h5
+
+
+def read_record(h5: h5py.File, group: str, cls):
+    """The result record a stage stored in ``group`` (``cls.from_json``); None when absent.
+
+    Raises
+    ------
+    StoreError
+        When the group's record cannot be read as ``cls`` (written by another
+        vscreen version, or edited): the stage that writes it must run again.
+    """
+    if group not in h5 or "json" not in h5[group].attrs:
+        return None
+    try:
+        return cls.from_json(json.loads(h5[group].attrs["json"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise StoreError(
+            f"{h5.filename}: the {group} record cannot be read ({type(exc).__name__}: {exc}); "
+            "it was written by another vscreen version: run that stage again"
+        ) from None

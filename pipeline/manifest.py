@@ -16,6 +16,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from vscreen.model.errors import VscreenError
+from vscreen.model.sensors import SENSOR_MODELS
+
 __all__ = [
     "Accelerometer",
     "DamperTest",
@@ -27,12 +30,10 @@ __all__ = [
 ]
 
 FORMATS = ("auto", "logger_csv", "csv", "mts_text")
-# Datasheet values at 3.0 V supply: range [g], sensitivity [V/g], zero-g [V].
-SENSOR_MODELS = {"ADXL325": (5.0, 0.174, 1.5), "ADXL326": (16.0, 0.057, 1.5)}
 SEGMENTATIONS = ("events", "current_channel", "schedule")
 
 
-class ManifestError(ValueError):
+class ManifestError(VscreenError, ValueError):
     """The manifest is invalid or does not match the files; one line, naming the key."""
 
 
@@ -96,7 +97,7 @@ class Accelerometer:
 
     @property
     def range_g(self) -> float:
-        return SENSOR_MODELS[self.model][0]
+        return SENSOR_MODELS[self.model].range_g
 
 
 @dataclass(frozen=True)
@@ -267,8 +268,8 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         raise ManifestError(
             f"{where}supply_v: {supply:g} V is outside the ADXL325/326 supply range 2.0-3.6 V"
         )
-    _, sens_3v, _ = SENSOR_MODELS[model]
-    sens = _get(t, "sensitivity_v_per_g", where, float, False, sens_3v * supply / 3.0)
+    nominal = SENSOR_MODELS[model].sensitivity_at(supply)
+    sens = _get(t, "sensitivity_v_per_g", where, float, False, nominal)
     calibration = _get(
         t,
         "calibration",

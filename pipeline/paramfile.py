@@ -24,7 +24,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from vscreen.identification.params import ModelParams, ParameterError, validate
+from vscreen.model.params import ModelParams, ParameterError, validate
 from vscreen.pipeline.atomic import atomic_write_text
 
 __all__ = ["dumps", "load_params", "params_from_dict", "save_params"]

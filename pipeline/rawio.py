@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from vscreen.model.errors import VscreenError
+
 __all__ = [
     "RawFormatError",
     "RawTable",
@@ -41,7 +43,7 @@ __all__ = [
 ]
 
 
-class RawFormatError(ValueError):
+class RawFormatError(VscreenError, ValueError):
     """A raw file cannot be read as it claims; the message names file and line."""
 
 

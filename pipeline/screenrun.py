@@ -36,21 +36,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vscreen.identification.filters import (
+from vscreen.model.filters import (
     FilterSettings,
     double_integrate,
     lowpass,
     undo_first_order_lowpass,
 )
-from vscreen.identification.kinematics import phi_eq10, rigid_fit_matrix
-from vscreen.identification.metrics import j_tl, trajectory_ellipse
-from vscreen.pipeline.damper import amplitude, dominant_frequency
+from vscreen.model.kinematics import phi_eq10, rigid_fit_matrix
+from vscreen.model.metrics import j_tl, trajectory_ellipse
+from vscreen.model.sensors import G0
+from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
 from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_nan
 
 __all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
 
-G0 = 9.80665
 TIME_DOMAIN = FilterSettings(highpass_hz=4.0)
 TRAJECTORY = FilterSettings(highpass_hz=18.0)
 

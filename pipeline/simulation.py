@@ -11,9 +11,9 @@ from pathlib import Path
 
 import h5py
 
-from vscreen.identification.params import ModelParams
-from vscreen.identification.screen import DAMPER_NAMES
-from vscreen.identification.simulator import (
+from vscreen.model.params import ModelParams
+from vscreen.model.screen import DAMPER_NAMES
+from vscreen.model.simulator import (
     Scenario,
     SimulationResult,
     SteadyState,

@@ -31,32 +31,17 @@ import h5py
 import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
 
-from vscreen.identification.boucwen import bw_response
-from vscreen.identification.kinematics import point_position
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import Scenario, simulate
+from vscreen.model.boucwen import bw_response
+from vscreen.model.kinematics import point_position
+from vscreen.model.params import ModelParams
+from vscreen.model.sensors import G0, SENSOR_MODELS
+from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
 from vscreen.pipeline.h5store import write_dataset
 from vscreen.pipeline.paramfile import dumps
 
-__all__ = ["SENSOR_MODELS", "TwinResult", "write_twin"]
+__all__ = ["TwinResult", "write_twin"]
 
-G0 = 9.80665
-
-
-@dataclass(frozen=True)
-class SensorModel:
-    """Datasheet values at 3.0 V supply (typical)."""
-
-    range_g: float
-    sensitivity_v_per_g: float
-    noise_ug_per_rthz: float
-
-
-SENSOR_MODELS = {
-    "ADXL325": SensorModel(5.0, 0.174, 250.0),
-    "ADXL326": SensorModel(16.0, 0.057, 300.0),
-}
 # Sensor positions (l, h) [m] of Sec. 3.2; the extreme ones are the +-16 g parts.
 TWIN_SENSORS = (
     ("S1", "ADXL326", (-0.501, 0.304)),
@@ -287,7 +272,7 @@ def write_twin(
     sensors = []
     for sid, model, pos in TWIN_SENSORS:
         m = SENSOR_MODELS[model]
-        sens = m.sensitivity_v_per_g * SUPPLY_V / 3.0 * (1 + rng.normal(0, 0.03))
+        sens = m.sensitivity_at(SUPPLY_V) * (1 + rng.normal(0, 0.03))
         sensors.append(
             {
                 "id": sid,
@@ -306,6 +291,8 @@ def write_twin(
     run_rows = []
     start = datetime(2026, 1, 12, 10, 0, 0)
     steps = len(TWIN_RUNS) + len(MTS_CASES)
+    if progress:
+        progress(0, steps)
     for k, (name, t_rest, t_nom, known) in enumerate(TWIN_RUNS):
         volts, truth = _screen_run(params, t_rest, t_nom, sensors, rng)
         path = out / "screen" / f"{name}.csv.gz"

@@ -17,6 +17,7 @@ distributed client's executor to take them to a cluster.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses as dc
 import json
 import math
@@ -28,17 +29,35 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import spectrogram
 
-from vscreen.identification.bw_fit import dissipative_domain
-from vscreen.identification.frequency import frequency_response
-from vscreen.identification.metrics import mse_ft, mse_ft_max
-from vscreen.identification.motor import motor_torque_curve
-from vscreen.identification.params import BoucWenParams, ModelParams
-from vscreen.identification.screen import DAMPER_NAMES
-from vscreen.identification.simulator import Scenario, simulate, steady_state
-from vscreen.pipeline.h5store import StoreError, open_campaign, rewrite_group, write_dataset
+from vscreen.identification.screen_fit import with_fitted
+from vscreen.model.boucwen import (
+    DISSIPATIVE_AMPLITUDE_M,
+    DISSIPATIVE_FREQUENCY_HZ,
+    DISSIPATIVE_UNITS,
+    dissipative_domain,
+)
+from vscreen.model.errors import MissingDependencyError, VscreenError
+from vscreen.model.frequency import frequency_response
+from vscreen.model.metrics import mse_ft, mse_ft_max
+from vscreen.model.motor import motor_torque_curve
+from vscreen.model.params import ModelParams
+from vscreen.model.records import JsonRecord
+from vscreen.model.screen import DAMPER_NAMES
+from vscreen.model.simulator import Scenario, simulate, steady_state
+from vscreen.pipeline.h5store import (
+    StoreError,
+    open_campaign,
+    read_record,
+    rewrite_group,
+    write_dataset,
+)
+from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
 
 __all__ = [
+    "ACTIVE_DALPHA",
     "Case",
+    "SEMI_DALPHA",
+    "SchedulerError",
     "ValidationResult",
     "run_case",
     "run_validation",
@@ -55,7 +74,6 @@ FINE_STEPS = 32
 """Points of the semi-active J_TL sweep over [-pi, pi) (Fig. 26); it contains SEMI_DALPHA."""
 T_NOMINAL = 6.0
 """Nominal phase of the controlled cases [s]; the metrics use its last 3 s."""
-SCREEN_FIELDS = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
 
 
 @dataclass(frozen=True)
@@ -121,35 +139,26 @@ def _frequency_task(params: ModelParams, control: str, frequencies=None):
 
 
 @dataclass(frozen=True)
-class ValidationResult:
-    """What the validation stage did; arrays are in the store."""
+class ValidationResult(JsonRecord):
+    """What the validation stage did (the ``validation`` record); arrays are in the store."""
 
     store: Path
+    model: ModelParams
+    """The model validated: identified values where the store has them, the base elsewhere."""
     provenance: dict[str, str]
     j_tl: dict[float, float]
-    table2: list[dict]
-    passive: dict[str, dict]
-    active: dict[float, dict]
+    """Semi-active J_TL (Eq. 14) by Delta alpha [rad]."""
+    table2: list[dict[str, float]]
+    """Table 2: ``dalpha_rad`` and J_FT (Eq. 15) per damper (names of DAMPER_NAMES)."""
+    passive: dict[str, dict[str, float]]
+    """Per damper mode (none, 0A, 1A): j_tl, amplitude_x_mm, amplitude_z_mm."""
+    active: dict[float, dict[str, float]]
+    """Per Delta alpha [rad]: j_tl, amplitude_x_mm, amplitude_z_mm."""
+    mse_ft_max: float
+    """Eq. (15)'s normalisation: the worst clipped desired force's MSE [N^2]."""
     warnings: tuple[str, ...]
     seconds: float
-
-    def to_json(self) -> dict:
-        return {
-            "stage": "validate",
-            "store": str(self.store),
-            "provenance": self.provenance,
-            "j_tl": {f"{k:.6f}": v for k, v in self.j_tl.items()},
-            "table2": self.table2,
-            "passive": self.passive,
-            "active": {f"{k:.6f}": v for k, v in self.active.items()},
-            "warnings": list(self.warnings),
-            "seconds": self.seconds,
-        }
-
-
-def _identified(h5, target: str) -> dict | None:
-    key = f"identification/{target}"
-    return json.loads(h5[key].attrs["json"]) if key in h5 else None
+    stage: str = "validate"
 
 
 def validation_params(
@@ -162,37 +171,23 @@ def validation_params(
     """
     params = base or ModelParams()
     with open_campaign(store) as h5:
-        screen = _identified(h5, "screen")
-        damper = _identified(h5, "damper")
+        screen = read_record(h5, "identification/screen", ScreenIdentification)
+        damper = read_record(h5, "identification/damper", DamperIdentification)
     prov, warnings = {}, []
     if screen:
-        vals = {k: screen["parameters"][k]["value"] for k in SCREEN_FIELDS}
-        params = dc.replace(
-            params,
-            screen=dc.replace(params.screen, **vals),
-            motor=dc.replace(params.motor, f_alpha_m=screen["parameters"]["f_alpha_m"]["value"]),
-        )
-        for k in (*SCREEN_FIELDS, "f_alpha_m"):
-            prov[k] = "identified (vscreen identify --target screen)"
+        params = with_fitted(params, {k: p.value for k, p in screen.parameters.items()})
+        prov.update({k: "identified (vscreen identify --target screen)" for k in screen.parameters})
     else:
         warnings.append("screen not identified: suspension and motor friction from Table 1")
-    levels = (damper or {}).get("levels", [])
-    if len(levels) >= 2:
-        lo, hi = levels[0], levels[-1]
-
-        def bw(level) -> BoucWenParams:
-            b = level["bouc_wen"]
-            return BoucWenParams(
-                current=level["current_a"],
-                **{k: float(b[k]) for k in ("alpha", "beta", "A", "gamma", "c", "n")},
-            )
-
-        params = dc.replace(params, damper=dc.replace(params.damper, lb=bw(lo), ub=bw(hi)))
-        prov["damper_lb"] = f"identified at {lo['current_a']:g} A"
-        prov["damper_ub"] = f"identified at {hi['current_a']:g} A"
-        if (lo["current_a"], hi["current_a"]) != (0.0, 1.0):
+    bounds = damper.bounds() if damper else None
+    if bounds:
+        lo, hi = bounds
+        params = dc.replace(params, damper=dc.replace(params.damper, lb=lo.model, ub=hi.model))
+        prov["damper_lb"] = f"identified at {lo.current_a:g} A"
+        prov["damper_ub"] = f"identified at {hi.current_a:g} A"
+        if (lo.current_a, hi.current_a) != (0.0, 1.0):
             warnings.append(
-                f"damper bounds identified at {lo['current_a']:g} A and {hi['current_a']:g} A,"
+                f"damper bounds identified at {lo.current_a:g} A and {hi.current_a:g} A,"
                 " not at 0 A and 1 A"
             )
     else:
@@ -228,6 +223,133 @@ def _spectrogram(store: Path):
     return name, f[keep], t, sxx[keep]
 
 
+@contextlib.contextmanager
+def _executor(executor: cf.Executor | None, scheduler: str | None):
+    """The executor to run the cases on: the given one, a Dask client's, or local processes."""
+    if executor is not None:
+        yield executor
+        return
+    if not scheduler:
+        with cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            yield pool
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MissingDependencyError(
+            "--scheduler needs Dask distributed: pip install 'vscreen[dask]'"
+        ) from None
+    try:
+        client = Client(scheduler, timeout=15)
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(
+            f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc}); "
+            "start one (dask scheduler) or leave --scheduler out to run locally"
+        ) from None
+    try:
+        yield client.get_executor()
+    finally:
+        client.close()
+
+
+class SchedulerError(VscreenError, ConnectionError):
+    """The Dask scheduler named by ``--scheduler`` cannot be reached."""
+
+
+def _simulate_all(params, cases, executor, frequencies, progress):
+    """Every case and the three frequency responses, through the executor."""
+    futures = [executor.submit(run_case, params, c) for c in cases]
+    futures += [
+        executor.submit(_frequency_task, params, c, frequencies) for c in ("none", "0A", "1A")
+    ]
+    if progress:
+        progress(0, len(futures))
+    for k, _ in enumerate(cf.as_completed(futures)):
+        if progress:
+            progress(k + 1, len(futures))
+    outs = [f.result() for f in futures[: len(cases)]]
+    freq = dict(f.result() for f in futures[len(cases) :])
+    return outs, freq
+
+
+def _is_table2(dalpha: float) -> bool:
+    return any(abs(dalpha - d) < 1e-9 for d in SEMI_DALPHA)
+
+
+def _table2(semi: list[dict]) -> tuple[list[dict[str, float]], float]:
+    """Eq. (15) over the semi-active cases: J_FT per damper, normalised by the worst
+    clipped desired force over the Table 2 configurations and dampers.
+
+    Adds ``j_ft`` to each case; returns Table 2 and the normalisation [N^2].
+    """
+    table_cases = [o for o in semi if _is_table2(o["case"].dalpha)]
+    mse_max = max(float(o["mse_ft_max"].max()) for o in table_cases)
+    for o in semi:
+        o["j_ft"] = 1.0 - o["mse_ft"] / mse_max
+    rows = [
+        {"dalpha_rad": o["case"].dalpha, **dict(zip(DAMPER_NAMES, o["j_ft"].tolist(), strict=True))}
+        for o in table_cases
+    ]
+    return rows, mse_max
+
+
+SUMMARY = ("j_tl", "amplitude_x_mm", "amplitude_z_mm")
+
+
+def _write_case(g, group: str, o: dict) -> None:
+    cg = g.create_group(f"{group}/{o['case'].name}")
+    cg.attrs.update(
+        dalpha_rad=o["case"].dalpha,
+        control=o["case"].control,
+        **{k: o[k] for k in (*SUMMARY, "frequency_hz")},
+    )
+    write_dataset(cg, "trajectory", o["trajectory"], "m", "x_s, z_s over two nominal periods")
+    if "x_s" in o:
+        cg.attrs["t_on_s"], cg.attrs["t_off_s"] = o["t_on"], o["t_off"]
+        write_dataset(cg, "time", o["time"], "s", "time from the first sample")
+        write_dataset(cg, "x_s", o["x_s"], "m", "x_s from the static equilibrium")
+        write_dataset(cg, "z_s", o["z_s"], "m", "z_s from the static equilibrium")
+    if "forces" in o:
+        write_dataset(
+            cg,
+            "forces",
+            o["forces"],
+            "N",
+            "damper x (F_mr, F_alg, F_lb 0 A, F_ub 1 A) x last 0.3 s; dampers "
+            + ", ".join(DAMPER_NAMES),
+        )
+        write_dataset(cg, "mse_ft", o["mse_ft"], "1", "Eq. (15) per damper")
+    if "j_ft" in o:
+        write_dataset(cg, "j_ft", o["j_ft"], "1", "Eq. (15) per damper")
+
+
+def _write_curves(g, params: ModelParams, freq: dict, spec) -> None:
+    """Frequency response (Fig. 12), dissipative domain (Fig. 21), motor curve (Fig. 4),
+    spectrogram (Fig. 6)."""
+    fg = g.create_group("frequency_response")
+    for control, fr in freq.items():
+        cg = fg.create_group(control)
+        cg.attrs["f_nominal_hz"] = fr.f_nominal
+        cg.attrs["resonance_json"] = json.dumps(fr.resonance_hz)
+        write_dataset(cg, "frequency", fr.frequency_hz, "Hz", "exciter frequency")
+        write_dataset(cg, "normalised", fr.normalised, "1", "A/A_n of x_s, z_s, phi_s")
+    dd = g.create_group("dissipative_domain")
+    dd.attrs.update(frequency_hz=DISSIPATIVE_FREQUENCY_HZ, amplitude_m=DISSIPATIVE_AMPLITUDE_M)
+    for key, arr in dissipative_domain(params.damper.lb, params.damper.ub).items():
+        write_dataset(dd, key, arr, DISSIPATIVE_UNITS[key], f"{key}, one steady cycle (Fig. 21)")
+    mg = g.create_group("motor_curve")
+    speed = np.linspace(0.0, params.motor.f_m0, 501)
+    write_dataset(mg, "speed", speed, "Hz", "motor speed")
+    write_dataset(mg, "torque", motor_torque_curve(params.motor, speed), "N m", "Eq. (1), Kloss")
+    if spec is not None:
+        name, f, t, sxx = spec
+        sg = g.create_group("spectrogram")
+        sg.attrs["run"] = name
+        write_dataset(sg, "frequency", f, "Hz", "1-s Hann segments, 75 % overlap")
+        write_dataset(sg, "time", t, "s", "segment centres")
+        write_dataset(sg, "psd", sxx, "(m/s^2)^2/Hz", "averaged horizontal acceleration")
+
+
 def run_validation(
     store: str | Path = "campaign.h5",
     base: ModelParams | None = None,
@@ -255,122 +377,30 @@ def run_validation(
     t0 = time.perf_counter()
     params, prov, warnings = validation_params(store, base)
     cases = _cases(fine_steps)
-    own, client = None, None
-    if executor is None and scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise StoreError(
-                "--scheduler needs Dask distributed: pip install 'vscreen[dask]'"
-            ) from None
-        try:
-            client = Client(scheduler, timeout=15)
-        except (OSError, TimeoutError) as exc:
-            raise ConnectionError(
-                f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc}); "
-                "start one (dask scheduler) or leave --scheduler out to run locally"
-            ) from None
-        executor = client.get_executor()
-    if executor is None:
-        executor = own = cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
-    try:
-        futures = [executor.submit(run_case, params, c) for c in cases]
-        futures += [
-            executor.submit(_frequency_task, params, c, frequencies) for c in ("none", "0A", "1A")
-        ]
-        total = len(futures)
-        for k, _ in enumerate(cf.as_completed(futures)):
-            if progress:
-                progress(k + 1, total)
-        outs = [f.result() for f in futures[: len(cases)]]
-        freq = dict(f.result() for f in futures[len(cases) :])
-    finally:
-        if own is not None:
-            own.shutdown()
-        if client is not None:
-            client.close()
-
+    with _executor(executor, scheduler) as ex:
+        outs, freq = _simulate_all(params, cases, ex, frequencies, progress)
     by_group: dict[str, list[dict]] = {"passive": [], "active": [], "semi": []}
     for o in outs:
         by_group[o["case"].group].append(o)
-    semi = by_group["semi"]
-    # Eq. (15): normalise by the worst case over the Table 2 configurations and dampers
-    table_cases = [o for o in semi if any(abs(o["case"].dalpha - d) < 1e-9 for d in SEMI_DALPHA)]
-    mse_max = max(float(o["mse_ft_max"].max()) for o in table_cases)
-    for o in semi:
-        o["j_ft"] = 1.0 - o["mse_ft"] / mse_max
-    table2 = [
-        {"dalpha_rad": o["case"].dalpha, **dict(zip(DAMPER_NAMES, o["j_ft"].tolist(), strict=True))}
-        for o in table_cases
-    ]
-    summary = ("j_tl", "amplitude_x_mm", "amplitude_z_mm")
+    table2, mse_max = _table2(by_group["semi"])
     result = ValidationResult(
         store=store,
+        model=params,
         provenance=prov,
-        j_tl={o["case"].dalpha: o["j_tl"] for o in semi},
+        j_tl={o["case"].dalpha: o["j_tl"] for o in by_group["semi"]},
         table2=table2,
-        passive={o["case"].control: {k: o[k] for k in summary} for o in by_group["passive"]},
-        active={o["case"].dalpha: {k: o[k] for k in summary} for o in by_group["active"]},
+        passive={o["case"].control: {k: o[k] for k in SUMMARY} for o in by_group["passive"]},
+        active={o["case"].dalpha: {k: o[k] for k in SUMMARY} for o in by_group["active"]},
+        mse_ft_max=mse_max,
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
     )
     spec = _spectrogram(store)
     with rewrite_group(store, "validation", result, command) as g:
-        g.attrs["params_json"] = json.dumps(dc.asdict(params))
-        g.attrs["mse_ft_max"] = mse_max
         for group, items in by_group.items():
             for o in items:
-                cg = g.create_group(f"{group}/{o['case'].name}")
-                cg.attrs.update(
-                    dalpha_rad=o["case"].dalpha,
-                    control=o["case"].control,
-                    **{k: o[k] for k in (*summary, "frequency_hz")},
-                )
-                write_dataset(
-                    cg, "trajectory", o["trajectory"], "m", "x_s, z_s over two nominal periods"
-                )
-                if "x_s" in o:
-                    cg.attrs["t_on_s"], cg.attrs["t_off_s"] = o["t_on"], o["t_off"]
-                    write_dataset(cg, "time", o["time"], "s", "time from the first sample")
-                    write_dataset(cg, "x_s", o["x_s"], "m", "x_s from the static equilibrium")
-                    write_dataset(cg, "z_s", o["z_s"], "m", "z_s from the static equilibrium")
-                if "forces" in o:
-                    write_dataset(
-                        cg,
-                        "forces",
-                        o["forces"],
-                        "N",
-                        "damper x (F_mr, F_alg, F_lb 0 A, F_ub 1 A) x last 0.3 s; dampers "
-                        + ", ".join(DAMPER_NAMES),
-                    )
-                    write_dataset(cg, "mse_ft", o["mse_ft"], "1", "Eq. (15) per damper")
-                if "j_ft" in o:
-                    write_dataset(cg, "j_ft", o["j_ft"], "1", "Eq. (15) per damper")
-        fg = g.create_group("frequency_response")
-        for control, fr in freq.items():
-            cg = fg.create_group(control)
-            cg.attrs["f_nominal_hz"] = fr.f_nominal
-            cg.attrs["resonance_json"] = json.dumps(fr.resonance_hz)
-            write_dataset(cg, "frequency", fr.frequency_hz, "Hz", "exciter frequency")
-            write_dataset(cg, "normalised", fr.normalised, "1", "A/A_n of x_s, z_s, phi_s")
-        dd = g.create_group("dissipative_domain")
-        dd.attrs.update(frequency_hz=18.85, amplitude_m=1.8e-3)
-        for key, arr in dissipative_domain(params.damper.lb, params.damper.ub).items():
-            unit = {"time": "s", "displacement": "m", "velocity": "m/s"}.get(key, "N")
-            write_dataset(dd, key, arr, unit, f"{key}, one steady cycle (Fig. 21)")
-        mg = g.create_group("motor_curve")
-        speed = np.linspace(0.0, params.motor.f_m0, 501)
-        write_dataset(mg, "speed", speed, "Hz", "motor speed")
-        write_dataset(
-            mg, "torque", motor_torque_curve(params.motor, speed), "N m", "Eq. (1), Kloss"
-        )
-        if spec is not None:
-            name, f, t, sxx = spec
-            sg = g.create_group("spectrogram")
-            sg.attrs["run"] = name
-            write_dataset(sg, "frequency", f, "Hz", "1-s Hann segments, 75 % overlap")
-            write_dataset(sg, "time", t, "s", "segment centres")
-            write_dataset(sg, "psd", sxx, "(m/s^2)^2/Hz", "averaged horizontal acceleration")
+                _write_case(g, group, o)
+        _write_curves(g, params, freq, spec)
     return result
 
 
@@ -378,7 +408,8 @@ def validation_is_current(store: str | Path, base: ModelParams | None = None) ->
     """Whether the store's validation was run with the model the store now identifies."""
     params, _, _ = validation_params(Path(store), base)
     with open_campaign(store) as h5:
-        if "validation" not in h5:
+        try:
+            stored = read_record(h5, "validation", ValidationResult)
+        except StoreError:  # written by another version: not current
             return False
-        stored = h5["validation"].attrs.get("params_json")
-    return stored == json.dumps(dc.asdict(params))
+    return stored is not None and stored.model == params

@@ -1,4 +1,8 @@
-"""``vscreen run``: ingest, identify the damper and the screen, validate, report — in one go."""
+"""The one place that chains stages: `vscreen run` (all of them) and `vscreen report --validate`.
+
+Each stage reads what the one before it wrote to the campaign store, so any of
+them can be run again on its own; only this module runs several in a row.
+"""
 
 from __future__ import annotations
 
@@ -6,27 +10,52 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
-
-from vscreen.identification.params import ModelParams
+from vscreen.model.params import ModelParams
+from vscreen.model.records import JsonRecord
+from vscreen.pipeline.h5store import open_campaign
 from vscreen.pipeline.identify import identify_damper, identify_screen
 from vscreen.pipeline.ingest import run_ingest
-from vscreen.pipeline.validate import run_validation
+from vscreen.pipeline.validate import ValidationResult, run_validation, validation_is_current
 from vscreen.reports.html import ReportResult, write_report
 
-__all__ = ["CampaignResult", "run_campaign"]
+__all__ = ["CampaignResult", "ReportRun", "report_campaign", "run_campaign"]
 
 
 @dataclass(frozen=True)
-class CampaignResult:
-    """Each stage's record, and the report's."""
+class CampaignResult(JsonRecord):
+    """Each stage's record (or why it was skipped), and the report's."""
 
     stages: dict[str, dict]
     report: ReportResult
     seconds: float
 
-    def to_json(self) -> dict:
-        return {**self.report.to_json(), "stages": self.stages, "seconds": self.seconds}
+
+@dataclass(frozen=True)
+class ReportRun(JsonRecord):
+    """What ``vscreen report`` did: the report, and the validation when it ran one."""
+
+    report: ReportResult
+    validation: ValidationResult | None
+
+
+def report_campaign(
+    store: str | Path,
+    output: str | Path,
+    truth: Path | None = None,
+    base: ModelParams | None = None,
+    validate: bool = False,
+    scheduler: str | None = None,
+    command: str = "",
+    progress=None,
+) -> ReportRun:
+    """Write the report; with ``validate``, run the validation first when it is not current."""
+    validation = None
+    if validate and not validation_is_current(store, base):
+        validation = run_validation(
+            store, base, scheduler=scheduler, progress=progress, command=command
+        )
+    report = write_report(store, output, truth, command=command, base=base)
+    return ReportRun(report=report, validation=validation)
 
 
 def run_campaign(
@@ -36,6 +65,7 @@ def run_campaign(
     scheduler: str | None = None,
     command: str = "",
     log=None,
+    free_n: bool = False,
 ) -> CampaignResult:
     """Run every stage on a raw campaign folder; the store and the report go to ``out_dir``.
 
@@ -43,6 +73,7 @@ def run_campaign(
     skipped and say so in their record; the validation then uses Table 1 for
     what was not identified. A twin's ``truth/truth.toml`` beside the raw files,
     if present, is shown in the report's Table 1 (ingest never reads it).
+    ``free_n`` fits the Bouc-Wen exponent too.
     """
     t0 = time.perf_counter()
     raw_dir, out_dir = Path(raw_dir), Path(out_dir)
@@ -51,13 +82,13 @@ def run_campaign(
     log = log or (lambda msg: None)
     stages: dict[str, dict] = {}
     log(f"ingest {raw_dir}")
-    ing = run_ingest(raw_dir, store, command=command)
-    stages["ingest"] = ing.to_json()
-    with h5py.File(store, "r") as h5:
+    stages["ingest"] = run_ingest(raw_dir, store, command=command).to_json()
+    with open_campaign(store) as h5:
         has = {k: k in h5 and len(h5[k]) > 0 for k in ("damper_tests", "screen_runs")}
     if has["damper_tests"]:
         log("identify damper")
-        stages["identify_damper"] = identify_damper(store, command=command).to_json()
+        res = identify_damper(store, free_n=free_n, command=command)
+        stages["identify_damper"] = res.to_json()
     else:
         stages["identify_damper"] = {"skipped": "the campaign has no damper tests"}
     if has["screen_runs"]:
@@ -66,12 +97,15 @@ def run_campaign(
     else:
         stages["identify_screen"] = {"skipped": "the campaign has no screen runs"}
     log("validate")
-    stages["validate"] = run_validation(
-        store, params, scheduler=scheduler, command=command
-    ).to_json()
+    val = run_validation(store, params, scheduler=scheduler, command=command)
+    stages["validate"] = val.to_json()
     truth = raw_dir / "truth" / "truth.toml"
     log("report")
     rep = write_report(
-        store, out_dir / "report.html", truth if truth.exists() else None, command=command
+        store,
+        out_dir / "report.html",
+        truth if truth.exists() else None,
+        command=command,
+        base=params,
     )
     return CampaignResult(stages=stages, report=rep, seconds=time.perf_counter() - t0)

@@ -20,9 +20,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vscreen.identification.screen import DAMPER_NAMES  # noqa: E402
-from vscreen.pipeline.h5store import h5_name  # noqa: E402
-from vscreen.pipeline.validate import SEMI_DALPHA  # noqa: E402
+from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
+from vscreen.pipeline.h5store import h5_name, read_record  # noqa: E402
+from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
 
 __all__ = ["Figure", "all_figures"]
 
@@ -377,7 +377,7 @@ def force_tracking(h5):
         for c in _semi_table(h5)
         if abs(c.attrs["dalpha_rad"] - d) < 1e-6
     ]
-    fs = json.loads(h5["validation"].attrs["params_json"])["fs"]
+    fs = read_record(h5, "validation", ValidationResult).model.fs
     fig, axs = plt.subplots(
         4, len(cases), figsize=(5 * len(cases), 9), squeeze=False, sharex=True, layout="constrained"
     )

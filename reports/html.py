@@ -22,17 +22,27 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from vscreen.identification.boucwen import invariants
-from vscreen.identification.params import ModelParams, field_info
-from vscreen.identification.screen import DAMPER_NAMES
+from vscreen.identification.fitrecord import FitParameter
+from vscreen.identification.screen_fit import FITTED, fitted_unit, fitted_value
+from vscreen.model.boucwen import invariants
+from vscreen.model.params import ModelParams
+from vscreen.model.records import JsonRecord
+from vscreen.model.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
-from vscreen.pipeline.h5store import StoreError, h5_name, open_campaign, vscreen_version
+from vscreen.pipeline.h5store import (
+    StoreError,
+    h5_name,
+    open_campaign,
+    read_record,
+    vscreen_version,
+)
+from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
 from vscreen.pipeline.paramfile import load_params, params_from_dict
+from vscreen.pipeline.validate import ValidationResult, validation_is_current
 from vscreen.reports.figures import all_figures
 
 __all__ = ["ReportResult", "load_truth", "write_report"]
 
-SCREEN_ROWS = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi", "f_alpha_m")
 INVARIANTS = (
     ("hysteretic_force", "hysteretic_force_n", "N"),
     ("yield_displacement", "yield_displacement_m", "m"),
@@ -42,23 +52,16 @@ INVARIANTS = (
 
 
 @dataclass(frozen=True)
-class ReportResult:
+class ReportResult(JsonRecord):
     """What ``vscreen report`` wrote."""
 
     report: Path
-    j_tl: dict[str, float]
-    table2: list[dict]
+    j_tl: dict[float, float]
+    """Semi-active J_TL (Eq. 14) by Delta alpha [rad]."""
+    table2: list[dict[str, float]]
     warnings: dict[str, list[str]]
+    """Warnings by stage (ingest, identify damper, identify screen, validate)."""
     figures: tuple[str, ...]
-
-    def to_json(self) -> dict:
-        return {
-            "report": str(self.report),
-            "j_tl": self.j_tl,
-            "table2": self.table2,
-            "warnings": self.warnings,
-            "figures": list(self.figures),
-        }
 
 
 def load_truth(path: Path) -> ModelParams:
@@ -85,57 +88,60 @@ def _err(value, truth) -> str:
     return f"{100 * (value / truth - 1):+.1f} %"
 
 
-def _screen_value(p: ModelParams, key: str) -> float:
-    return p.motor.f_alpha_m if key == "f_alpha_m" else getattr(p.screen, key)
+def _source(p: FitParameter) -> str:
+    return (
+        "identified"
+        + ("" if p.determined else ", poorly determined by the data")
+        + (", at bound" if p.at_bound else "")
+    )
 
 
-def _table1(screen, damper, truth: ModelParams | None) -> list[dict]:
+def _table1(
+    screen: ScreenIdentification | None,
+    damper: DamperIdentification | None,
+    truth: ModelParams | None,
+) -> list[dict]:
     paper = ModelParams()
     rows = []
-    for key in SCREEN_ROWS:
-        p = (screen or {}).get("parameters", {}).get(key)
-        cls = type(paper.motor) if key == "f_alpha_m" else type(paper.screen)
-        unit = field_info(cls, key)["unit"]
-        tv = _screen_value(truth, key) if truth else None
-        value = p["value"] if p else _screen_value(paper, key)
+    identified = screen.parameters if screen else {}
+    for key in FITTED:
+        p = identified.get(key)
+        tv = fitted_value(truth, key) if truth else None
+        value = p.value if p else fitted_value(paper, key)
         rows.append(
             {
                 "name": key,
-                "unit": unit,
+                "unit": fitted_unit(key),
                 "value": _fmt(value),
-                "stderr": _fmt(p["stderr"], 2) if p else "—",
-                "paper": _fmt(_screen_value(paper, key)),
+                "stderr": _fmt(p.stderr, 2) if p else "—",
+                "paper": _fmt(fitted_value(paper, key)),
                 "truth": _fmt(tv),
                 "error": _err(value, tv) if p else "—",
-                "source": ("identified" + (", at bound" if p["at_bound"] else ""))
-                if p
-                else "not identified: Table 1",
+                "source": _source(p) if p else "not identified: Table 1",
             }
         )
-    levels = (damper or {}).get("levels", [])
-    for k, lv in enumerate(levels):
-        bound = "lb" if k == 0 else "ub" if k == len(levels) - 1 and len(levels) > 1 else None
+    fits = damper.fits if damper else ()
+    for k, fit in enumerate(fits):
+        bound = "lb" if k == 0 else "ub" if k == len(fits) - 1 and len(fits) > 1 else None
         ref = invariants(getattr(paper.damper, bound)) if bound else {}
         tru = invariants(getattr(truth.damper, bound)) if bound and truth else {}
         for name, inv_key, unit in INVARIANTS:
-            p = lv["parameters"].get(name)
+            p = fit.parameters.get(name)
             if p is None:
                 continue
             rows.append(
                 {
-                    "name": f"damper {lv['current_a']:g} A: {name}",
+                    "name": f"damper {fit.current_a:g} A: {name}",
                     "unit": unit,
-                    "value": _fmt(p["value"]),
-                    "stderr": _fmt(p["stderr"], 2),
+                    "value": _fmt(p.value),
+                    "stderr": _fmt(p.stderr, 2),
                     "paper": _fmt(ref.get(inv_key)),
                     "truth": _fmt(tru.get(inv_key)),
-                    "error": _err(p["value"], tru.get(inv_key)),
-                    "source": "identified"
-                    + ("" if p.get("determined", True) else ", undetermined by the data")
-                    + (", at bound" if p["at_bound"] else ""),
+                    "error": _err(p.value, tru.get(inv_key)),
+                    "source": _source(p),
                 }
             )
-    if not levels:
+    if not fits:
         rows.append(
             {
                 "name": "damper (0 A, 1 A)",
@@ -160,14 +166,27 @@ def write_report(
     output: str | Path = "report.html",
     truth: Path | ModelParams | None = None,
     command: str = "",
+    base: ModelParams | None = None,
 ) -> ReportResult:
-    """Render the store's campaign, identification and validation into one HTML file."""
+    """Render the store's campaign, identification and validation into one HTML file.
+
+    The store's validation must be current: made with the model the store now
+    identifies (and ``base``, Table 1 by default, for the rest); otherwise a
+    :class:`StoreError` says how to make one.
+    """
     store, output = Path(store), Path(output)
     if truth is not None and not isinstance(truth, ModelParams):
         truth = load_truth(truth)
+    if not validation_is_current(store, base):
+        with open_campaign(store) as h5:
+            why = "has no validation" if "validation" not in h5 else "has a stale validation"
+        raise StoreError(
+            f"{store}: the store {why} (made before the latest identification, or with "
+            f"other parameters); run vscreen validate --store {store}"
+            + ("" if base is None else " --params ...")
+            + ", or vscreen report --validate"
+        )
     with open_campaign(store) as h5:
-        if "validation" not in h5:
-            raise StoreError(f"{store}: no validation results; run vscreen validate first")
         ctx = _context(h5, store, truth)
         figures = all_figures(h5)
     env = Environment(
@@ -189,57 +208,51 @@ def write_report(
     )
 
 
-def _attr_json(h5: h5py.File, group: str, key: str = "json"):
-    return json.loads(h5[group].attrs[key]) if group in h5 else None
-
-
 def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
-    screen = _attr_json(h5, "identification/screen")
-    damper = _attr_json(h5, "identification/damper")
-    val = _attr_json(h5, "validation")
+    screen = read_record(h5, "identification/screen", ScreenIdentification)
+    damper = read_record(h5, "identification/damper", DamperIdentification)
+    val = read_record(h5, "validation", ValidationResult)
     runs = list(h5.get("screen_runs", {}))
     sensors = sorted({h5_name(s) for r in runs for s in h5[f"screen_runs/{r}/sensors"]})
     warnings = {"ingest": json.loads(h5.attrs.get("warnings_json", "[]"))}
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
-            warnings[name] = list(rec.get("warnings", []))
-    semi = h5["validation/semi"]
-    by_d = {float(g.attrs["dalpha_rad"]): g.attrs["j_tl"] for g in semi.values()}
+            warnings[name] = list(rec.warnings)
     table2 = [
         {
             "label": _pi(r["dalpha_rad"]),
             "jft": [r[d] for d in DAMPER_NAMES],
-            "j_tl": float(by_d[min(by_d, key=lambda d, r=r: abs(d - r["dalpha_rad"]))]),
+            "j_tl": val.j_tl[min(val.j_tl, key=lambda d, r=r: abs(d - r["dalpha_rad"]))],
         }
-        for r in val["table2"]
+        for r in val.table2
     ]
     passive = [
         {"label": {"none": "no dampers"}.get(k, f"dampers at constant {k}"), **v}
-        for k, v in val["passive"].items()
-    ] + [{"label": f"active, Δα = {_pi(float(k))}", **v} for k, v in val["active"].items()]
-    damper_fit = []
-    for lv in (damper or {}).get("levels", []):
-        for rec, v in lv["nrmse"].items():
-            ho = lv.get("holdout_nrmse", {}).get(rec)
-            damper_fit.append(
-                {
-                    "current": f"{lv['current_a']:g}",
-                    "record": rec,
-                    "nrmse": f"{100 * v:.1f} %",
-                    "holdout": f"{100 * ho:.1f} %" if ho is not None else "—",
-                    "converged": "yes" if lv["converged"] else "NO",
-                }
-            )
+        for k, v in val.passive.items()
+    ] + [{"label": f"active, Δα = {_pi(k)}", **v} for k, v in val.active.items()]
+    damper_fit = [
+        {
+            "current": f"{fit.current_a:g}",
+            "record": rec,
+            "nrmse": f"{100 * v:.1f} %",
+            "holdout": f"{100 * ho:.1f} %"
+            if (ho := damper.holdout.get(fit.current_a, {}).get(rec)) is not None
+            else "—",
+            "converged": "yes" if fit.success else "NO",
+        }
+        for fit in (damper.fits if damper else ())
+        for rec, v in fit.record_nrmse.items()
+    ]
     screen_fit = [
         {
-            "name": r["name"],
-            "t_on": r["t_motor_on_s"],
-            "t_off": r["t_motor_off_s"],
-            "cells": [_fmt(r["values"][k]) for k in SCREEN_ROWS],
-            "rms": _fmt(r.get("rms_residual"), 3),
-            "converged": "yes" if r["converged"] else "NO",
+            "name": name,
+            "t_on": f.t_on,
+            "t_off": f.t_off,
+            "cells": [_fmt(f.parameters[k].value) for k in FITTED],
+            "rms": _fmt(f.rms, 3),
+            "converged": "yes" if f.success else "NO",
         }
-        for r in (screen or {}).get("runs", [])
+        for name, f in (screen.runs if screen else {}).items()
     ]
     stages = [
         {
@@ -274,14 +287,14 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "warnings": warnings,
         "table1": _table1(screen, damper, truth),
         "table2": table2,
-        "table2_json": val["table2"],
-        "j_tl": val["j_tl"],
-        "mse_ft_max": float(h5["validation"].attrs["mse_ft_max"]),
+        "table2_json": val.table2,
+        "j_tl": val.j_tl,
+        "mse_ft_max": val.mse_ft_max,
         "dampers": DAMPER_NAMES,
         "passive": passive,
         "damper_fit": damper_fit,
         "screen_fit": screen_fit,
-        "screen_names": SCREEN_ROWS,
+        "screen_names": FITTED,
         "stages": stages,
         "inputs": sorted(json.loads(h5.attrs.get("inputs_json", "{}")).items()),
     }

@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vscreen.identification.screen import DAMPER_NAMES  # noqa: E402
-from vscreen.identification.simulator import SimulationResult, SteadyState  # noqa: E402
+from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
+from vscreen.model.simulator import SimulationResult, SteadyState  # noqa: E402
 from vscreen.pipeline.atomic import atomic_path  # noqa: E402
 
 __all__ = ["plot_frequency_response", "plot_simulation"]

@@ -6,8 +6,8 @@ import functools
 
 import pytest
 
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import Scenario, simulate, steady_state
+from vscreen.model.params import ModelParams
+from vscreen.model.simulator import Scenario, simulate, steady_state
 
 
 @functools.cache

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from vscreen.identification.params import ModelParams
-from vscreen.identification.reference import solve_reference
-from vscreen.identification.simulator import Scenario, simulate
+from vscreen.model.params import ModelParams
+from vscreen.model.reference import solve_reference
+from vscreen.model.simulator import Scenario, simulate
 
 
 @pytest.mark.slow

@@ -117,8 +117,8 @@ def test_simulate_with_params_and_plot(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["simulate", "--control", "2A"], "control: expected one of"),
-        (["simulate", "--scenario", "half"], "scenario: expected"),
+        (["simulate", "--control", "2A"], "'2A' is not one of"),
+        (["simulate", "--scenario", "half"], "'half' is not one of"),
         (["simulate", "--dalpha", "east"], "--dalpha: cannot read"),
         (["simulate", "--t-nominal", "-1"], "t_nominal: must be"),
         (["simulate", "--params", "/nonexistent/p.toml"], "not found"),

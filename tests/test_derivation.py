@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from vscreen.identification import screen as S
-from vscreen.identification.params import ModelParams
+from vscreen.model import screen as S
+from vscreen.model.params import ModelParams
 
 
 @functools.lru_cache(maxsize=1)

@@ -11,9 +11,8 @@ import h5py
 import numpy as np
 import pytest
 
-from vscreen.identification.boucwen import invariants
-from vscreen.identification.bw_fit import model_at_current
-from vscreen.identification.params import ModelParams
+from vscreen.model.boucwen import dissipative_domain, invariants, model_at_current
+from vscreen.model.params import ModelParams
 from vscreen.pipeline.h5store import StoreError
 from vscreen.pipeline.identify import identify_damper
 from vscreen.pipeline.ingest import run_ingest
@@ -71,14 +70,16 @@ def test_twin_noise_free_force_within_2_percent(twin_fit):
                 assert np.sqrt(np.mean((model - clean) ** 2)) <= 0.02 * np.sqrt(np.mean(clean**2))
 
 
-def test_dissipative_domain_stored(twin_fit):
-    _, store = twin_fit
+def test_dissipative_domain_of_identified_bounds(twin_fit):
+    res, store = twin_fit
+    lo, hi = res.bounds()
+    dd = dissipative_domain(lo.model, hi.model)
+    f_lb, f_ub, v = dd["force_lb"], dd["force_ub"], dd["velocity"]
+    assert np.abs(f_ub).max() > 4 * np.abs(f_lb).max()
+    assert np.mean(f_ub * v) < 0 and np.mean(f_lb * v) < 0  # both dissipate
+    # the validation stage stores Fig. 21; identify no longer writes an unread copy
     with h5py.File(store, "r") as h5:
-        dd = h5["identification/damper/dissipative_domain"]
-        f_lb, f_ub, v = dd["force_lb"][...], dd["force_ub"][...], dd["velocity"][...]
-        assert dd.attrs["frequency_hz"] == 18.85
-        assert np.abs(f_ub).max() > 4 * np.abs(f_lb).max()
-        assert np.mean(f_ub * v) < 0 and np.mean(f_lb * v) < 0  # both dissipate
+        assert "dissipative_domain" not in h5["identification/damper"]
 
 
 def test_standard_errors_and_correlations(twin_fit):
@@ -96,7 +97,7 @@ def test_real_campaign(tmp_path):
     res = identify_damper(store)
     assert [f.current_a for f in res.fits] == [0.0, 0.25, 0.5, 0.75, 1.0]
     for f in res.fits:
-        assert all(v < 0.2 for v in f.nrmse.values())  # fitted, per record
+        assert all(v < 0.2 for v in f.record_nrmse.values())  # fitted, per record
         assert set(res.holdout[f.current_a]) == {"2mm_5Hz", "5mm_3Hz"}
         assert all(v < 0.5 for v in res.holdout[f.current_a].values())  # predicted
     # hysteretic force grows with current; the current model interpolates it
@@ -105,7 +106,7 @@ def test_real_campaign(tmp_path):
     mid = model_at_current(res.current_model, 0.6)
     assert fh[2] < invariants(mid)["hysteretic_force_n"] < fh[3]
     rec = json.loads(json.dumps(res.to_json()))
-    assert rec["levels"][4]["parameters"]["viscous"]["unit"] == "N s/m"
+    assert rec["fits"][4]["parameters"]["viscous"]["unit"] == "N s/m"
 
 
 def test_empty_store_is_an_error(tmp_path):
@@ -130,8 +131,19 @@ def test_cli_identify_json_and_errors(twin_fit, tmp_path):
     assert proc.returncode == 0, proc.stderr
     rec = json.loads(proc.stdout)
     assert rec["target"] == "damper" and rec["seconds"] > 0
-    p = rec["levels"][1]["parameters"]["hysteretic_force"]
-    assert set(p) == {"value", "stderr", "unit", "lower", "upper", "at_bound", "determined"}
+    p = rec["fits"][1]["parameters"]["hysteretic_force"]
+    assert set(p) == {
+        "name",
+        "value",
+        "stderr",
+        "unit",
+        "lower",
+        "upper",
+        "initial",
+        "at_bound",
+        "determined",
+    }
+    assert set(rec["fits"][1]) >= {"correlation", "nrmse", "aic", "bic", "n_eff", "message"}
     bad = subprocess.run(
         [*cmd, "--target", "damper", "--store", str(tmp_path / "none.h5")],
         capture_output=True,
@@ -175,13 +187,22 @@ def test_cli_identify_screen_json(tmp_path):
     assert rec["parameters"]["k_sx"]["value"] == pytest.approx(truth.screen.k_sx, rel=0.03)
     assert rec["parameters"]["f_alpha_m"]["value"] == pytest.approx(2.24, rel=0.05)
     assert set(rec["parameters"]["c_zs"]) == {
+        "name",
         "value",
         "stderr",
         "unit",
         "lower",
         "upper",
+        "initial",
         "at_bound",
+        "determined",
     }
+    # the reported bounds are the ones the fit used: around the motor-only estimate
+    # of f_alpha_m, not around the starting value (issue 9)
+    for run in rec["runs"].values():
+        fam = run["parameters"]["f_alpha_m"]
+        assert fam["lower"] == pytest.approx(fam["initial"] / 3, rel=1e-9)
+        assert fam["initial"] != pytest.approx(1.568, rel=1e-3)
     assert len(rec["runs"]) == 3 and rec["seconds"] < 300
     with h5py.File(store, "r") as h5:
         assert h5["identification/screen/runs/run1/x_a"].attrs["unit"] == "m"
@@ -200,4 +221,4 @@ def test_free_exponent_comes_back(twin_fit):
     inv = invariants(ModelParams().damper.ub)
     for name, key in KEYS.items():
         assert fit.parameters[name].value == pytest.approx(inv[key], rel=0.05), name
-    assert max(fit.nrmse.values()) < 0.02
+    assert max(fit.record_nrmse.values()) < 0.02

@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 import pytest
 
-from vscreen.pipeline.damper import amplitude
+from vscreen.model.signals import amplitude
 from vscreen.pipeline.h5store import StoreError, file_sha256
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.manifest import ManifestError

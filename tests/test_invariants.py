@@ -11,22 +11,22 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from vscreen.identification import screen as S
-from vscreen.identification.boucwen import bw_advance, bw_path, bw_rate, bw_response
-from vscreen.identification.controller import (
+from vscreen.model import screen as S
+from vscreen.model.boucwen import bw_advance, bw_path, bw_rate, bw_response
+from vscreen.model.controller import (
     exciter_force,
     semi_active_force,
     virtual_exciter_force,
 )
-from vscreen.identification.kinematics import point_acceleration, point_position
-from vscreen.identification.motor import kloss_torque
-from vscreen.identification.params import (
+from vscreen.model.kinematics import point_acceleration, point_position
+from vscreen.model.motor import kloss_torque
+from vscreen.model.params import (
     BoucWenParams,
     ModelParams,
     MotorParams,
     ScreenParams,
 )
-from vscreen.identification.simulator import simulate_prescribed
+from vscreen.model.simulator import simulate_prescribed
 
 TABLE1 = ModelParams()
 LB, UB = TABLE1.damper.lb, TABLE1.damper.ub
@@ -42,7 +42,7 @@ def test_energy_conserved_without_losses():
     m = dc.replace(TABLE1.motor, f_alpha_m=0.0)
     p = dc.replace(TABLE1, screen=s, motor=m)
     P = S.pack(p)
-    from vscreen.identification.simulator import Scenario, _integrate
+    from vscreen.model.simulator import Scenario, _integrate
 
     X0 = S.static_equilibrium(p)
     X0[0] += 2e-3
@@ -60,7 +60,7 @@ def test_energy_conserved_without_losses():
 def test_losses_only_remove_energy():
     """With damping and friction and the motor off, T + V never increases."""
     P = S.pack(TABLE1)
-    from vscreen.identification.simulator import Scenario, _integrate
+    from vscreen.model.simulator import Scenario, _integrate
 
     X0 = S.static_equilibrium(TABLE1)
     X0[1] += 3e-3
@@ -245,7 +245,7 @@ def test_static_equilibrium_is_at_rest():
 
 def test_parameters_are_used_not_cached_constants():
     """A changed stiffness changes the compiled result (parameters travel as arrays)."""
-    from vscreen.identification.frequency import natural_frequencies
+    from vscreen.model.frequency import natural_frequencies
 
     f1 = natural_frequencies(TABLE1)
     stiff = dc.replace(TABLE1, screen=dc.replace(TABLE1.screen, k_sz=4 * TABLE1.screen.k_sz))

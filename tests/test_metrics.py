@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from vscreen.identification.metrics import (
+from vscreen.model.metrics import (
     j_ft,
     j_tl,
     mse_ft,

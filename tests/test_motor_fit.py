@@ -10,7 +10,7 @@ import h5py
 import pytest
 
 from vscreen.identification.motor_fit import exciter_speed, fit_motor_friction
-from vscreen.identification.params import ModelParams
+from vscreen.model.params import ModelParams
 from vscreen.pipeline.ingest import run_ingest
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"

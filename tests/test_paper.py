@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from vscreen.identification.frequency import frequency_response
-from vscreen.identification.metrics import mse_ft, trajectory_ellipse
+from vscreen.model.frequency import frequency_response
+from vscreen.model.metrics import mse_ft, trajectory_ellipse
 
 PI = math.pi
 

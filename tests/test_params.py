@@ -10,7 +10,7 @@ import tomllib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vscreen.identification.params import ModelParams, ParameterError, field_info, validate
+from vscreen.model.params import ModelParams, ParameterError, field_info, validate
 from vscreen.pipeline.paramfile import dumps, load_params, params_from_dict, save_params
 
 

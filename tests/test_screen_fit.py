@@ -9,9 +9,9 @@ from pathlib import Path
 import h5py
 import pytest
 
-from vscreen.identification.params import ModelParams
 from vscreen.identification.screen_fit import fit_screen
-from vscreen.identification.simulator import Scenario, simulate, steady_state
+from vscreen.model.params import ModelParams
+from vscreen.model.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.ingest import run_ingest
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
@@ -74,7 +74,7 @@ def test_recovers_suspension_and_motor(run1, factor):
     }
     for name, tol in TOL.items():
         assert fit.values[name] == pytest.approx(truth[name], rel=tol), name
-        assert fit.stderr[name] > 0
+        assert fit.parameters[name].stderr > 0
     # the identified model reproduces the measured nominal amplitude
     ss = steady_state(simulate(fit.params, Scenario(kind="nominal", t_nominal=6.0)))
     assert ss.amplitude_x_mm == pytest.approx(run1["summary"]["amplitude_x_mm"], rel=0.03)

@@ -13,6 +13,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from vscreen.model.errors import VscreenError
+
 __all__ = [
     "BoucWenParams",
     "ControllerParams",
@@ -27,7 +29,7 @@ __all__ = [
 ]
 
 
-class ParameterError(ValueError):
+class ParameterError(VscreenError, ValueError):
     """A parameter value is invalid; the message names the key."""
 
 

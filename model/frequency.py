@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vscreen.identification import screen as S
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import simulate_prescribed
+from vscreen.model import screen as S
+from vscreen.model.params import ModelParams
+from vscreen.model.simulator import simulate_prescribed
 
 __all__ = ["FrequencyResponse", "default_frequencies", "frequency_response", "natural_frequencies"]
 

@@ -5,7 +5,7 @@ Integrator: classical RK4 with a fixed step of ``1 / (fs * substeps)``
 so no half-cycle of the 19 Hz motion or of a damper loop is ever stepped over,
 and motor switch times fall on the grid. The Bouc-Wen states are not
 integrated by RK4: at every stage they are moved exactly from the start of the
-step along the stage's piston path (:func:`~vscreen.identification.boucwen.bw_path`),
+step along the stage's piston path (:func:`~vscreen.model.boucwen.bw_path`),
 which is what keeps the stiff 0 A model (yield displacement ~23 um) cheap and
 exact. ``benchmarks/simulate.py`` measures accuracy against DOP853.
 """
@@ -18,18 +18,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import literally
 
-from vscreen.identification import screen as S
-from vscreen.identification._jit import njit
-from vscreen.identification.boucwen import bw_path
-from vscreen.identification.controller import (
+from vscreen.model import screen as S
+from vscreen.model._jit import njit
+from vscreen.model.boucwen import bw_force, bw_path
+from vscreen.model.controller import (
     exciter_force,
     semi_active_force,
     virtual_exciter_force,
 )
-from vscreen.identification.kinematics import point_acceleration, point_position
-from vscreen.identification.metrics import half_peak_to_peak, j_tl, semi_major_axis
-from vscreen.identification.motor import MOTOR_OFF, kloss_branch
-from vscreen.identification.params import ModelParams, ParameterError
+from vscreen.model.kinematics import point_acceleration, point_position
+from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
+from vscreen.model.motor import MOTOR_OFF, kloss_branch
+from vscreen.model.params import ModelParams, ParameterError
 
 __all__ = [
     "CONTROL_MODES",
@@ -58,8 +58,8 @@ def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
             fub[j] = math.nan
             continue
         u, v = S.damper_kinematics(P, X, j)
-        flb[j] = -P[S.BW_LB + 3] * ps[j] - P[S.BW_LB + 4] * v
-        fub[j] = -P[S.BW_UB + 3] * ps[4 + j] - P[S.BW_UB + 4] * v
+        flb[j] = bw_force(ps[j], v, P[S.BW_LB + S.BW_GAMMA], P[S.BW_LB + S.BW_C])
+        fub[j] = bw_force(ps[4 + j], v, P[S.BW_UB + S.BW_GAMMA], P[S.BW_UB + S.BW_C])
         if mode == 1:
             fmr[j] = flb[j]
         elif mode == 2:
@@ -83,10 +83,10 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
                 v_n[j],
                 v,
                 tau,
-                P[base],
-                P[base + 1],
-                P[base + 2],
-                P[base + 5],
+                P[base + S.BW_ALPHA],
+                P[base + S.BW_BETA],
+                P[base + S.BW_A],
+                P[base + S.BW_N],
             )
 
 

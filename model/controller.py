@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from vscreen.identification._jit import njit
+from vscreen.model._jit import njit
 
 __all__ = ["exciter_force", "semi_active_force", "virtual_exciter_force"]
 

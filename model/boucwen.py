@@ -23,17 +23,28 @@ import math
 
 import numpy as np
 
-from vscreen.identification._jit import njit
-from vscreen.identification.params import BoucWenParams
+from vscreen.model._jit import njit
+from vscreen.model.params import BoucWenParams
 
 __all__ = [
+    "DISSIPATIVE_AMPLITUDE_M",
+    "DISSIPATIVE_FREQUENCY_HZ",
+    "DISSIPATIVE_UNITS",
     "bw_advance",
     "bw_force",
     "bw_path",
     "bw_rate",
     "bw_response",
+    "dissipative_domain",
+    "from_invariants",
     "invariants",
+    "model_at_current",
 ]
+
+DISSIPATIVE_FREQUENCY_HZ = 18.85
+"""Piston frequency of the paper's dissipative-domain case, Fig. 21 [Hz]."""
+DISSIPATIVE_AMPLITUDE_M = 1.8e-3
+"""Piston amplitude of the paper's dissipative-domain case, Fig. 21 [m]."""
 
 
 @njit
@@ -182,11 +193,11 @@ def bw_path(
 def _response(u, v, dt, p0, alpha, beta, A, n, gamma, c, p_out, f_out):
     p = p0
     p_out[0] = p
-    f_out[0] = -gamma * p - c * v[0]
+    f_out[0] = bw_force(p, v[0], gamma, c)
     for i in range(1, u.shape[0]):
         p = bw_path(p, u[i - 1], u[i], v[i - 1], v[i], dt, alpha, beta, A, n)
         p_out[i] = p
-        f_out[i] = -gamma * p - c * v[i]
+        f_out[i] = bw_force(p, v[i], gamma, c)
 
 
 def bw_response(
@@ -230,3 +241,74 @@ def invariants(bw: BoucWenParams) -> dict[str, float]:
         "shape": bw.beta / bw.alpha,
         "viscous_ns_per_m": bw.c,
     }
+
+
+def from_invariants(
+    current: float, f_h: float, x_y: float, r: float, c: float, n: float = 2.0
+) -> BoucWenParams:
+    """Eq. (11) parameters with saturation p = 1, from the scale-free combinations.
+
+    The inverse of :func:`invariants`: ``A = 1/x_y``, ``alpha = A/(1 + r)``,
+    ``beta = r A/(1 + r)``, ``gamma = f_h``.
+    """
+    A = 1.0 / x_y
+    return BoucWenParams(
+        current=current, alpha=A / (1.0 + r), beta=r * A / (1.0 + r), A=A, gamma=f_h, c=c, n=n
+    )
+
+
+def model_at_current(coeffs: dict[str, list[float]], current: float) -> BoucWenParams:
+    """The current-dependent Eq. (11) model at any current [A].
+
+    ``coeffs`` are polynomials in current (highest power first, as
+    ``numpy.polyval`` takes them) of ``hysteretic_force`` [N], the log of
+    ``yield_displacement`` [log m], ``shape`` [-], ``viscous`` [N s/m] and,
+    when the exponent was identified, ``n`` [-] (n = 2 otherwise).
+    """
+    f_h = float(np.polyval(coeffs["hysteretic_force"], current))
+    x_y = float(np.exp(np.polyval(coeffs["yield_displacement"], current)))
+    r = float(np.clip(np.polyval(coeffs["shape"], current), -0.99, 0.99))
+    c = max(float(np.polyval(coeffs["viscous"], current)), 0.0)
+    n = float(np.polyval(coeffs["n"], current)) if "n" in coeffs else 2.0
+    return from_invariants(current, max(f_h, 0.0), x_y, r, c, max(n, 0.5))
+
+
+def dissipative_domain(
+    lb: BoucWenParams,
+    ub: BoucWenParams,
+    frequency_hz: float = DISSIPATIVE_FREQUENCY_HZ,
+    amplitude_m: float = DISSIPATIVE_AMPLITUDE_M,
+    cycles: int = 3,
+    fs: float = 20000.0,
+) -> dict[str, np.ndarray]:
+    """Force bounds over one steady cycle of a sinusoidal piston motion (Fig. 21).
+
+    Returns
+    -------
+    dict of arrays over the last cycle: ``time`` [s], ``displacement`` [m],
+    ``velocity`` [m/s], ``force_lb`` and ``force_ub`` [N] (the lower and upper
+    bound models of Eq. 13's dissipative domain).
+    """
+    t = np.arange(int(round(cycles * fs / frequency_hz))) / fs
+    w = 2 * np.pi * frequency_hz
+    x, v = amplitude_m * np.sin(w * t), amplitude_m * w * np.cos(w * t)
+    last = t >= t[-1] - 1.0 / frequency_hz
+    f_lb, _ = bw_response(lb, x, v, 1.0 / fs)
+    f_ub, _ = bw_response(ub, x, v, 1.0 / fs)
+    return {
+        "time": t[last] - t[last][0],
+        "displacement": x[last],
+        "velocity": v[last],
+        "force_lb": f_lb[last],
+        "force_ub": f_ub[last],
+    }
+
+
+DISSIPATIVE_UNITS = {
+    "time": "s",
+    "displacement": "m",
+    "velocity": "m/s",
+    "force_lb": "N",
+    "force_ub": "N",
+}
+"""Units of the arrays :func:`dissipative_domain` returns."""

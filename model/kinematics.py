@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vscreen.identification._jit import njit
+from vscreen.model._jit import njit
 
-__all__ = ["point_acceleration", "point_position", "point_velocity"]
+__all__ = ["phi_eq10", "point_acceleration", "point_position", "rigid_fit_matrix"]
 
 
 @njit
@@ -19,13 +19,6 @@ def point_position(l, h, x_s, z_s, phi):
     """Absolute position (x, z) of riddle point (l, h) [m]."""
     c, s = np.cos(phi), np.sin(phi)
     return x_s + l * c + h * s, z_s - l * s + h * c
-
-
-@njit
-def point_velocity(l, h, dx_s, dz_s, phi, dphi):
-    """Absolute velocity of riddle point (l, h) [m/s]."""
-    c, s = np.cos(phi), np.sin(phi)
-    return dx_s + dphi * (h * c - l * s), dz_s - dphi * (l * c + h * s)
 
 
 @njit
@@ -44,7 +37,7 @@ def phi_eq10(x1, x4, l1, h1, l4, h4):
     ``arcsin((h1 - h4)(x1 - x4) / ((l1 - l4)^2 + (h1 - h4)^2))``. For small angles
     x1 - x4 = (h1 - h4) phi, so this returns phi (h1 - h4)^2 / d^2: with the
     paper's extreme sensors about a tenth of the angle. Kept as printed, for
-    comparison; :func:`phi_rigid_fit` is the estimator to use.
+    comparison; :func:`rigid_fit_matrix` gives the estimator to use.
     """
     d2 = (l1 - l4) ** 2 + (h1 - h4) ** 2
     return np.arcsin(np.clip((h1 - h4) * (x1 - x4) / d2, -1.0, 1.0))
@@ -66,15 +59,3 @@ def rigid_fit_matrix(positions) -> np.ndarray:
     A[n:, 1] = 1.0
     A[n:, 2] = -pos[:, 0]
     return np.linalg.pinv(A)
-
-
-def phi_rigid_fit(x: np.ndarray, z: np.ndarray, positions) -> np.ndarray:
-    """Riddle angle by a least-squares rigid-body fit over all sensors and both axes [rad].
-
-    Parameters
-    ----------
-    x, z : displacements of the sensors, shape (n_sensors, n_samples) [m]
-    positions : sensor positions (l, h) [m], shape (n_sensors, 2)
-    """
-    W = rigid_fit_matrix(positions)
-    return W[2] @ np.vstack([x, z])

@@ -2,7 +2,7 @@
 
 Here the Bouc-Wen states are ordinary ODE states (Eq. 11 as written) and the
 whole model is one right-hand side ``y' = f(t, y)``, y = (X, p_0A[4], p_1A[4]).
-The benchmark and the tests compare :func:`~vscreen.identification.simulator.simulate`
+The benchmark and the tests compare :func:`~vscreen.model.simulator.simulate`
 against this with DOP853 at tight tolerances. Run under ``NUMBA_DISABLE_JIT=1``
 the same right-hand side is plain Python.
 """
@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from vscreen.identification import screen as S
-from vscreen.identification._jit import njit
-from vscreen.identification.boucwen import bw_rate
-from vscreen.identification.motor import MOTOR_AUTO, MOTOR_OFF
-from vscreen.identification.params import ModelParams
-from vscreen.identification.simulator import CONTROL_MODES, Scenario, _damper_forces
+from vscreen.model import screen as S
+from vscreen.model._jit import njit
+from vscreen.model.boucwen import bw_rate
+from vscreen.model.motor import MOTOR_AUTO, MOTOR_OFF
+from vscreen.model.params import ModelParams
+from vscreen.model.simulator import CONTROL_MODES, Scenario, _damper_forces
 
 __all__ = ["ode_rhs", "solve_reference"]
 
@@ -43,9 +43,10 @@ def ode_rhs(P, y, on, mode, dalpha, dy):
             dy[12 + j] = 0.0
             continue
         _, v = S.damper_kinematics(P, X, j)
-        lb, ub = S.BW_LB, S.BW_UB
-        dy[8 + j] = bw_rate(y[8 + j], v, P[lb], P[lb + 1], P[lb + 2], P[lb + 5])
-        dy[12 + j] = bw_rate(y[12 + j], v, P[ub], P[ub + 1], P[ub + 2], P[ub + 5])
+        for k, b in ((8, S.BW_LB), (12, S.BW_UB)):
+            dy[k + j] = bw_rate(
+                y[k + j], v, P[b + S.BW_ALPHA], P[b + S.BW_BETA], P[b + S.BW_A], P[b + S.BW_N]
+            )
 
 
 def solve_reference(

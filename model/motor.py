@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from vscreen.identification._jit import njit
-from vscreen.identification.params import MotorParams
+from vscreen.model._jit import njit
+from vscreen.model.params import MotorParams
 
 __all__ = [
     "MOTOR_AUTO",
@@ -30,7 +30,7 @@ def smooth_sign(v: float, eps: float) -> float:
 
 
 MOTOR_OFF, MOTOR_STARTUP, MOTOR_RUNNING, MOTOR_AUTO = 0, 1, 2, 3
-"""Motor states for :func:`~vscreen.identification.screen.eom`: off, on with the
+"""Motor states for :func:`~vscreen.model.screen.eom`: off, on with the
 start-up or running branch of Eq. (1) held fixed, or on with the branch chosen
 from the speed."""
 

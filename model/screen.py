@@ -27,15 +27,15 @@ import math
 
 import numpy as np
 
-from vscreen.identification._jit import njit
-from vscreen.identification.motor import (
+from vscreen.model._jit import njit
+from vscreen.model.motor import (
     MOTOR_AUTO,
     MOTOR_OFF,
     kloss_branch,
     kloss_branch_torque,
     smooth_sign,
 )
-from vscreen.identification.params import ModelParams
+from vscreen.model.params import ModelParams
 
 __all__ = [
     "DAMPER_NAMES",
@@ -54,6 +54,7 @@ M_E, I_ER, R_E, P_E, W_M0, W_TH, M_A, M_K, S_K, F_AM = range(15, 25)
 L_MRF, H_MRF, L_MRR, H_MRR = range(25, 29)
 BW_LB = 29  # alpha, beta, A, gamma, c, n of the 0 A model
 BW_UB = 35  # same for the 1 A model
+BW_ALPHA, BW_BETA, BW_A, BW_GAMMA, BW_C, BW_N = range(6)  # offsets within a Bouc-Wen block
 N_MRX, N_MRZ, EPS_PHI, EPS_MOTOR = range(41, 45)
 NP = 45
 
@@ -96,7 +97,12 @@ def pack(params: ModelParams) -> np.ndarray:
     ]
     P[25:29] = [d.l_mrf, d.h_mrf, d.l_mrr, d.h_mrr]
     for base, bw in ((BW_LB, d.lb), (BW_UB, d.ub)):
-        P[base : base + 6] = [bw.alpha, bw.beta, bw.A, bw.gamma, bw.c, bw.n]
+        P[base + BW_ALPHA] = bw.alpha
+        P[base + BW_BETA] = bw.beta
+        P[base + BW_A] = bw.A
+        P[base + BW_GAMMA] = bw.gamma
+        P[base + BW_C] = bw.c
+        P[base + BW_N] = bw.n
     P[41:45] = [c.n_mr_x, c.n_mr_z, nu.eps_phi, nu.eps_motor]
     return P
 

@@ -1,0 +1,56 @@
+"""Physics-free numerics on sampled signals: amplitude, frequency, envelope.
+
+Shared by the damper records, the screen runs and the screen estimator, so
+that every stage measures a signal the same way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import hilbert
+
+__all__ = ["amplitude", "dominant_frequency", "envelope"]
+
+
+def amplitude(x: np.ndarray, period: int | None = None) -> float:
+    """Robust amplitude of a periodic signal [unit of x].
+
+    With ``period`` (samples): the median over whole periods of each period's
+    half peak-to-peak range, so that a start-up transient or a drifting offset
+    does not count. Without: half the 0.5-99.5 percentile range.
+    """
+    x = np.asarray(x, float)
+    if period and x.size >= 2 * period:
+        n = x.size // period
+        cycles = x[: n * period].reshape(n, period)
+        return 0.5 * float(np.median(np.ptp(cycles, axis=1)))
+    lo, hi = np.percentile(x, [0.5, 99.5])
+    return 0.5 * float(hi - lo)
+
+
+def dominant_frequency(x: np.ndarray, fs: float) -> float:
+    """Frequency of a near-sinusoidal signal [Hz].
+
+    From the mean spacing of its rising zero crossings (linearly interpolated)
+    when there are at least three; else the largest spectral peak,
+    parabola-refined on the log spectrum.
+    """
+    x = np.asarray(x, float) - np.median(x)
+    n = x.size
+    up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    if up.size >= 3:
+        tc = up + x[up] / (x[up] - x[up + 1])
+        return float((up.size - 1) * fs / (tc[-1] - tc[0]))
+    spec = np.abs(np.fft.rfft(x * np.hanning(n)))
+    k = int(np.argmax(spec[1:])) + 1
+    if 1 <= k < spec.size - 1:
+        a, b, c = np.log(spec[k - 1 : k + 2] + 1e-300)
+        k = k + 0.5 * (a - c) / (a - 2 * b + c)
+    return float(k * fs / n)
+
+
+def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
+    """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds."""
+    env = np.abs(hilbert(x))
+    n = max(int(smooth_s * fs), 1)
+    return np.convolve(env, np.ones(n) / n, mode="same")
