@@ -484,7 +484,7 @@ def report(
     for stage, items in res.report.warnings.items():
         for w in items:
             typer.echo(f"warning ({stage}): {w}", err=True)
-    typer.echo(f"wrote {res.report.report} ({len(res.report.figures)} figures)")
+    typer.echo(f"wrote {res.report.html} ({len(res.report.figures)} figures)")
 
 
 @app.command()
@@ -521,7 +521,7 @@ def run(
         return
     for stage, items in res.report.warnings.items():
         typer.echo(f"{stage}: {len(items)} warning(s) (listed in the report)", err=True)
-    typer.echo(f"wrote {res.report.report} in {res.seconds:.0f} s")
+    typer.echo(f"wrote {res.report.html} in {res.seconds:.0f} s")
 
 
 def main() -> None:  # pragma: no cover

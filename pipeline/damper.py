@@ -117,17 +117,57 @@ def _steady_window(x: np.ndarray, period: int) -> tuple[int, int] | None:
     return (a, b) if b - a >= 2 * period else None
 
 
-def process_damper_test(test: DamperTest) -> DamperRecord:
-    """Read, check, scale and segment one MTS record of the manifest."""
-    raw = read_raw(test.file, test.format)
-    warnings = list(raw.warnings)
-    fs = 1.0 / float(np.median(np.diff(raw.time)))
-    if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:
+def _spans_from_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int, float]]:
+    bounds = _segments_by_events(raw, test)
+    if len(bounds) != len(test.currents_a):
         raise ManifestError(
-            f"{test.file}: damper_test {test.name!r}: the file samples at "
-            f"{fs:g} Hz, the manifest says sample_rate_hz = "
-            f"{test.sample_rate_hz:g}"
+            f"{test.file}: damper_test {test.name!r}: the file has "
+            f"{len(bounds)} segments between DAQ events, the manifest lists "
+            f"{len(test.currents_a)} currents"
         )
+    return [(a, b, c) for (a, b), c in zip(bounds, test.currents_a, strict=True)]
+
+
+def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int, float]]:
+    spans = []
+    for (t0, t1), c in zip(test.schedule_s, test.currents_a, strict=True):
+        a, b = np.searchsorted(raw.time, [t0, t1])
+        spans.append((int(a), int(b), c))
+    return spans
+
+
+def _spans_from_current(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
+    cur = test.current_scale * _column(raw, test.current_channel, test)
+    spans = _segments_by_current(cur, fs)
+    if not test.currents_a:
+        return spans
+    if len(spans) != len(test.currents_a):
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: current channel shows "
+            f"{len(spans)} levels, the manifest lists {len(test.currents_a)}"
+        )
+    # the manifest names the set-points; the channel must agree
+    for (a, b, measured), listed in zip(spans, test.currents_a, strict=True):
+        if abs(measured - listed) > 0.05:
+            raise ManifestError(
+                f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
+                f"{raw.line(b - 1)}: current channel reads {measured:.3f} A, the "
+                f"manifest lists {listed:g} A"
+            )
+    return [(a, b, c) for (a, b, _), c in zip(spans, test.currents_a, strict=True)]
+
+
+def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
+    """Row ranges [a, b) and currents [A] of the segments, by the manifest's segmentation."""
+    if test.segmentation == "events":
+        return _spans_from_events(raw, test)
+    if test.segmentation == "schedule":
+        return _spans_from_schedule(raw, test)
+    return _spans_from_current(raw, test, fs)
+
+
+def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
+    """Force [N] and displacement [m] of a record: NaN repaired, clipping and duplicates refused."""
     fraw = repair_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
     xraw = repair_nan(
         _column(raw, test.displacement_channel, test), test.displacement_channel, raw, warnings
@@ -141,93 +181,90 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         check_clipping(col, name, raw)
     force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
     disp = test.displacement_scale * (xraw - (test.displacement_offset or 0.0))
+    return force, disp
+
+
+def _segment(
+    raw: RawTable,
+    test: DamperTest,
+    span: tuple[int, int, float],
+    force: np.ndarray,
+    disp: np.ndarray,
+    fs: float,
+    period: int,
+    window: int,
+    warnings: list[str],
+) -> DamperSegment:
+    """One current level: steady window, offsets, piston velocity, amplitudes."""
+    a, b, current = span
+    w = _steady_window(disp[a:b], period)
+    if w is None:
+        raise RawFormatError(
+            f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
+            f"excitation of at least two periods in the {current:g} A "
+            "segment"
+        )
+    i0, i1 = a + w[0], a + w[1]
+    x = disp[i0:i1]
+    f = force[i0:i1]
+    freq = dominant_frequency(x, fs)
+    # Offsets: means over whole periods. A median would land on one plateau
+    # of a square-ish MR force (1.2 kN off at 1 A), a partial period biases a mean.
+    whole = max(int(round(int((i1 - i0) * freq / fs) * fs / freq)), 1)
+    x0 = float(np.mean(x[:whole])) if test.displacement_offset is None else 0.0
+    f0 = float(np.mean(f[:whole])) if test.force_offset is None else 0.0
+    x = x - x0
+    f = f - f0
+    v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
+    if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
+        warnings.append(
+            f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
+            f" the manifest says {test.frequency_hz:g} Hz"
+        )
+    amp = amplitude(x, period)
+    if abs(amp - 1e-3 * test.amplitude_mm) > 0.2 * 1e-3 * test.amplitude_mm:
+        warnings.append(
+            f"{raw.path.name}: {current:g} A segment has amplitude "
+            f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
+            "(check displacement_scale)"
+        )
+    return DamperSegment(
+        current_a=float(current),
+        index=(i0, i1),
+        time=raw.time[i0:i1] - raw.time[i0],
+        displacement=x,
+        velocity=v,
+        force=f,
+        amplitude_m=amp,
+        frequency_hz=freq,
+        force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
+        displacement_offset_m=x0,
+        force_offset_n=f0,
+    )
+
+
+def process_damper_test(test: DamperTest) -> DamperRecord:
+    """Read, check, scale and segment one MTS record of the manifest."""
+    raw = read_raw(test.file, test.format)
+    warnings = list(raw.warnings)
+    fs = 1.0 / float(np.median(np.diff(raw.time)))
+    if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: the file samples at "
+            f"{fs:g} Hz, the manifest says sample_rate_hz = "
+            f"{test.sample_rate_hz:g}"
+        )
+    force, disp = _scaled_channels(raw, test, warnings)
     period = max(int(round(fs / test.frequency_hz)), 4)
     window = max(5, int(round(period / 8)) | 1)
-
-    if test.segmentation == "events":
-        bounds = _segments_by_events(raw, test)
-        if len(bounds) != len(test.currents_a):
-            raise ManifestError(
-                f"{test.file}: damper_test {test.name!r}: the file has "
-                f"{len(bounds)} segments between DAQ events, the manifest lists "
-                f"{len(test.currents_a)} currents"
-            )
-        spans = [(a, b, c) for (a, b), c in zip(bounds, test.currents_a, strict=True)]
-    elif test.segmentation == "schedule":
-        spans = []
-        for (t0, t1), c in zip(test.schedule_s, test.currents_a, strict=True):
-            a, b = np.searchsorted(raw.time, [t0, t1])
-            spans.append((int(a), int(b), c))
-    else:
-        cur = test.current_scale * _column(raw, test.current_channel, test)
-        spans = _segments_by_current(cur, fs)
-        if test.currents_a and len(spans) != len(test.currents_a):
-            raise ManifestError(
-                f"{test.file}: damper_test {test.name!r}: current channel shows "
-                f"{len(spans)} levels, the manifest lists {len(test.currents_a)}"
-            )
-        if test.currents_a:  # the manifest names the set-points; the channel must agree
-            for (a, b, measured), listed in zip(spans, test.currents_a, strict=True):
-                if abs(measured - listed) > 0.05:
-                    raise ManifestError(
-                        f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
-                        f"{raw.line(b - 1)}: current channel reads {measured:.3f} A, the "
-                        f"manifest lists {listed:g} A"
-                    )
-            spans = [(a, b, c) for (a, b, _), c in zip(spans, test.currents_a, strict=True)]
-
-    segments = []
-    for a, b, current in spans:
-        w = _steady_window(disp[a:b], period)
-        if w is None:
-            raise RawFormatError(
-                f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
-                f"excitation of at least two periods in the {current:g} A "
-                "segment"
-            )
-        i0, i1 = a + w[0], a + w[1]
-        x = disp[i0:i1]
-        f = force[i0:i1]
-        freq = dominant_frequency(x, fs)
-        # Offsets: means over whole periods. A median would land on one plateau
-        # of a square-ish MR force (1.2 kN off at 1 A), a partial period biases a mean.
-        whole = max(int(round(int((i1 - i0) * freq / fs) * fs / freq)), 1)
-        x0 = float(np.mean(x[:whole])) if test.displacement_offset is None else 0.0
-        f0 = float(np.mean(f[:whole])) if test.force_offset is None else 0.0
-        x = x - x0
-        f = f - f0
-        v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
-        if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
-            warnings.append(
-                f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
-                f" the manifest says {test.frequency_hz:g} Hz"
-            )
-        amp = amplitude(x, period)
-        if abs(amp - 1e-3 * test.amplitude_mm) > 0.2 * 1e-3 * test.amplitude_mm:
-            warnings.append(
-                f"{raw.path.name}: {current:g} A segment has amplitude "
-                f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
-                "(check displacement_scale)"
-            )
-        segments.append(
-            DamperSegment(
-                current_a=float(current),
-                index=(i0, i1),
-                time=raw.time[i0:i1] - raw.time[i0],
-                displacement=x,
-                velocity=v,
-                force=f,
-                amplitude_m=amp,
-                frequency_hz=freq,
-                force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
-                displacement_offset_m=x0,
-                force_offset_n=f0,
-            )
-        )
+    segments = tuple(
+        _segment(raw, test, span, force, disp, fs, period, window, warnings)
+        for span in _spans(raw, test, fs)
+    )
     return DamperRecord(
         test=test,
         raw=raw,
-        segments=tuple(segments),
+        segments=segments,
         fs=fs,
         savgol_window=window,
         warnings=tuple(warnings),

@@ -146,6 +146,180 @@ def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int
     return a, b, "detected from the frequency plateau"
 
 
+def _check_sampling(raw, run: ScreenRun, manifest: Manifest, fs: float) -> None:
+    """The file's sample rate must match the manifest's logger and the file's own header."""
+    lg = manifest.logger
+    if abs(fs - lg.sample_rate_hz) > 1e-3 * fs:
+        raise ManifestError(
+            f"{run.file}: screen_run {run.name!r}: the file samples at {fs:g} Hz,"
+            f" the manifest's logger says {lg.sample_rate_hz:g} Hz"
+        )
+    if raw.format == "logger_csv" and "Sampling Rate" in raw.header:
+        head_fs = float(raw.header["Sampling Rate"])
+        if abs(head_fs - fs) > 1e-3 * fs:
+            raise RawFormatError(
+                f"{run.file}: header Sampling Rate {head_fs:g} Hz disagrees "
+                f"with the sample times ({fs:g} Hz)"
+            )
+
+
+def _rest_window(raw, run: ScreenRun, fs: float) -> slice | None:
+    if run.rest_s is None:
+        return None
+    rest = slice(*np.searchsorted(raw.time, run.rest_s))
+    if rest.stop - rest.start < 0.1 * fs:
+        raise ManifestError(
+            f"{run.file}: screen_run {run.name!r}: rest_s covers fewer than 0.1 s of samples"
+        )
+    return rest
+
+
+def _sensor_volts(raw, run, manifest, s: Accelerometer, used: set, warnings, take: bool):
+    """A sensor's X and Y channels [V]: present, assigned once, NaN repaired, in range."""
+    chans = []
+    lo, hi = manifest.logger.adc_range_v
+    for axis, name in (("x", s.channel_x), ("y", s.channel_y)):
+        if name in used:
+            raise ManifestError(f"{manifest.path}: channel {name!r} is assigned twice")
+        if name not in raw.columns:
+            raise ManifestError(
+                f"{run.file}: accelerometer {s.id!r}: channel {name!r} "
+                f"(axis {axis}) not in the file (it has "
+                f"{', '.join(raw.columns)})"
+            )
+        used.add(name)
+        col = raw.columns.pop(name) if take else raw.columns[name]
+        v = repair_nan(col, name, raw, warnings)
+        check_clipping(v, name, raw)
+        if v.min() < lo - 0.01 or v.max() > hi + 0.01:
+            raise RawFormatError(
+                f"{run.file}: channel {name!r} has values outside the "
+                f"logger's range {lo:g}-{hi:g} V: wrong units?"
+            )
+        chans.append(v)
+    return chans
+
+
+def _zero_levels(chans, s: Accelerometer, rest: slice | None, run, warnings):
+    """Zero-g levels [V] of X and Y: from the rest window (gravity at the mount angle
+    removed), else the manifest's zero_g_v, else the nominal supply/2 (warned)."""
+    mu = math.radians(s.mount_angle_deg)
+    sens = s.sensitivity_v_per_g
+    if rest is not None:
+        vx0 = float(np.mean(chans[0][rest])) - s.sign_x * sens * math.sin(mu)
+        vy0 = float(np.mean(chans[1][rest])) - s.sign_y * sens * math.cos(mu)
+        if max(abs(vx0 - s.supply_v / 2), abs(vy0 - s.supply_v / 2)) > 0.25:
+            warnings.append(
+                f"{run.name}: sensor {s.id}: zero-g levels {vx0:.3f}/{vy0:.3f} V "
+                "from the rest window are far from supply/2: check the mount "
+                "angle and the axis signs"
+            )
+        return vx0, vy0
+    if s.zero_g_v is not None:
+        return s.zero_g_v, s.zero_g_v
+    warnings.append(
+        f"{run.name}: sensor {s.id}: no rest window and no zero_g_v; using "
+        "the nominal supply/2, offsets will leak into the accelerations"
+    )
+    return s.supply_v / 2, s.supply_v / 2
+
+
+def _accelerations(chans, s: Accelerometer, zero, rest: slice | None, run, warnings):
+    """Volts -> horizontal/vertical acceleration without gravity [m/s^2] (steps 1-2)."""
+    sens = s.sensitivity_v_per_g
+    for v, v0, name in zip(chans, zero, (s.channel_x, s.channel_y), strict=True):
+        g = np.abs(v - v0) / sens
+        if np.max(g) > 0.98 * s.range_g:
+            warnings.append(
+                f"{run.name}: sensor {s.id} channel {name}: reaches "
+                f"{np.max(g):.1f} g of its {s.range_g:g} g range"
+            )
+    gx = s.sign_x * (chans[0] - zero[0]) / sens * G0
+    gy = s.sign_y * (chans[1] - zero[1]) / sens * G0
+    mu = math.radians(s.mount_angle_deg)
+    ax = gx * math.cos(mu) - gy * math.sin(mu)
+    az = gx * math.sin(mu) + gy * math.cos(mu)
+    del gx, gy
+    if rest is not None:
+        ax -= np.mean(ax[rest])
+        az -= np.mean(az[rest])
+    else:
+        az -= G0
+    return ax, az
+
+
+def _condition(ax, az, s: Accelerometer, fs: float, run, warnings):
+    """Spikes counted, the board's RC filter undone in-band, Eq. (8) at 4 Hz (step 3)."""
+    spikes = _count_spikes(ax, az, fs)
+    if spikes:
+        warnings.append(
+            f"{run.name}: sensor {s.id}: {spikes} impulsive events above the "
+            "50 Hz band (material impacts?); attenuated by the 50 Hz low-pass"
+        )
+    if s.aa_filter_hz is not None:
+        ax = undo_first_order_lowpass(lowpass(ax, fs, 50.0), fs, s.aa_filter_hz)
+        az = undo_first_order_lowpass(lowpass(az, fs, 50.0), fs, s.aa_filter_hz)
+    dx = double_integrate(ax, fs, TIME_DOMAIN)[2]
+    dz = double_integrate(az, fs, TIME_DOMAIN)[2]
+    return ax, az, dx, dz, spikes
+
+
+class _Sums:
+    """Running sums over the sensors, instead of every sensor's arrays: Eq. (9) is
+    linear, so the mean of the sensors is the averaged location, and the rigid fit is
+    a fixed linear combination of all sensors' displacements."""
+
+    def __init__(self, positions):
+        self.pos = np.asarray(positions, float)
+        self.W = rigid_fit_matrix(self.pos)
+        self.front, self.rear = int(np.argmax(self.pos[:, 0])), int(np.argmin(self.pos[:, 0]))
+        self.acc = self.disp = self.phi = None
+        self.x_ends: dict[int, np.ndarray] = {}
+        self.count = 0
+
+    def add(self, ax, az, dx, dz) -> None:
+        j, n_s = self.count, len(self.pos)
+        if j == 0:
+            self.acc, self.disp = [ax.copy(), az.copy()], [dx.copy(), dz.copy()]
+            self.phi = self.W[2, j] * dx + self.W[2, n_s + j] * dz
+        else:
+            for acc, new in ((self.acc[0], ax), (self.acc[1], az)):
+                acc += new
+            for disp, new in ((self.disp[0], dx), (self.disp[1], dz)):
+                disp += new
+            self.phi += self.W[2, j] * dx + self.W[2, n_s + j] * dz
+        if j in (self.front, self.rear):
+            self.x_ends[j] = dx
+        self.count += 1
+
+    def means(self):
+        for arr in self.acc + self.disp:
+            arr /= self.count
+        return self.acc, self.disp
+
+
+def _summary(run, raw, fs, lp_a, disp_a, traj_a, phi_fit, phi10, warnings) -> RunSummary:
+    a, b, how = _nominal_window(lp_a[0], fs, run)
+    sl = slice(a, b)
+    f0 = dominant_frequency(traj_a[0][sl], fs)
+    period = max(int(round(fs / f0)), 4)
+    major, minor, ang = trajectory_ellipse(disp_a[0][sl], disp_a[1][sl])
+    return RunSummary(
+        name=run.name,
+        window_s=(float(raw.time[a]), float(raw.time[b - 1])),
+        nominal_frequency_hz=f0,
+        amplitude_x_mm=1e3 * amplitude(disp_a[0][sl], period),
+        amplitude_z_mm=1e3 * amplitude(disp_a[1][sl], period),
+        amplitude_phi_deg=math.degrees(amplitude(phi_fit[sl], period)),
+        amplitude_phi_eq10_deg=math.degrees(amplitude(phi10[sl], period)),
+        ellipse_mm=(1e3 * major, 1e3 * minor),
+        ellipse_angle_deg=math.degrees(ang),
+        acceleration_amplitude_ms2=trajectory_ellipse(lp_a[0][sl], lp_a[1][sl])[0],
+        j_tl=j_tl(traj_a[0][sl], traj_a[1][sl], fs, f0),
+        warnings=tuple(warnings + [f"{run.name}: nominal window {how}"]),
+    )
+
+
 def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenRecord:
     """Read, check, calibrate and condition one screen run.
 
@@ -161,156 +335,32 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
         sink("raw", raw)
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
-    lg = manifest.logger
-    if abs(fs - lg.sample_rate_hz) > 1e-3 * fs:
-        raise ManifestError(
-            f"{run.file}: screen_run {run.name!r}: the file samples at {fs:g} Hz,"
-            f" the manifest's logger says {lg.sample_rate_hz:g} Hz"
-        )
-    if raw.format == "logger_csv" and "Sampling Rate" in raw.header:
-        head_fs = float(raw.header["Sampling Rate"])
-        if abs(head_fs - fs) > 1e-3 * fs:
-            raise RawFormatError(
-                f"{run.file}: header Sampling Rate {head_fs:g} Hz disagrees "
-                f"with the sample times ({fs:g} Hz)"
-            )
-    used = set()
-    rest = None
-    if run.rest_s is not None:
-        rest = slice(*np.searchsorted(raw.time, run.rest_s))
-        if rest.stop - rest.start < 0.1 * fs:
-            raise ManifestError(
-                f"{run.file}: screen_run {run.name!r}: rest_s covers fewer than 0.1 s of samples"
-            )
+    _check_sampling(raw, run, manifest, fs)
+    rest = _rest_window(raw, run, fs)
+    sums = _Sums([s.position_m for s in manifest.accelerometers])
+    used: set[str] = set()
     sensors: list[SensorSignals] = []
-    pos = np.array([s.position_m for s in manifest.accelerometers])
-    n_s = len(pos)
-    W = rigid_fit_matrix(pos)
-    front, rear = int(np.argmax(pos[:, 0])), int(np.argmin(pos[:, 0]))
-    x_ends: dict[int, np.ndarray | None] = {}
-    acc_sum = disp_sum = phi_fit = None
     for s in manifest.accelerometers:
-        chans = []
-        for axis, name in (("x", s.channel_x), ("y", s.channel_y)):
-            if name in used:
-                raise ManifestError(f"{manifest.path}: channel {name!r} is assigned twice")
-            if name not in raw.columns:
-                raise ManifestError(
-                    f"{run.file}: accelerometer {s.id!r}: channel {name!r} "
-                    f"(axis {axis}) not in the file (it has "
-                    f"{', '.join(raw.columns)})"
-                )
-            used.add(name)
-            col = raw.columns.pop(name) if sink is not None else raw.columns[name]
-            v = repair_nan(col, name, raw, warnings)
-            check_clipping(v, name, raw)
-            lo, hi = lg.adc_range_v
-            if v.min() < lo - 0.01 or v.max() > hi + 0.01:
-                raise RawFormatError(
-                    f"{run.file}: channel {name!r} has values outside the "
-                    f"logger's range {lo:g}-{hi:g} V: wrong units?"
-                )
-            chans.append(v)
-        mu = math.radians(s.mount_angle_deg)
-        sens = s.sensitivity_v_per_g
-        if rest is not None:
-            vx0 = float(np.mean(chans[0][rest])) - s.sign_x * sens * math.sin(mu)
-            vy0 = float(np.mean(chans[1][rest])) - s.sign_y * sens * math.cos(mu)
-            if max(abs(vx0 - s.supply_v / 2), abs(vy0 - s.supply_v / 2)) > 0.25:
-                warnings.append(
-                    f"{run.name}: sensor {s.id}: zero-g levels {vx0:.3f}/{vy0:.3f} V "
-                    "from the rest window are far from supply/2: check the mount "
-                    "angle and the axis signs"
-                )
-        elif s.zero_g_v is not None:
-            vx0 = vy0 = s.zero_g_v
-        else:
-            vx0 = vy0 = s.supply_v / 2
-            warnings.append(
-                f"{run.name}: sensor {s.id}: no rest window and no zero_g_v; using "
-                "the nominal supply/2, offsets will leak into the accelerations"
-            )
-        for v, name in zip(chans, (s.channel_x, s.channel_y), strict=True):
-            g = np.abs(v - (vx0 if name == s.channel_x else vy0)) / sens
-            if np.max(g) > 0.98 * s.range_g:
-                warnings.append(
-                    f"{run.name}: sensor {s.id} channel {name}: reaches "
-                    f"{np.max(g):.1f} g of its {s.range_g:g} g range"
-                )
-        gx = s.sign_x * (chans[0] - vx0) / sens * G0
-        gy = s.sign_y * (chans[1] - vy0) / sens * G0
+        chans = _sensor_volts(raw, run, manifest, s, used, warnings, take=sink is not None)
+        zero = _zero_levels(chans, s, rest, run, warnings)
+        ax, az = _accelerations(chans, s, zero, rest, run, warnings)
         del chans
-        ax = gx * math.cos(mu) - gy * math.sin(mu)
-        az = gx * math.sin(mu) + gy * math.cos(mu)
-        del gx, gy
-        if rest is not None:
-            ax -= np.mean(ax[rest])
-            az -= np.mean(az[rest])
-        else:
-            az -= G0
-        spikes = _count_spikes(ax, az, fs)
-        if spikes:
-            warnings.append(
-                f"{run.name}: sensor {s.id}: {spikes} impulsive events above the "
-                "50 Hz band (material impacts?); attenuated by the 50 Hz low-pass"
-            )
-        if s.aa_filter_hz is not None:  # the board's RC filter, undone in-band
-            ax = undo_first_order_lowpass(lowpass(ax, fs, 50.0), fs, s.aa_filter_hz)
-            az = undo_first_order_lowpass(lowpass(az, fs, 50.0), fs, s.aa_filter_hz)
-        dx = double_integrate(ax, fs, TIME_DOMAIN)[2]
-        dz = double_integrate(az, fs, TIME_DOMAIN)[2]
-        # Running sums instead of every sensor's arrays: Eq. (9) is linear, so the
-        # mean of the sensors is the averaged location, and the rigid fit is a
-        # fixed linear combination of all sensors' displacements.
-        j = len(sensors)
-        if j == 0:
-            acc_sum, disp_sum = [ax.copy(), az.copy()], [dx.copy(), dz.copy()]
-            phi_fit = W[2, j] * dx + W[2, n_s + j] * dz
-        else:
-            for acc, new in (
-                (acc_sum[0], ax),
-                (acc_sum[1], az),
-                (disp_sum[0], dx),
-                (disp_sum[1], dz),
-            ):
-                acc += new
-            phi_fit += W[2, j] * dx + W[2, n_s + j] * dz
-        if j in (front, rear):
-            x_ends[j] = dx
-        signals = SensorSignals(
-            sensor=s, zero_v=(vx0, vy0), acc=(ax, az), disp=(dx, dz), spikes=spikes
-        )
+        ax, az, dx, dz, spikes = _condition(ax, az, s, fs, run, warnings)
+        sums.add(ax, az, dx, dz)
+        signals = SensorSignals(sensor=s, zero_v=zero, acc=(ax, az), disp=(dx, dz), spikes=spikes)
         if sink is not None:
             sink("sensor", signals)
             signals = dc.replace(signals, acc=None, disp=None)
         sensors.append(signals)
         del ax, az, dx, dz, signals
-    for arr in acc_sum + disp_sum:
-        arr /= n_s
+    acc_sum, disp_sum = sums.means()
     traj_a = tuple(double_integrate(acc_sum[k], fs, TRAJECTORY)[2] for k in range(2))
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
     del acc_sum
     disp_a = tuple(disp_sum)
-    phi10 = phi_eq10(x_ends[rear], x_ends[front], *pos[rear], *pos[front])
-    a, b, how = _nominal_window(lp_a[0], fs, run)
-    sl = slice(a, b)
-    f0 = dominant_frequency(traj_a[0][sl], fs)
-    period = max(int(round(fs / f0)), 4)
-    major, minor, ang = trajectory_ellipse(disp_a[0][sl], disp_a[1][sl])
-    summary = RunSummary(
-        name=run.name,
-        window_s=(float(raw.time[a]), float(raw.time[b - 1])),
-        nominal_frequency_hz=f0,
-        amplitude_x_mm=1e3 * amplitude(disp_a[0][sl], period),
-        amplitude_z_mm=1e3 * amplitude(disp_a[1][sl], period),
-        amplitude_phi_deg=math.degrees(amplitude(phi_fit[sl], period)),
-        amplitude_phi_eq10_deg=math.degrees(amplitude(phi10[sl], period)),
-        ellipse_mm=(1e3 * major, 1e3 * minor),
-        ellipse_angle_deg=math.degrees(ang),
-        acceleration_amplitude_ms2=trajectory_ellipse(lp_a[0][sl], lp_a[1][sl])[0],
-        j_tl=j_tl(traj_a[0][sl], traj_a[1][sl], fs, f0),
-        warnings=tuple(warnings + [f"{run.name}: nominal window {how}"]),
-    )
+    pos, front, rear = sums.pos, sums.front, sums.rear
+    phi10 = phi_eq10(sums.x_ends[rear], sums.x_ends[front], *pos[rear], *pos[front])
+    summary = _summary(run, raw, fs, lp_a, disp_a, traj_a, sums.phi, phi10, warnings)
     return ScreenRecord(
         run=run,
         time=raw.time,
@@ -320,7 +370,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
         disp_a=disp_a,
         traj_a=traj_a,
         phi_eq10=phi10,
-        phi_rigid=phi_fit,
+        phi_rigid=sums.phi,
         summary=summary,
         warnings=tuple(warnings),
     )

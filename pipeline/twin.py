@@ -29,6 +29,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import tomli_w
 from scipy.signal import butter, lfilter, lfilter_zi
 
 from vscreen.model.boucwen import bw_response
@@ -38,7 +39,6 @@ from vscreen.model.sensors import G0, SENSOR_MODELS
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
 from vscreen.pipeline.h5store import write_dataset
-from vscreen.pipeline.paramfile import dumps
 
 __all__ = ["TwinResult", "write_twin"]
 
@@ -204,62 +204,89 @@ def _mts_record(bw_lb, bw_ub, f, amp_mm, rng):
     return "\n".join(lines) + "\n", truth
 
 
+def _g(x: float) -> float:
+    """A float as the manifest shows it: six significant digits."""
+    return float(f"{x:g}")
+
+
 def _manifest(sensors, runs) -> str:
-    out = [
-        "# vscreen digital twin of the paper's campaign (vscreen twin). The true sensor",
-        "# calibration and model parameters are in truth/, which ingest never reads.",
-        "",
-        "[campaign]",
-        'name = "twin"',
-        'description = "Simulated screen runs (Table 1) and MTS damper tests"',
-        "",
-        "[logger]",
-        f"sample_rate_hz = {FS_LOG:g}",
-        f"adc_range_v = [{ADC_RANGE[0]:g}, {ADC_RANGE[1]:g}]",
-        f"adc_bits = {ADC_BITS}",
-        "",
-    ]
-    for k, s in enumerate(sensors):
-        out += [
-            "[[accelerometer]]",
-            f'id = "{s["id"]}"',
-            f'model = "{s["model"]}"',
-            f"supply_v = {SUPPLY_V:g}",
-            'calibration = "nominal"',
-            f"position_m = [{s['position_m'][0]:g}, {s['position_m'][1]:g}]",
-            f"mount_angle_deg = {MOUNT_DEG:g}",
-            f'channel_x = "CHANNEL{2 * k}"',
-            f'channel_y = "CHANNEL{2 * k + 1}"',
-            "",
-        ]
-    for name, t_rest, _t_nom, known, t_on, t_off in runs:
-        out += [
-            "[[screen_run]]",
-            f'name = "{name}"',
-            f'file = "screen/{name}.csv.gz"',
-            'format = "logger_csv"',
-            f"rest_s = [0.0, {t_rest - 0.1:g}]",
-        ]
-        if known:
-            out += [f"motor_on_s = {t_on:g}", f"motor_off_s = {t_off:g}"]
-        out.append("")
-    for f, amp in MTS_CASES:
-        tag = f"{amp:g}mm_{f:g}Hz".replace(".", "p")
-        out += [
-            "[[damper_test]]",
-            f'name = "{tag}"',
-            f'file = "damper/{tag}.txt"',
-            'format = "mts_text"',
-            'force_channel = "Force"',
-            'displacement_channel = "Displacement"',
-            f"amplitude_mm = {amp:g}",
-            f"frequency_hz = {f:g}",
-            'segmentation = "current_channel"',
-            'current_channel = "Current"',
-            "currents_a = [0.0, 1.0]",
-            "",
-        ]
-    return "\n".join(out)
+    doc = {
+        "campaign": {
+            "name": "twin",
+            "description": "Simulated screen runs (Table 1) and MTS damper tests",
+        },
+        "logger": {
+            "sample_rate_hz": FS_LOG,
+            "adc_range_v": list(ADC_RANGE),
+            "adc_bits": ADC_BITS,
+        },
+        "accelerometer": [
+            {
+                "id": s["id"],
+                "model": s["model"],
+                "supply_v": SUPPLY_V,
+                "calibration": "nominal",
+                "position_m": [float(v) for v in s["position_m"]],
+                "mount_angle_deg": MOUNT_DEG,
+                "channel_x": f"CHANNEL{2 * k}",
+                "channel_y": f"CHANNEL{2 * k + 1}",
+            }
+            for k, s in enumerate(sensors)
+        ],
+        "screen_run": [
+            {
+                "name": name,
+                "file": f"screen/{name}.csv.gz",
+                "format": "logger_csv",
+                "rest_s": [0.0, _g(t_rest - 0.1)],
+                **({"motor_on_s": _g(t_on), "motor_off_s": _g(t_off)} if known else {}),
+            }
+            for name, t_rest, _t_nom, known, t_on, t_off in runs
+        ],
+        "damper_test": [
+            {
+                "name": (tag := f"{amp:g}mm_{f:g}Hz".replace(".", "p")),
+                "file": f"damper/{tag}.txt",
+                "format": "mts_text",
+                "force_channel": "Force",
+                "displacement_channel": "Displacement",
+                "amplitude_mm": float(amp),
+                "frequency_hz": float(f),
+                "segmentation": "current_channel",
+                "current_channel": "Current",
+                "currents_a": [0.0, 1.0],
+            }
+            for f, amp in MTS_CASES
+        ],
+    }
+    head = (
+        "# vscreen digital twin of the paper's campaign (vscreen twin). The true sensor\n"
+        "# calibration and model parameters are in truth/, which ingest never reads.\n\n"
+    )
+    return head + tomli_w.dumps(doc)
+
+
+def _truth_toml(seed: int, sensors, runs, params: ModelParams) -> str:
+    doc = {
+        "sensors": {
+            s["id"]: {
+                "model": s["model"],
+                "sensitivity_v_per_g": s["sensitivity_v_per_g"],
+                "zero_g_x_v": s["zero_g_x_v"],
+                "zero_g_y_v": s["zero_g_y_v"],
+                "mount_angle_deg": s["mount_deg"],
+                "noise_v_rms": s["noise_v"],
+            }
+            for s in sensors
+        },
+        "runs": {
+            name: {"motor_on_s": t_on, "motor_off_s": t_off, "times_in_manifest": known}
+            for name, _t_rest, _t_nom, known, t_on, t_off in runs
+        },
+        "model": dc.asdict(params),
+    }
+    head = f"# truth of the vscreen twin, seed {seed}; ingest never reads this file\n\n"
+    return head + tomli_w.dumps(doc)
 
 
 def write_twin(
@@ -317,33 +344,8 @@ def write_twin(
     atomic_write_text(manifest, _manifest(sensors, run_rows))
     files.append(manifest)
     # Truth: what the pipeline must recover, never read by it.
-    lines = [f"# truth of the vscreen twin, seed {seed}; ingest never reads this file", ""]
-    for s in sensors:
-        lines += [
-            f"[sensors.{s['id']}]",
-            f'model = "{s["model"]}"',
-            f"sensitivity_v_per_g = {s['sensitivity_v_per_g']!r}",
-            f"zero_g_x_v = {s['zero_g_x_v']!r}",
-            f"zero_g_y_v = {s['zero_g_y_v']!r}",
-            f"mount_angle_deg = {s['mount_deg']!r}",
-            f"noise_v_rms = {s['noise_v']!r}",
-            "",
-        ]
-    for name, _t_rest, _t_nom, known, t_on, t_off in run_rows:
-        lines += [
-            f"[runs.{name}]",
-            f"motor_on_s = {t_on!r}",
-            f"motor_off_s = {t_off!r}",
-            f"times_in_manifest = {'true' if known else 'false'}",
-            "",
-        ]
-    model = ["[model]"] + [
-        ("[model." + ln[1:]) if ln.startswith("[") else ln
-        for ln in dumps(params).splitlines()[1:]
-        if ln.strip()
-    ]
     truth_toml = out / "truth" / "truth.toml"
-    atomic_write_text(truth_toml, "\n".join(lines + model) + "\n")
+    atomic_write_text(truth_toml, _truth_toml(seed, sensors, run_rows, params))
     truth_h5 = out / "truth" / "truth.h5"
     with atomic_path(truth_h5) as tmp, h5py.File(tmp, "w", track_order=True) as h5:
         h5.attrs["seed"] = seed

@@ -55,7 +55,8 @@ INVARIANTS = (
 class ReportResult(JsonRecord):
     """What ``vscreen report`` wrote."""
 
-    report: Path
+    html: Path
+    """The report file."""
     j_tl: dict[float, float]
     """Semi-active J_TL (Eq. 14) by Delta alpha [rad]."""
     table2: list[dict[str, float]]
@@ -200,7 +201,7 @@ def write_report(
     with atomic_path(output) as tmp:
         tmp.write_text(html, encoding="utf-8")
     return ReportResult(
-        report=output,
+        html=output,
         j_tl=ctx["j_tl"],
         table2=ctx["table2_json"],
         warnings=ctx["warnings"],

@@ -70,11 +70,11 @@ def _nearest(mapping: dict, d: float) -> float:
 @pytest.mark.slow
 def test_run_json_record(campaign):
     out, rec = campaign
-    assert Path(rec["report"]) == out / "report.html"
+    assert Path(rec["report"]["html"]) == out / "report.html"
     assert set(rec["stages"]) == {"ingest", "identify_damper", "identify_screen", "validate"}
-    assert len(rec["j_tl"]) == 32
-    assert len(rec["table2"]) == 8
-    for row in rec["table2"]:
+    assert len(rec["report"]["j_tl"]) == 32
+    assert len(rec["report"]["table2"]) == 8
+    for row in rec["report"]["table2"]:
         assert set(row) == {
             "dalpha_rad",
             "front_horizontal",
@@ -87,7 +87,8 @@ def test_run_json_record(campaign):
 
 @pytest.mark.slow
 def test_paper_pattern_on_the_sample_campaign(campaign):
-    _, rec = campaign
+    _, run = campaign
+    rec = run["report"]
     j = {float(k): v for k, v in rec["j_tl"].items()}
     # paper Fig. 26: J_TL ~0.8 at -3/4 pi and 1/4 pi, worst at -pi and 0
     for good in (-0.75 * PI, 0.25 * PI):
@@ -182,3 +183,34 @@ def test_report_needs_a_campaign_store(tmp_path):
 
     with pytest.raises(StoreError, match="no such store"):
         write_report(tmp_path / "missing.h5", tmp_path / "r.html")
+
+
+@pytest.mark.slow
+def test_report_refuses_a_stale_validation_and_validates_on_request(tmp_path):
+    """`vscreen report` never validates silently: it names the command, or runs it with
+    --validate (and then the stored record says what model it validated)."""
+    from vscreen.pipeline.h5store import StoreError, open_campaign, read_record
+    from vscreen.pipeline.validate import ValidationResult
+    from vscreen.reports.campaign import report_campaign
+
+    store = tmp_path / "c.h5"
+    raw = tmp_path / "raw"
+    shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth"))
+    (raw / "campaign.toml").write_text(
+        (raw / "campaign.toml").read_text().split("[[damper_test]]")[0]
+    )
+    run_ingest(raw, store)
+    cmd = [sys.executable, "-m", "vscreen.cli.main", "report", "--store", str(store)]
+    proc = subprocess.run([*cmd, "-o", str(tmp_path / "r.html")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "has no validation" in proc.stderr and "vscreen validate" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "r.html").exists()
+    with pytest.raises(StoreError, match="no validation"):
+        write_report(store, tmp_path / "r.html")
+    # with the flag the chain runs (here through the importable function, smaller sweep)
+    run_validation(store, fine_steps=8, frequencies=[3.0, 19.2])
+    res = report_campaign(store, tmp_path / "r.html", validate=True)
+    assert res.validation is None  # already current: not run again
+    assert res.report.html.exists()
+    with open_campaign(store) as h5:
+        assert read_record(h5, "validation", ValidationResult).model.fs == 1000.0

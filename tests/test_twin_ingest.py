@@ -140,7 +140,7 @@ def _copy(tmp_path, edit):
             "channel 'CHANNEL6' is assigned twice",
         ),
         (
-            lambda t: t.replace("adc_range_v = [0, 3.3]", "adc_range_v = [0, 1]"),
+            lambda t: t.replace("    3.3,\n", "    1.0,\n"),  # adc_range_v = [0, 3.3]
             RawFormatError,
             "outside the logger's range 0-1 V: wrong units",
         ),
