@@ -18,6 +18,18 @@ from vscreen.pipeline.identify import identify_damper
 from vscreen.pipeline.ingest import run_ingest
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+FIT_PARAMETER_FIELDS = {
+    "name",
+    "value",
+    "stderr",
+    "unit",
+    "lower",
+    "upper",
+    "initial",
+    "at_bound",
+    "determined",
+}
+"""What every identified parameter's JSON record carries (issue 9)."""
 KEYS = {
     "hysteretic_force": "hysteretic_force_n",
     "yield_displacement": "yield_displacement_m",
@@ -132,17 +144,7 @@ def test_cli_identify_json_and_errors(twin_fit, tmp_path):
     rec = json.loads(proc.stdout)
     assert rec["target"] == "damper" and rec["seconds"] > 0
     p = rec["fits"][1]["parameters"]["hysteretic_force"]
-    assert set(p) == {
-        "name",
-        "value",
-        "stderr",
-        "unit",
-        "lower",
-        "upper",
-        "initial",
-        "at_bound",
-        "determined",
-    }
+    assert set(p) == FIT_PARAMETER_FIELDS
     assert set(rec["fits"][1]) >= {"correlation", "nrmse", "aic", "bic", "n_eff", "message"}
     bad = subprocess.run(
         [*cmd, "--target", "damper", "--store", str(tmp_path / "none.h5")],
@@ -186,17 +188,7 @@ def test_cli_identify_screen_json(tmp_path):
     truth = ModelParams()
     assert rec["parameters"]["k_sx"]["value"] == pytest.approx(truth.screen.k_sx, rel=0.03)
     assert rec["parameters"]["f_alpha_m"]["value"] == pytest.approx(2.24, rel=0.05)
-    assert set(rec["parameters"]["c_zs"]) == {
-        "name",
-        "value",
-        "stderr",
-        "unit",
-        "lower",
-        "upper",
-        "initial",
-        "at_bound",
-        "determined",
-    }
+    assert set(rec["parameters"]["c_zs"]) == FIT_PARAMETER_FIELDS
     # the reported bounds are the ones the fit used: around the motor-only estimate
     # of f_alpha_m, not around the starting value (issue 9)
     for run in rec["runs"].values():
