@@ -32,7 +32,6 @@ in one sample of the best-sampled record: Table 1's 0 A model yields over
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -209,6 +208,15 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
     warnings = []
     if not np.all(np.isfinite(se)):
         warnings.append(f"{label}the fit is singular (J^T J not invertible); no standard errors")
+    # Yielding within one sample of piston travel cannot be resolved (by the best-sampled record)
+    step = min(float(np.max(np.abs(r.v))) * r.dt for r in prob.records)
+    x_y = p_hat[names.index("yield_displacement")]
+    unresolved = {}
+    if x_y < step:
+        unresolved["yield_displacement"] = (
+            f"yield displacement {x_y:.2g} m is below the piston travel per sample "
+            f"({step:.2g} m): undetermined"
+        )
     params, pw = fit_parameters(
         names,
         p_hat,
@@ -219,18 +227,9 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
         initial=prob.physical(u0),
         # a force offset may well be ~0: judged against the force scale
         scale=[prob.f_scale if k == "force_offset" else None for k in names],
+        unresolved=unresolved,
         label=label,
     )
-    # Yielding within one sample of piston travel cannot be resolved (by the best-sampled record)
-    step = min(float(np.max(np.abs(r.v))) * r.dt for r in prob.records)
-    xy = params["yield_displacement"]
-    if xy.value < step:
-        params["yield_displacement"] = dataclasses.replace(xy, determined=False)
-        pw = [w for w in pw if "yield_displacement" not in w]
-        warnings.append(
-            f"{label}yield displacement {xy.value:.2g} m is below "
-            f"the piston travel per sample ({step:.2g} m): undetermined"
-        )
     warnings += pw
     if not ls.success:
         warnings.append(f"{label}least squares did not converge ({ls.message})")

@@ -27,8 +27,8 @@ Definitions, used by every estimator:
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -218,12 +218,15 @@ def fit_parameters(
     upper,
     initial,
     scale=None,
+    unresolved: Mapping[str, str] | None = None,
     label: str = "",
 ) -> tuple[dict[str, FitParameter], list[str]]:
     """Parameter records with the one rule for "at a bound" and "determined".
 
     ``scale`` (optional, per parameter; None entries use |value|) is what the
-    standard error is judged against. ``label`` prefixes the warnings.
+    standard error is judged against. ``unresolved`` names parameters the
+    estimator knows the data cannot resolve, with the reason: they are not
+    determined and their warning gives that reason. ``label`` prefixes the warnings.
 
     Returns
     -------
@@ -232,6 +235,7 @@ def fit_parameters(
     """
     params, warnings = {}, []
     scale = [None] * len(names) if scale is None else list(scale)
+    unresolved = unresolved or {}
     for k, name in enumerate(names):
         v, se, lo, hi = float(values[k]), float(stderr[k]), float(lower[k]), float(upper[k])
         tol = 1e-6 * (hi - lo) if math.isfinite(hi - lo) else 1e-6 * max(abs(v), 1.0)
@@ -239,7 +243,10 @@ def fit_parameters(
         ref = abs(v) if scale[k] is None else float(scale[k])
         rel = se / ref if ref > 0 else math.inf
         determined = bool(math.isfinite(se) and rel <= POORLY_DETERMINED and not at_bound)
-        if at_bound:
+        if name in unresolved:
+            determined = False
+            warnings.append(f"{label}{unresolved[name]}")
+        elif at_bound:
             warnings.append(f"{label}{name} stuck at its bound ({v:.4g} {units[k]})")
         elif not determined:
             warnings.append(
@@ -289,10 +296,3 @@ def residual_statistics(
         "aic": ll + 2 * k,
         "bic": ll + k * math.log(max(n_eff, 1.0)),
     }
-
-
-def replace_parameter(fit_params: dict[str, FitParameter], name: str, **changes):
-    """A copy of ``fit_params`` with one parameter's fields changed."""
-    out = dict(fit_params)
-    out[name] = dataclasses.replace(out[name], **changes)
-    return out
