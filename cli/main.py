@@ -16,6 +16,7 @@ from typing import Annotated
 import typer
 
 from vscreen.model.errors import VscreenError
+from vscreen.model.modes import CONTROL_MODES, PASSIVE_MODES, SCENARIO_KINDS
 
 app = typer.Typer(
     add_completion=False,
@@ -31,29 +32,10 @@ class OptionError(VscreenError, ValueError):
     """A command-line option's value cannot be read; the message names the option."""
 
 
-class Control(str, Enum):
-    """Damper mode of a simulation."""
-
-    none = "none"
-    zero = "0A"
-    one = "1A"
-    active = "active"
-    semi = "semi"
-
-
-class PassiveControl(str, Enum):
-    """Damper mode of a frequency response (constant dampers or none)."""
-
-    none = "none"
-    zero = "0A"
-    one = "1A"
-
-
-class ScenarioKind(str, Enum):
-    """Simulated scenario."""
-
-    full = "full"
-    nominal = "nominal"
+# The choices come from the model's own lists, so --help and the checks cannot drift.
+Control = Enum("Control", [(m, m) for m in CONTROL_MODES], type=str)
+PassiveControl = Enum("PassiveControl", [(m, m) for m in PASSIVE_MODES], type=str)
+ScenarioKind = Enum("ScenarioKind", [(k, k) for k in SCENARIO_KINDS], type=str)
 
 
 class Target(str, Enum):
@@ -178,14 +160,14 @@ def simulate(
     scenario: Annotated[
         ScenarioKind,
         typer.Option(help="full: rest, start-up, nominal, run-down; nominal: steady state only."),
-    ] = ScenarioKind.full,
+    ] = ScenarioKind["full"],
     t_nominal: Annotated[float, typer.Option("--t-nominal", help="Nominal phase [s].")] = 20.0,
     control: Annotated[
         Control,
         typer.Option(
             help="No dampers, constant 0 A or 1 A, active (Eq. 12), semi-active (Eq. 13)."
         ),
-    ] = Control.none,
+    ] = Control["none"],
     dalpha: Annotated[
         str,
         typer.Option(
@@ -244,7 +226,7 @@ def frequency_response_cmd(
     params: ParamsOpt = None,
     control: Annotated[
         PassiveControl, typer.Option(help="No dampers, or dampers at constant 0 A or 1 A.")
-    ] = PassiveControl.none,
+    ] = PassiveControl["none"],
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Write a PNG figure here.", file_okay=False)
     ] = None,

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vscreen.model import screen as S
+from vscreen.model.modes import PASSIVE_MODES
 from vscreen.model.params import ModelParams
 from vscreen.model.simulator import simulate_prescribed
 
@@ -84,8 +85,8 @@ def frequency_response(
     progress : optional callable(done, total)
     """
     params = params or ModelParams()
-    if control not in ("none", "0A", "1A"):
-        raise ValueError("frequency_response: control must be 'none', '0A' or '1A'")
+    if control not in PASSIVE_MODES:
+        raise ValueError(f"frequency_response: control must be one of {', '.join(PASSIVE_MODES)}")
     f = np.asarray(default_frequencies() if frequencies is None else frequencies, float)
     if f.size == 0 or np.any(~np.isfinite(f)) or np.any(f <= 0):
         raise ValueError("frequency_response: frequencies must be finite and > 0 Hz")

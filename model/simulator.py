@@ -28,11 +28,14 @@ from vscreen.model.controller import (
 )
 from vscreen.model.kinematics import point_acceleration, point_position
 from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
+from vscreen.model.modes import CONTROL_MODES, PASSIVE_MODES, SCENARIO_KINDS
 from vscreen.model.motor import MOTOR_OFF, kloss_branch
 from vscreen.model.params import ModelParams, ParameterError
 
 __all__ = [
     "CONTROL_MODES",
+    "PASSIVE_MODES",
+    "SCENARIO_KINDS",
     "Scenario",
     "SimulationResult",
     "SteadyState",
@@ -40,9 +43,6 @@ __all__ = [
     "simulate_prescribed",
     "steady_state",
 ]
-
-CONTROL_MODES = ("none", "0A", "1A", "active", "semi")
-"""Damper modes: no dampers, constant 0 A, constant 1 A, active (F_alg), semi-active (Eq. 13)."""
 
 
 @njit
@@ -443,8 +443,10 @@ class Scenario:
         )
 
     def __post_init__(self):
-        if self.kind not in ("full", "nominal"):
-            raise ParameterError(f"scenario: expected 'full' or 'nominal', got {self.kind!r}")
+        if self.kind not in SCENARIO_KINDS:
+            raise ParameterError(
+                f"scenario: expected one of {', '.join(SCENARIO_KINDS)}, got {self.kind!r}"
+            )
         if self.control not in CONTROL_MODES:
             raise ParameterError(
                 f"control: expected one of {', '.join(CONTROL_MODES)}, got {self.control!r}"

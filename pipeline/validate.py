@@ -223,6 +223,10 @@ def _spectrogram(store: Path):
     return name, f[keep], t, sxx[keep]
 
 
+class SchedulerError(VscreenError, ConnectionError):
+    """The Dask scheduler named by ``--scheduler`` cannot be reached."""
+
+
 @contextlib.contextmanager
 def _executor(executor: cf.Executor | None, scheduler: str | None):
     """The executor to run the cases on: the given one, a Dask client's, or local processes."""
@@ -250,10 +254,6 @@ def _executor(executor: cf.Executor | None, scheduler: str | None):
         yield client.get_executor()
     finally:
         client.close()
-
-
-class SchedulerError(VscreenError, ConnectionError):
-    """The Dask scheduler named by ``--scheduler`` cannot be reached."""
 
 
 def _simulate_all(params, cases, executor, frequencies, progress):
