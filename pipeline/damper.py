@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
+from vscreen.model.records import JsonRecord
 from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import DamperTest, ManifestError
 from vscreen.pipeline.rawio import (
@@ -30,7 +31,13 @@ from vscreen.pipeline.rawio import (
     repair_nan,
 )
 
-__all__ = ["DamperRecord", "DamperSegment", "process_damper_test"]
+__all__ = [
+    "DamperRecord",
+    "DamperSegment",
+    "DamperTestSummary",
+    "SegmentSummary",
+    "process_damper_test",
+]
 
 
 @dataclass(frozen=True)
@@ -52,6 +59,28 @@ class DamperSegment:
 
 
 @dataclass(frozen=True)
+class SegmentSummary(JsonRecord):
+    """One segment in ``vscreen ingest --json``."""
+
+    current_a: float
+    amplitude_mm: float
+    frequency_hz: float
+    force_amplitude_n: float
+    samples: int
+
+
+@dataclass(frozen=True)
+class DamperTestSummary(JsonRecord):
+    """One damper test in ``vscreen ingest --json``."""
+
+    name: str
+    file: str
+    """Path relative to the campaign folder."""
+    sample_rate_hz: float
+    segments: tuple[SegmentSummary, ...]
+
+
+@dataclass(frozen=True)
 class DamperRecord:
     """A processed MTS record: its segments, the raw table, and what was noticed."""
 
@@ -61,6 +90,24 @@ class DamperRecord:
     fs: float
     savgol_window: int
     warnings: tuple[str, ...] = field(default=())
+
+    def summary(self, root) -> DamperTestSummary:
+        """The record without its arrays; ``root`` is the campaign folder."""
+        return DamperTestSummary(
+            name=self.test.name,
+            file=str(self.test.file.relative_to(root)),
+            sample_rate_hz=self.fs,
+            segments=tuple(
+                SegmentSummary(
+                    current_a=s.current_a,
+                    amplitude_mm=1e3 * s.amplitude_m,
+                    frequency_hz=s.frequency_hz,
+                    force_amplitude_n=s.force_amplitude_n,
+                    samples=s.index[1] - s.index[0],
+                )
+                for s in self.segments
+            ),
+        )
 
 
 def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:

@@ -37,6 +37,7 @@ from vscreen.pipeline.h5store import (
     rewrite_group,
     write_dataset,
 )
+from vscreen.pipeline.screenrun import RunSummary
 
 __all__ = [
     "DamperIdentification",
@@ -208,7 +209,7 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
                 g["averaged/acc_x"][...],
                 g["averaged/acc_z"][...],
                 sensors,
-                tuple(json.loads(g.attrs["summary_json"])["window_s"]),
+                RunSummary.from_json(json.loads(g.attrs["summary_json"])).window_s,
             )
     return runs
 

@@ -7,7 +7,6 @@ the store untouched (the fingerprint of manifest, inputs and version matches).
 
 from __future__ import annotations
 
-import dataclasses as dc
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -16,8 +15,9 @@ from pathlib import Path
 
 import h5py
 
+from vscreen.model.records import JsonRecord
 from vscreen.pipeline.atomic import atomic_path
-from vscreen.pipeline.damper import DamperRecord, process_damper_test
+from vscreen.pipeline.damper import DamperRecord, DamperTestSummary, process_damper_test
 from vscreen.pipeline.h5store import (
     file_sha256,
     h5_key,
@@ -26,67 +26,34 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.manifest import Manifest, load_manifest
-from vscreen.pipeline.screenrun import TIME_DOMAIN, TRAJECTORY, ScreenRecord, process_screen_run
+from vscreen.pipeline.screenrun import (
+    TIME_DOMAIN,
+    TRAJECTORY,
+    RunSummary,
+    ScreenRecord,
+    process_screen_run,
+)
 
 __all__ = ["IngestResult", "run_ingest"]
 
 
 @dataclass(frozen=True)
-class IngestResult:
-    """What ``vscreen ingest`` did."""
+class IngestResult(JsonRecord):
+    """What ``vscreen ingest`` did; the processed records (with arrays) stay out of the JSON."""
 
     store: Path
-    manifest: Manifest
-    damper_records: tuple[DamperRecord, ...]
-    screen_records: tuple[ScreenRecord, ...]
-    warnings: tuple[str, ...]
+    campaign: str
+    """The manifest's campaign name."""
     unchanged: bool
+    """The store already held exactly these inputs: nothing was rewritten."""
+    runs: tuple[RunSummary, ...]
+    damper_tests: tuple[DamperTestSummary, ...]
+    warnings: tuple[str, ...]
     inputs: dict[str, str] = field(default_factory=dict)
-
-    def to_json(self) -> dict:
-        """The ``--json`` record."""
-        return {
-            "store": str(self.store),
-            "unchanged": self.unchanged,
-            "campaign": self.manifest.name,
-            "runs": [
-                {
-                    "name": r.run.name,
-                    "nominal_frequency_hz": r.summary.nominal_frequency_hz,
-                    "amplitude_x_mm": r.summary.amplitude_x_mm,
-                    "amplitude_z_mm": r.summary.amplitude_z_mm,
-                    "amplitude_phi_deg": r.summary.amplitude_phi_deg,
-                    "amplitude_phi_eq10_deg": r.summary.amplitude_phi_eq10_deg,
-                    "ellipse_mm": list(r.summary.ellipse_mm),
-                    "ellipse_angle_deg": r.summary.ellipse_angle_deg,
-                    "acceleration_amplitude_ms2": r.summary.acceleration_amplitude_ms2,
-                    "j_tl": r.summary.j_tl,
-                    "window_s": list(r.summary.window_s),
-                    "warnings": list(r.summary.warnings),
-                }
-                for r in self.screen_records
-            ],
-            "damper_tests": [
-                {
-                    "name": r.test.name,
-                    "file": str(r.test.file.relative_to(self.manifest.root)),
-                    "sample_rate_hz": r.fs,
-                    "segments": [
-                        {
-                            "current_a": s.current_a,
-                            "amplitude_mm": 1e3 * s.amplitude_m,
-                            "frequency_hz": s.frequency_hz,
-                            "force_amplitude_n": s.force_amplitude_n,
-                            "samples": s.index[1] - s.index[0],
-                        }
-                        for s in r.segments
-                    ],
-                }
-                for r in self.damper_records
-            ],
-            "warnings": list(self.warnings),
-            "inputs": self.inputs,
-        }
+    """SHA-256 of every raw file, by path relative to the campaign folder."""
+    manifest: Manifest | None = field(default=None, metadata={"json": False})
+    damper_records: tuple[DamperRecord, ...] = field(default=(), metadata={"json": False})
+    screen_records: tuple[ScreenRecord, ...] = field(default=(), metadata={"json": False})
 
 
 def _fingerprint(manifest: Manifest, inputs: dict[str, str]) -> str:
@@ -183,7 +150,7 @@ def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
     g.attrs.update(
         file=str(rec.run.file.relative_to(root)),
         sample_rate_hz=rec.fs,
-        summary_json=json.dumps(dc.asdict(s)),
+        summary_json=json.dumps(s.to_json()),
         filters_time_domain=TIME_DOMAIN.describe(),
         filters_trajectory=TRAJECTORY.describe(),
         warnings_json=json.dumps(list(rec.warnings)),
@@ -268,10 +235,13 @@ def run_ingest(
     warnings = tuple(w for r in records + screens for w in r.warnings)
     return IngestResult(
         store=store,
+        campaign=manifest.name,
+        unchanged=same,
+        runs=tuple(r.summary for r in screens),
+        damper_tests=tuple(r.summary(manifest.root) for r in records),
+        warnings=warnings,
+        inputs=inputs,
         manifest=manifest,
         damper_records=records,
         screen_records=screens,
-        warnings=warnings,
-        unchanged=same,
-        inputs=inputs,
     )

@@ -44,6 +44,7 @@ from vscreen.model.filters import (
 )
 from vscreen.model.kinematics import phi_eq10, rigid_fit_matrix
 from vscreen.model.metrics import j_tl, trajectory_ellipse
+from vscreen.model.records import JsonRecord
 from vscreen.model.sensors import G0
 from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
@@ -68,8 +69,9 @@ class SensorSignals:
 
 
 @dataclass(frozen=True)
-class RunSummary:
-    """Nominal-phase steady state of a run (``--json`` record of ``vscreen ingest``)."""
+class RunSummary(JsonRecord):
+    """Nominal-phase steady state of a run (in ``vscreen ingest --json`` and the store's
+    ``screen_runs/<run>`` attribute ``summary_json``)."""
 
     name: str
     window_s: tuple[float, float]

@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
 from vscreen.pipeline.h5store import h5_name, read_record  # noqa: E402
+from vscreen.pipeline.screenrun import RunSummary  # noqa: E402
 from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
 
 __all__ = ["Figure", "all_figures"]
@@ -140,10 +141,10 @@ def screen_trajectories(h5):
     if run is None:
         return None
     name, sim, meas = run
-    summary = json.loads(meas.attrs["summary_json"])
-    t0, t1 = summary["window_s"]
+    summary = RunSummary.from_json(json.loads(meas.attrs["summary_json"]))
+    t0, t1 = summary.window_s
     fs = float(meas.attrs["sample_rate_hz"])
-    n = int(round(2 * fs / summary["nominal_frequency_hz"]))
+    n = int(round(2 * fs / summary.nominal_frequency_hz))
     t = meas["raw/time"][...]
     i = int(np.searchsorted(t, 0.5 * (t0 + t1)))
     ts = sim["time"][...]
