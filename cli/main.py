@@ -297,6 +297,12 @@ def ingest(
         Path | None,
         typer.Option("--store", help="HDF5 store to write (default: campaign.h5 here)."),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Replace a file at --store that is not a campaign store, or damaged."
+        ),
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Read, check and convert a raw campaign into one HDF5 store."""
@@ -304,7 +310,7 @@ def ingest(
 
     if not as_json:
         typer.echo(f"ingesting {raw_dir} ...", err=True)
-    res = run_ingest(raw_dir, store, command=_command())
+    res = run_ingest(raw_dir, store, command=_command(), force=force)
     if as_json:
         _emit_json(res.to_json())
         return

@@ -7,7 +7,7 @@ other exception is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-__all__ = ["MissingDependencyError", "VscreenError"]
+__all__ = ["MissingDependencyError", "VscreenError", "quote"]
 
 
 class VscreenError(Exception):
@@ -16,3 +16,13 @@ class VscreenError(Exception):
 
 class MissingDependencyError(VscreenError, ImportError):
     """An optional dependency is needed for what was asked; the message says how to install it."""
+
+
+def quote(text: str, limit: int = 24) -> str:
+    """A user's value in a message: repr'd, at most ``limit`` characters, marked when cut.
+
+    Messages quote a short token, never a whole line of a file that may hold
+    something else.
+    """
+    text = str(text)
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + "..."

@@ -2,16 +2,24 @@
 
 Datasets are float64 (or the raw dtype), chunked, gzip-compressed with the
 shuffle filter and a fletcher32 checksum, and carry ``unit`` and
-``description`` attributes. Files are written to a temporary path and renamed
-(:mod:`vscreen.pipeline.atomic`).
+``description`` attributes.
+
+Every store is built in memory (HDF5's core driver) and only its finished
+image is written, to a temporary path that is then renamed
+(:mod:`vscreen.pipeline.atomic`): HDF5 writing straight to a full disk fails
+inside its own clean-up and crashes the interpreter, a plain write fails with
+one ``OSError``. Writers of a campaign store hold its lock
+(``.<store>.lock``, :func:`store_lock`) and clean the temporary files that
+killed runs left behind.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import glob
 import hashlib
 import json
-import os
 import shutil
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -20,6 +28,7 @@ import h5py
 import numpy as np
 
 from vscreen.model.errors import VscreenError
+from vscreen.pipeline.atomic import atomic_path
 
 __all__ = [
     "StoreError",
@@ -29,9 +38,13 @@ __all__ = [
     "open_campaign",
     "open_existing",
     "read_record",
+    "read_state",
     "rewrite_group",
+    "store_lock",
+    "store_state",
     "vscreen_version",
     "write_dataset",
+    "write_store",
 ]
 
 
@@ -90,7 +103,9 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def open_existing(path: Path) -> h5py.File | None:
+def open_existing(
+    path: Path, remedy: str = "ingest again to a new --store, or restore it from a copy"
+) -> h5py.File | None:
     """Open an existing store read-only; None when there is none.
 
     Raises
@@ -105,30 +120,140 @@ def open_existing(path: Path) -> h5py.File | None:
         return h5py.File(path, "r")
     except OSError as exc:
         text = str(exc).lower()
-        if "lock" in text or "already open" in text:
+        # HDF5 says "unable to lock file"; a truncated file's message has "sblock" in it
+        if "unable to lock" in text or "already open" in text:
             raise StoreError(
                 f"{path}: the store is open in another program (HDF5 file lock); "
                 "close it and run again"
             ) from None
-        raise StoreError(
-            f"{path}: not a readable HDF5 store (corrupt or truncated?); move it "
-            "away or choose another --store"
-        ) from None
+        what = "truncated (an interrupted copy?)" if "truncated" in text else "damaged"
+        raise StoreError(f"{path}: the store is {what}, not readable HDF5; {remedy}") from None
+
+
+def _lock_path(store: Path) -> Path:
+    return store.with_name(f".{store.name}.lock")
 
 
 @contextlib.contextmanager
-def rewrite_group(store: Path, group: str, result, command: str):
+def store_lock(store: str | Path):
+    """Hold the store's writer lock for the block; then clean the stale temp files.
+
+    The lock is an OS file lock (``filelock``) on ``.<store>.lock`` beside the
+    store: the OS drops it when its process dies, so a killed run never
+    leaves the store locked.
+
+    Raises
+    ------
+    StoreError
+        When another vscreen command holds the lock.
+    """
+    from filelock import FileLock, Timeout
+
+    store = Path(store)
+    store.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(_lock_path(store)), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise StoreError(
+            f"{store}: another vscreen command is writing this store; wait for it to "
+            "finish, then run again"
+        ) from None
+    try:
+        # Holding the lock, no other writer of this store exists: any of its
+        # temporary files are left over from a killed run.
+        for tmp in glob.glob(str(store.parent / f".{glob.escape(store.name)}.*tmp")):
+            with contextlib.suppress(OSError):
+                Path(tmp).unlink()
+        yield
+    finally:
+        lock.release()
+
+
+@contextlib.contextmanager
+def write_store(target: Path, base: Path | None = None):
+    """Yield an HDF5 file built in memory (a copy of ``base`` if given); on success its
+    image replaces ``target`` atomically.
+
+    Raises
+    ------
+    StoreError
+        When the disk has no room for the image (one line with the sizes); the
+        previous ``target`` is then untouched.
+    """
+    target = Path(target)
+    if base is not None:
+        h5 = h5py.File(base, "a", driver="core", backing_store=False)
+    else:
+        h5 = h5py.File(f"{target}.in-memory", "w", driver="core", backing_store=False)
+    try:
+        yield h5
+        h5.flush()
+        image = h5.id.get_file_image()
+    finally:
+        h5.close()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    free = shutil.disk_usage(target.parent).free
+    full = StoreError(
+        f"{target}: no space left on the disk of {target.parent} (the store needs "
+        f"{len(image) / 1e6:.1f} MB, {free / 1e6:.1f} MB are free); free some space or "
+        "choose another --store"
+    )
+    if len(image) > free:
+        raise full
+    try:
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(image)
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise full from None
+        raise
+
+
+def store_state(h5: h5py.File, groups=()) -> dict[str, str]:
+    """What a stage read from a store: the ingest fingerprint and each ``group``'s record.
+
+    :func:`rewrite_group` compares it with the store at write time, so results
+    of data another command has since replaced are never written.
+    """
+    state = {"fingerprint": str(h5.attrs.get("fingerprint", ""))}
+    for g in groups:
+        text = str(h5[g].attrs.get("json", "")) if g in h5 else ""
+        state[g] = hashlib.sha256(text.encode()).hexdigest()
+    return state
+
+
+def read_state(store: Path, groups=()) -> dict[str, str]:
+    """:func:`store_state` of a campaign store, taken before a stage reads its inputs."""
+    with open_campaign(store) as h5:
+        return store_state(h5, groups)
+
+
+@contextlib.contextmanager
+def rewrite_group(store: Path, group: str, result, command: str, read: dict | None = None):
     """Yield a fresh ``group`` of a copy of the store, then replace the store with it.
 
     The group gets the result's JSON record (``result.to_json()``), its
-    warnings, the vscreen version and the command line as attributes. Atomic:
-    an interrupted run leaves the store as it was; a re-run replaces the group.
+    warnings, the vscreen version and the command line as attributes. Atomic
+    and under the store's lock: an interrupted run leaves the store as it was;
+    a re-run replaces the group.
+
+    Parameters
+    ----------
+    read : :func:`store_state` of the store when the stage read its inputs;
+        the write is refused if the store has changed since.
     """
     store = Path(store)
-    tmp = store.with_name(f".{store.name}.rewrite.tmp")
-    shutil.copy2(store, tmp)
-    try:
-        with h5py.File(tmp, "a") as h5:
+    with store_lock(store):
+        with write_store(store, base=store) as h5:
+            if read is not None:
+                now = store_state(h5, [k for k in read if k != "fingerprint"])
+                if now != read:
+                    changed = ", ".join(k for k in read if now.get(k) != read[k])
+                    raise StoreError(
+                        f"{store}: another command changed the store while this one ran "
+                        f"({changed}); its results would not match the data: run it again"
+                    )
             if group in h5:
                 del h5[group]
             g = h5.require_group(group)
@@ -139,12 +264,6 @@ def rewrite_group(store: Path, group: str, result, command: str):
                 warnings_json=json.dumps(list(result.warnings)),
             )
             yield g
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, store)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def open_campaign(store: Path) -> h5py.File:

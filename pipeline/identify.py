@@ -34,6 +34,7 @@ from vscreen.pipeline.h5store import (
     h5_key,
     h5_name,
     open_campaign,
+    read_state,
     rewrite_group,
     write_dataset,
 )
@@ -98,8 +99,9 @@ def _write_damper(
     result: DamperIdentification,
     command: str,
     recs: dict[float, list[DamperRecordData]],
+    read: dict[str, str],
 ) -> None:
-    with rewrite_group(store, "identification/damper", result, command) as g:
+    with rewrite_group(store, "identification/damper", result, command, read) as g:
         for f in result.fits:
             lg = g.create_group(f"{f.current_a:g}A")
             lg.attrs["current_a"] = f.current_a
@@ -144,6 +146,7 @@ def identify_damper(
     """
     store = Path(store)
     t0 = time.perf_counter()
+    read = read_state(store)
     groups = read_damper_records(store)
     fits, holdout, warnings = [], {}, []
     options = {"free_n": free_n, "offset": offset}
@@ -165,7 +168,7 @@ def identify_damper(
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
     )
-    _write_damper(store, result, command, groups)
+    _write_damper(store, result, command, groups, read)
     return result
 
 
@@ -236,9 +239,11 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
     return {name: fits[name] for name in runs_data}
 
 
-def _write_screen(store: Path, result: ScreenIdentification, command: str, runs_data) -> None:
+def _write_screen(
+    store: Path, result: ScreenIdentification, command: str, runs_data, read: dict[str, str]
+) -> None:
     """The record, and each run replayed by its identified model at (l_a, h_a)."""
-    with rewrite_group(store, "identification/screen", result, command) as g:
+    with rewrite_group(store, "identification/screen", result, command, read) as g:
         for name, data in runs_data.items():
             f = result.runs[h5_name(name)]
             sim = simulate(f.params, Scenario.switched(f.t_on, f.t_off, data[0][-1]))
@@ -267,6 +272,7 @@ def identify_screen(
     store = Path(store)
     params = params or ModelParams()
     t0 = time.perf_counter()
+    read = read_state(store)
     runs_data = read_screen_runs(store, params.fs)
     fits = _fit_runs(store, params, runs_data, progress)
     warnings = [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
@@ -278,5 +284,5 @@ def identify_screen(
         warnings=tuple(warnings + cw),
         seconds=time.perf_counter() - t0,
     )
-    _write_screen(store, result, command, runs_data)
+    _write_screen(store, result, command, runs_data, read)
     return result

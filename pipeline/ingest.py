@@ -16,14 +16,16 @@ from pathlib import Path
 import h5py
 
 from vscreen.model.records import JsonRecord
-from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.damper import DamperRecord, DamperTestSummary, process_damper_test
 from vscreen.pipeline.h5store import (
+    StoreError,
     file_sha256,
     h5_key,
     open_existing,
+    store_lock,
     vscreen_version,
     write_dataset,
+    write_store,
 )
 from vscreen.pipeline.manifest import Manifest, load_manifest
 from vscreen.pipeline.screenrun import (
@@ -50,7 +52,7 @@ class IngestResult(JsonRecord):
     damper_tests: tuple[DamperTestSummary, ...]
     warnings: tuple[str, ...]
     inputs: dict[str, str] = field(default_factory=dict)
-    """SHA-256 of every raw file, by path relative to the campaign folder."""
+    """SHA-256 of the manifest and every raw file, by path relative to the campaign folder."""
     manifest: Manifest | None = field(default=None, metadata={"json": False})
     damper_records: tuple[DamperRecord, ...] = field(default=(), metadata={"json": False})
     screen_records: tuple[ScreenRecord, ...] = field(default=(), metadata={"json": False})
@@ -169,8 +171,39 @@ def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
     write_dataset(p, "eq10", rec.phi_eq10, "rad", "Eq. (10) as printed (extreme sensors)")
 
 
+def _inputs(manifest: Manifest) -> dict[str, str]:
+    """SHA-256 of the manifest and of every file it names, by path in the campaign folder."""
+    files = {manifest.path} | {t.file for t in manifest.damper_tests}
+    files |= {r.file for r in manifest.screen_runs}
+    return {str(p.relative_to(manifest.root)): file_sha256(p) for p in sorted(files)}
+
+
+def _existing_fingerprint(store: Path, force: bool) -> str | None:
+    """The fingerprint of the campaign store at ``store``; None when there is none.
+
+    Anything else at that path (another HDF5 file, a damaged store) is only
+    replaced with ``force``.
+    """
+    try:
+        existing = open_existing(store, remedy="--force replaces it")
+    except StoreError:
+        if force:
+            return None
+        raise
+    if existing is None:
+        return None
+    with existing:
+        kind = existing.attrs.get("kind")
+        if kind != "campaign" and not force:
+            raise StoreError(
+                f"{store}: not a vscreen campaign store (kind = {str(kind)[:40]!r}); "
+                "choose another --store, or --force to replace it"
+            )
+        return existing.attrs.get("fingerprint")
+
+
 def run_ingest(
-    raw_dir: str | Path, store: str | Path | None = None, command: str = ""
+    raw_dir: str | Path, store: str | Path | None = None, command: str = "", force: bool = False
 ) -> IngestResult:
     """Read and check a raw campaign folder and write its HDF5 store.
 
@@ -178,6 +211,7 @@ def run_ingest(
     ----------
     raw_dir : folder holding ``campaign.toml`` and the raw files
     store : HDF5 file to write; ``campaign.h5`` in the current folder by default
+    force : replace a file at ``store`` that is not a campaign store (or is damaged)
 
     Raises
     ------
@@ -186,52 +220,28 @@ def run_ingest(
     """
     manifest = load_manifest(raw_dir)
     store = Path(store) if store else Path("campaign.h5")
-    inputs = {
-        str(p.relative_to(manifest.root)): file_sha256(p)
-        for p in sorted({t.file for t in manifest.damper_tests})
-    }
-    fingerprint = _fingerprint(manifest, inputs)
-    existing = open_existing(store)
-    if existing is not None:
-        with existing:
-            same = existing.attrs.get("fingerprint") == fingerprint
-    else:
-        same = False
-
-    def process(h5: h5py.File | None):
-        recs = []
-        for t in manifest.damper_tests:
-            recs.append(process_damper_test(t))
-            if h5 is not None:
-                _write_damper(h5, recs[-1], manifest.root)
-        scr = []
-        for r in manifest.screen_runs:
-            if h5 is None:
-                scr.append(process_screen_run(r, manifest, sink=lambda *_: None))
-                continue
-            group, sink = _screen_sink(h5, r.name)
-            scr.append(process_screen_run(r, manifest, sink=sink))
-            _write_screen(group, scr[-1], manifest.root)
-        return tuple(recs), tuple(scr)
-
-    if same:
-        records, screens = process(None)
-    else:
-        with atomic_path(store) as tmp, h5py.File(tmp, "w") as h5:
-            records, screens = process(h5)
-            h5.attrs.update(
-                kind="campaign",
-                campaign=manifest.name,
-                description=manifest.description,
-                vscreen_version=vscreen_version(),
-                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                command=command,
-                manifest_toml=manifest.text,
-                manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
-                inputs_json=json.dumps(inputs),
-                warnings_json=json.dumps([w for r in records + screens for w in r.warnings]),
-                fingerprint=fingerprint,
-            )
+    with store_lock(store):
+        inputs = _inputs(manifest)
+        fingerprint = _fingerprint(manifest, inputs)
+        same = _existing_fingerprint(store, force) == fingerprint
+        if same:
+            records, screens = _process(manifest, None)
+        else:
+            with write_store(store) as h5:
+                records, screens = _process(manifest, h5)
+                h5.attrs.update(
+                    kind="campaign",
+                    campaign=manifest.name,
+                    description=manifest.description,
+                    vscreen_version=vscreen_version(),
+                    created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    command=command,
+                    manifest_toml=manifest.text,
+                    manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
+                    inputs_json=json.dumps(inputs),
+                    warnings_json=json.dumps([w for r in records + screens for w in r.warnings]),
+                    fingerprint=fingerprint,
+                )
     warnings = tuple(w for r in records + screens for w in r.warnings)
     return IngestResult(
         store=store,
@@ -245,3 +255,21 @@ def run_ingest(
         damper_records=records,
         screen_records=screens,
     )
+
+
+def _process(manifest: Manifest, h5: h5py.File | None):
+    """Every damper test and screen run, written to ``h5`` when given."""
+    recs = []
+    for t in manifest.damper_tests:
+        recs.append(process_damper_test(t))
+        if h5 is not None:
+            _write_damper(h5, recs[-1], manifest.root)
+    scr = []
+    for r in manifest.screen_runs:
+        if h5 is None:
+            scr.append(process_screen_run(r, manifest, sink=lambda *_: None))
+            continue
+        group, sink = _screen_sink(h5, r.name)
+        scr.append(process_screen_run(r, manifest, sink=sink))
+        _write_screen(group, scr[-1], manifest.root)
+    return tuple(recs), tuple(scr)

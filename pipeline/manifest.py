@@ -16,7 +16,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from vscreen.model.errors import VscreenError
+from vscreen.model.errors import VscreenError, quote
 from vscreen.model.sensors import SENSOR_MODELS
 
 __all__ = [
@@ -135,14 +135,50 @@ def _get(table: dict, key: str, where: str, kind, required: bool = True, default
     value = table[key]
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ManifestError(f"{where}{key}: expected a number, got {value!r}")
+            raise ManifestError(f"{where}{key}: expected a number, got {quote(value)}")
         value = float(value)
         if value != value or value in (float("inf"), float("-inf")):
             raise ManifestError(f"{where}{key}: must be finite")
         return value
     if kind is str and not isinstance(value, str):
-        raise ManifestError(f"{where}{key}: expected a string, got {value!r}")
+        raise ManifestError(f"{where}{key}: expected a string, got {quote(value)}")
     return value
+
+
+def _campaign_file(table: dict, where: str, root: Path) -> Path:
+    """The ``file`` key as a path that resolves (symlinks too) inside the campaign folder."""
+    rel = _get(table, "file", where, str)
+    if not rel.strip():
+        raise ManifestError(f"{where}file: empty")
+    path = root / rel
+    try:
+        inside = path.resolve().is_relative_to(root.resolve())
+    except (OSError, RuntimeError):  # a symlink loop
+        inside = False
+    if not inside:
+        raise ManifestError(
+            f"{where}file: {quote(rel)} lies outside the campaign folder {root}; copy the "
+            "file into the folder (raw files are read only from there)"
+        )
+    return path
+
+
+def _choice(table: dict, key: str, where: str, choices, default: str) -> str:
+    value = _get(table, key, where, str, False, default)
+    if value not in choices:
+        raise ManifestError(
+            f"{where}{key}: expected one of {', '.join(choices)}, got {quote(value)}"
+        )
+    return value
+
+
+def _name(table: dict, where: str, key: str = "name") -> str:
+    name = _get(table, key, where, str)
+    if not name.strip():
+        raise ManifestError(f"{where}{key}: empty")
+    if any(c in name for c in "\n\r\t\0"):
+        raise ManifestError(f"{where}{key}: control characters in {quote(name)}")
+    return name
 
 
 def _offset(table, key, where):
@@ -177,12 +213,8 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     for key in t:
         if key not in known:
             raise ManifestError(f"{where}{key}: unknown key (known: {', '.join(sorted(known))})")
-    fmt = _get(t, "format", where, str, False, "auto")
-    if fmt not in FORMATS:
-        raise ManifestError(f"{where}format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
-    seg = _get(t, "segmentation", where, str, False, "events")
-    if seg not in SEGMENTATIONS:
-        raise ManifestError(f"{where}segmentation: expected one of {', '.join(SEGMENTATIONS)}")
+    fmt = _choice(t, "format", where, FORMATS, "auto")
+    seg = _choice(t, "segmentation", where, SEGMENTATIONS, "events")
     currents = t.get("currents_a", [])
     if not isinstance(currents, list) or not all(
         isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 10 for c in currents
@@ -208,10 +240,9 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     for key in ("amplitude_mm", "frequency_hz"):
         if _get(t, key, where, float) <= 0:
             raise ManifestError(f"{where}{key}: must be > 0")
-    rel = _get(t, "file", where, str)
     return DamperTest(
-        name=_get(t, "name", where, str),
-        file=root / rel,
+        name=_name(t, where),
+        file=_campaign_file(t, where, root),
         format=fmt,
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
@@ -261,7 +292,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
     model = _get(t, "model", where, str)
     if model not in SENSOR_MODELS:
         raise ManifestError(
-            f"{where}model: unknown sensor model {model!r} (known: {', '.join(SENSOR_MODELS)})"
+            f"{where}model: unknown sensor model {quote(model)} (known: {', '.join(SENSOR_MODELS)})"
         )
     supply = _get(t, "supply_v", where, float, False, 3.0)
     if not 2.0 <= supply <= 3.6:
@@ -298,7 +329,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         if aa <= 0:
             raise ManifestError(f'{where}aa_filter_hz: must be > 0 Hz or "none"')
     return Accelerometer(
-        id=_get(t, "id", where, str),
+        id=_name(t, where, "id"),
         model=model,
         supply_v=supply,
         sensitivity_v_per_g=sens,
@@ -317,17 +348,15 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
 def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:
     where = f"{where0}screen_run[{k}]."
     _known(t, {"name", "file", "format", "rest_s", "motor_on_s", "motor_off_s"}, where)
-    fmt = _get(t, "format", where, str, False, "auto")
-    if fmt not in FORMATS:
-        raise ManifestError(f"{where}format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    fmt = _choice(t, "format", where, FORMATS, "auto")
     rest = t.get("rest_s")
     if rest is not None and not (
         isinstance(rest, list) and len(rest) == 2 and 0 <= rest[0] < rest[1]
     ):
         raise ManifestError(f"{where}rest_s: expected [start, end] in s")
     return ScreenRun(
-        name=_get(t, "name", where, str),
-        file=root / _get(t, "file", where, str),
+        name=_name(t, where),
+        file=_campaign_file(t, where, root),
         format=fmt,
         rest_s=tuple(float(v) for v in rest) if rest else None,
         motor_on_s=_get(t, "motor_on_s", where, float, False, None),

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vscreen.model.errors import VscreenError
+from vscreen.model.errors import VscreenError, quote
 
 __all__ = [
     "RawFormatError",
@@ -88,7 +88,7 @@ def si_factor(unit: str, where: str = "") -> tuple[str, float]:
     key = unit.strip().lower().replace(" ", "").replace("²", "^2")
     if key not in _UNITS:
         raise RawFormatError(
-            f"{where}unknown unit {unit!r} (known: {', '.join(sorted({k for k in _UNITS}))})"
+            f"{where}unknown unit {quote(unit)} (known: {', '.join(sorted({k for k in _UNITS}))})"
         )
     return _UNITS[key]
 
@@ -228,7 +228,7 @@ def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric
                 try:
                     float(text)
                 except ValueError:
-                    return f"line {lineno}: {names[i]!r} is not a number: {text!r}"
+                    return f"line {lineno}: {names[i]!r} is not a number: {quote(text, 16)}"
     return "unreadable data rows"
 
 
@@ -288,7 +288,7 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     if not names or names[0].lower() != "sample number":
         raise RawFormatError(
             f"{where}line {size}: expected the column names "
-            f"'Sample Number, ...', got {lines[size - 1].strip()!r}"
+            f"'Sample Number, ...', got {quote(lines[size - 1].strip())}"
         )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
     cols, events = _read_numeric(path, size, names, ",", numeric, where)
@@ -347,7 +347,7 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     for rn in raw_names:
         name, unit = split_unit(rn)
         if name in names:
-            raise RawFormatError(f"{where}line {names_line + 1}: column name {name!r} twice")
+            raise RawFormatError(f"{where}line {names_line + 1}: column name {quote(name)} twice")
         names.append(name)
         units[name] = unit
     preamble = {f"line {i + 1}": head[i].strip() for i in range(names_line) if head[i].strip()}
@@ -408,7 +408,7 @@ def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
     elif fmt in ("csv", "mts_text", "auto"):
         table = _read_table(path, fmt, where)
     else:
-        raise RawFormatError(f"{where}unknown format {fmt!r} (logger_csv, csv, mts_text)")
+        raise RawFormatError(f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text)")
     _check_time(table, where)
     return table
 
@@ -451,24 +451,62 @@ def _check_time(table: RawTable, where: str) -> None:
         raise RawFormatError(f"{where}no valid sampling interval")
 
 
+OUTLIER_SPREADS = 3.0
+"""A sample is a gross outlier when it lies further than this many times the channel's
+1-99 % range from the median of its 7-sample neighbourhood."""
+
+
+def gross_outliers(x: np.ndarray) -> np.ndarray:
+    """Mask of finite samples far outside the channel's own range (a logger glitch, 1e30).
+
+    Robust: the 1-99 % range ignores up to 1 % of wild values, and a sample is
+    compared with the median of its 7-sample neighbourhood, which follows a
+    signal's steps and reversals (an MR damper's square-ish force) but not a
+    lone spike. Material impacts on an accelerometer stay inside the ADC range
+    and are far smaller than this limit.
+    """
+    from scipy.ndimage import median_filter
+
+    finite = np.isfinite(x)
+    if finite.sum() < 8:
+        return np.zeros(x.size, bool)
+    lo, hi = np.percentile(x[finite], [1.0, 99.0])
+    spread = max(hi - lo, 1e-9 * max(abs(lo), abs(hi)), 1e-300)
+    filled = x if finite.all() else np.interp(np.arange(x.size), np.flatnonzero(finite), x[finite])
+    local = median_filter(filled, size=7, mode="nearest")
+    return finite & (np.abs(filled - local) > OUTLIER_SPREADS * spread)
+
+
 def repair_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
-    """Interpolate a few isolated NaN samples of channel ``name`` (with a warning); refuse many."""
-    bad = np.isnan(x)
+    """Repair a few isolated bad samples of channel ``name`` (with a warning); refuse many.
+
+    Bad: NaN, infinite, or a gross outlier (:func:`gross_outliers`). Up to
+    0.1 % of the channel in runs of at most 3 samples are linearly
+    interpolated; more is an error naming the first line.
+    """
+    nonfinite = ~np.isfinite(x)
+    outlier = gross_outliers(x)
+    bad = nonfinite | outlier
     if not bad.any():
         return x
     rows = np.flatnonzero(bad)
     runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
+    what = " and ".join(
+        w
+        for w, m in (("NaN or infinite", nonfinite), ("outlier (far outside its range)", outlier))
+        if m.any()
+    )
     if rows.size > 0.001 * x.size or max(len(r) for r in runs) > 3:
         raise RawFormatError(
-            f"{raw.path}: line {raw.line(int(rows[0]))}: channel {name!r} has "
-            f"{rows.size} NaN samples, too many to repair"
+            f"{raw.path}: line {raw.line(int(rows[0]))}: channel {quote(name)} has "
+            f"{rows.size} {what} samples, too many to repair (at most 0.1 % in runs of 3)"
         )
     good = ~bad
     x = x.copy()
     x[bad] = np.interp(rows, np.flatnonzero(good), x[good])
     lines = ", ".join(str(raw.line(int(r))) for r in rows[:10])
     warnings.append(
-        f"{raw.path.name}: channel {name!r}: {rows.size} NaN samples (lines "
+        f"{raw.path.name}: channel {quote(name)}: {rows.size} {what} samples (lines "
         f"{lines}{', ...' if rows.size > 10 else ''}) linearly interpolated"
     )
     return x

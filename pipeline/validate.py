@@ -48,6 +48,7 @@ from vscreen.pipeline.h5store import (
     StoreError,
     open_campaign,
     read_record,
+    read_state,
     rewrite_group,
     write_dataset,
 )
@@ -161,6 +162,10 @@ class ValidationResult(JsonRecord):
     stage: str = "validate"
 
 
+IDENTIFICATION_GROUPS = ("identification/screen", "identification/damper")
+"""The records the validation's model comes from."""
+
+
 def validation_params(
     store: Path, base: ModelParams | None = None
 ) -> tuple[ModelParams, dict[str, str], list[str]]:
@@ -171,8 +176,8 @@ def validation_params(
     """
     params = base or ModelParams()
     with open_campaign(store) as h5:
-        screen = read_record(h5, "identification/screen", ScreenIdentification)
-        damper = read_record(h5, "identification/damper", DamperIdentification)
+        screen = read_record(h5, IDENTIFICATION_GROUPS[0], ScreenIdentification)
+        damper = read_record(h5, IDENTIFICATION_GROUPS[1], DamperIdentification)
     prov, warnings = {}, []
     if screen:
         params = with_fitted(params, {k: p.value for k, p in screen.parameters.items()})
@@ -375,6 +380,7 @@ def run_validation(
     """
     store = Path(store)
     t0 = time.perf_counter()
+    read = read_state(store, IDENTIFICATION_GROUPS)
     params, prov, warnings = validation_params(store, base)
     cases = _cases(fine_steps)
     with _executor(executor, scheduler) as ex:
@@ -396,7 +402,7 @@ def run_validation(
         seconds=time.perf_counter() - t0,
     )
     spec = _spectrogram(store)
-    with rewrite_group(store, "validation", result, command) as g:
+    with rewrite_group(store, "validation", result, command, read) as g:
         for group, items in by_group.items():
             for o in items:
                 _write_case(g, group, o)

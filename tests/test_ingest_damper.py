@@ -213,7 +213,7 @@ def test_bad_number_names_line_and_column(tmp_path):
 def test_corrupt_store(tmp_path):
     store = tmp_path / "c.h5"
     store.write_bytes(b"not hdf5 at all")
-    with pytest.raises(StoreError, match="not a readable HDF5 store"):
+    with pytest.raises(StoreError, match="damaged, not readable HDF5"):
         run_ingest(_campaign(tmp_path), store)
     assert store.read_bytes() == b"not hdf5 at all"
 
