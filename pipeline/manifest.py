@@ -82,8 +82,10 @@ class Accelerometer:
     supply_v: float
     sensitivity_v_per_g: float
     """Nominal (ratiometric datasheet value scaled to the supply) or calibrated."""
-    zero_g_v: float | None
-    """None: estimated from the rest window of each run (nominal supply/2 otherwise)."""
+    zero_g_v: tuple[float, float] | None
+    """Calibrated zero-g levels of X and Y [V]; None: estimated from the rest window of
+    each run (nominal supply/2 otherwise). With a rest window they are checked
+    against gravity at rest, not used."""
     calibration: str
     position_m: tuple[float, float]
     mount_angle_deg: float
@@ -161,6 +163,15 @@ def _campaign_file(table: dict, where: str, root: Path) -> Path:
             "file into the folder (raw files are read only from there)"
         )
     return path
+
+
+def _positive(table: dict, key: str, where: str, unit: str, default: float | None = 1.0):
+    """An optional scale factor or rate: a finite number > 0 (signs go in *_sign)."""
+    value = _get(table, key, where, float, False, default)
+    if value is not None and value <= 0:
+        hint = "; a reversed axis is force_sign = -1" if "scale" in key else ""
+        raise ManifestError(f"{where}{key}: must be > 0 [{unit}], got {value:g}{hint}")
+    return value
 
 
 def _choice(table: dict, key: str, where: str, choices, default: str) -> str:
@@ -248,16 +259,16 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         displacement_channel=_get(t, "displacement_channel", where, str),
         amplitude_mm=_get(t, "amplitude_mm", where, float),
         frequency_hz=_get(t, "frequency_hz", where, float),
-        force_scale=_get(t, "force_scale", where, float, False, 1.0),
+        force_scale=_positive(t, "force_scale", where, "N per file unit"),
         force_offset=_offset(t, "force_offset", where),
         force_sign=sign,
-        displacement_scale=_get(t, "displacement_scale", where, float, False, 1.0),
+        displacement_scale=_positive(t, "displacement_scale", where, "m per file unit"),
         displacement_offset=_offset(t, "displacement_offset", where),
-        sample_rate_hz=_get(t, "sample_rate_hz", where, float, False, None),
+        sample_rate_hz=_positive(t, "sample_rate_hz", where, "Hz", None),
         segmentation=seg,
         currents_a=tuple(float(c) for c in currents),
         current_channel=t.get("current_channel"),
-        current_scale=_get(t, "current_scale", where, float, False, 1.0),
+        current_scale=_positive(t, "current_scale", where, "A per file unit"),
         schedule_s=tuple((float(a), float(b)) for a, b in schedule),
     )
 
@@ -301,6 +312,11 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         )
     nominal = SENSOR_MODELS[model].sensitivity_at(supply)
     sens = _get(t, "sensitivity_v_per_g", where, float, False, nominal)
+    if not 0.5 * nominal <= sens <= 2.0 * nominal:
+        raise ManifestError(
+            f"{where}sensitivity_v_per_g: {sens:g} V/g is not within a factor 2 of the "
+            f"{model}'s {nominal:g} V/g at {supply:g} V (in V/g, not mV/g?)"
+        )
     calibration = _get(
         t,
         "calibration",
@@ -322,7 +338,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         if v not in (1.0, -1.0):
             raise ManifestError(f"{where}{key}: must be 1 or -1")
         signs.append(v)
-    zero = t.get("zero_g_v")
+    zero = _zero_g(t, where, supply)
     aa = t.get("aa_filter_hz", 50.0)
     if aa != "none":
         aa = _get(t, "aa_filter_hz", where, float, False, 50.0)
@@ -333,7 +349,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         model=model,
         supply_v=supply,
         sensitivity_v_per_g=sens,
-        zero_g_v=None if zero in (None, "auto") else _get(t, "zero_g_v", where, float),
+        zero_g_v=zero,
         calibration=calibration,
         position_m=(float(pos[0]), float(pos[1])),
         mount_angle_deg=_get(t, "mount_angle_deg", where, float),
@@ -343,6 +359,22 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         sign_y=signs[1],
         aa_filter_hz=None if aa == "none" else aa,
     )
+
+
+def _zero_g(t: dict, where: str, supply: float) -> tuple[float, float] | None:
+    """``zero_g_v``: absent or "auto", one level for both axes, or [x, y] [V]."""
+    value = t.get("zero_g_v", "auto")
+    if value == "auto":
+        return None
+    if isinstance(value, list):
+        if len(value) != 2:
+            raise ManifestError(f"{where}zero_g_v: expected one level or [x, y] in V")
+        levels = tuple(_get({"zero_g_v": v}, "zero_g_v", where, float) for v in value)
+    else:
+        levels = (_get(t, "zero_g_v", where, float),) * 2
+    if not all(0 < v < supply for v in levels):
+        raise ManifestError(f"{where}zero_g_v: must lie between 0 V and the supply {supply:g} V")
+    return levels
 
 
 def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:

@@ -314,6 +314,21 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"{path.name}: header says Sample Count {count}, the file has "
             f"{sn.size - int(truncated)} rows"
         )
+    if not math.isfinite(interval) or interval <= 0:
+        raise RawFormatError(f"{where}header 'Sampling Interval' must be > 0 s")
+    rate = header.get("Sampling Rate")
+    if rate is not None:
+        try:
+            rate_hz = float(rate)
+        except ValueError:
+            raise RawFormatError(
+                f"{where}header 'Sampling Rate' is not a number: {quote(rate, 16)}"
+            ) from None
+        if abs(rate_hz * interval - 1.0) > 1e-3:
+            raise RawFormatError(
+                f"{where}header Sampling Rate {rate_hz:g} Hz disagrees with its Sampling "
+                f"Interval {interval:g} s ({1 / interval:g} Hz)"
+            )
     time = (sn - sn[0]) * interval
     return _finish(
         path, "logger_csv", cols, {}, header, events, time, first, where, warnings, truncated

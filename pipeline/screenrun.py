@@ -85,6 +85,10 @@ class RunSummary(JsonRecord):
     acceleration_amplitude_ms2: float
     j_tl: float
     warnings: tuple[str, ...]
+    mounting_deviation_deg: dict[str, float] = field(default_factory=dict)
+    """Per sensor: rotation [deg] that best aligns its vibration with the rigid-body
+    motion the other sensors measure (:func:`mounting_check`); ~0 when the
+    manifest's mount angle is right."""
 
 
 @dataclass(frozen=True)
@@ -134,7 +138,7 @@ def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int
     rms = np.array([np.std(ax[i * w : (i + 1) * w]) for i in range(k)])
     live = rms > 0.2 * np.max(rms)
     if not live.any():
-        raise RawFormatError("no vibration found")
+        raise RawFormatError(f"{run.file}: screen_run {run.name!r}: no vibration found")
     top = np.median(np.sort(freqs[live])[-max(3, live.sum() // 4) :])
     good = live & (np.abs(freqs - top) < 0.01 * top)
     best, cur, best_span = 0, 0, (0, 0)
@@ -144,25 +148,22 @@ def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int
             best, best_span = cur, (i - cur + 1, i + 1)
     a, b = (best_span[0] + 2) * w, (best_span[1] - 1) * w  # drop a second at the start
     if b - a < 2 * fs:
-        raise RawFormatError("no steady nominal phase of at least 2 s found")
+        raise RawFormatError(
+            f"{run.file}: screen_run {run.name!r}: no steady nominal phase of at least 2 s "
+            "found; give motor_on_s and motor_off_s"
+        )
     return a, b, "detected from the frequency plateau"
 
 
 def _check_sampling(raw, run: ScreenRun, manifest: Manifest, fs: float) -> None:
-    """The file's sample rate must match the manifest's logger and the file's own header."""
+    """The file's sample rate must match the manifest's logger (the reader checks the
+    file's header against its own sample interval)."""
     lg = manifest.logger
     if abs(fs - lg.sample_rate_hz) > 1e-3 * fs:
         raise ManifestError(
             f"{run.file}: screen_run {run.name!r}: the file samples at {fs:g} Hz,"
             f" the manifest's logger says {lg.sample_rate_hz:g} Hz"
         )
-    if raw.format == "logger_csv" and "Sampling Rate" in raw.header:
-        head_fs = float(raw.header["Sampling Rate"])
-        if abs(head_fs - fs) > 1e-3 * fs:
-            raise RawFormatError(
-                f"{run.file}: header Sampling Rate {head_fs:g} Hz disagrees "
-                f"with the sample times ({fs:g} Hz)"
-            )
 
 
 def _rest_window(raw, run: ScreenRun, fs: float) -> slice | None:
@@ -218,7 +219,7 @@ def _zero_levels(chans, s: Accelerometer, rest: slice | None, run, warnings):
             )
         return vx0, vy0
     if s.zero_g_v is not None:
-        return s.zero_g_v, s.zero_g_v
+        return s.zero_g_v
     warnings.append(
         f"{run.name}: sensor {s.id}: no rest window and no zero_g_v; using "
         "the nominal supply/2, offsets will leak into the accelerations"
@@ -266,6 +267,118 @@ def _condition(ax, az, s: Accelerometer, fs: float, run, warnings):
     return ax, az, dx, dz, spikes
 
 
+MOUNT_TOLERANCE_DEG = 5.0
+"""Largest disagreement [deg] between a sensor's declared mounting and what it measures."""
+_DECIMATE = 4  # the check uses the 50 Hz low-passed accelerations at fs / 4
+
+
+def _procrustes(q: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
+    """Best orthogonal R with ``q @ R ~ p`` (rows: samples of (a_x, a_z)).
+
+    Returns (angle [deg] = mu_true - mu_declared for a rotation, det R (-1: a
+    mirror image), residual |q R - p| / |p|).
+    """
+    u, _, vt = np.linalg.svd(q.T @ p)
+    r = u @ vt
+    resid = float(np.linalg.norm(q @ r - p) / max(np.linalg.norm(p), 1e-300))
+    return math.degrees(math.atan2(r[0, 1], r[0, 0])), float(np.linalg.det(r)), resid
+
+
+def mounting_check(acc: list[np.ndarray], positions) -> list[tuple[float, float, float, float]]:
+    """Each sensor's vibration against the rigid-body motion of the others.
+
+    The riddle is rigid at these frequencies, so every sensor's acceleration
+    (already turned by its declared mount angle) is ``a_o + alpha x r`` of the
+    others' rigid fit. A wrong mount angle turns one sensor's motion against it;
+    swapped or reversed axes mirror it. Independent of zero-g offsets, unlike
+    gravity at rest with nominal zero-g levels (their part-to-part spread is up
+    to ~2 g on an ADXL326).
+
+    Parameters
+    ----------
+    acc : per sensor, (n, 2) accelerations (a_x, a_z) [m/s^2], mean removed
+    positions : per sensor (l, h) [m]
+
+    Returns
+    -------
+    Per sensor: (angle [deg], det, residual after the best rotation, residual as
+    declared). With two sensors the reference is the other sensor (no rotation term).
+    """
+    pos = np.asarray(positions, float)
+    out = []
+    for i in range(len(acc)):
+        others = [j for j in range(len(acc)) if j != i]
+        if len(others) >= 2:
+            A = np.zeros((2 * len(others), 3))
+            A[: len(others), 0] = 1.0
+            A[: len(others), 2] = pos[others, 1]
+            A[len(others) :, 1] = 1.0
+            A[len(others) :, 2] = -pos[others, 0]
+            M = np.concatenate([np.stack([acc[j][:, k] for j in others]) for k in (0, 1)])
+            c = np.linalg.lstsq(A, M, rcond=None)[0]
+            p = np.stack([c[0] + pos[i, 1] * c[2], c[1] - pos[i, 0] * c[2]], axis=1)
+        else:
+            p = acc[others[0]]
+        ang, det, resid = _procrustes(acc[i], p)
+        resid0 = float(np.linalg.norm(acc[i] - p) / max(np.linalg.norm(p), 1e-300))
+        out.append((ang, det, resid, resid0))
+    return out
+
+
+def _check_mounting(acc, sensors, run, manifest, warnings) -> dict[str, float]:
+    """Refuse a sensor whose motion is turned or mirrored against the others'."""
+    if len(sensors) < 2:
+        warnings.append(f"{run.name}: one accelerometer: its mounting cannot be cross-checked")
+        return {}
+    res = mounting_check([a - a.mean(axis=0) for a in acc], [s.position_m for s in sensors])
+    # The culprit is the sensor whose correction explains most of the disagreement.
+    k = int(np.argmax([r0 - r for _, _, r, r0 in res]))
+    ang, det, resid, resid0 = res[k]
+    s = sensors[k]
+    where = f"{manifest.path}: accelerometer[{manifest.accelerometers.index(s)}]"
+    who = f"sensor {s.id!r}" if len(sensors) > 2 else f"sensors {sensors[0].id!r}/{sensors[1].id!r}"
+    if det < 0 and resid < 0.5 * resid0:
+        raise ManifestError(
+            f"{where}: in run {run.name!r} {who} measures a mirror image of the riddle's "
+            "motion: x and y channels swapped or one axis reversed (check channel_x, "
+            "channel_y, sign_x, sign_y)"
+        )
+    if abs(ang) > MOUNT_TOLERANCE_DEG and resid < 0.5 * resid0:
+        raise ManifestError(
+            f"{where}.mount_angle_deg: in run {run.name!r} {who} is turned {ang:+.1f} deg "
+            f"from the riddle's motion: the mount angle looks like "
+            f"{s.mount_angle_deg + ang:.1f} deg, the manifest says {s.mount_angle_deg:g} deg"
+        )
+    worst = max(r for _, _, r, _ in res)
+    if worst > 0.3:
+        warnings.append(
+            f"{run.name}: the sensors disagree with a rigid riddle by up to {100 * worst:.0f} % "
+            "of the motion: check positions, channels and calibration"
+        )
+    return {s.id: round(r[0], 3) for s, r in zip(sensors, res, strict=True)}
+
+
+def _check_rest_gravity(chans, s: Accelerometer, rest: slice | None, run, manifest) -> None:
+    """With calibrated zero-g levels, gravity at rest must point as the mount angle says."""
+    if rest is None or s.zero_g_v is None:
+        return
+    gx = s.sign_x * (float(np.mean(chans[0][rest])) - s.zero_g_v[0]) / s.sensitivity_v_per_g
+    gy = s.sign_y * (float(np.mean(chans[1][rest])) - s.zero_g_v[1]) / s.sensitivity_v_per_g
+    found = math.degrees(math.atan2(gx, gy))
+    off = (found - s.mount_angle_deg + 180.0) % 360.0 - 180.0
+    where = f"{manifest.path}: accelerometer[{manifest.accelerometers.index(s)}]"
+    if abs(math.hypot(gx, gy) - 1.0) > 0.1:
+        raise ManifestError(
+            f"{where}: in run {run.name!r} sensor {s.id!r} reads {math.hypot(gx, gy):.2f} g "
+            "at rest with its zero_g_v and sensitivity, not 1 g: check both"
+        )
+    if abs(off) > MOUNT_TOLERANCE_DEG:
+        raise ManifestError(
+            f"{where}.mount_angle_deg: in run {run.name!r} gravity at rest puts sensor "
+            f"{s.id!r} at {found:.1f} deg, the manifest says {s.mount_angle_deg:g} deg"
+        )
+
+
 class _Sums:
     """Running sums over the sensors, instead of every sensor's arrays: Eq. (9) is
     linear, so the mean of the sensors is the averaged location, and the rigid fit is
@@ -273,6 +386,7 @@ class _Sums:
 
     def __init__(self, positions):
         self.pos = np.asarray(positions, float)
+        self.check: list[np.ndarray] = []  # decimated accelerations for the mounting check
         self.W = rigid_fit_matrix(self.pos)
         self.front, self.rear = int(np.argmax(self.pos[:, 0])), int(np.argmin(self.pos[:, 0]))
         self.acc = self.disp = self.phi = None
@@ -281,6 +395,7 @@ class _Sums:
 
     def add(self, ax, az, dx, dz) -> None:
         j, n_s = self.count, len(self.pos)
+        self.check.append(np.stack([ax[::_DECIMATE], az[::_DECIMATE]], axis=1))
         if j == 0:
             self.acc, self.disp = [ax.copy(), az.copy()], [dx.copy(), dz.copy()]
             self.phi = self.W[2, j] * dx + self.W[2, n_s + j] * dz
@@ -300,7 +415,7 @@ class _Sums:
         return self.acc, self.disp
 
 
-def _summary(run, raw, fs, lp_a, disp_a, traj_a, phi_fit, phi10, warnings) -> RunSummary:
+def _summary(run, raw, fs, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting) -> RunSummary:
     a, b, how = _nominal_window(lp_a[0], fs, run)
     sl = slice(a, b)
     f0 = dominant_frequency(traj_a[0][sl], fs)
@@ -319,6 +434,7 @@ def _summary(run, raw, fs, lp_a, disp_a, traj_a, phi_fit, phi10, warnings) -> Ru
         acceleration_amplitude_ms2=trajectory_ellipse(lp_a[0][sl], lp_a[1][sl])[0],
         j_tl=j_tl(traj_a[0][sl], traj_a[1][sl], fs, f0),
         warnings=tuple(warnings + [f"{run.name}: nominal window {how}"]),
+        mounting_deviation_deg=mounting,
     )
 
 
@@ -344,6 +460,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     sensors: list[SensorSignals] = []
     for s in manifest.accelerometers:
         chans = _sensor_volts(raw, run, manifest, s, used, warnings, take=sink is not None)
+        _check_rest_gravity(chans, s, rest, run, manifest)
         zero = _zero_levels(chans, s, rest, run, warnings)
         ax, az = _accelerations(chans, s, zero, rest, run, warnings)
         del chans
@@ -355,6 +472,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
             signals = dc.replace(signals, acc=None, disp=None)
         sensors.append(signals)
         del ax, az, dx, dz, signals
+    mounting = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
     acc_sum, disp_sum = sums.means()
     traj_a = tuple(double_integrate(acc_sum[k], fs, TRAJECTORY)[2] for k in range(2))
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
@@ -362,7 +480,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     disp_a = tuple(disp_sum)
     pos, front, rear = sums.pos, sums.front, sums.rear
     phi10 = phi_eq10(sums.x_ends[rear], sums.x_ends[front], *pos[rear], *pos[front])
-    summary = _summary(run, raw, fs, lp_a, disp_a, traj_a, sums.phi, phi10, warnings)
+    summary = _summary(run, raw, fs, lp_a, disp_a, traj_a, sums.phi, phi10, warnings, mounting)
     return ScreenRecord(
         run=run,
         time=raw.time,
