@@ -18,11 +18,13 @@ class MissingDependencyError(VscreenError, ImportError):
     """An optional dependency is needed for what was asked; the message says how to install it."""
 
 
-def quote(text: str, limit: int = 24) -> str:
+def quote(text, limit: int = 24) -> str:
     """A user's value in a message: repr'd, at most ``limit`` characters, marked when cut.
 
     Messages quote a short token, never a whole line of a file that may hold
     something else.
     """
-    text = str(text)
+    if not isinstance(text, str):
+        r = repr(text)
+        return r if len(r) <= limit else r[:limit] + "..."
     return repr(text) if len(text) <= limit else repr(text[:limit]) + "..."

@@ -165,9 +165,11 @@ def _campaign_file(table: dict, where: str, root: Path) -> Path:
     return path
 
 
-def _positive(table: dict, key: str, where: str, unit: str, default: float | None = 1.0):
-    """An optional scale factor or rate: a finite number > 0 (signs go in *_sign)."""
-    value = _get(table, key, where, float, False, default)
+def _positive(
+    table: dict, key: str, where: str, unit: str, default: float | None = 1.0, required=False
+):
+    """A scale factor or rate: a finite number > 0 (signs go in *_sign)."""
+    value = _get(table, key, where, float, required, default)
     if value is not None and value <= 0:
         hint = "; a reversed axis is force_sign = -1" if "scale" in key else ""
         raise ManifestError(f"{where}{key}: must be > 0 [{unit}], got {value:g}{hint}")
@@ -238,7 +240,13 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         if (
             not isinstance(schedule, list)
             or len(schedule) != len(currents)
-            or not all(isinstance(w, list) and len(w) == 2 and w[0] < w[1] for w in schedule)
+            or not all(
+                isinstance(w, list)
+                and len(w) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in w)
+                and 0 <= w[0] < w[1] < float("inf")
+                for w in schedule
+            )
         ):
             raise ManifestError(f"{where}schedule_s: expected one [start, end] in s per current")
     if seg == "current_channel" and "current_channel" not in t:
@@ -325,13 +333,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         False,
         "calibrated" if "sensitivity_v_per_g" in t else "nominal",
     )
-    pos = t.get("position_m")
-    if not (
-        isinstance(pos, list)
-        and len(pos) == 2
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)
-    ):
-        raise ManifestError(f"{where}position_m: expected [l, h] in metres")
+    pos = _pair(t, "position_m", where, "[l, h] in metres")
     signs = []
     for key in ("sign_x", "sign_y"):
         v = _get(t, key, where, float, False, 1.0)
@@ -351,7 +353,7 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         sensitivity_v_per_g=sens,
         zero_g_v=zero,
         calibration=calibration,
-        position_m=(float(pos[0]), float(pos[1])),
+        position_m=pos,
         mount_angle_deg=_get(t, "mount_angle_deg", where, float),
         channel_x=_get(t, "channel_x", where, str),
         channel_y=_get(t, "channel_y", where, str),
@@ -359,6 +361,16 @@ def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
         sign_y=signs[1],
         aa_filter_hz=None if aa == "none" else aa,
     )
+
+
+def _pair(table: dict, key: str, where: str, what: str, required: bool = True):
+    """Two finite numbers ``[a, b]`` as a tuple of floats (None when optional and absent)."""
+    if key not in table and not required:
+        return None
+    value = table.get(key)
+    if not isinstance(value, list) or len(value) != 2:
+        raise ManifestError(f"{where}{key}: expected {what}")
+    return tuple(_get({key: v}, key, where, float) for v in value)
 
 
 def _zero_g(t: dict, where: str, supply: float) -> tuple[float, float] | None:
@@ -377,22 +389,53 @@ def _zero_g(t: dict, where: str, supply: float) -> tuple[float, float] | None:
     return levels
 
 
+def _array(data: dict, key: str, where: str) -> list[dict]:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+        raise ManifestError(f"{where}{key}: expected tables ([[{key}]])")
+    return value
+
+
+def _table(data: dict, key: str, where: str) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ManifestError(f"{where}{key}: expected a table ([{key}])")
+    return value
+
+
+def _logger(lg: dict, where: str) -> Logger:
+    _known(lg, {"sample_rate_hz", "adc_range_v", "adc_bits"}, where)
+    adc = _pair(lg, "adc_range_v", where, "[low, high] in V", required=False) or (0.0, 3.3)
+    if not adc[0] < adc[1]:
+        raise ManifestError(f"{where}adc_range_v: low must be below high")
+    bits = lg.get("adc_bits", 16)
+    if isinstance(bits, bool) or not isinstance(bits, int) or not 8 <= bits <= 32:
+        raise ManifestError(f"{where}adc_bits: expected a whole number of bits, 8 to 32")
+    return Logger(
+        sample_rate_hz=_positive(lg, "sample_rate_hz", where, "Hz", required=True),
+        adc_range_v=adc,
+        adc_bits=bits,
+    )
+
+
 def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:
     where = f"{where0}screen_run[{k}]."
     _known(t, {"name", "file", "format", "rest_s", "motor_on_s", "motor_off_s"}, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
-    rest = t.get("rest_s")
-    if rest is not None and not (
-        isinstance(rest, list) and len(rest) == 2 and 0 <= rest[0] < rest[1]
-    ):
-        raise ManifestError(f"{where}rest_s: expected [start, end] in s")
+    rest = _pair(t, "rest_s", where, "[start, end] in s", required=False)
+    if rest is not None and not 0 <= rest[0] < rest[1]:
+        raise ManifestError(f"{where}rest_s: expected [start, end] in s, 0 <= start < end")
+    on = _get(t, "motor_on_s", where, float, False, None)
+    off = _get(t, "motor_off_s", where, float, False, None)
+    if on is not None and off is not None and not 0 <= on < off:
+        raise ManifestError(f"{where}motor_off_s: must come after motor_on_s (and both >= 0)")
     return ScreenRun(
         name=_name(t, where),
         file=_campaign_file(t, where, root),
         format=fmt,
-        rest_s=tuple(float(v) for v in rest) if rest else None,
-        motor_on_s=_get(t, "motor_on_s", where, float, False, None),
-        motor_off_s=_get(t, "motor_off_s", where, float, False, None),
+        rest_s=rest,
+        motor_on_s=on,
+        motor_off_s=off,
     )
 
 
@@ -409,7 +452,12 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
     root = path.parent
     if not path.is_file():
         raise ManifestError(f"{path}: no campaign manifest (campaign.toml); see docs/formats.md")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ManifestError(
+            f"{path}: not UTF-8 text (byte {exc.start}); save the manifest as UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -418,24 +466,22 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
     for key in data:
         if key not in ("campaign", "damper_test", "logger", "accelerometer", "screen_run"):
             raise ManifestError(f"{where}{key}: unknown table")
-    camp = data.get("campaign", {})
+    camp = _table(data, "campaign", where)
+    _known(camp, {"name", "description"}, f"{where}campaign.")
+    for key in camp:
+        _get(camp, key, f"{where}campaign.", str)
     tests = tuple(
-        _damper_test(t, k, root, where) for k, t in enumerate(data.get("damper_test", []))
+        _damper_test(t, k, root, where) for k, t in enumerate(_array(data, "damper_test", where))
     )
     sensors = tuple(
-        _accelerometer(t, k, where) for k, t in enumerate(data.get("accelerometer", []))
+        _accelerometer(t, k, where) for k, t in enumerate(_array(data, "accelerometer", where))
     )
-    runs = tuple(_screen_run(t, k, root, where) for k, t in enumerate(data.get("screen_run", [])))
+    runs = tuple(
+        _screen_run(t, k, root, where) for k, t in enumerate(_array(data, "screen_run", where))
+    )
     logger = None
     if "logger" in data:
-        lg = data["logger"]
-        _known(lg, {"sample_rate_hz", "adc_range_v", "adc_bits"}, f"{where}logger.")
-        adc = lg.get("adc_range_v", [0.0, 3.3])
-        logger = Logger(
-            sample_rate_hz=_get(lg, "sample_rate_hz", f"{where}logger.", float),
-            adc_range_v=(float(adc[0]), float(adc[1])),
-            adc_bits=int(lg.get("adc_bits", 16)),
-        )
+        logger = _logger(_table(data, "logger", where), f"{where}logger.")
     for kind, names in (
         ("damper_test", [t.name for t in tests]),
         ("screen_run", [r.name for r in runs]),

@@ -25,6 +25,7 @@ import gzip
 import io
 import math
 import re
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -178,11 +179,11 @@ def _read_numeric(
                 sep=sep,
                 skiprows=skip,
                 header=None,
+                # no usecols: with it pandas drops a row's extra fields silently
                 names=names,
-                usecols=[n for n in names if n in numeric or n == "Events"],
                 skipinitialspace=True,
                 engine="c",
-                dtype={**{n: np.float64 for n in numeric}, "Events": str},
+                dtype={n: np.float64 if n in numeric else str for n in names},
                 na_values=["nan", "NaN", ""],
                 keep_default_na=False,
                 on_bad_lines="error",
@@ -273,11 +274,21 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     for line in lines:
         key, sep, value = line.partition(":")
         if key.strip().lower() == "header size" and sep:
-            size = int(value.strip())
+            size = value.strip()
             break
     if size is None:
         raise RawFormatError(
             f"{where}no 'Header Size:' line in the first lines (not a logger CSV export?)"
+        )
+    if not size.isdigit() or not 1 <= int(size) <= len(lines):
+        raise RawFormatError(
+            f"{where}'Header Size: {quote(size, 16)[1:-1]}' is not a line count of the header"
+            f" (a whole number, at most {len(lines)})"
+        )
+    size = int(size)
+    if not lines[size - 1].strip():
+        raise RawFormatError(
+            f"{where}'Header Size: {size}' is larger than the header (line {size} is empty)"
         )
     # 'Header Size' counts the header lines including the column names (the last).
     for line in lines[: size - 1]:
@@ -299,6 +310,8 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     first = size + 1
     warnings: list[str] = []
     sn = cols.pop("Sample Number")  # becomes the time base, not a channel
+    if sn.size < 2:
+        raise RawFormatError(f"{where}fewer than two data rows after the header")
     _check_increasing(sn, "sample number", where, first)
     steps = np.diff(sn)
     if np.any(steps != 1):
@@ -414,16 +427,22 @@ def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
     where = f"{path}: "
     if not path.is_file():
         raise FileNotFoundError(2, "raw file not found", str(path))
-    if fmt == "auto":
-        with _open_text(path) as fh:
-            first = fh.readline()
-        fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
-    if fmt == "logger_csv":
-        table = _read_logger_csv(path, where)
-    elif fmt in ("csv", "mts_text", "auto"):
-        table = _read_table(path, fmt, where)
-    else:
-        raise RawFormatError(f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text)")
+    try:
+        if fmt == "auto":
+            with _open_text(path) as fh:
+                first = fh.readline()
+            fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
+        if fmt == "logger_csv":
+            table = _read_logger_csv(path, where)
+        elif fmt in ("csv", "mts_text", "auto"):
+            table = _read_table(path, fmt, where)
+        else:
+            raise RawFormatError(f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text)")
+    except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+        # EOFError: a .gz cut short; BadGzipFile: CRC or length check failed
+        raise RawFormatError(
+            f"{where}damaged gzip file ({exc}); copy it again from the logger"
+        ) from None
     _check_time(table, where)
     return table
 
@@ -528,7 +547,13 @@ def repair_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> 
 
 
 def check_clipping(x: np.ndarray, name: str, raw: RawTable) -> None:
-    """Flat runs at the extremes are a saturated channel (rail or range limit)."""
+    """Flat runs at the extremes are a saturated channel (rail or range limit); a channel
+    that never changes carries no signal."""
+    if x.size and x.max() == x.min():
+        raise RawFormatError(
+            f"{raw.path}: channel {quote(name)} is constant at {x[0]:g} over the whole file: "
+            "no signal (sensor not connected, or the wrong channel?)"
+        )
     for value, side in ((x.max(), "upper"), (x.min(), "lower")):
         at = x == value
         if at.sum() < max(5, 0.001 * x.size):

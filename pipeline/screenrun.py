@@ -166,6 +166,22 @@ def _check_sampling(raw, run: ScreenRun, manifest: Manifest, fs: float) -> None:
         )
 
 
+def _check_times(raw, run: ScreenRun, manifest: Manifest) -> None:
+    """The manifest's times of a run must lie inside its file."""
+    end = float(raw.time[-1])
+    where = f"{manifest.path}: screen_run[{manifest.screen_runs.index(run)}]"
+    rest_end = run.rest_s[1] if run.rest_s else None
+    for key, value in (
+        ("rest_s", rest_end),
+        ("motor_on_s", run.motor_on_s),
+        ("motor_off_s", run.motor_off_s),
+    ):
+        if value is not None and value > end:
+            raise ManifestError(
+                f"{where}.{key}: {value:g} s is past the end of {run.file.name} ({end:.3f} s)"
+            )
+
+
 def _rest_window(raw, run: ScreenRun, fs: float) -> slice | None:
     if run.rest_s is None:
         return None
@@ -454,6 +470,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     _check_sampling(raw, run, manifest, fs)
+    _check_times(raw, run, manifest)
     rest = _rest_window(raw, run, fs)
     sums = _Sums([s.position_m for s in manifest.accelerometers])
     used: set[str] = set()
