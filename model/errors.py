@@ -7,7 +7,7 @@ other exception is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-__all__ = ["MissingDependencyError", "VscreenError", "quote"]
+__all__ = ["MissingDependencyError", "ResourceError", "SimulationError", "VscreenError", "quote"]
 
 
 class VscreenError(Exception):
@@ -16,6 +16,26 @@ class VscreenError(Exception):
 
 class MissingDependencyError(VscreenError, ImportError):
     """An optional dependency is needed for what was asked; the message says how to install it."""
+
+
+class ResourceError(VscreenError, MemoryError):
+    """What was asked would not fit in this machine's memory; the message gives the figures."""
+
+
+class SimulationError(VscreenError, ArithmeticError):
+    """The integration failed (diverged); the message says when and what to change."""
+
+
+def available_memory() -> float:
+    """Memory available to a new allocation [bytes] (Linux MemAvailable; else 8 GB)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return 8e9
 
 
 def quote(text, limit: int = 24) -> str:

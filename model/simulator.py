@@ -26,6 +26,7 @@ from vscreen.model.controller import (
     semi_active_force,
     virtual_exciter_force,
 )
+from vscreen.model.errors import ResourceError, SimulationError, available_memory
 from vscreen.model.kinematics import point_acceleration, point_position
 from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
 from vscreen.model.modes import CONTROL_MODES, PASSIVE_MODES, SCENARIO_KINDS
@@ -517,7 +518,18 @@ class SimulationResult:
         return slice(max(int(round(t0 * fs)), 0), min(int(round(t1 * fs)), self.t.size))
 
 
+_DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + 8  # the arrays of _allocate, per sample
+
+
 def _allocate(n):
+    need = n * _DOUBLES_PER_SAMPLE * 8.0
+    free = available_memory()
+    if need > 0.5 * free:
+        raise ResourceError(
+            f"the simulation would hold {n:,} samples ({need / 1e9:.3g} GB), more than half "
+            f"of the {free / 1e9:.3g} GB of free memory; shorten the scenario (t_nominal) or "
+            "lower fs"
+        )
     return (
         np.empty((n, 8)),
         np.empty((n, 4)),
@@ -549,6 +561,14 @@ def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop,
         n_hold,
         *out,
     )
+    states = out[0][:n_done]
+    if not np.isfinite(states).all():
+        k = int(np.argmax(~np.isfinite(states).all(axis=1)))
+        raise SimulationError(
+            f"the simulation diverged at t = {k * dt:.4g} s (a state became infinite or NaN): "
+            "the parameters make the model too stiff for the step; check the masses, "
+            "stiffnesses and damping, or raise numerics.substeps"
+        )
     return tuple(a[:n_done] for a in out), i_stop
 
 

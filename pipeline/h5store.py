@@ -27,7 +27,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vscreen.model.errors import VscreenError
+from vscreen.model.errors import VscreenError, quote
 from vscreen.pipeline.atomic import atomic_path
 
 __all__ = [
@@ -266,16 +266,29 @@ def rewrite_group(store: Path, group: str, result, command: str, read: dict | No
             yield g
 
 
-def open_campaign(store: Path) -> h5py.File:
-    """Open a campaign store for reading, or raise one clear :class:`StoreError`."""
+@contextlib.contextmanager
+def open_campaign(store: Path):
+    """Open a campaign store for reading, or raise one clear :class:`StoreError`.
+
+    A group, dataset or attribute missing inside the block (h5py's KeyError: a
+    store written by another vscreen version, or edited) is a :class:`StoreError` too.
+    """
     h5 = open_existing(Path(store))
     if h5 is None:
         raise StoreError(f"{store}: no such store; run vscreen ingest first")
-    if h5.attrs.get("kind") != "campaign":
-        kind = h5.attrs.get("kind")
-        h5.close()
-        raise StoreError(f"{store}: not a campaign store (kind = {kind!r})")
-    return h5
+    with h5:
+        if h5.attrs.get("kind") != "campaign":
+            raise StoreError(
+                f"{store}: not a campaign store (kind = {quote(h5.attrs.get('kind'))})"
+            )
+        try:
+            yield h5
+        except KeyError as exc:
+            detail = str(exc.args[0] if exc.args else exc)[:100]
+            raise StoreError(
+                f"{store}: the store lacks what this stage reads ({detail}); "
+                "written by another vscreen version, or edited: ingest again"
+            ) from None
 
 
 def read_record(h5: h5py.File, group: str, cls):

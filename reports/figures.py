@@ -430,5 +430,10 @@ FIGURES = (
 
 
 def all_figures(h5) -> list[Figure]:
-    """Every figure the store has data for, in the paper's order."""
-    return [f for f in (fn(h5) for fn in FIGURES) if f is not None]
+    """Every figure the store has data for, in the paper's order.
+
+    Text is drawn literally: names from a user's files may hold ``$`` (which
+    matplotlib would parse as math, and fail on ``a$\\x$b``).
+    """
+    with plt.rc_context({"text.parse_math": False}):
+        return [f for f in (fn(h5) for fn in FIGURES) if f is not None]
