@@ -161,5 +161,5 @@ def test_flipped_axis_is_flagged(tmp_path):
         tmp_path,
         lambda t: t.replace('channel_y = "CHANNEL3"', 'channel_y = "CHANNEL3"\nsign_y = -1'),
     )
-    res = run_ingest(root, tmp_path / "s.h5")
-    assert any("far from supply/2" in w for w in res.warnings)
+    with pytest.raises(ManifestError, match=r"accelerometer\[1\]: .*'S2' .*mirror image"):
+        run_ingest(root, tmp_path / "s.h5")

@@ -1,0 +1,744 @@
+"""Store integrity and bad input: nothing stale, nothing outside, nothing lost (issue 11).
+
+Each numbered problem of docs/formats.md "What is checked" has a test here that
+fails on the code before its fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import gzip
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+import tomli_w
+
+from vscreen.model.errors import ResourceError, SimulationError, VscreenError
+from vscreen.model.simulator import Scenario, simulate
+from vscreen.pipeline.h5store import (
+    StoreError,
+    open_campaign,
+    read_state,
+    rewrite_group,
+)
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.manifest import ManifestError
+from vscreen.pipeline.paramfile import params_from_dict
+from vscreen.pipeline.rawio import RawFormatError
+
+ROOT = Path(__file__).resolve().parents[1]
+MTS = ROOT / "sample_data" / "mts_utfsm"
+TWIN = ROOT / "sample_data" / "twin"
+_CLI = "import sys; from vscreen.cli.main import app; sys.argv[0] = 'vscreen'; app()"
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    """``vscreen ARGS`` in a fresh interpreter, as a user runs it."""
+    return subprocess.run([sys.executable, "-c", _CLI, *args], capture_output=True, text=True)
+
+
+LOGGER_ROW = re.compile(r"(?m)^(\s+(\d+),\s+[^,]+,\s+)([-0-9.]+)(,\s+)([-0-9.]+)")
+
+
+def _mts(tmp_path: Path, edit_file=None, edit_manifest=None, one_test: bool = True) -> Path:
+    """The real UTFSM campaign (only its small 2 mm record by default), edited as text."""
+    root = tmp_path / "mts"
+    skip = ("preprocessed", "ME5mm3Hz.txt") if one_test else ("preprocessed",)
+    shutil.copytree(MTS, root, ignore=shutil.ignore_patterns(*skip))
+    m = root / "campaign.toml"
+    text = m.read_text()
+    if one_test:
+        text = text.split('[[damper_test]]\nname = "5mm_3Hz"')[0]
+    m.write_text(edit_manifest(text) if edit_manifest else text)
+    if edit_file:
+        f = root / "raw" / "ME2mm5Hz.txt"
+        f.write_text(edit_file(f.read_text()))
+    return root
+
+
+def _set_value(text: str, row: int, value: str, column: int = 0) -> str:
+    """Logger CSV text with CHANNEL<column> of sample number ``row`` replaced."""
+
+    def sub(m):
+        if int(m.group(2)) != row:
+            return m.group(0)
+        parts = [m.group(1), m.group(3), m.group(4), m.group(5)]
+        parts[1 + 2 * column] = value
+        return "".join(parts)
+
+    return LOGGER_ROW.sub(sub, text)
+
+
+def _twin1(tmp_path: Path, edit=None, calibrated: bool = False) -> Path:
+    """The twin's first screen run alone (fast), its manifest edited as a dict."""
+    root = tmp_path / "twin1"
+    shutil.copytree(TWIN, root, ignore=shutil.ignore_patterns("damper", "run2*", "run3*"))
+    m = root / "campaign.toml"
+    data = tomllib.loads(m.read_text())
+    data["screen_run"] = data["screen_run"][:1]
+    data.pop("damper_test", None)
+    if calibrated:  # the twin's true calibration, as a lab's flip test would give it
+        truth = tomllib.loads((root / "truth" / "truth.toml").read_text())["sensors"]
+        for s in data["accelerometer"]:
+            t = truth[s["id"]]
+            s.update(
+                calibration="calibrated",
+                sensitivity_v_per_g=t["sensitivity_v_per_g"],
+                zero_g_v=[t["zero_g_x_v"], t["zero_g_y_v"]],
+            )
+    shutil.rmtree(root / "truth")
+    if edit:
+        edit(data)
+    m.write_text(tomli_w.dumps(data))
+    return root
+
+
+# -- 1. every raw file and the manifest are fingerprinted ----------------------------
+
+
+def test_edited_screen_file_is_ingested_again(tmp_path):
+    root = _twin1(tmp_path)
+    store = tmp_path / "c.h5"
+    first = run_ingest(root, store)
+    assert set(first.inputs) == {"campaign.toml", "screen/run1.csv.gz"}
+    f = root / "screen" / "run1.csv.gz"
+    text = gzip.decompress(f.read_bytes()).decode()
+    text = re.sub(r"(?m)^(\s+100,[^,]+,\s+)[0-9.]+", r"\g<1>1.2345", text, count=1)
+    f.write_bytes(gzip.compress(text.encode()))
+    second = run_ingest(root, store)
+    assert not second.unchanged
+    assert second.inputs["screen/run1.csv.gz"] != first.inputs["screen/run1.csv.gz"]
+    with h5py.File(store, "r") as h5:
+        assert h5["screen_runs/run1/raw/CHANNEL0"][99] == pytest.approx(1.2345)
+
+
+def test_manifest_comment_edit_changes_the_fingerprint(tmp_path):
+    root = _mts(tmp_path)
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text() + "\n# calibrated again 2026-12-01\n")
+    assert not run_ingest(root, store).unchanged
+    assert run_ingest(root, store).unchanged
+
+
+# -- 2. files stay inside the campaign folder; messages quote short tokens -----------
+
+
+@pytest.mark.parametrize("kind", ["dotdot", "absolute", "symlink"])
+def test_files_outside_the_campaign_folder_are_refused(tmp_path, kind):
+    outside = tmp_path / "other" / "x.txt"
+    outside.parent.mkdir()
+    shutil.copy(MTS / "raw" / "ME2mm5Hz.txt", outside)
+    root = _mts(tmp_path)
+    if kind == "dotdot":
+        target = "../other/x.txt"
+    elif kind == "absolute":
+        target = str(outside)
+    else:
+        (root / "raw" / "link.txt").symlink_to(outside)
+        target = "raw/link.txt"
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace('file = "raw/ME2mm5Hz.txt"', f'file = "{target}"'))
+    with pytest.raises(ManifestError, match=r"damper_test\[0\]\.file: .* lies outside"):
+        run_ingest(root, tmp_path / "c.h5")
+    assert not (tmp_path / "c.h5").exists()
+
+
+def test_a_bad_value_is_quoted_short(tmp_path):
+    secret = "SECRET-" * 20
+    root = _mts(tmp_path, lambda t: _set_value(t, 500, secret))
+    with pytest.raises(RawFormatError, match="line 507: 'CHANNEL0' is not a number") as err:
+        run_ingest(root, tmp_path / "c.h5")
+    assert "SECRET-SECRET-SE'" in str(err.value) and secret[:20] not in str(err.value)
+
+
+# -- 3. ingest replaces only a campaign store, unless --force -----------------------
+
+
+def test_a_non_campaign_store_is_not_replaced(tmp_path):
+    store = tmp_path / "sim.h5"
+    with h5py.File(store, "w") as h5:
+        h5.attrs["kind"] = "simulation"
+    before = store.read_bytes()
+    with pytest.raises(StoreError, match="not a vscreen campaign store.*--force"):
+        run_ingest(_mts(tmp_path), store)
+    assert store.read_bytes() == before
+    assert run_ingest(_mts(tmp_path / "b"), store, force=True).campaign == "mts-utfsm"
+
+
+def test_a_damaged_store_is_replaced_only_with_force(tmp_path):
+    store = tmp_path / "c.h5"
+    store.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
+    with pytest.raises(StoreError, match="damaged, not readable HDF5; --force replaces it"):
+        run_ingest(_mts(tmp_path), store)
+    run_ingest(_mts(tmp_path / "b"), store, force=True)
+
+
+# -- 4. one writer at a time; results of replaced data are not written --------------
+
+
+def test_a_second_writer_gets_a_clear_error(tmp_path):
+    store = tmp_path / "c.h5"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from vscreen.pipeline.h5store import store_lock\n"
+            "with store_lock(sys.argv[1]):\n"
+            "    print('locked', flush=True)\n"
+            "    time.sleep(60)\n",
+            str(store),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(StoreError, match="another vscreen command is writing this store"):
+            run_ingest(_mts(tmp_path), store)
+    finally:
+        holder.kill()
+        holder.wait()
+    run_ingest(_mts(tmp_path / "b"), store)  # the OS dropped the dead holder's lock
+
+
+@dataclasses.dataclass(frozen=True)
+class _Result:
+    warnings: tuple = ()
+
+    def to_json(self):
+        return {"warnings": list(self.warnings)}
+
+
+def test_results_of_data_replaced_meanwhile_are_refused(tmp_path):
+    root = _mts(tmp_path)
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    read = read_state(store)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace('name = "mts-utfsm"', 'name = "mts-utfsm-2"'))
+    run_ingest(root, store)  # another command re-ingests while a stage computes
+    before = store.read_bytes()
+    with pytest.raises(StoreError, match=r"changed the store while this one ran \(fingerprint\)"):
+        with rewrite_group(store, "identification/damper", _Result(), "", read):
+            pass
+    assert store.read_bytes() == before
+    with rewrite_group(store, "identification/damper", _Result(), "", read_state(store)):
+        pass
+
+
+def test_validation_refuses_an_identification_replaced_meanwhile(tmp_path):
+    root = _mts(tmp_path)
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    groups = ("identification/damper",)
+    with rewrite_group(store, groups[0], _Result(), "first"):
+        pass
+    read = read_state(store, groups)
+    with rewrite_group(store, groups[0], _Result(("refit",)), "second"):
+        pass
+    with pytest.raises(StoreError, match=r"\(identification/damper\)"):
+        with rewrite_group(store, "validation", _Result(), "", read):
+            pass
+
+
+# -- 5. outliers and infinities --------------------------------------------------------
+
+
+def test_one_outlier_is_repaired_with_a_warning(tmp_path):
+    clean = run_ingest(_mts(tmp_path / "a"), tmp_path / "a.h5")
+    res = run_ingest(_mts(tmp_path / "b", lambda t: _set_value(t, 900, "1e30")), tmp_path / "b.h5")
+    assert any("CHANNEL0" in w and "outlier" in w and "907" in w for w in res.warnings)
+    for a, b in zip(clean.damper_records[0].segments, res.damper_records[0].segments, strict=True):
+        assert b.force_amplitude_n == pytest.approx(a.force_amplitude_n, rel=1e-3)
+        assert np.abs(b.force).max() < 2 * np.abs(a.force).max()
+
+
+def test_many_outliers_are_refused(tmp_path):
+    def spoil(text):
+        for row in range(1000, 1100, 4):
+            text = _set_value(text, row, "-4e12")
+        return text
+
+    with pytest.raises(RawFormatError, match="CHANNEL0' has 25 .*outlier.* too many to repair"):
+        run_ingest(_mts(tmp_path, spoil), tmp_path / "c.h5")
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan"])
+def test_infinity_is_treated_like_nan(tmp_path, value):
+    res = run_ingest(_mts(tmp_path, lambda t: _set_value(t, 900, value, 1)), tmp_path / "c.h5")
+    assert any("CHANNEL1" in w and "NaN or infinite" in w for w in res.warnings)
+    assert all(np.isfinite(s.displacement).all() for s in res.damper_records[0].segments)
+
+
+# -- 6. nonsense calibration ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("force_scale = 980.665", "force_scale = 0", r"force_scale: must be > 0 \[N per"),
+        ("force_scale = 980.665", "force_scale = -980.665", "force_sign = -1"),
+        ("displacement_scale = 0.010", "displacement_scale = -0.01", "displacement_scale"),
+        ("sample_rate_hz = 200", "sample_rate_hz = 0", "sample_rate_hz: must be > 0"),
+    ],
+)
+def test_nonsense_damper_calibration_is_refused(tmp_path, old, new, message):
+    root = _mts(tmp_path, edit_manifest=lambda t: t.replace(old, new, 1))
+    with pytest.raises(ManifestError, match=message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_a_header_rate_that_disagrees_with_the_interval_is_refused(tmp_path):
+    root = _mts(tmp_path, lambda t: t.replace("Sampling Rate:  200", "Sampling Rate:  250", 1))
+    with pytest.raises(RawFormatError, match="Sampling Rate 250 Hz disagrees with its Sampling"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda s: s.update(sensitivity_v_per_g=57.0), r"sensitivity_v_per_g: 57 V/g .*mV/g"),
+        (lambda s: s.update(sensitivity_v_per_g=-0.057), "sensitivity_v_per_g"),
+        (lambda s: s.update(zero_g_v=0.0), "zero_g_v: must lie between 0 V and the supply"),
+        (lambda s: s.update(zero_g_v=[1.5, 1.5, 1.5]), "zero_g_v: expected one level or"),
+    ],
+)
+def test_nonsense_sensor_calibration_is_refused(tmp_path, edit, message):
+    root = _twin1(tmp_path, lambda d: edit(d["accelerometer"][0]))
+    with pytest.raises(ManifestError, match=r"accelerometer\[0\]\." + message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+# -- 7. disk full, temp files -----------------------------------------------------------
+
+
+def test_disk_full_before_writing_is_one_line_and_keeps_the_store(tmp_path, monkeypatch):
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path), store)
+    before = store.read_bytes()
+    root = _mts(tmp_path / "b", edit_manifest=lambda t: t + "\n# changed\n")
+    import vscreen.pipeline.h5store as h5store
+
+    monkeypatch.setattr(h5store.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(1, 1, 1))
+    with pytest.raises(StoreError, match=r"no space left on the disk of .* MB are free"):
+        run_ingest(root, store)
+    assert store.read_bytes() == before
+
+
+def test_disk_full_while_writing_is_one_line_and_keeps_the_store(tmp_path, monkeypatch):
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path), store)
+    before = store.read_bytes()
+
+    def full(self, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    with pytest.raises(StoreError, match="no space left on the disk"):
+        with rewrite_group(store, "identification/damper", _Result(), ""):
+            pass
+    monkeypatch.undo()
+    assert store.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".c.h5")) == [
+        ".c.h5.lock"
+    ]
+
+
+@pytest.mark.skipif(sys.platform != "linux" or os.geteuid() != 0, reason="needs mount (root)")
+def test_a_really_full_disk_does_not_crash(tmp_path):
+    """HDF5 writing to a full disk crashed the interpreter (exit 139) before stores were
+    built in memory."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100k", "tmpfs", str(disk)]).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        p = _cli("ingest", str(_mts(tmp_path)), "--store", str(disk / "c.h5"))
+        assert p.returncode == 2, p.stderr[-2000:]
+        assert "Traceback" not in p.stderr
+        assert "no space left on the disk" in p.stderr.splitlines()[-1]
+        assert [x.name for x in disk.iterdir()] == [".c.h5.lock"]
+    finally:
+        subprocess.run(["umount", str(disk)])
+
+
+def test_stale_temp_files_of_killed_runs_are_cleaned(tmp_path):
+    store = tmp_path / "c.h5"
+    stale = [tmp_path / ".c.h5.x1y2z3.tmp", tmp_path / ".c.h5.rewrite.tmp"]
+    other = tmp_path / ".other.h5.abc.tmp"
+    for p in stale + [other]:
+        p.write_bytes(b"partial")
+    run_ingest(_mts(tmp_path), store)
+    assert not any(p.exists() for p in stale) and other.exists()
+
+
+def test_an_error_inside_a_rewrite_leaves_no_temp_file(tmp_path):
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path), store)
+    before = store.read_bytes()
+    with pytest.raises(RuntimeError):
+        with rewrite_group(store, "identification/damper", _Result(), ""):
+            raise RuntimeError("stage failed")
+    assert store.read_bytes() == before
+    assert not list(tmp_path.glob(".c.h5.*tmp"))
+
+
+# -- 8. a truncated store says so ----------------------------------------------------------
+
+
+def test_a_truncated_store_is_called_truncated(tmp_path):
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path), store)
+    store.write_bytes(store.read_bytes()[: store.stat().st_size // 2])
+    with pytest.raises(StoreError, match="truncated") as err:
+        with open_campaign(store):
+            pass
+    assert "lock" not in str(err.value)
+
+
+def test_a_store_missing_an_attribute_is_one_error(tmp_path):
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path), store)
+    with h5py.File(store, "a") as h5:
+        del h5["damper_tests/2mm_5Hz"].attrs["sample_rate_hz"]
+    from vscreen.pipeline.identify import identify_damper
+
+    with pytest.raises(StoreError, match="lacks what this stage reads.*sample_rate_hz"):
+        identify_damper(store)
+
+
+# -- 9. sensor mounting --------------------------------------------------------------------
+
+
+def test_a_wrong_mount_angle_is_found(tmp_path):
+    root = _twin1(tmp_path, lambda d: d["accelerometer"][1].update(mount_angle_deg=-18.0))
+    with pytest.raises(ManifestError) as err:
+        run_ingest(root, tmp_path / "c.h5")
+    msg = str(err.value)
+    assert "accelerometer[1].mount_angle_deg" in msg and "'S2'" in msg
+    found = float(re.search(r"looks like ([-0-9.]+) deg", msg).group(1))
+    assert found == pytest.approx(18.3, abs=1.5)  # the twin's S2 is at 18.28 deg
+
+
+@pytest.mark.parametrize("what", ["swap", "sign"])
+def test_swapped_or_reversed_axes_are_found(tmp_path, what):
+    def edit(d):
+        s = d["accelerometer"][2]
+        if what == "swap":
+            s["channel_x"], s["channel_y"] = s["channel_y"], s["channel_x"]
+        else:
+            s["sign_y"] = -1
+
+    with pytest.raises(ManifestError, match=r"accelerometer\[2\]: .*'S3' .*mirror image"):
+        run_ingest(_twin1(tmp_path, edit), tmp_path / "c.h5")
+
+
+def test_the_right_mounting_passes_and_is_recorded(tmp_path):
+    res = run_ingest(_twin1(tmp_path, calibrated=True), tmp_path / "c.h5")
+    dev = res.runs[0].mounting_deviation_deg
+    assert set(dev) == {"S1", "S2", "S3", "S4"}
+    assert max(abs(v) for v in dev.values()) < 1.0
+
+
+def test_all_sensors_turned_the_same_way_are_found_by_calibrated_gravity(tmp_path):
+    def flip(d):
+        for s in d["accelerometer"]:
+            s["mount_angle_deg"] = -18.0
+
+    with pytest.raises(ManifestError, match=r"gravity at rest puts sensor 'S1' at 18\.\d deg"):
+        run_ingest(_twin1(tmp_path, flip, calibrated=True), tmp_path / "c.h5")
+
+
+# -- listed messages: one line naming file, line or key ----------------------------------
+
+
+def _header_only(text):
+    return "".join(text.splitlines(True)[:7])
+
+
+@pytest.mark.parametrize(
+    ("file_edit", "manifest_edit", "error", "message"),
+    [
+        (_header_only, None, RawFormatError, "fewer than two data rows after the header"),
+        (
+            lambda t: t.replace("Header Size:  7", "Header Size:  70", 1),
+            None,
+            RawFormatError,
+            "'Header Size: 70' is not a line count",
+        ),
+        (
+            lambda t: t.replace("Header Size:  7", "Header Size:  seven", 1),
+            None,
+            RawFormatError,
+            "'Header Size: seven' is not a line count",
+        ),
+        (
+            lambda t: t.replace("Header Size:  7", "Header Size:  6", 1),
+            None,
+            RawFormatError,
+            "expected the column names",
+        ),
+        (
+            lambda t: re.sub(r"(?m)^(\s+500,.*)$", r"\1, 7, 8", t, count=1),
+            None,
+            RawFormatError,
+            "line 507: 6 fields, the header names 5",
+        ),
+        (
+            lambda t: re.sub(r"(?m)^(\s+\d+,[^,]+, )[-0-9.]+", r"\g<1>0.0000", t),
+            None,
+            RawFormatError,
+            "'CHANNEL0' is constant at 0 over the whole file: no signal",
+        ),
+        (None, lambda t: t.replace('name = "2mm_5Hz"', 'name = ""'), ManifestError, "name: empty"),
+        (
+            None,
+            lambda t: t.replace(
+                'segmentation = "events"', 'segmentation = "schedule"\nschedule_s = "x"', 1
+            ),
+            ManifestError,
+            "schedule_s: expected one",
+        ),
+        (
+            None,
+            lambda t: t.replace('name = "mts-utfsm"', 'name = "mts-utfsm"\nnmae = 3'),
+            ManifestError,
+            "campaign.nmae: unknown key",
+        ),
+        (
+            None,
+            lambda t: t.replace('name = "mts-utfsm"', "name = 3"),
+            ManifestError,
+            "campaign.name: expected a string, got 3$",
+        ),
+        (
+            None,
+            lambda t: re.sub(r"\[campaign\]\nname = .*\ndescription = .*\n", "campaign = 5\n", t),
+            ManifestError,
+            "campaign: expected a table",
+        ),
+    ],
+)
+def test_damper_campaign_messages(tmp_path, file_edit, manifest_edit, error, message):
+    root = _mts(tmp_path, file_edit, manifest_edit)
+    with pytest.raises(error, match=message) as err:
+        run_ingest(root, tmp_path / "c.h5")
+    assert "\n" not in str(err.value)
+
+
+def test_a_non_utf8_manifest(tmp_path):
+    root = _mts(tmp_path)
+    m = root / "campaign.toml"
+    m.write_bytes(m.read_bytes().replace(b"Real", b"R\xe9al"))
+    with pytest.raises(ManifestError, match=r"campaign.toml: not UTF-8 text \(byte \d+\)"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["screen_run"][0].update(rest_s=["a", "b"]), "rest_s: expected a number"),
+        (lambda d: d["screen_run"][0].update(rest_s=[0.3, 0.1]), "rest_s: expected .start, end"),
+        (lambda d: d["logger"].update(adc_bits="x"), "logger.adc_bits: expected a whole number"),
+        (lambda d: d["logger"].update(adc_range_v=[3.3, 0]), "adc_range_v: low must be below"),
+        (
+            lambda d: d["accelerometer"][0].update(position_m=[float("nan"), 0.3]),
+            r"accelerometer\[0\].position_m: must be finite",
+        ),
+        (
+            lambda d: d["screen_run"][0].update(motor_off_s=2200.0),
+            r"screen_run\[0\].motor_off_s: 2200 s is past the end of run1.csv.gz",
+        ),
+        (
+            lambda d: d["screen_run"][0].update(motor_on_s=30.0, motor_off_s=20.0),
+            "motor_off_s: must come after motor_on_s",
+        ),
+        (lambda d: d["accelerometer"][0].update(id=""), r"accelerometer\[0\].id: empty"),
+    ],
+)
+def test_screen_campaign_messages(tmp_path, edit, message):
+    with pytest.raises(ManifestError, match=message) as err:
+        run_ingest(_twin1(tmp_path, edit), tmp_path / "c.h5")
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "crc"])
+def test_a_damaged_gzip_file_names_the_file(tmp_path, damage):
+    root = _twin1(tmp_path)
+    f = root / "screen" / "run1.csv.gz"
+    data = bytearray(f.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    else:
+        data[-6] ^= 0xFF  # the CRC-32 in the gzip trailer
+    f.write_bytes(bytes(data))
+    with pytest.raises(RawFormatError, match=r"run1.csv.gz: damaged gzip file \("):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_a_simulation_too_long_for_memory_is_refused_with_the_figure():
+    with pytest.raises(ResourceError, match=r"would hold [\d,]+ samples \([\d.e+]+ GB\)"):
+        simulate(None, Scenario(kind="nominal", t_nominal=1e7))
+
+
+@pytest.mark.parametrize("change", [{"c_xs": 1e12}, {"k_sx": 1e15}])
+def test_a_diverging_simulation_is_one_error(change):
+    params = params_from_dict({"screen": change})
+    with pytest.raises(SimulationError, match="diverged at t = "):
+        simulate(params, Scenario(kind="nominal", t_nominal=1.0, t_preroll=1.0))
+
+
+def test_figure_text_with_dollars_is_literal(tmp_path):
+    """A damper test named like matplotlib math must not break the report's figures."""
+    from vscreen.reports.figures import all_figures, damper_overlays
+
+    name = "a$\\x$b"
+    with h5py.File(tmp_path / "f.h5", "w", driver="core", backing_store=False) as h5:
+        lg = h5.create_group("identification/damper/1A")
+        lg.attrs["current_a"] = 1.0
+        seg = h5.create_group(f"damper_tests/{name}/segments/00")
+        seg.attrs["current_a"] = 1.0
+        t = np.linspace(0, 1, 200)
+        for key in ("displacement", "velocity", "force"):
+            seg[key] = np.sin(2 * np.pi * t)
+        lg[f"{name}_model_force"] = np.sin(2 * np.pi * t)
+        with pytest.raises(ValueError):  # what matplotlib does with it as math
+            damper_overlays(h5)
+        figures = all_figures(h5)
+    assert [f.key for f in figures] == ["fig14_16"]
+
+
+# -- fuzz: never a crash, never a store changed by a failed run ---------------------------
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+def _mutate(data: bytes, op: str, pos: float, junk: bytes) -> bytes:
+    k = int(pos * len(data))
+    if op == "cut":
+        return data[:k]
+    if op == "insert":
+        return data[:k] + junk + data[k:]
+    if op == "flip":
+        b = bytearray(data)
+        for j, x in enumerate(junk[:8]):
+            b[(k + 97 * j) % len(b)] ^= x | 1
+        return bytes(b)
+    # swap two columns of every data row (a mis-wired logger)
+    lines = data.split(b"\n")
+    out = []
+    for line in lines:
+        f = line.split(b",")
+        if len(f) >= 4 and f[0].strip().isdigit():
+            f[2], f[3] = f[3], f[2]
+        out.append(b",".join(f))
+    return b"\n".join(out)
+
+
+@pytest.fixture(scope="module")
+def fuzz_base(tmp_path_factory):
+    base = tmp_path_factory.mktemp("fuzz")
+    root = _mts(base)
+    store = base / "good.h5"
+    run_ingest(root, store)
+    return root, store
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+    derandomize=True,
+)
+@given(
+    target=st.sampled_from(["campaign.toml", "raw/ME2mm5Hz.txt"]),
+    op=st.sampled_from(["cut", "insert", "flip", "swap"]),
+    pos=st.floats(0.0, 1.0),
+    junk=st.binary(min_size=1, max_size=40),
+)
+def test_fuzzed_campaigns_fail_cleanly_or_ingest(
+    fuzz_base, tmp_path_factory, target, op, pos, junk
+):
+    src_root, good_store = fuzz_base
+    work = tmp_path_factory.mktemp("case")
+    root = work / "mts"
+    shutil.copytree(src_root, root)
+    f = root / target
+    f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+    store = work / "c.h5"
+    shutil.copy(good_store, store)
+    before = store.read_bytes()
+    try:
+        res = run_ingest(root, store)
+    except (VscreenError, OSError) as exc:  # what the CLI prints as one line, exit 2
+        assert "\n" not in str(exc).strip(), str(exc)
+        assert store.read_bytes() == before
+    else:
+        with open_campaign(store) as h5:
+            assert h5.attrs["fingerprint"]
+        assert all("\n" not in w for w in res.warnings)
+    assert not list(work.glob(".c.h5.*tmp"))
+
+
+def test_fuzzed_campaigns_through_the_cli_print_one_line(tmp_path):
+    """The same failure classes, end to end: exit 2, one line, no traceback."""
+    root = _mts(tmp_path)
+    f = root / "raw" / "ME2mm5Hz.txt"
+    f.write_bytes(_mutate(f.read_bytes(), "insert", 0.5, b"\xff\xfe junk,,,\n"))
+    p = _cli("ingest", str(root), "--store", str(tmp_path / "c.h5"))
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("error: ")
+
+
+# -- fault injection: SIGKILL at random moments --------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stage", ["ingest", "identify"])
+def test_killed_runs_leave_the_store_intact_and_are_cleaned_up(tmp_path, stage):
+    root = _mts(tmp_path, one_test=False)
+    store = tmp_path / "c.h5"
+    run_ingest(_mts(tmp_path / "first"), store)  # a previous, different store
+    before = store.read_bytes()
+    if stage == "ingest":
+        args = ["ingest", str(root), "--store", str(store)]
+    else:
+        args = ["identify", "--target", "damper", "--store", str(store)]
+    rng = np.random.default_rng(11)
+    for delay in rng.uniform(0.3, 4.0, size=4):
+        p = subprocess.Popen([sys.executable, "-c", _CLI, *args], stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        if p.poll() is not None:
+            break  # it finished before the kill; the store is then the new one
+        p.kill()
+        p.wait()
+        now = store.read_bytes()
+        if now != before:  # killed after the rename: then it is the whole new store
+            with open_campaign(store) as h5:
+                assert h5.attrs["fingerprint"] and (stage == "ingest" or "identification" in h5)
+            before = now
+    leftovers = list(tmp_path.glob(".c.h5.*tmp"))
+    done = _cli(*args)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert not list(tmp_path.glob(".c.h5.*tmp")), leftovers
+    with open_campaign(store) as h5:
+        assert stage == "ingest" or "identification/damper" in h5
