@@ -4,11 +4,10 @@ Datasets are float64 (or the raw dtype), chunked, gzip-compressed with the
 shuffle filter and a fletcher32 checksum, and carry ``unit`` and
 ``description`` attributes.
 
-Every store is built in memory (HDF5's core driver) and only its finished
-image is written, to a temporary path that is then renamed
-(:mod:`vscreen.pipeline.atomic`): HDF5 writing straight to a full disk fails
-inside its own clean-up and crashes the interpreter, a plain write fails with
-one ``OSError``. Writers of a campaign store hold its lock
+Every store is written to a temporary path that is then renamed
+(:mod:`vscreen.pipeline.atomic`), through a file object that keeps a full
+disk away from HDF5 (whose error path crashes the interpreter, exit 139):
+a full disk is one :class:`StoreError`. Writers of a campaign store hold its lock
 (``.<store>.lock``, :func:`store_lock`) and clean the temporary files that
 killed runs left behind.
 """
@@ -19,6 +18,7 @@ import contextlib
 import errno
 import glob
 import hashlib
+import io
 import json
 import shutil
 from importlib.metadata import PackageNotFoundError, version
@@ -170,43 +170,114 @@ def store_lock(store: str | Path):
         lock.release()
 
 
+class _SpaceGuard(io.RawIOBase):
+    """The file HDF5 writes through (h5py's file-object driver), unbuffered.
+
+    When the disk fills, the write does not fail back into HDF5 (which then
+    crashes the interpreter in its clean-up): the file's content moves to
+    memory, HDF5 finishes normally, and :attr:`failed` tells the caller to
+    discard the file.
+    """
+
+    def __init__(self, path: Path, mode: str):
+        super().__init__()
+        self._file = open(path, mode, buffering=0)
+        self._memory: io.BytesIO | None = None
+        self.failed: OSError | None = None
+
+    def _target(self):
+        return self._file if self._memory is None else self._memory
+
+    def _spill(self, exc: OSError) -> None:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise exc
+        self.failed = exc
+        pos = self._file.tell()
+        self._file.seek(0)
+        self._memory = io.BytesIO(self._file.read())
+        self._memory.seek(pos)
+
+    def readable(self):
+        return True
+
+    def writable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def seek(self, offset, whence=0):
+        return self._target().seek(offset, whence)
+
+    def tell(self):
+        return self._target().tell()
+
+    def readinto(self, buffer):
+        return self._target().readinto(buffer)
+
+    def write(self, data):
+        if self._memory is None:
+            view, done = memoryview(data), 0
+            try:
+                while done < len(view):
+                    done += self._file.write(view[done:])
+                return done
+            except OSError as exc:
+                self._spill(exc)
+        return self._memory.write(data)
+
+    def truncate(self, size=None):
+        if self._memory is None:
+            try:
+                return self._file.truncate(size)
+            except OSError as exc:
+                self._spill(exc)
+        return self._memory.truncate(size)
+
+    def flush(self):
+        pass
+
+    def close(self):
+        self._file.close()
+        super().close()
+
+
+def _disk_full(target: Path, written: int) -> StoreError:
+    free = shutil.disk_usage(target.parent).free
+    return StoreError(
+        f"{target}: no space left on the disk of {target.parent} ({written / 1e6:.1f} MB "
+        f"written, {free / 1e6:.1f} MB free); free some space or choose another --store"
+    )
+
+
 @contextlib.contextmanager
-def write_store(target: Path, base: Path | None = None):
-    """Yield an HDF5 file built in memory (a copy of ``base`` if given); on success its
-    image replaces ``target`` atomically.
+def write_store(target: Path, base: Path | None = None, track_order: bool | None = None):
+    """Yield a new HDF5 file (a copy of ``base`` if given) that replaces ``target``
+    atomically when the block ends without error.
 
     Raises
     ------
     StoreError
-        When the disk has no room for the image (one line with the sizes); the
-        previous ``target`` is then untouched.
+        When the disk fills (one line with the sizes); ``target`` is then untouched
+        and the temporary file removed.
     """
     target = Path(target)
-    if base is not None:
-        h5 = h5py.File(base, "a", driver="core", backing_store=False)
-    else:
-        h5 = h5py.File(f"{target}.in-memory", "w", driver="core", backing_store=False)
-    try:
-        yield h5
-        h5.flush()
-        image = h5.id.get_file_image()
-    finally:
-        h5.close()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    free = shutil.disk_usage(target.parent).free
-    full = StoreError(
-        f"{target}: no space left on the disk of {target.parent} (the store needs "
-        f"{len(image) / 1e6:.1f} MB, {free / 1e6:.1f} MB are free); free some space or "
-        "choose another --store"
-    )
-    if len(image) > free:
-        raise full
     try:
         with atomic_path(target) as tmp:
-            tmp.write_bytes(image)
-    except OSError as exc:
+            if base is not None:
+                shutil.copyfile(base, tmp)
+            guard = _SpaceGuard(tmp, "r+b" if base is not None else "w+b")
+            try:
+                mode = "r+" if base is not None else "w"
+                with h5py.File(guard, mode, track_order=track_order) as h5:
+                    yield h5
+            finally:
+                guard.close()
+            if guard.failed:
+                raise _disk_full(target, tmp.stat().st_size)
+    except OSError as exc:  # the copy of base, or the fsync
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-            raise full from None
+            raise _disk_full(target, 0) from None
         raise
 
 

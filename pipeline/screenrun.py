@@ -166,8 +166,8 @@ def _check_sampling(raw, run: ScreenRun, manifest: Manifest, fs: float) -> None:
         )
 
 
-def _check_times(raw, run: ScreenRun, manifest: Manifest) -> None:
-    """The manifest's times of a run must lie inside its file."""
+def _check_times(raw, run: ScreenRun, manifest: Manifest, fs: float) -> None:
+    """The manifest's times of a run must lie inside its file (to a sample)."""
     end = float(raw.time[-1])
     where = f"{manifest.path}: screen_run[{manifest.screen_runs.index(run)}]"
     rest_end = run.rest_s[1] if run.rest_s else None
@@ -176,7 +176,7 @@ def _check_times(raw, run: ScreenRun, manifest: Manifest) -> None:
         ("motor_on_s", run.motor_on_s),
         ("motor_off_s", run.motor_off_s),
     ):
-        if value is not None and value > end:
+        if value is not None and value > end + 1.5 / fs:
             raise ManifestError(
                 f"{where}.{key}: {value:g} s is past the end of {run.file.name} ({end:.3f} s)"
             )
@@ -470,7 +470,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     _check_sampling(raw, run, manifest, fs)
-    _check_times(raw, run, manifest)
+    _check_times(raw, run, manifest, fs)
     rest = _rest_window(raw, run, fs)
     sums = _Sums([s.position_m for s in manifest.accelerometers])
     used: set[str] = set()

@@ -9,8 +9,6 @@ from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-import h5py
-
 from vscreen.model.params import ModelParams
 from vscreen.model.screen import DAMPER_NAMES
 from vscreen.model.simulator import (
@@ -20,8 +18,7 @@ from vscreen.model.simulator import (
     simulate,
     steady_state,
 )
-from vscreen.pipeline.atomic import atomic_path
-from vscreen.pipeline.h5store import vscreen_version, write_dataset
+from vscreen.pipeline.h5store import vscreen_version, write_dataset, write_store
 from vscreen.pipeline.paramfile import dumps, load_params
 
 __all__ = ["SimulationRun", "run_simulation", "write_simulation"]
@@ -58,7 +55,7 @@ def write_simulation(
     result: SimulationResult, path: Path, summary: SteadyState | None = None, command: str = ""
 ) -> None:
     """Write a simulation to HDF5 atomically; layout in ``docs/simulation-store.md``."""
-    with atomic_path(Path(path)) as tmp, h5py.File(tmp, "w") as h5:
+    with write_store(Path(path)) as h5:
         h5.attrs["vscreen_version"] = vscreen_version()
         h5.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
         h5.attrs["python"] = platform.python_version()

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
 
-import h5py
 import numpy as np
 import tomli_w
 from scipy.signal import butter, lfilter, lfilter_zi
@@ -38,7 +37,7 @@ from vscreen.model.params import ModelParams
 from vscreen.model.sensors import G0, SENSOR_MODELS
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
-from vscreen.pipeline.h5store import write_dataset
+from vscreen.pipeline.h5store import write_dataset, write_store
 
 __all__ = ["TwinResult", "write_twin"]
 
@@ -347,7 +346,7 @@ def write_twin(
     truth_toml = out / "truth" / "truth.toml"
     atomic_write_text(truth_toml, _truth_toml(seed, sensors, run_rows, params))
     truth_h5 = out / "truth" / "truth.h5"
-    with atomic_path(truth_h5) as tmp, h5py.File(tmp, "w", track_order=True) as h5:
+    with write_store(truth_h5, track_order=True) as h5:
         h5.attrs["seed"] = seed
         for name, tr in truth_runs.items():
             g = h5.create_group(f"screen_runs/{name}")

@@ -6,6 +6,7 @@ fails on the code before its fix.
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import errno
 import gzip
@@ -329,31 +330,56 @@ def test_nonsense_sensor_calibration_is_refused(tmp_path, edit, message):
 # -- 7. disk full, temp files -----------------------------------------------------------
 
 
-def test_disk_full_before_writing_is_one_line_and_keeps_the_store(tmp_path, monkeypatch):
+class _SmallDisk:
+    """A raw file that fails with ENOSPC once ``budget`` bytes are written."""
+
+    def __init__(self, path, mode, budget):
+        self._f = builtins.open(path, mode, buffering=0)
+        self._left = budget
+
+    def write(self, data):
+        if len(data) > self._left:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self._left -= len(data)
+        return self._f.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+
+def _small_disk(monkeypatch, budget):
+    import vscreen.pipeline.h5store as h5store
+
+    def fake_open(path, mode="r", buffering=-1, **kw):
+        if "+" in mode:  # the store being written
+            return _SmallDisk(path, mode, budget)
+        return builtins.open(path, mode, buffering, **kw)
+
+    monkeypatch.setattr(h5store, "open", fake_open, raising=False)
+
+
+@pytest.mark.parametrize("budget", [0, 5_000, 100_000])
+def test_disk_full_during_ingest_is_one_line_and_keeps_the_store(tmp_path, monkeypatch, budget):
     store = tmp_path / "c.h5"
     run_ingest(_mts(tmp_path), store)
     before = store.read_bytes()
     root = _mts(tmp_path / "b", edit_manifest=lambda t: t + "\n# changed\n")
-    import vscreen.pipeline.h5store as h5store
-
-    monkeypatch.setattr(h5store.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(1, 1, 1))
-    with pytest.raises(StoreError, match=r"no space left on the disk of .* MB are free"):
+    _small_disk(monkeypatch, budget)
+    with pytest.raises(StoreError, match=r"no space left on the disk of .* MB free"):
         run_ingest(root, store)
+    monkeypatch.undo()
     assert store.read_bytes() == before
+    assert not list(tmp_path.glob(".c.h5.*tmp"))
 
 
-def test_disk_full_while_writing_is_one_line_and_keeps_the_store(tmp_path, monkeypatch):
+def test_disk_full_during_a_stage_is_one_line_and_keeps_the_store(tmp_path, monkeypatch):
     store = tmp_path / "c.h5"
     run_ingest(_mts(tmp_path), store)
     before = store.read_bytes()
-
-    def full(self, data):
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(Path, "write_bytes", full)
+    _small_disk(monkeypatch, 1_000)
     with pytest.raises(StoreError, match="no space left on the disk"):
-        with rewrite_group(store, "identification/damper", _Result(), ""):
-            pass
+        with rewrite_group(store, "identification/damper", _Result(), "") as g:
+            g.create_dataset("x", data=np.arange(100_000.0))
     monkeypatch.undo()
     assert store.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".c.h5")) == [
