@@ -7,7 +7,14 @@ other exception is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-__all__ = ["MissingDependencyError", "ResourceError", "SimulationError", "VscreenError", "quote"]
+__all__ = [
+    "MissingDependencyError",
+    "ResourceError",
+    "SimulationError",
+    "VscreenError",
+    "quote",
+    "quote_list",
+]
 
 
 class VscreenError(Exception):
@@ -48,3 +55,10 @@ def quote(text, limit: int = 24) -> str:
         r = repr(text)
         return r if len(r) <= limit else r[:limit] + "..."
     return repr(text) if len(text) <= limit else repr(text[:limit]) + "..."
+
+
+def quote_list(items, limit: int = 8) -> str:
+    """Names from a file in a message: each :func:`quote`-d, at most ``limit`` of them."""
+    items = list(items)
+    shown = ", ".join(quote(x) for x in items[:limit])
+    return shown + (f", ... ({len(items)} in all)" if len(items) > limit else "")

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
+from vscreen.model.errors import quote_list
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import DamperTest, ManifestError
@@ -114,7 +115,7 @@ def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
     if name not in raw.columns:
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: channel {name!r} not in "
-            f"the file (it has {', '.join(raw.columns)})"
+            f"the file (it has {quote_list(raw.columns)})"
         )
     return raw.columns[name]
 

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vscreen.model.errors import quote_list
 from vscreen.model.filters import (
     FilterSettings,
     double_integrate,
@@ -204,7 +205,7 @@ def _sensor_volts(raw, run, manifest, s: Accelerometer, used: set, warnings, tak
             raise ManifestError(
                 f"{run.file}: accelerometer {s.id!r}: channel {name!r} "
                 f"(axis {axis}) not in the file (it has "
-                f"{', '.join(raw.columns)})"
+                f"{quote_list(raw.columns)})"
             )
         used.add(name)
         col = raw.columns.pop(name) if take else raw.columns[name]

@@ -10,6 +10,7 @@ import builtins
 import dataclasses
 import errno
 import gzip
+import json
 import os
 import re
 import shutil
@@ -718,11 +719,56 @@ def test_fuzzed_campaigns_fail_cleanly_or_ingest(
     except (VscreenError, OSError) as exc:  # what the CLI prints as one line, exit 2
         assert "\n" not in str(exc).strip(), str(exc)
         assert store.read_bytes() == before
-    else:
+    else:  # exit 0: the warnings are recorded in the store
         with open_campaign(store) as h5:
-            assert h5.attrs["fingerprint"]
+            assert json.loads(h5.attrs["warnings_json"]) == list(res.warnings)
         assert all("\n" not in w for w in res.warnings)
     assert not list(work.glob(".c.h5.*tmp"))
+
+
+@pytest.fixture(scope="module")
+def fuzz_screen(tmp_path_factory):
+    base = tmp_path_factory.mktemp("fuzz-screen")
+    root = _twin1(base)
+    store = base / "good.h5"
+    run_ingest(root, store)
+    return root, store
+
+
+@pytest.mark.slow
+@settings(
+    max_examples=12,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+    derandomize=True,
+)
+@given(
+    op=st.sampled_from(["cut", "insert", "flip", "swap"]),
+    pos=st.floats(0.0, 1.0),
+    junk=st.binary(min_size=1, max_size=40),
+    packed=st.booleans(),
+)
+def test_fuzzed_screen_runs_fail_cleanly_or_ingest(
+    fuzz_screen, tmp_path_factory, op, pos, junk, packed
+):  # noqa: E501
+    """Mutations of the logger export itself (its text), or of its gzip bytes."""
+    src_root, good_store = fuzz_screen
+    work = tmp_path_factory.mktemp("case")
+    root = work / "twin1"
+    shutil.copytree(src_root, root)
+    f = root / "screen" / "run1.csv.gz"
+    if packed:
+        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+    else:
+        f.write_bytes(gzip.compress(_mutate(gzip.decompress(f.read_bytes()), op, pos, junk)))
+    store = work / "c.h5"
+    shutil.copy(good_store, store)
+    before = store.read_bytes()
+    try:
+        run_ingest(root, store)
+    except (VscreenError, OSError) as exc:
+        assert "\n" not in str(exc).strip(), str(exc)
+        assert store.read_bytes() == before
 
 
 def test_fuzzed_campaigns_through_the_cli_print_one_line(tmp_path):
