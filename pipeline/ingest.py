@@ -15,6 +15,7 @@ from pathlib import Path
 
 import h5py
 
+from vscreen.model.errors import quote
 from vscreen.model.records import JsonRecord
 from vscreen.pipeline.damper import DamperRecord, DamperTestSummary, process_damper_test
 from vscreen.pipeline.h5store import (
@@ -196,7 +197,7 @@ def _existing_fingerprint(store: Path, force: bool) -> str | None:
         kind = existing.attrs.get("kind")
         if kind != "campaign" and not force:
             raise StoreError(
-                f"{store}: not a vscreen campaign store (kind = {str(kind)[:40]!r}); "
+                f"{store}: not a vscreen campaign store (kind = {quote(kind)}); "
                 "choose another --store, or --force to replace it"
             )
         return existing.attrs.get("fingerprint")

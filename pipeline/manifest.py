@@ -237,18 +237,12 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         raise ManifestError(f"{where}currents_a: required unless segmentation = 'current_channel'")
     schedule = t.get("schedule_s", [])
     if seg == "schedule":
-        if (
-            not isinstance(schedule, list)
-            or len(schedule) != len(currents)
-            or not all(
-                isinstance(w, list)
-                and len(w) == 2
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in w)
-                and 0 <= w[0] < w[1] < float("inf")
-                for w in schedule
-            )
-        ):
-            raise ManifestError(f"{where}schedule_s: expected one [start, end] in s per current")
+        what = "one [start, end] in s per current"
+        if not isinstance(schedule, list) or len(schedule) != len(currents):
+            raise ManifestError(f"{where}schedule_s: expected {what}")
+        schedule = [_pair({"schedule_s": w}, "schedule_s", where, what) for w in schedule]
+        if not all(0 <= a < b for a, b in schedule):
+            raise ManifestError(f"{where}schedule_s: expected {what}, 0 <= start < end")
     if seg == "current_channel" and "current_channel" not in t:
         raise ManifestError(
             f"{where}current_channel: required with segmentation = 'current_channel'"
@@ -277,7 +271,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         currents_a=tuple(float(c) for c in currents),
         current_channel=t.get("current_channel"),
         current_scale=_positive(t, "current_scale", where, "A per file unit"),
-        schedule_s=tuple((float(a), float(b)) for a, b in schedule),
+        schedule_s=tuple(schedule) if seg == "schedule" else (),
     )
 
 
@@ -379,9 +373,7 @@ def _zero_g(t: dict, where: str, supply: float) -> tuple[float, float] | None:
     if value == "auto":
         return None
     if isinstance(value, list):
-        if len(value) != 2:
-            raise ManifestError(f"{where}zero_g_v: expected one level or [x, y] in V")
-        levels = tuple(_get({"zero_g_v": v}, "zero_g_v", where, float) for v in value)
+        levels = _pair(t, "zero_g_v", where, "one level or [x, y] in V")
     else:
         levels = (_get(t, "zero_g_v", where, float),) * 2
     if not all(0 < v < supply for v in levels):
