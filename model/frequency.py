@@ -10,9 +10,18 @@ import numpy as np
 from vscreen.model import screen as S
 from vscreen.model.modes import PASSIVE_MODES
 from vscreen.model.params import ModelParams
+from vscreen.model.records import JsonRecord
 from vscreen.model.simulator import simulate_prescribed
 
-__all__ = ["FrequencyResponse", "default_frequencies", "frequency_response", "natural_frequencies"]
+__all__ = [
+    "FrequencyResponse",
+    "LinearMode",
+    "default_frequencies",
+    "frequency_response",
+    "linear_model",
+    "linear_modes",
+    "natural_frequencies",
+]
 
 
 @dataclass(frozen=True)
@@ -112,15 +121,17 @@ def frequency_response(
     )
 
 
-def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
-    """Undamped natural frequencies of x_s, z_s, phi_s with the exciter locked [Hz], ascending.
+def _reduced_dynamics(params: ModelParams):
+    """Mass, stiffness and damping matrices of (x_s, z_s, phi_s) about the static equilibrium.
 
-    From the linearisation M_r dq'' + K dq = 0 at the static equilibrium, where
-    M_r = S^T M S holds theta fixed (S maps (x_s, z_s, phi_s) to q with
-    alpha_e = theta - phi_s) and K is a central difference of S^T Q.
+    Linearisation of Eq. (4)-(7) with the exciter's absolute angle theta held
+    (S maps (x_s, z_s, phi_s) to q with alpha_e = theta - phi_s, M_r = S^T M S),
+    K and C by central differences of the generalised force S^T Q in the
+    displacements and the rates. Coulomb friction (f_phi_s) has no
+    linearisation at rest and is left out; dampers are off.
     """
-    params = params or ModelParams()
     P = S.pack(params)
+    P[S.F_PHI] = 0.0
     X0 = S.static_equilibrium(params)
     Sm = np.zeros((4, 3))
     Sm[[0, 1, 2], [0, 1, 2]] = 1.0
@@ -129,17 +140,104 @@ def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
     qdd = np.empty(4)
     fmr = np.zeros(4)
 
-    def reduced_force(dq):
+    def reduced_force(dq, dv):
         X = X0.copy()
         X[:4] += Sm @ dq
+        X[4:] += Sm @ dv
         S.eom(P, X, fmr, 0, True, M, qdd)
         return Sm.T @ M @ Sm @ qdd[:3]
 
     S.mass_matrix(P, X0, M)
     Mr = Sm.T @ M @ Sm
-    h = 1e-7
+    h, z = 1e-7, np.zeros(3)
     K = np.column_stack(
-        [-(reduced_force(h * e) - reduced_force(-h * e)) / (2 * h) for e in np.eye(3)]
+        [-(reduced_force(h * e, z) - reduced_force(-h * e, z)) / (2 * h) for e in np.eye(3)]
     )
+    C = np.column_stack(
+        [-(reduced_force(z, h * e) - reduced_force(z, -h * e)) / (2 * h) for e in np.eye(3)]
+    )
+    return Mr, K, C
+
+
+def natural_frequencies(params: ModelParams | None = None) -> np.ndarray:
+    """Undamped natural frequencies of x_s, z_s, phi_s with the exciter locked [Hz], ascending.
+
+    From the linearisation M_r dq'' + K dq = 0 at the static equilibrium
+    (:func:`_reduced_dynamics`).
+    """
+    Mr, K, _ = _reduced_dynamics(params or ModelParams())
     w2 = np.linalg.eigvals(np.linalg.solve(Mr, K))
     return np.sort(np.sqrt(np.abs(w2.real))) / (2 * math.pi)
+
+
+def linear_model(params: ModelParams | None = None):
+    """The suspension linearised about the static equilibrium, as a ``control.StateSpace``.
+
+    States (dx_s, dz_s, dphi_s, and their rates) [m, rad, m/s, rad/s]; inputs
+    the generalised forces on (x_s, z_s, phi_s) [N, N, N m]; outputs the three
+    displacements. From the same equations of motion the simulator integrates
+    (:func:`_reduced_dynamics`): M_r q'' + C q' + K q = u.
+    """
+    import control
+
+    Mr, K, C = _reduced_dynamics(params or ModelParams())
+    Minv = np.linalg.inv(Mr)
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ C]])
+    B = np.vstack([np.zeros((3, 3)), Minv])
+    Cout = np.hstack([np.eye(3), np.zeros((3, 3))])
+    return control.ss(
+        A,
+        B,
+        Cout,
+        np.zeros((3, 3)),
+        states=["x_s", "z_s", "phi_s", "x_s_dot", "z_s_dot", "phi_s_dot"],
+        inputs=["Q_x", "Q_z", "Q_phi"],
+        outputs=["x_s", "z_s", "phi_s"],
+    )
+
+
+@dataclass(frozen=True)
+class LinearMode(JsonRecord):
+    """One mode of :func:`linear_model` (``control.damp``)."""
+
+    dof: str
+    """The coordinate that dominates its mode shape: 'x', 'z' or 'phi'."""
+    natural_frequency_hz: float
+    """Undamped natural frequency omega_n / 2 pi [Hz]."""
+    damping_ratio: float
+    """zeta [-]."""
+    damped_frequency_hz: float
+    """omega_n sqrt(1 - zeta^2) / 2 pi, where a free vibration rings [Hz]."""
+    unbalance_peak_hz: float
+    """omega_n / sqrt(1 - 2 zeta^2) / 2 pi: the displacement peak under a rotating
+    unbalance (force ~ omega^2), what :func:`frequency_response` finds [Hz]."""
+
+
+def linear_modes(params: ModelParams | None = None) -> dict[str, LinearMode]:
+    """Natural frequencies and damping ratios of the x, z and phi modes (``control.damp``).
+
+    Each complex pole pair is assigned to the coordinate with the largest
+    mass-weighted share of its eigenvector.
+    """
+    import control
+
+    params = params or ModelParams()
+    sys = linear_model(params)
+    wn, zeta, poles = control.damp(sys, doprint=False)
+    Mr, _, _ = _reduced_dynamics(params)
+    vals, vecs = np.linalg.eig(sys.A)
+    out: dict[str, LinearMode] = {}
+    for w, z, p in zip(wn, zeta, poles, strict=True):
+        if p.imag <= 0:  # one of each conjugate pair
+            continue
+        v = vecs[:3, int(np.argmin(np.abs(vals - p)))]
+        share = np.abs(v) ** 2 * np.diag(Mr)
+        dof = ("x", "z", "phi")[int(np.argmax(share))]
+        out[dof] = LinearMode(
+            dof=dof,
+            natural_frequency_hz=float(w / (2 * math.pi)),
+            damping_ratio=float(z),
+            damped_frequency_hz=float(abs(p.imag) / (2 * math.pi)),
+            unbalance_peak_hz=float(w / math.sqrt(max(1.0 - 2.0 * z * z, 1e-12)) / (2 * math.pi)),
+        )
+    return dict(sorted(out.items(), key=lambda kv: kv[1].natural_frequency_hz))

@@ -13,7 +13,7 @@ import concurrent.futures as cf
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,8 @@ from vscreen.identification.bw_fit import (
     fit_bouc_wen,
 )
 from vscreen.identification.fitrecord import FitParameter, nrmse
-from vscreen.identification.screen_fit import ScreenFit, combine_runs, fit_screen
+from vscreen.identification.screen_fit import ScreenFit, combine_runs, fit_screen, with_fitted
+from vscreen.model.frequency import LinearMode, linear_modes
 from vscreen.model.params import ModelParams
 from vscreen.model.records import JsonRecord
 from vscreen.model.simulator import Scenario, simulate
@@ -184,6 +185,8 @@ class ScreenIdentification(JsonRecord):
     warnings: tuple[str, ...]
     seconds: float
     target: str = "screen"
+    modes: dict[str, LinearMode] = field(default_factory=dict)
+    """The identified suspension's linear modes (python-control, :func:`linear_modes`)."""
 
 
 def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
@@ -277,12 +280,14 @@ def identify_screen(
     fits = _fit_runs(store, params, runs_data, progress)
     warnings = [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
     combined, cw = combine_runs(fits)
+    identified = with_fitted(params, {k: p.value for k, p in combined.items()})
     result = ScreenIdentification(
         store=store,
         runs={h5_name(n): f for n, f in fits.items()},
         parameters=combined,
         warnings=tuple(warnings + cw),
         seconds=time.perf_counter() - t0,
+        modes=linear_modes(identified),
     )
     _write_screen(store, result, command, runs_data, read)
     return result

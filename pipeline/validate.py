@@ -23,7 +23,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +37,7 @@ from vscreen.model.boucwen import (
     dissipative_domain,
 )
 from vscreen.model.errors import MissingDependencyError, VscreenError
-from vscreen.model.frequency import frequency_response
+from vscreen.model.frequency import LinearMode, frequency_response, linear_modes
 from vscreen.model.metrics import mse_ft, mse_ft_max
 from vscreen.model.motor import motor_torque_curve
 from vscreen.model.params import ModelParams
@@ -160,6 +160,8 @@ class ValidationResult(JsonRecord):
     warnings: tuple[str, ...]
     seconds: float
     stage: str = "validate"
+    modes: dict[str, LinearMode] = field(default_factory=dict)
+    """Linear modes of the validated model (python-control), beside Fig. 12's peaks."""
 
 
 IDENTIFICATION_GROUPS = ("identification/screen", "identification/damper")
@@ -400,6 +402,7 @@ def run_validation(
         mse_ft_max=mse_max,
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
+        modes=linear_modes(params),
     )
     spec = _spectrogram(store)
     with rewrite_group(store, "validation", result, command, read) as g:

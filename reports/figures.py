@@ -183,12 +183,28 @@ def frequency_response(h5):
     axs[0].legend(fontsize=8)
     res = json.loads(g["none"].attrs["resonance_json"]) if "none" in g else {}
     peaks = ", ".join(f"{k} {v:.2f} Hz" for k, v in res.items())
+    record = read_record(h5, "validation", ValidationResult)
+    modes = record.modes if record is not None else {}
+    for k, dof in enumerate(("x", "z", "phi")):
+        if dof in modes:
+            axs[k].axvline(modes[dof].unbalance_peak_hz, color="k", lw=0.6, ls=":")
+    linear = "; ".join(
+        f"{m.dof} f_n {m.natural_frequency_hz:.2f} Hz, ζ {m.damping_ratio:.3f}, "
+        f"unbalance peak {m.unbalance_peak_hz:.2f} Hz"
+        for m in modes.values()
+    )
     return Figure(
         "fig12",
         "Frequency response",
         "Paper Fig. 12: RMS over five steady cycles with the exciter held at each speed, "
         "normalised by the amplitude at 19.2 Hz (validated model). "
-        f"Peaks without dampers: {peaks}.",
+        f"Peaks without dampers: {peaks}."
+        + (
+            f" Linear modes (python-control: the suspension linearised about its static "
+            f"equilibrium, exciter locked, no Coulomb friction; dotted lines): {linear}."
+            if linear
+            else ""
+        ),
         _png(fig),
     )
 

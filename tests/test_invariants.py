@@ -252,3 +252,31 @@ def test_parameters_are_used_not_cached_constants():
     f2 = natural_frequencies(stiff)
     assert f2[1] == pytest.approx(2 * f1[1], rel=0.05)
     assert ScreenParams().k_sz == 57094.0 and isinstance(BoucWenParams().n, float)
+
+
+def test_linear_modes_match_the_nonlinear_frequency_response():
+    """python-control's modes of the linearised suspension (Table 1) against the peaks of
+    the nonlinear steady-state response: within 0.1 Hz (issue 12)."""
+    import control
+
+    from vscreen.model.frequency import frequency_response, linear_model, linear_modes
+
+    sys = linear_model(TABLE1)
+    assert isinstance(sys, control.StateSpace) and sys.nstates == 6
+    modes = linear_modes(TABLE1)
+    assert list(modes) == ["x", "z", "phi"]  # ascending, as in Fig. 12
+    fr = frequency_response(TABLE1, frequencies=np.arange(3.5, 5.6, 0.05))
+    for dof, m in modes.items():
+        assert m.unbalance_peak_hz == pytest.approx(fr.resonance_hz[dof], abs=0.1), dof
+        assert 0.0 < m.damping_ratio < 0.2
+
+
+def test_undamped_linear_modes_are_the_natural_frequencies():
+    from vscreen.model.frequency import linear_modes, natural_frequencies
+
+    free = dc.replace(TABLE1, screen=dc.replace(TABLE1.screen, c_xs=0.0, c_zs=0.0, c_phi=0.0))
+    modes = linear_modes(free)
+    assert all(abs(m.damping_ratio) < 1e-6 for m in modes.values())
+    assert [m.natural_frequency_hz for m in modes.values()] == pytest.approx(
+        list(natural_frequencies(free)), rel=1e-6
+    )

@@ -83,6 +83,10 @@ def test_run_json_record(campaign):
             "rear_vertical",
         }
     assert rec["seconds"] < 600
+    # python-control's modes of the identified suspension, in Fig. 12's range
+    modes = rec["stages"]["identify_screen"]["modes"]
+    assert set(modes) == {"x", "z", "phi"}
+    assert all(3.0 < m["natural_frequency_hz"] < 6.5 for m in modes.values())
 
 
 @pytest.mark.slow
