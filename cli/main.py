@@ -103,6 +103,11 @@ def _model(params: Path | None):
     return load_params(params) if params else ModelParams()
 
 
+def _base(params: Path | None):
+    """For the stages: the parameter file's model, or None to use the store's [machine]."""
+    return _model(params) if params else None
+
+
 def user_errors(func):
     """Turn the errors a user can fix into one line on stderr and exit code 2.
 
@@ -359,7 +364,7 @@ def identify(
 
     with _progress(f"identify {target.value}") as progress:
         if target is Target.screen:
-            res = identify_screen(store, _model(params), command=_command(), progress=progress)
+            res = identify_screen(store, _base(params), command=_command(), progress=progress)
         else:
             res = identify_damper(store, free_n=free_n, command=_command(), progress=progress)
     if as_json:
@@ -413,7 +418,7 @@ def validate(
 
     with _progress("validate") as progress:
         res = run_validation(
-            store, _model(params), scheduler=scheduler, progress=progress, command=_command()
+            store, _base(params), scheduler=scheduler, progress=progress, command=_command()
         )
     if as_json:
         _emit_json(res.to_json())
@@ -460,7 +465,7 @@ def report(
             store,
             output,
             truth,
-            _model(params) if params else None,
+            _base(params),
             validate=validate,
             scheduler=scheduler,
             command=_command(),
@@ -498,7 +503,7 @@ def run(
     res = run_campaign(
         raw_dir,
         out,
-        _model(params),
+        _base(params),
         scheduler=scheduler,
         command=_command(),
         log=lambda msg: typer.echo(f"[vscreen run] {msg} ...", err=True),

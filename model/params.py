@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from vscreen.model.errors import VscreenError
 
 __all__ = [
+    "MACHINE_KEYS",
     "BoucWenParams",
     "ControllerParams",
     "DamperParams",
@@ -24,7 +25,9 @@ __all__ = [
     "NumericsParams",
     "ScreenParams",
     "ParameterError",
+    "dotted_info",
     "field_info",
+    "get_dotted",
     "validate",
 ]
 
@@ -236,3 +239,35 @@ def validate(obj, prefix: str = "") -> None:
             f"{prefix}I_er: must exceed m_e r_e^2 = {obj.m_e * obj.r_e * obj.r_e:g} kg m^2 "
             "(inverted Steiner gives I_em > 0)"
         )
+
+
+MACHINE_KEYS = (
+    *(f"screen.{k}" for k in ("m_s", "I_s", "l_er", "h_er", "l_sf", "h_sf", "l_sr", "h_sr")),
+    *(
+        f"motor.{k}"
+        for k in ("m_e", "I_er", "r_e", "p_e", "P_m", "f_m0", "f_mn", "M_n", "M_k", "M_a")
+    ),
+    "motor.s_k",
+    "motor.f_th",
+    *(f"damper.{k}" for k in ("l_mrf", "h_mrf", "l_mrr", "h_mrr")),
+)
+"""What describes a screen and is measured or taken from drawings and nameplates, not
+identified: riddle mass and inertia, spring and exciter positions, exciter unbalance,
+motor nameplate and torque curve, damper mounting (dotted paths in ModelParams)."""
+
+
+def get_dotted(params: ModelParams, key: str) -> float:
+    """The value of a dotted parameter path (``"screen.m_s"``)."""
+    obj = params
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def dotted_info(key: str) -> dict:
+    """Unit and source metadata of a dotted parameter path."""
+    *path, name = key.split(".")
+    obj = ModelParams()
+    for part in path:
+        obj = getattr(obj, part)
+    return field_info(type(obj), name)

@@ -36,11 +36,13 @@ __all__ = [
     "h5_key",
     "h5_name",
     "open_campaign",
+    "machine_of",
     "open_existing",
     "read_record",
     "read_state",
     "rewrite_group",
     "store_lock",
+    "store_machine",
     "store_state",
     "vscreen_version",
     "write_dataset",
@@ -360,6 +362,22 @@ def open_campaign(store: Path):
                 f"{store}: the store lacks what this stage reads ({detail}); "
                 "written by another vscreen version, or edited: ingest again"
             ) from None
+
+
+def machine_of(h5: h5py.File):
+    """The machine a campaign store describes (its manifest's ``[machine]`` over Table 1)
+    and the keys the manifest gave; Table 1 and {} for a store without a description."""
+    from vscreen.model.params import ModelParams
+    from vscreen.pipeline.paramfile import params_from_dict
+
+    given = json.loads(h5.attrs.get("machine_given_json", "{}"))
+    return (params_from_dict(given) if given else ModelParams()), given
+
+
+def store_machine(store: Path):
+    """:func:`machine_of` a campaign store, by path."""
+    with open_campaign(store) as h5:
+        return machine_of(h5)
 
 
 def read_record(h5: h5py.File, group: str, cls):

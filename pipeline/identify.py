@@ -37,6 +37,7 @@ from vscreen.pipeline.h5store import (
     open_campaign,
     read_state,
     rewrite_group,
+    store_machine,
     write_dataset,
 )
 from vscreen.pipeline.screenrun import RunSummary
@@ -269,11 +270,12 @@ def identify_screen(
     """Fit the suspension and motor friction to every screen run of a store.
 
     ``params`` gives the fixed parameters (masses, inertias, geometry, motor
-    curve) and the starting values of the fitted ones; Table 1 by default.
+    curve) and the starting values of the fitted ones; by default the store's
+    machine description (the manifest's ``[machine]`` over Table 1).
     Runs are combined by inverse-variance weighting.
     """
     store = Path(store)
-    params = params or ModelParams()
+    params = params or store_machine(store)[0]
     t0 = time.perf_counter()
     read = read_state(store)
     runs_data = read_screen_runs(store, params.fs)

@@ -29,6 +29,7 @@ from vscreen.pipeline.h5store import (
     write_store,
 )
 from vscreen.pipeline.manifest import Manifest, load_manifest
+from vscreen.pipeline.paramfile import dumps
 from vscreen.pipeline.screenrun import (
     TIME_DOMAIN,
     TRAJECTORY,
@@ -176,6 +177,7 @@ def _inputs(manifest: Manifest) -> dict[str, str]:
     """SHA-256 of the manifest and of every file it names, by path in the campaign folder."""
     files = {manifest.path} | {t.file for t in manifest.damper_tests}
     files |= {r.file for r in manifest.screen_runs}
+    files |= {manifest.machine_file} - {None}
     return {str(p.relative_to(manifest.root)): file_sha256(p) for p in sorted(files)}
 
 
@@ -240,10 +242,12 @@ def run_ingest(
                     manifest_toml=manifest.text,
                     manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
                     inputs_json=json.dumps(inputs),
-                    warnings_json=json.dumps([w for r in records + screens for w in r.warnings]),
+                    warnings_json=json.dumps(_warnings(manifest, records, screens)),
                     fingerprint=fingerprint,
+                    machine_toml=dumps(manifest.machine_params),
+                    machine_given_json=json.dumps(manifest.machine),
                 )
-    warnings = tuple(w for r in records + screens for w in r.warnings)
+    warnings = tuple(_warnings(manifest, records, screens))
     return IngestResult(
         store=store,
         campaign=manifest.name,
@@ -256,6 +260,10 @@ def run_ingest(
         damper_records=records,
         screen_records=screens,
     )
+
+
+def _warnings(manifest: Manifest, records, screens) -> list[str]:
+    return manifest.machine_warnings() + [w for r in records + screens for w in r.warnings]
 
 
 def _process(manifest: Manifest, h5: h5py.File | None):

@@ -17,7 +17,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from vscreen.model.errors import VscreenError, quote
+from vscreen.model.params import MACHINE_KEYS, ModelParams, ParameterError, dotted_info, get_dotted
 from vscreen.model.sensors import SENSOR_MODELS
+from vscreen.pipeline.paramfile import params_from_dict
 
 __all__ = [
     "Accelerometer",
@@ -127,6 +129,33 @@ class Manifest:
     logger: Logger | None = None
     accelerometers: tuple[Accelerometer, ...] = field(default=())
     screen_runs: tuple[ScreenRun, ...] = field(default=())
+    machine: dict = field(default_factory=dict)
+    """The ``[machine]`` description as given (a parameter file's tables), {} if none."""
+    machine_params: ModelParams = field(default_factory=ModelParams)
+    """The model with the machine description over Table 1."""
+    machine_file: Path | None = None
+    """The parameter file named by ``machine = "..."``, if so."""
+
+    def machine_warnings(self) -> list[str]:
+        """What of the machine is Table 1's, not this screen's (screen campaigns only)."""
+        if not self.screen_runs:
+            return []
+        if not self.machine:
+            return [
+                f"{self.path.name}: no [machine] description: masses, inertias, geometry and "
+                "motor are Table 1's (the paper's screen), not measured on this one; "
+                "identification and validation assume them"
+            ]
+        out = []
+        for key in MACHINE_KEYS:
+            *tables, name = key.split(".")
+            given = self.machine
+            for t in tables:
+                given = given.get(t, {})
+            if name not in given:
+                value, unit = get_dotted(self.machine_params, key), dotted_info(key)["unit"]
+                out.append(f"machine.{key}: Table 1 default ({value:g} {unit}), not measured")
+        return out
 
 
 def _get(table: dict, key: str, where: str, kind, required: bool = True, default=None):
@@ -147,11 +176,11 @@ def _get(table: dict, key: str, where: str, kind, required: bool = True, default
     return value
 
 
-def _campaign_file(table: dict, where: str, root: Path) -> Path:
-    """The ``file`` key as a path that resolves (symlinks too) inside the campaign folder."""
-    rel = _get(table, "file", where, str)
+def _campaign_file(table: dict, where: str, root: Path, key: str = "file") -> Path:
+    """The ``key`` as a path that resolves (symlinks too) inside the campaign folder."""
+    rel = _get(table, key, where, str)
     if not rel.strip():
-        raise ManifestError(f"{where}file: empty")
+        raise ManifestError(f"{where}{key}: empty")
     path = root / rel
     try:
         inside = path.resolve().is_relative_to(root.resolve())
@@ -159,7 +188,7 @@ def _campaign_file(table: dict, where: str, root: Path) -> Path:
         inside = False
     if not inside:
         raise ManifestError(
-            f"{where}file: {quote(rel)} lies outside the campaign folder {root}; copy the "
+            f"{where}{key}: {quote(rel)} lies outside the campaign folder {root}; copy the "
             "file into the folder (raw files are read only from there)"
         )
     return path
@@ -431,6 +460,27 @@ def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:
     )
 
 
+def _machine(data: dict, root: Path, where: str) -> tuple[dict, ModelParams, Path | None]:
+    """``[machine]`` (a parameter file's tables inline) or ``machine = "file.toml"``."""
+    value, path = data.get("machine"), None
+    if value is None:
+        return {}, ModelParams(), None
+    if isinstance(value, str):
+        path = _campaign_file(data, where, root, key="machine")
+        if not path.is_file():
+            raise ManifestError(f"{where}machine: {quote(value)} does not exist")
+        try:
+            value = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ManifestError(f"{path}: not valid TOML ({exc})") from None
+    if not isinstance(value, dict):
+        raise ManifestError(f"{where}machine: expected a table or a parameter file's name")
+    try:
+        return value, params_from_dict(value), path
+    except ParameterError as exc:
+        raise ManifestError(f"{where}machine.{exc}") from None
+
+
 def load_manifest(raw_dir: str | Path) -> Manifest:
     """Read ``RAW_DIR/campaign.toml`` and check that every file it names exists.
 
@@ -456,8 +506,16 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         raise ManifestError(f"{path}: not valid TOML ({exc})") from None
     where = f"{path}: "
     for key in data:
-        if key not in ("campaign", "damper_test", "logger", "accelerometer", "screen_run"):
+        if key not in (
+            "campaign",
+            "machine",
+            "damper_test",
+            "logger",
+            "accelerometer",
+            "screen_run",
+        ):
             raise ManifestError(f"{where}{key}: unknown table")
+    machine, machine_params, machine_file = _machine(data, root, where)
     camp = _table(data, "campaign", where)
     _known(camp, {"name", "description"}, f"{where}campaign.")
     for key in camp:
@@ -502,4 +560,7 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         logger=logger,
         accelerometers=sensors,
         screen_runs=runs,
+        machine=machine,
+        machine_params=machine_params,
+        machine_file=machine_file,
     )

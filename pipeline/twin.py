@@ -33,7 +33,7 @@ from scipy.signal import butter, lfilter, lfilter_zi
 
 from vscreen.model.boucwen import bw_response
 from vscreen.model.kinematics import point_position
-from vscreen.model.params import ModelParams
+from vscreen.model.params import MACHINE_KEYS, ModelParams, get_dotted
 from vscreen.model.sensors import G0, SENSOR_MODELS
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
@@ -208,12 +208,26 @@ def _g(x: float) -> float:
     return float(f"{x:g}")
 
 
-def _manifest(sensors, runs) -> str:
+def _machine(params: ModelParams) -> dict:
+    """The twin's machine description: every :data:`MACHINE_KEYS` value, as drawn."""
+    doc: dict = {}
+    for key in MACHINE_KEYS:
+        *tables, name = key.split(".")
+        t = doc
+        for part in tables:
+            t = t.setdefault(part, {})
+        t[name] = float(get_dotted(params, key))
+    return doc
+
+
+def _manifest(sensors, runs, params: ModelParams) -> str:
     doc = {
         "campaign": {
             "name": "twin",
             "description": "Simulated screen runs (Table 1) and MTS damper tests",
         },
+        # what a user knows of the machine: its masses, geometry and nameplate
+        "machine": _machine(params),
         "logger": {
             "sample_rate_hz": FS_LOG,
             "adc_range_v": list(ADC_RANGE),
@@ -340,7 +354,7 @@ def write_twin(
         if progress:
             progress(len(TWIN_RUNS) + k + 1, steps)
     manifest = out / "campaign.toml"
-    atomic_write_text(manifest, _manifest(sensors, run_rows))
+    atomic_write_text(manifest, _manifest(sensors, run_rows, params))
     files.append(manifest)
     # Truth: what the pipeline must recover, never read by it.
     truth_toml = out / "truth" / "truth.toml"

@@ -50,6 +50,7 @@ from vscreen.pipeline.h5store import (
     read_record,
     read_state,
     rewrite_group,
+    store_machine,
     write_dataset,
 )
 from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
@@ -176,7 +177,7 @@ def validation_params(
     Returns the parameters, the provenance of each replaced group of
     parameters, and warnings naming what fell back to ``base`` (Table 1).
     """
-    params = base or ModelParams()
+    params = base or store_machine(store)[0]
     with open_campaign(store) as h5:
         screen = read_record(h5, IDENTIFICATION_GROUPS[0], ScreenIdentification)
         damper = read_record(h5, IDENTIFICATION_GROUPS[1], DamperIdentification)

@@ -25,13 +25,14 @@ else:  # pragma: no cover
 from vscreen.identification.fitrecord import FitParameter
 from vscreen.identification.screen_fit import FITTED, fitted_unit, fitted_value
 from vscreen.model.boucwen import invariants
-from vscreen.model.params import ModelParams
+from vscreen.model.params import MACHINE_KEYS, ModelParams, dotted_info, get_dotted
 from vscreen.model.records import JsonRecord
 from vscreen.model.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.h5store import (
     StoreError,
     h5_name,
+    machine_of,
     open_campaign,
     read_record,
     vscreen_version,
@@ -97,13 +98,38 @@ def _source(p: FitParameter) -> str:
     )
 
 
+def _machine_rows(machine: ModelParams, given: dict, truth: ModelParams | None) -> list[dict]:
+    """The fixed parameters of the screen: from the manifest's [machine], or Table 1's."""
+    paper, rows = ModelParams(), []
+    for key in MACHINE_KEYS:
+        *tables, name = key.split(".")
+        g = given
+        for t in tables:
+            g = g.get(t, {})
+        value, tv = get_dotted(machine, key), get_dotted(truth, key) if truth else None
+        rows.append(
+            {
+                "name": key,
+                "unit": dotted_info(key)["unit"],
+                "value": _fmt(value),
+                "stderr": "—",
+                "paper": _fmt(get_dotted(paper, key)),
+                "truth": _fmt(tv),
+                "error": _err(value, tv),
+                "source": "manifest [machine]" if name in g else "Table 1 default, not measured",
+            }
+        )
+    return rows
+
+
 def _table1(
     screen: ScreenIdentification | None,
     damper: DamperIdentification | None,
     truth: ModelParams | None,
+    machine: tuple[ModelParams, dict] | None = None,
 ) -> list[dict]:
     paper = ModelParams()
-    rows = []
+    rows = _machine_rows(*machine, truth) if machine else []
     identified = screen.parameters if screen else {}
     for key in FITTED:
         p = identified.get(key)
@@ -216,6 +242,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     runs = list(h5.get("screen_runs", {}))
     sensors = sorted({h5_name(s) for r in runs for s in h5[f"screen_runs/{r}/sensors"]})
     warnings = {"ingest": json.loads(h5.attrs.get("warnings_json", "[]"))}
+    machine = machine_of(h5) if runs else None
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
             warnings[name] = list(rec.warnings)
@@ -286,7 +313,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "version": vscreen_version(),
         "warnings": warnings,
-        "table1": _table1(screen, damper, truth),
+        "table1": _table1(screen, damper, truth, machine),
         "table2": table2,
         "table2_json": val.table2,
         "j_tl": val.j_tl,
