@@ -142,6 +142,7 @@ def fit_screen(
     az: np.ndarray,
     sensors,
     nominal: tuple[float, float],
+    switch: tuple[float | None, float | None] = (None, None),
 ) -> ScreenFit:
     """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
@@ -164,11 +165,16 @@ def fit_screen(
         its displacements [m], Eq. (8) with a 4 Hz high-pass.
     nominal
         Start and end [s] of the nominal phase.
+    switch
+        Motor switch-on and switch-off times [s] the campaign declares (None:
+        estimated from the speed). A declared switch-on time also settles the
+        exciter's phase to the turn: the phase match only moves it by less than
+        half a turn, which the speed alone cannot (one turn is ~50 ms).
     """
     fs = params.fs
     f, ok = exciter_speed(ax, az, fs)
     mf = fit_motor_friction(params, t, f, ok, nominal)
-    t_off = mf.t_off
+    t_off = mf.t_off if switch[1] is None else switch[1]
     sel = (t > t_off) & (t < t_off + 7.0)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
     positions = [(s[0], s[1]) for s in sensors]
@@ -189,7 +195,7 @@ def fit_screen(
     start = {k: fitted_value(params, k) for k in FITTED} | {"f_alpha_m": mf.f_alpha_m}
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
-    u, t_on = u0, mf.t_on
+    u, t_on = u0, mf.t_on if switch[0] is None else switch[0]
     # the exciter phase at switch-off is matched with the model at hand; after
     # the first fit the model has changed, so match again and refit
     nfev = 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import json
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -191,7 +192,8 @@ class ScreenIdentification(JsonRecord):
 
 
 def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
-    """Each screen run's (time, averaged a_x, a_z, sensors, nominal window) from a store.
+    """Each screen run's (time, averaged a_x, a_z, sensors, nominal window, declared
+    motor switch times) from a store.
 
     ``sensors`` is ``[(l, h, x, z), ...]`` as :func:`fit_screen` takes it; keys
     are the runs' HDF5 names.
@@ -211,12 +213,17 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
                 (*map(float, sg.attrs["position_m"]), sg["x"][...], sg["z"][...])
                 for sg in g["sensors"].values()
             ]
+            declared = tuple(
+                None if math.isnan(v := float(g.attrs.get(k, math.nan))) else v
+                for k in ("motor_on_s", "motor_off_s")
+            )
             runs[name] = (
                 g["raw/time"][...],
                 g["averaged/acc_x"][...],
                 g["averaged/acc_z"][...],
                 sensors,
                 RunSummary.from_json(json.loads(g.attrs["summary_json"])).window_s,
+                declared,
             )
     return runs
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -158,6 +159,9 @@ def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
         filters_time_domain=TIME_DOMAIN.describe(),
         filters_trajectory=TRAJECTORY.describe(),
         warnings_json=json.dumps(list(rec.warnings)),
+        # the manifest's motor times (NaN: not declared), for the identification
+        motor_on_s=math.nan if rec.run.motor_on_s is None else rec.run.motor_on_s,
+        motor_off_s=math.nan if rec.run.motor_off_s is None else rec.run.motor_off_s,
     )
     a = g.create_group("averaged")
     write_dataset(a, "acc_x", rec.acc_a[0], "m/s^2", "mean of the sensors, low-pass 50 Hz")

@@ -47,6 +47,9 @@ def run1(tmp_path_factory):
             (*sg.attrs["position_m"], sg["x"][...], sg["z"][...]) for sg in g["sensors"].values()
         ]
         data["summary"] = json.loads(g.attrs["summary_json"])
+        data["declared"] = (float(g.attrs["motor_on_s"]), float(g.attrs["motor_off_s"]))
+    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
+        data["truth"] = tuple(float(h5["screen_runs/run1"].attrs[k]) for k in ("t_on_s", "t_off_s"))
     return data
 
 
@@ -79,3 +82,26 @@ def test_recovers_suspension_and_motor(run1, factor):
     ss = steady_state(simulate(fit.params, Scenario(kind="nominal", t_nominal=6.0)))
     assert ss.amplitude_x_mm == pytest.approx(run1["summary"]["amplitude_x_mm"], rel=0.03)
     assert ss.amplitude_z_mm == pytest.approx(run1["summary"]["amplitude_z_mm"], rel=0.03)
+
+
+@pytest.mark.slow
+def test_declared_switch_times_are_used(run1):
+    """The manifest's motor times reach the fit, to the exciter turn (issue 12): within
+    5 ms of the twin's truth, from a structure 30 % off."""
+    true = ModelParams()
+    s = true.screen
+    start = dc.replace(true, screen=dc.replace(s, **{k: 1.3 * getattr(s, k) for k in FREE}))
+    assert run1["declared"] == pytest.approx(run1["truth"], abs=1e-6)
+    fit = fit_screen(
+        start,
+        run1["t"],
+        run1["ax"],
+        run1["az"],
+        run1["sensors"],
+        tuple(run1["summary"]["window_s"]),
+        switch=run1["declared"],
+    )
+    assert fit.t_on == pytest.approx(run1["truth"][0], abs=5e-3)
+    assert fit.t_off == pytest.approx(run1["truth"][1], abs=5e-3)
+    for name in ("k_sx", "k_sz"):
+        assert fit.values[name] == pytest.approx(getattr(s, name), rel=TOL[name]), name
