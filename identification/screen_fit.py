@@ -101,12 +101,29 @@ def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float,
     res = simulate(params, Scenario.switched(t_on, t_off, t_end))
     f = model_speed(params, res)[2]
     fset = FilterSettings(highpass_hz=4.0)
-    q = (res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6], res.qdd[:, 2])
+    phi = res.X[:, 2]
+    q = (res.qdd[:, 0], res.qdd[:, 1], phi, res.X[:, 6], res.qdd[:, 2])
+    c, s = np.cos(phi), np.sin(phi)
+    g = params.screen.g
     disp = []
     for l_j, h_j in positions:
-        for a in point_acceleration(l_j, h_j, *q):
-            disp.append(double_integrate(a, params.fs, fset)[2])
+        ax, az = point_acceleration(l_j, h_j, *q)
+        for a in sensor_frame(ax, az, c, s, g):
+            disp.append(double_integrate(a - a[0], params.fs, fset)[2])
     return res, f, disp
+
+
+def sensor_frame(ax, az, c, s, g: float):
+    """What ingest makes of a riddle point's acceleration (a_x, a_z) [m/s^2].
+
+    The accelerometers are bolted to the riddle: they measure the specific
+    force a - g along the riddle's axes, which turn with phi_s, e_l = (cos, -sin)
+    and e_h = (sin, cos) (Eq. 9's convention); ingest turns them by the fixed
+    mount angle only and removes the rest-window level. So gravity leaks
+    -g sin(phi_s) into x (0.16 m/s^2 per degree of pitch, in the resonance
+    passages) and the replay carries the same leak. ``c, s``: cos, sin of phi_s.
+    """
+    return ax * c - (az + g) * s, ax * s + (az + g) * c - g
 
 
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
