@@ -68,8 +68,7 @@ def main() -> None:
             print(
                 f"screen from {factor:.1f} x Table 1: {time.perf_counter() - t0:.1f} s; "
                 + ", ".join(
-                    f"{k} {100 * (p['value'] / true[k] - 1):+.2f} %"
-                    for k, p in scr.parameters.items()
+                    f"{k} {100 * (p.value / true[k] - 1):+.2f} %" for k, p in scr.parameters.items()
                 )
             )
 

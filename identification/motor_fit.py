@@ -47,6 +47,7 @@ __all__ = [
     "fit_motor_friction",
     "match_exciter_phase",
     "model_speed",
+    "resolve_turn",
     "switch_times",
 ]
 
@@ -222,3 +223,39 @@ def match_exciter_phase(
     # shifting the whole run by one turn changes nothing: stay near the input
     turn = 2 * math.pi / abs(w)
     return float(t_start + (t_on - t_start + turn / 2) % turn - turn / 2)
+
+
+def resolve_turn(
+    params: ModelParams,
+    t: np.ndarray,
+    f: np.ndarray,
+    ok: np.ndarray,
+    t_on: float,
+    t_off: float,
+    nominal: tuple[float, float],
+    turns: int = 2,
+) -> float:
+    """The switch-on time among ``t_on + k`` exciter turns (|k| <= ``turns``) whose
+    simulated start-up speed matches the measured one best [s].
+
+    The phase match fixes the switch-on time only modulo one turn (~50 ms at
+    19 Hz); the start-up ramp's estimate (:func:`switch_times`) can be off by
+    more than half of that. Shifting the start by a turn shifts the whole
+    ramp, which the measured speed during start-up does see.
+    """
+    turn = 1.0 / max(float(np.median(f[ok & (t > nominal[0]) & (t < nominal[1])])), 1e-9)
+    window = ok & (t > t_on - turns * turn) & (t < nominal[0])
+    if np.count_nonzero(window) < 10:
+        return t_on
+    best, best_rms = t_on, math.inf
+    for k in range(-turns, turns + 1):
+        cand = t_on + k * turn
+        res = simulate(params, Scenario.switched(cand, t_off, float(t[-1])))
+        _, _, fm, okm = model_speed(params, res)
+        both = window & (np.interp(t, res.t, okm.astype(float)) > 0.5)
+        if np.count_nonzero(both) < 10:
+            continue
+        rms = float(np.sqrt(np.mean((np.interp(t[both], res.t, fm) - f[both]) ** 2)))
+        if rms < best_rms:
+            best, best_rms = cand, rms
+    return best

@@ -46,6 +46,7 @@ from vscreen.identification.motor_fit import (
     fit_motor_friction,
     match_exciter_phase,
     model_speed,
+    resolve_turn,
 )
 from vscreen.model.filters import FilterSettings, double_integrate
 from vscreen.model.kinematics import point_acceleration
@@ -126,6 +127,57 @@ def sensor_frame(ax, az, c, s, g: float):
     return ax * c - (az + g) * s, ax * s + (az + g) * c - g
 
 
+def passage_speeds(t, f, ok, disp, t_off: float, fs: float) -> dict[str, float]:
+    """Exciter speed [Hz] at the x and z resonance passages of the run-down.
+
+    ``disp``: each sensor's x and z displacements, alternating. The passage is
+    the largest normalised envelope of the sensors' mean x (z) in the 7 s after
+    switch-off; a signal without a clear passage (peak under 1.5 times its
+    nominal plateau) is left out.
+    """
+    out = {}
+    sel = (t > t_off) & (t < t_off + 7.0)
+    good = ok & (f > 0)
+    for k, dof in enumerate(("x", "z")):
+        mean = np.mean(disp[k::2], axis=0)
+        env = _normalised_envelope(t, mean, fs, t_off)
+        i = np.flatnonzero(sel)[int(np.argmax(env[sel]))]
+        if env[i] > 1.5 and good.any():
+            out[dof] = float(np.interp(t[i], t[good], f[good]))
+    return out
+
+
+def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelParams:
+    """``params`` with k_sx, k_sz scaled so that the model's x and z envelope peaks in
+    the run-down come at the measured exciter speeds: a start for a machine
+    unlike the parameter file's.
+
+    The model's replay goes through the same estimator (:func:`passage_speeds`),
+    so the estimator's lag in a sweeping run-down cancels to first order; a
+    mode's frequency goes with sqrt(k), hence the square of the speed ratio
+    (clipped to a factor 2.5 either way). Where the pitch passage dominates a
+    mean (a pitch mode above the x mode), the scale is the pitch's; the joint
+    fit then starts from there.
+    """
+    fs = params.fs
+    measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
+    res, _, disp = _simulated_run(params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors])
+    fm, okm = model_speed(params, res)[2:]
+    model = passage_speeds(res.t, fm, okm, disp, res.t_off, fs)
+    scale = {
+        dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5))
+        for dof in ("x", "z")
+        if dof in measured and dof in model
+    }
+    return with_fitted(
+        params,
+        {
+            "k_sx": fitted_value(params, "k_sx") * scale.get("x", 1.0),
+            "k_sz": fitted_value(params, "k_sz") * scale.get("z", 1.0),
+        },
+    )
+
+
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
     """Envelope relative to the nominal plateau (the 4.5 s before switch-off).
 
@@ -196,6 +248,8 @@ def fit_screen(
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
     positions = [(s[0], s[1]) for s in sensors]
     measured = [_normalised_envelope(t, d, fs, t_off)[sel] for s in sensors for d in s[2:4]]
+    t_on = mf.t_on if switch[0] is None else switch[0]
+    params = passage_start(params, t, f, ok, sensors, t_on, t_off)
 
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
@@ -212,12 +266,14 @@ def fit_screen(
     start = {k: fitted_value(params, k) for k in FITTED} | {"f_alpha_m": mf.f_alpha_m}
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
-    u, t_on = u0, mf.t_on if switch[0] is None else switch[0]
+    u = u0
     # the exciter phase at switch-off is matched with the model at hand; after
     # the first fit the model has changed, so match again and refit
     nfev = 0
-    for _ in range(2):
+    for k in range(2):
         t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
+        if switch[0] is None and k == 0:  # the phase fixes t_on only modulo a turn
+            t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
         ls = least_squares(
             residuals,
             u,

@@ -7,10 +7,11 @@ Per sensor (Sec. 3.2, 3.3; docs/formats.md):
    window: at rest the sensor reads gravity only, ``(sin mu, cos mu)`` g on its
    X/Y axes for the mount angle mu of the manifest; without a rest window, the
    manifest's zero_g_v or the nominal supply/2 (with a warning).
-2. Rotation by -mu to horizontal/vertical, gravity removed (the rest-window
-   mean, which is 1 g vertical by construction). The riddle's own small pitch
-   is neglected in this rotation (0.04 deg nominal; at most ~0.07 m/s^2 of
-   gravity leaking into x during the resonance passages).
+2. Rotation by -mu to the riddle's axes, gravity removed (the rest-window
+   mean, which is 1 g along h by construction). The sensors turn with the
+   riddle, so its pitch leaks -g sin(phi_s) into x (0.16 m/s^2 per degree, in
+   the resonance passages); ingest leaves it, and the identification's replay
+   measures the model the same way (``screen_fit.sensor_frame``).
 3. Eq. (8): low-pass 50 Hz, double integration with a 4 Hz high-pass
    (time-domain signals) and an 18 Hz high-pass (trajectory signals),
    zero-phase.

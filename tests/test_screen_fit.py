@@ -9,10 +9,11 @@ from pathlib import Path
 import h5py
 import pytest
 
-from vscreen.identification.screen_fit import fit_screen
+from vscreen.identification.screen_fit import fit_screen, fitted_value
 from vscreen.model.params import ModelParams
 from vscreen.model.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.twin import write_twin
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
 # the issue's tolerances; c_phi like the other dampings; f_phi (dry friction, the
@@ -105,3 +106,36 @@ def test_declared_switch_times_are_used(run1):
     assert fit.t_off == pytest.approx(run1["truth"][1], abs=5e-3)
     for name in ("k_sx", "k_sz"):
         assert fit.values[name] == pytest.approx(getattr(s, name), rel=TOL[name]), name
+
+
+@pytest.mark.slow
+def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
+    """A heavier riddle on a stiffer horizontal and softer vertical suspension, other
+    damping and friction (its x mode above its z and pitch modes, unlike Table 1's),
+    written by ``write_twin(params=...)`` with its machine in the manifest; identified
+    from Table 1's suspension: issue 12's tolerances, switch times within 5 ms (run3's
+    are not declared)."""
+    from vscreen.pipeline.identify import identify_screen
+
+    t1 = ModelParams()
+    truth = dc.replace(
+        t1,
+        screen=dc.replace(
+            t1.screen, m_s=140.0, I_s=19.0, k_sx=70000.0, k_sz=40000.0, c_xs=1100.0,
+            c_zs=600.0, c_phi=45.0, f_phi=2.0,
+        ),
+        motor=dc.replace(t1.motor, f_alpha_m=3.0),
+    )  # fmt: skip
+    write_twin(tmp_path / "raw", seed=7, params=truth)
+    store = tmp_path / "c.h5"
+    run_ingest(tmp_path / "raw", store)
+    res = identify_screen(store)  # the store's machine; Table 1's suspension as start
+    tol = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
+    tol |= {"f_phi": 0.15, "f_alpha_m": 0.02}
+    for name, rel in tol.items():
+        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+    with h5py.File(tmp_path / "raw" / "truth" / "truth.h5", "r") as h5:
+        for name, fit in res.runs.items():
+            g = h5[f"screen_runs/{name}"].attrs
+            assert fit.t_on == pytest.approx(g["t_on_s"], abs=5e-3), name
+            assert fit.t_off == pytest.approx(g["t_off_s"], abs=5e-3), name
