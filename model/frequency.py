@@ -178,9 +178,12 @@ def linear_model(params: ModelParams | None = None):
     displacements. From the same equations of motion the simulator integrates
     (:func:`_reduced_dynamics`): M_r q'' + C q' + K q = u.
     """
+    return _state_space(*_reduced_dynamics(params or ModelParams()))
+
+
+def _state_space(Mr, K, C):
     import control
 
-    Mr, K, C = _reduced_dynamics(params or ModelParams())
     Minv = np.linalg.inv(Mr)
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ C]])
     B = np.vstack([np.zeros((3, 3)), Minv])
@@ -216,23 +219,30 @@ class LinearMode(JsonRecord):
 def linear_modes(params: ModelParams | None = None) -> dict[str, LinearMode]:
     """Natural frequencies and damping ratios of the x, z and phi modes (``control.damp``).
 
-    Each complex pole pair is assigned to the coordinate with the largest
-    mass-weighted share of its eigenvector.
+    Each complex pole pair goes to one coordinate, by the largest total
+    mass-weighted share of the eigenvectors (an assignment, so no two modes
+    share a coordinate).
     """
     import control
+    from scipy.optimize import linear_sum_assignment
 
-    params = params or ModelParams()
-    sys = linear_model(params)
+    Mr, K, C = _reduced_dynamics(params or ModelParams())
+    sys = _state_space(Mr, K, C)
     wn, zeta, poles = control.damp(sys, doprint=False)
-    Mr, _, _ = _reduced_dynamics(params)
     vals, vecs = np.linalg.eig(sys.A)
+    upper = [k for k, p in enumerate(poles) if p.imag > 0]  # one of each conjugate pair
+    # mass-weighted share of each coordinate in each mode; one coordinate per mode
+    share = np.array(
+        [
+            np.abs(vecs[:3, int(np.argmin(np.abs(vals - poles[k])))]) ** 2 * np.diag(Mr)
+            for k in upper
+        ]
+    )
+    rows, cols = linear_sum_assignment(-share)
     out: dict[str, LinearMode] = {}
-    for w, z, p in zip(wn, zeta, poles, strict=True):
-        if p.imag <= 0:  # one of each conjugate pair
-            continue
-        v = vecs[:3, int(np.argmin(np.abs(vals - p)))]
-        share = np.abs(v) ** 2 * np.diag(Mr)
-        dof = ("x", "z", "phi")[int(np.argmax(share))]
+    for r, c in zip(rows, cols, strict=True):
+        w, z, p = wn[upper[r]], zeta[upper[r]], poles[upper[r]]
+        dof = ("x", "z", "phi")[c]
         out[dof] = LinearMode(
             dof=dof,
             natural_frequency_hz=float(w / (2 * math.pi)),
