@@ -28,6 +28,7 @@ __all__ = [
     "dotted_info",
     "field_info",
     "get_dotted",
+    "in_tables",
     "validate",
 ]
 
@@ -262,6 +263,14 @@ def get_dotted(params: ModelParams, key: str) -> float:
     for part in key.split("."):
         obj = getattr(obj, part)
     return obj
+
+
+def in_tables(tables: dict, key: str) -> bool:
+    """Whether nested tables (a parameter file's) give the dotted parameter ``key``."""
+    *path, name = key.split(".")
+    for part in path:
+        tables = tables.get(part, {})
+    return name in tables
 
 
 def dotted_info(key: str) -> dict:

@@ -233,9 +233,11 @@ def run_ingest(
         same = _existing_fingerprint(store, force) == fingerprint
         if same:
             records, screens = _process(manifest, None)
+            warnings = _warnings(manifest, records, screens)
         else:
             with write_store(store) as h5:
                 records, screens = _process(manifest, h5)
+                warnings = _warnings(manifest, records, screens)
                 h5.attrs.update(
                     kind="campaign",
                     campaign=manifest.name,
@@ -246,19 +248,18 @@ def run_ingest(
                     manifest_toml=manifest.text,
                     manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
                     inputs_json=json.dumps(inputs),
-                    warnings_json=json.dumps(_warnings(manifest, records, screens)),
+                    warnings_json=json.dumps(warnings),
                     fingerprint=fingerprint,
                     machine_toml=dumps(manifest.machine_params),
                     machine_given_json=json.dumps(manifest.machine),
                 )
-    warnings = tuple(_warnings(manifest, records, screens))
     return IngestResult(
         store=store,
         campaign=manifest.name,
         unchanged=same,
         runs=tuple(r.summary for r in screens),
         damper_tests=tuple(r.summary(manifest.root) for r in records),
-        warnings=warnings,
+        warnings=tuple(warnings),
         inputs=inputs,
         manifest=manifest,
         damper_records=records,

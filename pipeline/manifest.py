@@ -17,7 +17,14 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from vscreen.model.errors import VscreenError, quote
-from vscreen.model.params import MACHINE_KEYS, ModelParams, ParameterError, dotted_info, get_dotted
+from vscreen.model.params import (
+    MACHINE_KEYS,
+    ModelParams,
+    ParameterError,
+    dotted_info,
+    get_dotted,
+    in_tables,
+)
 from vscreen.model.sensors import SENSOR_MODELS
 from vscreen.pipeline.paramfile import params_from_dict
 
@@ -148,11 +155,7 @@ class Manifest:
             ]
         out = []
         for key in MACHINE_KEYS:
-            *tables, name = key.split(".")
-            given = self.machine
-            for t in tables:
-                given = given.get(t, {})
-            if name not in given:
+            if not in_tables(self.machine, key):
                 value, unit = get_dotted(self.machine_params, key), dotted_info(key)["unit"]
                 out.append(f"machine.{key}: Table 1 default ({value:g} {unit}), not measured")
         return out

@@ -25,7 +25,7 @@ else:  # pragma: no cover
 from vscreen.identification.fitrecord import FitParameter
 from vscreen.identification.screen_fit import FITTED, fitted_unit, fitted_value
 from vscreen.model.boucwen import invariants
-from vscreen.model.params import MACHINE_KEYS, ModelParams, dotted_info, get_dotted
+from vscreen.model.params import MACHINE_KEYS, ModelParams, dotted_info, get_dotted, in_tables
 from vscreen.model.records import JsonRecord
 from vscreen.model.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
@@ -98,14 +98,13 @@ def _source(p: FitParameter) -> str:
     )
 
 
+_TABLE1_DEFAULT = "Table 1 default, not measured"
+
+
 def _machine_rows(machine: ModelParams, given: dict, truth: ModelParams | None) -> list[dict]:
     """The fixed parameters of the screen: from the manifest's [machine], or Table 1's."""
     paper, rows = ModelParams(), []
     for key in MACHINE_KEYS:
-        *tables, name = key.split(".")
-        g = given
-        for t in tables:
-            g = g.get(t, {})
         value, tv = get_dotted(machine, key), get_dotted(truth, key) if truth else None
         rows.append(
             {
@@ -116,7 +115,7 @@ def _machine_rows(machine: ModelParams, given: dict, truth: ModelParams | None) 
                 "paper": _fmt(get_dotted(paper, key)),
                 "truth": _fmt(tv),
                 "error": _err(value, tv),
-                "source": "manifest [machine]" if name in g else "Table 1 default, not measured",
+                "source": "manifest [machine]" if in_tables(given, key) else _TABLE1_DEFAULT,
             }
         )
     return rows
