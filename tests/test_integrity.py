@@ -24,10 +24,9 @@ import numpy as np
 import pytest
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
-import tomli_w
+    pass
 
 from vscreen.model.errors import ResourceError, SimulationError, VscreenError
 from vscreen.model.simulator import Scenario, simulate
@@ -85,35 +84,11 @@ def _set_value(text: str, row: int, value: str, column: int = 0) -> str:
     return LOGGER_ROW.sub(sub, text)
 
 
-def _twin1(tmp_path: Path, edit=None, calibrated: bool = False) -> Path:
-    """The twin's first screen run alone (fast), its manifest edited as a dict."""
-    root = tmp_path / "twin1"
-    shutil.copytree(TWIN, root, ignore=shutil.ignore_patterns("damper", "run2*", "run3*"))
-    m = root / "campaign.toml"
-    data = tomllib.loads(m.read_text())
-    data["screen_run"] = data["screen_run"][:1]
-    data.pop("damper_test", None)
-    if calibrated:  # the twin's true calibration, as a lab's flip test would give it
-        truth = tomllib.loads((root / "truth" / "truth.toml").read_text())["sensors"]
-        for s in data["accelerometer"]:
-            t = truth[s["id"]]
-            s.update(
-                calibration="calibrated",
-                sensitivity_v_per_g=t["sensitivity_v_per_g"],
-                zero_g_v=[t["zero_g_x_v"], t["zero_g_y_v"]],
-            )
-    shutil.rmtree(root / "truth")
-    if edit:
-        edit(data)
-    m.write_text(tomli_w.dumps(data))
-    return root
-
-
 # -- 1. every raw file and the manifest are fingerprinted ----------------------------
 
 
-def test_edited_screen_file_is_ingested_again(tmp_path):
-    root = _twin1(tmp_path)
+def test_edited_screen_file_is_ingested_again(tmp_path, twin1):
+    root = twin1(tmp_path)
     store = tmp_path / "c.h5"
     first = run_ingest(root, store)
     assert set(first.inputs) == {"campaign.toml", "screen/run1.csv.gz"}
@@ -322,8 +297,8 @@ def test_a_header_rate_that_disagrees_with_the_interval_is_refused(tmp_path):
         (lambda s: s.update(zero_g_v=[1.5, 1.5, 1.5]), "zero_g_v: expected one level or"),
     ],
 )
-def test_nonsense_sensor_calibration_is_refused(tmp_path, edit, message):
-    root = _twin1(tmp_path, lambda d: edit(d["accelerometer"][0]))
+def test_nonsense_sensor_calibration_is_refused(tmp_path, edit, message, twin1):
+    root = twin1(tmp_path, lambda d: edit(d["accelerometer"][0]))
     with pytest.raises(ManifestError, match=r"accelerometer\[0\]\." + message):
         run_ingest(root, tmp_path / "c.h5")
 
@@ -454,8 +429,8 @@ def test_a_store_missing_an_attribute_is_one_error(tmp_path):
 # -- 9. sensor mounting --------------------------------------------------------------------
 
 
-def test_a_wrong_mount_angle_is_found(tmp_path):
-    root = _twin1(tmp_path, lambda d: d["accelerometer"][1].update(mount_angle_deg=-18.0))
+def test_a_wrong_mount_angle_is_found(tmp_path, twin1):
+    root = twin1(tmp_path, lambda d: d["accelerometer"][1].update(mount_angle_deg=-18.0))
     with pytest.raises(ManifestError) as err:
         run_ingest(root, tmp_path / "c.h5")
     msg = str(err.value)
@@ -465,7 +440,7 @@ def test_a_wrong_mount_angle_is_found(tmp_path):
 
 
 @pytest.mark.parametrize("what", ["swap", "sign"])
-def test_swapped_or_reversed_axes_are_found(tmp_path, what):
+def test_swapped_or_reversed_axes_are_found(tmp_path, what, twin1):
     def edit(d):
         s = d["accelerometer"][2]
         if what == "swap":
@@ -474,23 +449,23 @@ def test_swapped_or_reversed_axes_are_found(tmp_path, what):
             s["sign_y"] = -1
 
     with pytest.raises(ManifestError, match=r"accelerometer\[2\]: .*'S3' .*mirror image"):
-        run_ingest(_twin1(tmp_path, edit), tmp_path / "c.h5")
+        run_ingest(twin1(tmp_path, edit), tmp_path / "c.h5")
 
 
-def test_the_right_mounting_passes_and_is_recorded(tmp_path):
-    res = run_ingest(_twin1(tmp_path, calibrated=True), tmp_path / "c.h5")
+def test_the_right_mounting_passes_and_is_recorded(tmp_path, twin1):
+    res = run_ingest(twin1(tmp_path, calibrated=True), tmp_path / "c.h5")
     dev = res.runs[0].mounting_deviation_deg
     assert set(dev) == {"S1", "S2", "S3", "S4"}
     assert max(abs(v) for v in dev.values()) < 1.0
 
 
-def test_all_sensors_turned_the_same_way_are_found_by_calibrated_gravity(tmp_path):
+def test_all_sensors_turned_the_same_way_are_found_by_calibrated_gravity(tmp_path, twin1):
     def flip(d):
         for s in d["accelerometer"]:
             s["mount_angle_deg"] = -18.0
 
     with pytest.raises(ManifestError, match=r"gravity at rest puts sensor 'S1' at 18\.\d deg"):
-        run_ingest(_twin1(tmp_path, flip, calibrated=True), tmp_path / "c.h5")
+        run_ingest(twin1(tmp_path, flip, calibrated=True), tmp_path / "c.h5")
 
 
 # -- listed messages: one line naming file, line or key ----------------------------------
@@ -600,15 +575,15 @@ def test_a_non_utf8_manifest(tmp_path):
         (lambda d: d["accelerometer"][0].update(id=""), r"accelerometer\[0\].id: empty"),
     ],
 )
-def test_screen_campaign_messages(tmp_path, edit, message):
+def test_screen_campaign_messages(tmp_path, edit, message, twin1):
     with pytest.raises(ManifestError, match=message) as err:
-        run_ingest(_twin1(tmp_path, edit), tmp_path / "c.h5")
+        run_ingest(twin1(tmp_path, edit), tmp_path / "c.h5")
     assert "\n" not in str(err.value)
 
 
 @pytest.mark.parametrize("damage", ["truncate", "crc"])
-def test_a_damaged_gzip_file_names_the_file(tmp_path, damage):
-    root = _twin1(tmp_path)
+def test_a_damaged_gzip_file_names_the_file(tmp_path, damage, twin1):
+    root = twin1(tmp_path)
     f = root / "screen" / "run1.csv.gz"
     data = bytearray(f.read_bytes())
     if damage == "truncate":
@@ -681,36 +656,21 @@ def _mutate(data: bytes, op: str, pos: float, junk: bytes) -> bytes:
     return b"\n".join(out)
 
 
-@pytest.fixture(scope="module")
-def fuzz_base(tmp_path_factory):
-    base = tmp_path_factory.mktemp("fuzz")
-    root = _mts(base)
-    store = base / "good.h5"
+def _good_store(root: Path) -> tuple[Path, Path]:
+    """A campaign folder and the store of its clean ingest, beside it."""
+    store = root.parent / "good.h5"
     run_ingest(root, store)
     return root, store
 
 
-@settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-    derandomize=True,
-)
-@given(
-    target=st.sampled_from(["campaign.toml", "raw/ME2mm5Hz.txt"]),
-    op=st.sampled_from(["cut", "insert", "flip", "swap"]),
-    pos=st.floats(0.0, 1.0),
-    junk=st.binary(min_size=1, max_size=40),
-)
-def test_fuzzed_campaigns_fail_cleanly_or_ingest(
-    fuzz_base, tmp_path_factory, target, op, pos, junk
-):
-    src_root, good_store = fuzz_base
-    work = tmp_path_factory.mktemp("case")
-    root = work / "mts"
+def _ingest_mutated(good: tuple[Path, Path], work: Path, mutate) -> None:
+    """Ingest a copy of ``good``'s campaign, ``mutate(root)`` applied, over a copy of its
+    store: success records its warnings, failure is one line and leaves the store as it
+    was; no temporary file stays either way."""
+    src_root, good_store = good
+    root = work / src_root.name
     shutil.copytree(src_root, root)
-    f = root / target
-    f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+    mutate(root)
     store = work / "c.h5"
     shutil.copy(good_store, store)
     before = store.read_bytes()
@@ -726,49 +686,60 @@ def test_fuzzed_campaigns_fail_cleanly_or_ingest(
     assert not list(work.glob(".c.h5.*tmp"))
 
 
+def _fuzz(examples: int):
+    return settings(
+        max_examples=examples,
+        deadline=None,
+        suppress_health_check=[HealthCheck.function_scoped_fixture],
+        derandomize=True,
+    )
+
+
+_MUTATION = {
+    "op": st.sampled_from(["cut", "insert", "flip", "swap"]),
+    "pos": st.floats(0.0, 1.0),
+    "junk": st.binary(min_size=1, max_size=40),
+}
+
+
 @pytest.fixture(scope="module")
-def fuzz_screen(tmp_path_factory):
-    base = tmp_path_factory.mktemp("fuzz-screen")
-    root = _twin1(base)
-    store = base / "good.h5"
-    run_ingest(root, store)
-    return root, store
+def fuzz_base(tmp_path_factory):
+    return _good_store(_mts(tmp_path_factory.mktemp("fuzz")))
+
+
+@_fuzz(40)
+@given(target=st.sampled_from(["campaign.toml", "raw/ME2mm5Hz.txt"]), **_MUTATION)
+def test_fuzzed_campaigns_fail_cleanly_or_ingest(
+    fuzz_base, tmp_path_factory, target, op, pos, junk
+):
+    def mutate(root):
+        f = root / target
+        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+
+    _ingest_mutated(fuzz_base, tmp_path_factory.mktemp("case"), mutate)
+
+
+@pytest.fixture(scope="module")
+def fuzz_screen(tmp_path_factory, twin1):
+    return _good_store(twin1(tmp_path_factory.mktemp("fuzz-screen")))
 
 
 @pytest.mark.slow
-@settings(
-    max_examples=12,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-    derandomize=True,
-)
-@given(
-    op=st.sampled_from(["cut", "insert", "flip", "swap"]),
-    pos=st.floats(0.0, 1.0),
-    junk=st.binary(min_size=1, max_size=40),
-    packed=st.booleans(),
-)
+@_fuzz(12)
+@given(packed=st.booleans(), **_MUTATION)
 def test_fuzzed_screen_runs_fail_cleanly_or_ingest(
     fuzz_screen, tmp_path_factory, op, pos, junk, packed
-):  # noqa: E501
+):
     """Mutations of the logger export itself (its text), or of its gzip bytes."""
-    src_root, good_store = fuzz_screen
-    work = tmp_path_factory.mktemp("case")
-    root = work / "twin1"
-    shutil.copytree(src_root, root)
-    f = root / "screen" / "run1.csv.gz"
-    if packed:
-        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
-    else:
-        f.write_bytes(gzip.compress(_mutate(gzip.decompress(f.read_bytes()), op, pos, junk)))
-    store = work / "c.h5"
-    shutil.copy(good_store, store)
-    before = store.read_bytes()
-    try:
-        run_ingest(root, store)
-    except (VscreenError, OSError) as exc:
-        assert "\n" not in str(exc).strip(), str(exc)
-        assert store.read_bytes() == before
+
+    def mutate(root):
+        f = root / "screen" / "run1.csv.gz"
+        if packed:
+            f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+        else:
+            f.write_bytes(gzip.compress(_mutate(gzip.decompress(f.read_bytes()), op, pos, junk)))
+
+    _ingest_mutated(fuzz_screen, tmp_path_factory.mktemp("case"), mutate)
 
 
 def test_fuzzed_campaigns_through_the_cli_print_one_line(tmp_path):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import shutil
 import sys
 from pathlib import Path
 
@@ -13,10 +12,9 @@ import h5py
 import pytest
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
-import tomli_w
+    pass
 
 from vscreen.model.params import MACHINE_KEYS, ModelParams
 from vscreen.pipeline.h5store import store_machine
@@ -26,20 +24,6 @@ from vscreen.pipeline.twin import write_twin
 from vscreen.pipeline.validate import validation_params
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
-
-
-def _twin1(tmp_path: Path, edit=None) -> Path:
-    """The twin's first screen run alone, its manifest edited as a dict."""
-    root = tmp_path / "twin1"
-    shutil.copytree(TWIN, root, ignore=shutil.ignore_patterns("damper", "run2*", "run3*", "truth"))
-    m = root / "campaign.toml"
-    data = tomllib.loads(m.read_text())
-    data["screen_run"] = data["screen_run"][:1]
-    data.pop("damper_test")
-    if edit:
-        edit(data)
-    m.write_text(tomli_w.dumps(data))
-    return root
 
 
 def test_the_twin_describes_its_machine(tmp_path):
@@ -52,8 +36,8 @@ def test_the_twin_describes_its_machine(tmp_path):
     assert m2.machine["screen"]["m_s"] == 180.0 and m2.machine_params.screen.m_s == 180.0
 
 
-def test_a_screen_campaign_without_a_machine_gets_one_warning(tmp_path):
-    root = _twin1(tmp_path, lambda d: d.pop("machine"))
+def test_a_screen_campaign_without_a_machine_gets_one_warning(tmp_path, twin1):
+    root = twin1(tmp_path, lambda d: d.pop("machine"))
     res = run_ingest(root, tmp_path / "c.h5")
     hits = [w for w in res.warnings if "no [machine] description" in w]
     assert len(hits) == 1 and not any(w.startswith("machine.") for w in res.warnings)
@@ -62,11 +46,11 @@ def test_a_screen_campaign_without_a_machine_gets_one_warning(tmp_path):
     assert store_machine(tmp_path / "c.h5") == (ModelParams(), {})
 
 
-def test_each_key_not_given_is_named(tmp_path):
+def test_each_key_not_given_is_named(tmp_path, twin1):
     def partial(d):
         d["machine"] = {"screen": {"m_s": 150.0, "I_s": 20.0}}
 
-    res = run_ingest(_twin1(tmp_path, partial), tmp_path / "c.h5")
+    res = run_ingest(twin1(tmp_path, partial), tmp_path / "c.h5")
     missing = [w for w in res.warnings if w.startswith("machine.")]
     assert len(missing) == len(MACHINE_KEYS) - 2
     assert "machine.screen.l_er: Table 1 default (0.011 m), not measured" in missing
@@ -75,9 +59,9 @@ def test_each_key_not_given_is_named(tmp_path):
     assert given == {"screen": {"m_s": 150.0, "I_s": 20.0}}
 
 
-def test_the_stages_use_the_stores_machine(tmp_path):
+def test_the_stages_use_the_stores_machine(tmp_path, twin1):
     res = run_ingest(
-        _twin1(tmp_path, lambda d: d["machine"]["screen"].update(m_s=150.0)), tmp_path / "c.h5"
+        twin1(tmp_path, lambda d: d["machine"]["screen"].update(m_s=150.0)), tmp_path / "c.h5"
     )
     params, _, _ = validation_params(res.store)
     assert params.screen.m_s == 150.0
@@ -85,8 +69,8 @@ def test_the_stages_use_the_stores_machine(tmp_path):
     assert validation_params(res.store, table1)[0].screen.m_s == table1.screen.m_s  # --params
 
 
-def test_a_machine_file(tmp_path):
-    root = _twin1(tmp_path, lambda d: d.pop("machine"))
+def test_a_machine_file(tmp_path, twin1):
+    root = twin1(tmp_path, lambda d: d.pop("machine"))
     (root / "screen.toml").write_text("[screen]\nm_s = 140.0\n")
     m = root / "campaign.toml"
     m.write_text('machine = "screen.toml"\n' + m.read_text())
@@ -108,9 +92,9 @@ def test_a_machine_file(tmp_path):
         (lambda d: d.update(machine="absent.toml"), "machine: 'absent.toml' does not exist"),
     ],
 )
-def test_bad_machine_descriptions(tmp_path, edit, message):
+def test_bad_machine_descriptions(tmp_path, edit, message, twin1):
     with pytest.raises(ManifestError, match=message):
-        load_manifest(_twin1(tmp_path, edit))
+        load_manifest(twin1(tmp_path, edit))
 
 
 def test_the_report_marks_table1_defaults():

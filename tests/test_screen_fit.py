@@ -54,6 +54,12 @@ def run1(tmp_path_factory):
     return data
 
 
+def _fit(start: ModelParams, run: dict, **options):
+    """fit_screen on one ingested twin run (the ``run1`` fixture's arrays)."""
+    args = (run["t"], run["ax"], run["az"], run["sensors"], tuple(run["summary"]["window_s"]))
+    return fit_screen(start, *args, **options)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("factor", [0.7, 1.3])
 def test_recovers_suspension_and_motor(run1, factor):
@@ -64,14 +70,7 @@ def test_recovers_suspension_and_motor(run1, factor):
         screen=dc.replace(s, **{k: factor * getattr(s, k) for k in FREE}),
         motor=dc.replace(true.motor, f_alpha_m=factor * true.motor.f_alpha_m),
     )
-    fit = fit_screen(
-        start,
-        run1["t"],
-        run1["ax"],
-        run1["az"],
-        run1["sensors"],
-        tuple(run1["summary"]["window_s"]),
-    )
+    fit = _fit(start, run1)
     truth = {
         **{k: getattr(s, k) for k in FREE},
         "f_alpha_m": true.motor.f_alpha_m,
@@ -93,15 +92,7 @@ def test_declared_switch_times_are_used(run1):
     s = true.screen
     start = dc.replace(true, screen=dc.replace(s, **{k: 1.3 * getattr(s, k) for k in FREE}))
     assert run1["declared"] == pytest.approx(run1["truth"], abs=1e-6)
-    fit = fit_screen(
-        start,
-        run1["t"],
-        run1["ax"],
-        run1["az"],
-        run1["sensors"],
-        tuple(run1["summary"]["window_s"]),
-        switch=run1["declared"],
-    )
+    fit = _fit(start, run1, switch=run1["declared"])
     assert fit.t_on == pytest.approx(run1["truth"][0], abs=5e-3)
     assert fit.t_off == pytest.approx(run1["truth"][1], abs=5e-3)
     for name in ("k_sx", "k_sz"):
