@@ -29,7 +29,7 @@ from vscreen.pipeline.rawio import (
     RawTable,
     check_clipping,
     read_raw,
-    repair_nan,
+    repair_bad_samples,
 )
 
 __all__ = [
@@ -215,10 +215,11 @@ def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, f
 
 
 def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
-    """Force [N] and displacement [m] of a record: NaN repaired, clipping and duplicates refused."""
-    fraw = repair_nan(_column(raw, test.force_channel, test), test.force_channel, raw, warnings)
-    xraw = repair_nan(
-        _column(raw, test.displacement_channel, test), test.displacement_channel, raw, warnings
+    """Force [N] and displacement [m] of a record: bad samples repaired, clipping and
+    duplicates refused."""
+    fraw, xraw = (
+        repair_bad_samples(_column(raw, name, test), name, raw, warnings)
+        for name in (test.force_channel, test.displacement_channel)
     )
     if test.force_channel == test.displacement_channel or np.array_equal(fraw, xraw):
         raise ManifestError(

@@ -39,7 +39,7 @@ __all__ = [
     "RawTable",
     "check_clipping",
     "read_raw",
-    "repair_nan",
+    "repair_bad_samples",
     "si_factor",
 ]
 
@@ -511,7 +511,7 @@ def gross_outliers(x: np.ndarray) -> np.ndarray:
     return finite & (np.abs(filled - local) > OUTLIER_SPREADS * spread)
 
 
-def repair_nan(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
+def repair_bad_samples(x: np.ndarray, name: str, raw: RawTable, warnings: list[str]) -> np.ndarray:
     """Repair a few isolated bad samples of channel ``name`` (with a warning); refuse many.
 
     Bad: NaN, infinite, or a gross outlier (:func:`gross_outliers`). Up to

@@ -50,7 +50,7 @@ from vscreen.model.records import JsonRecord
 from vscreen.model.sensors import G0
 from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
-from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_nan
+from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_bad_samples
 
 __all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
 
@@ -210,7 +210,7 @@ def _sensor_volts(raw, run, manifest, s: Accelerometer, used: set, warnings, tak
             )
         used.add(name)
         col = raw.columns.pop(name) if take else raw.columns[name]
-        v = repair_nan(col, name, raw, warnings)
+        v = repair_bad_samples(col, name, raw, warnings)
         check_clipping(v, name, raw)
         if v.min() < lo - 0.01 or v.max() > hi + 0.01:
             raise RawFormatError(
