@@ -277,14 +277,24 @@ def twin(
     ],
     seed: Annotated[int, typer.Option(help="Random seed: same seed, same bytes.")] = 0,
     params: ParamsOpt = None,
+    sensors: Annotated[
+        Path | None,
+        typer.Option(
+            "--sensors",
+            help="TOML sensor layout: [[accelerometer]] tables with id, model, "
+            "position_m and mount_angle_deg (default: Sec. 3.2's four sensors).",
+            dir_okay=False,
+        ),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Write a digital twin of the paper's campaign (raw files, manifest, truth)."""
-    from vscreen.pipeline.twin import write_twin
+    from vscreen.pipeline.twin import TWIN_SENSORS, load_layout, write_twin
 
     model = _model(params)
+    layout = load_layout(sensors) if sensors else TWIN_SENSORS
     with _progress("twin") as progress:
-        res = write_twin(out_dir, seed, model, progress=progress)
+        res = write_twin(out_dir, seed, model, progress=progress, layout=layout)
     if as_json:
         _emit_json(res.to_json())
         return

@@ -23,8 +23,9 @@ the exciter *speed profile* instead, which carries no phase:
    exciter's angle at switch-off (the unbalanced mass's weight brakes and
    drives it within each turn at low speed), so the model's switch-on time is
    shifted, by less than half a turn, until its acceleration vector turns in
-   phase with the measured one over the nominal phase
-   (:func:`match_exciter_phase`).
+   phase with the measured one early in the nominal phase
+   (:func:`match_exciter_phase`); a switch-on time the manifest declares is
+   used as it is (:func:`vscreen.identification.screen_fit.fit_screen`).
 """
 
 from __future__ import annotations
@@ -203,12 +204,15 @@ def match_exciter_phase(
     """Switch-on time [s] that puts the model's exciter in phase with the measurement.
 
     Compares the angle of the averaged acceleration vector, measured and
-    simulated, over the last 2 s of the nominal window (model and measurement
+    simulated, over the first 2 s of the nominal window (model and measurement
     share the lag between exciter and acceleration) and shifts ``t_on`` by the
     phase difference over the signed nominal angular speed. The result is
     within half an exciter turn of the input: only the phase is observable.
+    The first seconds, not the last: the model's phase there has integrated its
+    speed error over 3 s, not 20 (a 1 % error in f_alpha_m moves the match by
+    2-4 ms there, 5-10 ms at the end of a 20-s nominal phase).
     """
-    sel = (t > nominal[1] - 2.0) & (t < nominal[1])
+    sel = (t > nominal[0]) & (t < nominal[0] + 2.0)
     ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
     t_start = t_on
     for _ in range(iterations):

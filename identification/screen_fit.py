@@ -57,6 +57,7 @@ from vscreen.model.simulator import Scenario, simulate
 __all__ = [
     "FITTED",
     "ScreenFit",
+    "at_sensors",
     "combine_runs",
     "fit_screen",
     "fitted_unit",
@@ -70,6 +71,13 @@ motor's ``f_alpha_m``."""
 _GROUP = {"f_alpha_m": "motor"}  # the others are fields of ModelParams.screen
 BOUND_FACTOR = 3.0
 """Each fitted parameter is searched within [start / 3, start * 3]."""
+MAX_PASSES = 3
+"""Least-squares passes of :func:`fit_screen` at most (each from the last one's end)."""
+ROBUST_SCALE = 0.005
+"""Residual [plateau, half-Hz] beyond which the fit's soft-L1 loss grows linearly:
+a material impact on the deck rings for 10 ms and, double-integrated, lifts a
+displacement envelope by up to 30 % for 0.1 s; with squares, one such spike near
+a resonance peak moves c_xs by 10-20 %. Noise and model error stay below it."""
 
 
 def fitted_value(params: ModelParams, name: str) -> float:
@@ -90,6 +98,14 @@ def with_fitted(params: ModelParams, values: dict[str, float]) -> ModelParams:
     return dc.replace(
         params, **{g: dc.replace(getattr(params, g), **kv) for g, kv in groups.items()}
     )
+
+
+def at_sensors(params: ModelParams, sensors) -> ModelParams:
+    """``params`` with the averaged location (l_a, h_a) at the mean of the sensors'
+    positions ``[(l, h, ...), ...]`` [m], where the averaged accelerations that give
+    the exciter's speed and phase are measured (Table 1's is its own sensors')."""
+    pos = np.array([s[:2] for s in sensors], float)
+    return dc.replace(params, l_a=float(pos[:, 0].mean()), h_a=float(pos[:, 1].mean()))
 
 
 def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float, positions):
@@ -236,10 +252,11 @@ def fit_screen(
         Start and end [s] of the nominal phase.
     switch
         Motor switch-on and switch-off times [s] the campaign declares (None:
-        estimated from the speed). A declared switch-on time also settles the
-        exciter's phase to the turn: the phase match only moves it by less than
-        half a turn, which the speed alone cannot (one turn is ~50 ms).
+        estimated from the speed). A declared switch-on time is replayed as it
+        is; an estimated one is matched to the measured exciter phase and its
+        turn resolved (one turn is ~50 ms, which the speed alone cannot tell).
     """
+    params = at_sensors(params, sensors)
     fs = params.fs
     f, ok = exciter_speed(ax, az, fs)
     mf = fit_motor_friction(params, t, f, ok, nominal)
@@ -267,31 +284,51 @@ def fit_screen(
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
     u = u0
-    # the exciter phase at switch-off is matched with the model at hand; after
-    # the first fit the model has changed, so match again and refit
-    nfev = 0
-    for k in range(2):
-        t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
-        if switch[0] is None and k == 0:  # the phase fixes t_on only modulo a turn
-            t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
-        ls = least_squares(
+    # The exciter phase at switch-off is matched with the model at hand; after
+    # the first fit the model has changed, so match again and refit. A declared
+    # switch-on time is the logger's: replayed as it is (the phase match is only
+    # as good as the model, a few ms off from a start 30 % off). The fit is
+    # restarted until it stops improving: from 30 % off, a first pass can stall
+    # in the damping valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh
+    # trust region leaves it.
+    nfev, cost = 0, math.inf
+    for k in range(MAX_PASSES):
+        if switch[0] is None and k < 2:
+            t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
+            if k == 0:  # the phase fixes t_on only modulo a turn
+                t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
+        trial = least_squares(
             residuals,
             u,
             bounds=bounds,
             args=(t_on,),
+            # central differences: the damping parameters trade along a curved,
+            # narrow valley where one-sided ones stall the trust region 10-30 %
+            # short of the minimum (screen A, benchmarks/screens)
+            jac="3-point",
             diff_step=1e-3,
+            loss="soft_l1",
+            f_scale=ROBUST_SCALE,
             xtol=1e-8,
             ftol=1e-8,
             max_nfev=100,
         )
-        u, nfev = ls.x, nfev + ls.nfev
+        nfev += trial.nfev
+        improved = trial.cost < cost * (1 - 1e-3)
+        if trial.cost < cost:
+            ls, u, cost, best_t_on = trial, trial.x, trial.cost, t_on
+        if k >= 1 and not improved:
+            break
+    t_on = best_t_on
     vals = np.exp(ls.x)
     # envelopes smoothed over 50 ms and speed estimates are correlated over
     # about that: count 20 independent samples per second, and the 2 x n
     # sensor channels as three (the riddle's rigid-body degrees of freedom)
     k = len(FITTED)
     n_eff = max((np.count_nonzero(sel) * 3 + np.count_nonzero(spd)) / fs * 20.0, k + 1)
-    s2 = float(np.sum(ls.fun**2)) / (n_eff - k)
+    # weights of the soft-L1 loss (those of ls.jac): a spike's residuals count less
+    w = (1.0 + (ls.fun / ROBUST_SCALE) ** 2) ** -0.5
+    s2 = float(np.sum(w * ls.fun**2)) / (n_eff - k)
     _, se, corr = covariance(ls.jac / vals, s2, ls.fun.size, n_eff)
     lower, upper = np.exp(bounds[0]), np.exp(bounds[1])
     fitted, warnings = fit_parameters(

@@ -26,7 +26,13 @@ from vscreen.identification.bw_fit import (
     fit_bouc_wen,
 )
 from vscreen.identification.fitrecord import FitParameter, nrmse
-from vscreen.identification.screen_fit import ScreenFit, combine_runs, fit_screen, with_fitted
+from vscreen.identification.screen_fit import (
+    ScreenFit,
+    at_sensors,
+    combine_runs,
+    fit_screen,
+    with_fitted,
+)
 from vscreen.model.frequency import LinearMode, linear_modes
 from vscreen.model.params import ModelParams
 from vscreen.model.records import JsonRecord
@@ -289,7 +295,8 @@ def identify_screen(
     fits = _fit_runs(store, params, runs_data, progress)
     warnings = [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
     combined, cw = combine_runs(fits)
-    identified = with_fitted(params, {k: p.value for k, p in combined.items()})
+    sensors = next(iter(runs_data.values()))[3]
+    identified = with_fitted(at_sensors(params, sensors), {k: p.value for k, p in combined.items()})
     result = ScreenIdentification(
         store=store,
         runs={h5_name(n): f for n, f in fits.items()},

@@ -35,6 +35,7 @@ __all__ = [
     "Manifest",
     "ManifestError",
     "ScreenRun",
+    "accelerometer_table",
     "load_manifest",
 ]
 
@@ -313,7 +314,8 @@ def _known(t: dict, known: set, where: str) -> None:
             raise ManifestError(f"{where}{key}: unknown key (known: {', '.join(sorted(known))})")
 
 
-def _accelerometer(t: dict, k: int, where0: str) -> Accelerometer:
+def accelerometer_table(t: dict, k: int, where0: str) -> Accelerometer:
+    """One ``[[accelerometer]]`` table, checked; errors start with ``where0``."""
     where = f"{where0}accelerometer[{k}]."
     _known(
         t,
@@ -527,7 +529,7 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         _damper_test(t, k, root, where) for k, t in enumerate(_array(data, "damper_test", where))
     )
     sensors = tuple(
-        _accelerometer(t, k, where) for k, t in enumerate(_array(data, "accelerometer", where))
+        accelerometer_table(t, k, where) for k, t in enumerate(_array(data, "accelerometer", where))
     )
     runs = tuple(
         _screen_run(t, k, root, where) for k, t in enumerate(_array(data, "screen_run", where))

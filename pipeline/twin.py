@@ -23,14 +23,21 @@ import dataclasses as dc
 import gzip
 import io
 import math
+import sys
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 import numpy as np
 import tomli_w
 from scipy.signal import butter, lfilter, lfilter_zi
 
+from vscreen.identification.screen_fit import at_sensors
 from vscreen.model.boucwen import bw_response
 from vscreen.model.kinematics import point_position
 from vscreen.model.params import MACHINE_KEYS, ModelParams, get_dotted
@@ -39,16 +46,31 @@ from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
 from vscreen.pipeline.h5store import write_dataset, write_store
 
-__all__ = ["TwinResult", "write_twin"]
+__all__ = ["SensorPlacement", "TwinResult", "load_layout", "write_twin"]
 
-# Sensor positions (l, h) [m] of Sec. 3.2; the extreme ones are the +-16 g parts.
+
+@dataclass(frozen=True)
+class SensorPlacement:
+    """Where the twin bolts an accelerometer to the riddle."""
+
+    id: str
+    model: str
+    """ADXL325 or ADXL326."""
+    position_m: tuple[float, float]
+    """(l, h) on the riddle [m]."""
+    mount_angle_deg: float
+    """Declared angle of the X axis from the riddle's l axis [deg]; the true one
+    differs by a drawn 0.3 deg (rms)."""
+
+
+# Sensor positions (l, h) [m] of Sec. 3.2, mounted on the side wall at 18 deg;
+# the extreme ones are the +-16 g parts.
 TWIN_SENSORS = (
-    ("S1", "ADXL326", (-0.501, 0.304)),
-    ("S2", "ADXL325", (-0.191, 0.185)),
-    ("S3", "ADXL325", (0.339, 0.015)),
-    ("S4", "ADXL326", (0.559, -0.035)),
+    SensorPlacement("S1", "ADXL326", (-0.501, 0.304), 18.0),
+    SensorPlacement("S2", "ADXL325", (-0.191, 0.185), 18.0),
+    SensorPlacement("S3", "ADXL325", (0.339, 0.015), 18.0),
+    SensorPlacement("S4", "ADXL326", (0.559, -0.035), 18.0),
 )
-MOUNT_DEG = 18.0
 SUPPLY_V = 3.0
 ADC_RANGE = (0.0, 3.3)
 ADC_BITS = 16
@@ -240,7 +262,7 @@ def _manifest(sensors, runs, params: ModelParams) -> str:
                 "supply_v": SUPPLY_V,
                 "calibration": "nominal",
                 "position_m": [float(v) for v in s["position_m"]],
-                "mount_angle_deg": MOUNT_DEG,
+                "mount_angle_deg": s["declared_mount_deg"],
                 "channel_x": f"CHANNEL{2 * k}",
                 "channel_y": f"CHANNEL{2 * k + 1}",
             }
@@ -302,27 +324,72 @@ def _truth_toml(seed: int, sensors, runs, params: ModelParams) -> str:
     return head + tomli_w.dumps(doc)
 
 
+def load_layout(path: str | Path) -> tuple[SensorPlacement, ...]:
+    """Read a sensor layout for the twin: ``[[accelerometer]]`` tables with ``id``,
+    ``model``, ``position_m = [l, h]`` and ``mount_angle_deg``, as in a manifest
+    (the channels are the twin's). Checked as a manifest's accelerometers are."""
+    from vscreen.pipeline.manifest import ManifestError, accelerometer_table
+
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ManifestError(f"{path}: cannot read the sensor layout ({exc})") from None
+    unknown = sorted(set(doc) - {"accelerometer"})
+    tables = doc.get("accelerometer")
+    if unknown or not isinstance(tables, list) or not tables:
+        raise ManifestError(
+            f"{path}: a sensor layout is one or more [[accelerometer]] tables"
+            + (f" (unknown: {', '.join(unknown)})" if unknown else "")
+        )
+    out = []
+    for k, t in enumerate(tables):
+        allowed = {"id", "model", "position_m", "mount_angle_deg"}
+        extra = sorted(set(t) - allowed) if isinstance(t, dict) else []
+        if not isinstance(t, dict) or extra:
+            raise ManifestError(
+                f"{path}: accelerometer[{k}]: a layout gives only {', '.join(sorted(allowed))}"
+            )
+        a = accelerometer_table(t | {"channel_x": "X", "channel_y": "Y"}, k, f"{path}: ")
+        out.append(SensorPlacement(a.id, a.model, a.position_m, a.mount_angle_deg))
+    if len({s.id for s in out}) < len(out):
+        raise ManifestError(f"{path}: two accelerometers have the same id")
+    if len(out) < 2:
+        raise ManifestError(f"{path}: the screen fit needs at least two accelerometers")
+    return tuple(out)
+
+
 def write_twin(
-    out_dir: str | Path, seed: int = 0, params: ModelParams | None = None, progress=None
+    out_dir: str | Path,
+    seed: int = 0,
+    params: ModelParams | None = None,
+    progress=None,
+    layout: tuple[SensorPlacement, ...] = TWIN_SENSORS,
 ) -> TwinResult:
-    """Write the twin campaign to ``out_dir`` (created; existing files replaced atomically)."""
+    """Write the twin campaign to ``out_dir`` (created; existing files replaced atomically).
+
+    ``layout``: the accelerometers' placement (Sec. 3.2's by default).
+    """
     params = params or ModelParams()
+    if layout != TWIN_SENSORS:  # the averaged location is this layout's (Table 1's is Sec. 3.2's)
+        params = at_sensors(params, [p.position_m for p in layout])
     out = Path(out_dir)
     rng = np.random.default_rng(seed)
     sensors = []
-    for sid, model, pos in TWIN_SENSORS:
-        m = SENSOR_MODELS[model]
+    for place in layout:
+        m = SENSOR_MODELS[place.model]
         sens = m.sensitivity_at(SUPPLY_V) * (1 + rng.normal(0, 0.03))
         sensors.append(
             {
-                "id": sid,
-                "model": model,
-                "position_m": pos,
+                "id": place.id,
+                "model": place.model,
+                "position_m": place.position_m,
                 "supply_v": SUPPLY_V,
                 "sensitivity_v_per_g": sens,
                 "zero_g_x_v": SUPPLY_V / 2 + rng.normal(0, 0.04),
                 "zero_g_y_v": SUPPLY_V / 2 + rng.normal(0, 0.04),
-                "mount_deg": MOUNT_DEG + rng.normal(0, 0.3),
+                "declared_mount_deg": place.mount_angle_deg,
+                "mount_deg": place.mount_angle_deg + rng.normal(0, 0.3),
                 "noise_v": m.noise_ug_per_rthz * 1e-6 * math.sqrt(FS_SIM / 2) * sens,
             }
         )

@@ -5,16 +5,10 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import sys
 from pathlib import Path
 
 import h5py
 import pytest
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover
-    pass
 
 from vscreen.model.params import MACHINE_KEYS, ModelParams
 from vscreen.pipeline.h5store import store_machine
@@ -104,3 +98,41 @@ def test_the_report_marks_table1_defaults():
     assert rows["screen.m_s"]["source"] == "manifest [machine]"
     assert rows["screen.I_s"]["source"] == "Table 1 default, not measured"
     assert set(rows) == set(MACHINE_KEYS)
+
+
+SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
+
+
+def test_a_sensor_layout_for_the_twin():
+    from vscreen.pipeline.twin import load_layout
+
+    layout = load_layout(SCREENS / "b_sensors.toml")
+    assert [s.id for s in layout] == ["A", "B", "C"]
+    assert layout[1].position_m == (0.20, -0.05) and layout[1].mount_angle_deg == 75.0
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[sensor]\nid = 'a'\n", "tables \\(unknown: sensor\\)"),
+        ("", "one or more"),
+        ("[[accelerometer]]\nid = 'a'\nmodel = 'ADXL325'\nposition_m = [0, 0]\n"
+         "mount_angle_deg = 0\nchannel_x = 'C0'\n", "a layout gives only id, model"),
+        ("[[accelerometer]]\nid = 'a'\nmodel = 'ADXL999'\nposition_m = [0, 0]\n"
+         "mount_angle_deg = 0\n", "accelerometer\\[0\\].model: unknown sensor model"),
+        ("[[accelerometer]]\nid = 'a'\nmodel = 'ADXL325'\nposition_m = [0]\n"
+         "mount_angle_deg = 0\n", "position_m: expected \\[l, h\\]"),
+        ("[[accelerometer]]\nid = 'a'\nmodel = 'ADXL325'\nposition_m = [0, 0]\n"
+         "mount_angle_deg = 0\n", "at least two accelerometers"),
+        (2 * "[[accelerometer]]\nid = 'a'\nmodel = 'ADXL325'\nposition_m = [0, 0]\n"
+         "mount_angle_deg = 0\n", "the same id"),
+        ("[[accelerometer]\n", "cannot read the sensor layout"),
+    ],
+)  # fmt: skip
+def test_bad_sensor_layouts(tmp_path, text, message):
+    from vscreen.pipeline.twin import load_layout
+
+    path = tmp_path / "layout.toml"
+    path.write_text(text)
+    with pytest.raises(ManifestError, match=message):
+        load_layout(path)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
+import math
+import subprocess
+import sys
 from pathlib import Path
 
 import h5py
@@ -13,7 +16,6 @@ from vscreen.identification.screen_fit import fit_screen, fitted_value
 from vscreen.model.params import ModelParams
 from vscreen.model.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.ingest import run_ingest
-from vscreen.pipeline.twin import write_twin
 
 TWIN = Path(__file__).resolve().parents[1] / "sample_data" / "twin"
 # the issue's tolerances; c_phi like the other dampings; f_phi (dry friction, the
@@ -99,34 +101,42 @@ def test_declared_switch_times_are_used(run1):
         assert fit.values[name] == pytest.approx(getattr(s, name), rel=TOL[name]), name
 
 
+SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
+
+
 @pytest.mark.slow
 def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
-    """A heavier riddle on a stiffer horizontal and softer vertical suspension, other
-    damping and friction (its x mode above its z and pitch modes, unlike Table 1's),
-    written by ``write_twin(params=...)`` with its machine in the manifest; identified
-    from Table 1's suspension: issue 12's tolerances, switch times within 5 ms (run3's
-    are not declared)."""
+    """Screen B of benchmarks/screens: a light riddle, soft horizontally, stiff
+    vertically (pitch mode above z), the exciter high; three sensors of its own
+    layout mounted at -20, 75 and 10 deg; a pitch passage of ~1 deg. Written by
+    ``vscreen twin --params --sensors`` (its machine in the manifest), identified
+    from Table 1's suspension: issue 12's tolerances, switch times within 5 ms
+    (run3's are not declared)."""
     from vscreen.pipeline.identify import identify_screen
+    from vscreen.pipeline.paramfile import load_params
 
-    t1 = ModelParams()
-    truth = dc.replace(
-        t1,
-        screen=dc.replace(
-            t1.screen, m_s=140.0, I_s=19.0, k_sx=70000.0, k_sz=40000.0, c_xs=1100.0,
-            c_zs=600.0, c_phi=45.0, f_phi=2.0,
-        ),
-        motor=dc.replace(t1.motor, f_alpha_m=3.0),
+    raw = tmp_path / "raw"
+    proc = subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", "twin", str(raw), "--seed", "5",
+         "--params", str(SCREENS / "b.toml"), "--sensors", str(SCREENS / "b_sensors.toml")],
+        capture_output=True, text=True, timeout=600,
     )  # fmt: skip
-    write_twin(tmp_path / "raw", seed=7, params=truth)
+    assert proc.returncode == 0, proc.stderr
+    truth = load_params(SCREENS / "b.toml")
     store = tmp_path / "c.h5"
-    run_ingest(tmp_path / "raw", store)
+    ingested = run_ingest(raw, store)
+    # angled sensors, turning with the riddle: no mounting or gravity complaint
+    assert not [w for w in ingested.warnings if "mount" in w or "gravity" in w]
+    with h5py.File(raw / "truth" / "truth.h5", "r") as h5:
+        g = h5["screen_runs/run1"]
+        passage = g["phi_s"][...][g["t"][...] > g.attrs["t_off_s"]]
+        assert abs(passage - g["phi_s"][0]).max() > math.radians(0.9)
+        times = {n: (r.attrs["t_on_s"], r.attrs["t_off_s"]) for n, r in h5["screen_runs"].items()}
     res = identify_screen(store)  # the store's machine; Table 1's suspension as start
     tol = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
     tol |= {"f_phi": 0.15, "f_alpha_m": 0.02}
     for name, rel in tol.items():
         assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
-    with h5py.File(tmp_path / "raw" / "truth" / "truth.h5", "r") as h5:
-        for name, fit in res.runs.items():
-            g = h5[f"screen_runs/{name}"].attrs
-            assert fit.t_on == pytest.approx(g["t_on_s"], abs=5e-3), name
-            assert fit.t_off == pytest.approx(g["t_off_s"], abs=5e-3), name
+    for name, fit in res.runs.items():
+        assert fit.t_on == pytest.approx(times[name][0], abs=5e-3), name
+        assert fit.t_off == pytest.approx(times[name][1], abs=5e-3), name
