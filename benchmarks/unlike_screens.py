@@ -5,8 +5,8 @@ true suspension; ``*_sensors.toml``: its own sensor layout, mounted at angles) i
 written as a twin campaign (``write_twin``, as ``vscreen twin --params --sensors``
 does), ingested, and identified from three starts: Table 1's suspension, and all
 seven fitted parameters at 0.7 and 1.3 times the truth. Prints each parameter's
-error beside issue 12's tolerance, the switch times' errors (run3's are not
-declared) and the pitch passage's amplitude.
+error beside issue 12's tolerance and its stated standard error, the switch
+times' worst error (run3's are not declared) and the pitch passage's amplitude.
 
 Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b ...]
 """
@@ -64,9 +64,8 @@ def main() -> None:
                 t0 = time.perf_counter()
                 res = identify_screen(store, start)
                 dt = time.perf_counter() - t0
-                errs = [
-                    100 * (res.parameters[k].value / fitted_value(truth, k) - 1) for k in FITTED
-                ]
+                got = {k: p.value for k, p in res.parameters.items()}
+                errs = [100 * (got[k] / fitted_value(truth, k) - 1) for k in FITTED]
                 worst = max(
                     1e3 * max(abs(f.t_on - times[n][0]), abs(f.t_off - times[n][1]))
                     for n, f in res.runs.items()
@@ -74,6 +73,8 @@ def main() -> None:
                 flags = ["*" if abs(e) > TOL[k] else " " for e, k in zip(errs, FITTED, strict=True)]
                 cells = "".join(f"{e:+10.2f}{f}" for e, f in zip(errs, flags, strict=True))
                 print(f"{label:8s}{cells}{worst:12.2f}{dt:7.0f} s")
+                se = "".join(f"{100 * res.parameters[k].stderr / got[k]:10.2f} " for k in FITTED)
+                print(f"{'  se %':8s}{se}")
     print("\n* outside the tolerance")
 
 

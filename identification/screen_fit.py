@@ -204,6 +204,20 @@ def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) 
     return env / np.median(env[(t > t_off - 5.0) & (t < t_off - 0.5)])
 
 
+IMPACT_WINDOW_S = (0.25, 0.5)
+"""Envelope samples left out before and after an impulsive event [s]: the 4 Hz
+high-pass, run forwards and backwards on the double integral, spreads a 10-ms
+impact over about this."""
+
+
+def _clear_of(t: np.ndarray, events) -> np.ndarray:
+    """Mask of the times ``t`` [s] outside :data:`IMPACT_WINDOW_S` of every event."""
+    ok = np.ones(t.size, bool)
+    for e in events:
+        ok &= (t < e - IMPACT_WINDOW_S[0]) | (t > e + IMPACT_WINDOW_S[1])
+    return ok
+
+
 @dataclass(frozen=True, kw_only=True)
 class ScreenFit(FitResult):
     """Motor friction, switch times and suspension parameters of one run.
@@ -218,6 +232,9 @@ class ScreenFit(FitResult):
     """Motor switch-off time [s]."""
     params: ModelParams
     """The model with the identified values."""
+    cost: float
+    """The minimised soft-L1 objective (:data:`ROBUST_SCALE`) [-]: what tells two
+    fits of one run apart."""
 
 
 def fit_screen(
@@ -228,6 +245,7 @@ def fit_screen(
     sensors,
     nominal: tuple[float, float],
     switch: tuple[float | None, float | None] = (None, None),
+    restart: bool = False,
 ) -> ScreenFit:
     """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
@@ -246,8 +264,10 @@ def fit_screen(
         Sample times [s] and averaged accelerations [m/s^2] (exciter speed and
         phase).
     sensors
-        ``[(l, h, x, z), ...]``: each sensor's position on the riddle [m] and
-        its displacements [m], Eq. (8) with a 4 Hz high-pass.
+        ``[(l, h, x, z[, events]), ...]``: each sensor's position on the riddle
+        [m], its displacements [m] (Eq. 8 with a 4 Hz high-pass) and, optionally,
+        the times [s] of impulsive events ingest found in it, whose
+        :data:`IMPACT_WINDOW_S` the envelope match leaves out.
     nominal
         Start and end [s] of the nominal phase.
     switch
@@ -255,6 +275,10 @@ def fit_screen(
         estimated from the speed). A declared switch-on time is replayed as it
         is; an estimated one is matched to the measured exciter phase and its
         turn resolved (one turn is ~50 ms, which the speed alone cannot tell).
+    restart
+        Start from ``params``'s values of :data:`FITTED` as they are (no
+        stiffness start from the passages, f_alpha_m not from the motor-only
+        fit): a refit from another run's result (:func:`refit_from`).
     """
     params = at_sensors(params, sensors)
     fs = params.fs
@@ -264,9 +288,17 @@ def fit_screen(
     sel = (t > t_off) & (t < t_off + 7.0)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
     positions = [(s[0], s[1]) for s in sensors]
-    measured = [_normalised_envelope(t, d, fs, t_off)[sel] for s in sensors for d in s[2:4]]
+    # a material impact, double-integrated, lifts its sensor's envelopes for a few
+    # tenths of a second (the high-pass runs both ways): those samples are left out
+    channels = [(d, s[4] if len(s) > 4 else ()) for s in sensors for d in s[2:4]]
+    keep = [_clear_of(t[sel], events) for _, events in channels]
+    measured = [
+        _normalised_envelope(t, d, fs, t_off)[sel][k]
+        for (d, _), k in zip(channels, keep, strict=True)
+    ]
     t_on = mf.t_on if switch[0] is None else switch[0]
-    params = passage_start(params, t, f, ok, sensors, t_on, t_off)
+    if not restart:
+        params = passage_start(params, t, f, ok, sensors, t_on, t_off)
 
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
@@ -274,13 +306,15 @@ def fit_screen(
     def residuals(u, t_on):
         res, f_sim, disp = _simulated_run(with_u(u), t_on, t_off, float(t[-1]), positions)
         parts = [
-            np.interp(t[sel], res.t, _normalised_envelope(res.t, d, fs, t_off)) - m
-            for d, m in zip(disp, measured, strict=True)
+            np.interp(t[sel][k], res.t, _normalised_envelope(res.t, d, fs, t_off)) - m
+            for d, m, k in zip(disp, measured, keep, strict=True)
         ]
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
-    start = {k: fitted_value(params, k) for k in FITTED} | {"f_alpha_m": mf.f_alpha_m}
+    start = {k: fitted_value(params, k) for k in FITTED}
+    if not restart:
+        start["f_alpha_m"] = mf.f_alpha_m
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
     u = u0
@@ -354,6 +388,7 @@ def fit_screen(
         t_on=t_on,
         t_off=t_off,
         params=with_u(ls.x),
+        cost=float(ls.cost),
     )
 
 

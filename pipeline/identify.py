@@ -10,6 +10,7 @@ current-dependent model. Results go to ``identification/damper`` in the store
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses as dc
 import json
 import math
 import os
@@ -201,8 +202,8 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
     """Each screen run's (time, averaged a_x, a_z, sensors, nominal window, declared
     motor switch times) from a store.
 
-    ``sensors`` is ``[(l, h, x, z), ...]`` as :func:`fit_screen` takes it; keys
-    are the runs' HDF5 names.
+    ``sensors`` is ``[(l, h, x, z, impulsive event times), ...]`` as
+    :func:`fit_screen` takes it; keys are the runs' HDF5 names.
     """
     runs = {}
     with open_campaign(store) as h5:
@@ -215,8 +216,14 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
                     f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at "
                     f"{fs:g} Hz (set fs in the parameter file)"
                 )
+            t = g["raw/time"][...]
             sensors = [
-                (*map(float, sg.attrs["position_m"]), sg["x"][...], sg["z"][...])
+                (
+                    *map(float, sg.attrs["position_m"]),
+                    sg["x"][...],
+                    sg["z"][...],
+                    t[0] + np.asarray(sg.attrs.get("impulsive_events_s", []), float),
+                )
                 for sg in g["sensors"].values()
             ]
             declared = tuple(
@@ -224,7 +231,7 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
                 for k in ("motor_on_s", "motor_off_s")
             )
             runs[name] = (
-                g["raw/time"][...],
+                t,
                 g["averaged/acc_x"][...],
                 g["averaged/acc_z"][...],
                 sensors,
@@ -234,26 +241,66 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
     return runs
 
 
+def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
+    """The combined values of every run's fit but ``name``'s."""
+    combined, _ = combine_runs({n: f for n, f in fits.items() if n != name})
+    return {k: p.value for k, p in combined.items()}
+
+
 def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> dict[str, ScreenFit]:
-    """Fit the runs in parallel on the local cores (they are independent)."""
-    fits = {}
-    workers = min(len(runs_data), os.cpu_count() or 1)
+    """Fit the runs in parallel on the local cores, then refit each from the others.
+
+    The damping parameters of one run can stall in a local minimum of its
+    envelope match (screen A of benchmarks/screens from 30 % below: c_xs -13 %
+    with a 2 % standard error, where the other runs found the truth). Runs of one
+    screen share its parameters, so with two runs or more each is refitted from
+    the combination of the others (:func:`combine_runs`) and the lower of the two
+    objectives kept; a refit that starts in its own minimum ends in a few steps.
+    """
+    names = list(runs_data)
+    rounds = 2 if len(names) > 1 else 1
+    workers = min(len(names), os.cpu_count() or 1)
+    done = 0
     if progress:
-        progress(0, len(runs_data))
+        progress(0, rounds * len(names))
+    fits: dict[str, ScreenFit] = {}
     with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(fit_screen, params, *data): name for name, data in runs_data.items()}
-        for k, fut in enumerate(cf.as_completed(futures)):
-            name = futures[fut]
-            try:
-                fits[name] = fut.result()
-            except ValueError as exc:
-                raise StoreError(
-                    f"{store}: run {h5_name(name)}: {exc} "
-                    "(needs start-up, nominal phase and run-down)"
-                ) from None
-            if progress:
-                progress(k + 1, len(runs_data))
-    return {name: fits[name] for name in runs_data}
+
+        def run_all(starts: dict[str, ModelParams], restart: bool) -> dict[str, ScreenFit]:
+            nonlocal done
+            futures = {
+                pool.submit(fit_screen, starts[n], *runs_data[n], restart=restart): n for n in names
+            }
+            out = {}
+            for fut in cf.as_completed(futures):
+                name = futures[fut]
+                try:
+                    out[name] = fut.result()
+                except ValueError as exc:
+                    raise StoreError(
+                        f"{store}: run {h5_name(name)}: {exc} "
+                        "(needs start-up, nominal phase and run-down)"
+                    ) from None
+                done += 1
+                if progress:
+                    progress(done, rounds * len(names))
+            return out
+
+        fits = run_all(dict.fromkeys(names, params), restart=False)
+        if rounds == 2:
+            starts = {n: with_fitted(params, _others(fits, n)) for n in names}
+            refits = run_all(starts, restart=True)
+            for n, refit in refits.items():
+                if refit.cost < fits[n].cost:
+                    gain = 1.0 - refit.cost / fits[n].cost
+                    note = (
+                        f"refitted from the other runs' values: objective {100 * gain:.1f} % "
+                        "lower (the first fit had stalled in a local minimum)"
+                    )
+                    fits[n] = dc.replace(
+                        refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ())
+                    )
+    return {name: fits[name] for name in names}
 
 
 def _write_screen(

@@ -140,7 +140,8 @@ def _screen_sink(h5: h5py.File, run_name: str):
             channel_x=s.channel_x,
             channel_y=s.channel_y,
             aa_filter_hz=s.aa_filter_hz or 0.0,
-            impulsive_events=item.spikes,
+            impulsive_events=item.spikes.size,
+            impulsive_events_s=item.spikes,
         )
         write_dataset(sgr, "acc_x", item.acc[0], "m/s^2", "horizontal, gravity removed")
         write_dataset(sgr, "acc_z", item.acc[1], "m/s^2", "vertical, gravity removed")

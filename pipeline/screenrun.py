@@ -67,7 +67,8 @@ class SensorSignals:
     acc: tuple[np.ndarray, np.ndarray] | None
     disp: tuple[np.ndarray, np.ndarray] | None
     """4 Hz high-pass displacements [m]; None once handed to a sink."""
-    spikes: int
+    spikes: np.ndarray
+    """Start times of impulsive events [s after the run's first sample]."""
 
 
 @dataclass(frozen=True)
@@ -110,9 +111,9 @@ class ScreenRecord:
     warnings: tuple[str, ...] = field(default=())
 
 
-def _count_spikes(ax: np.ndarray, az: np.ndarray, fs: float) -> int:
-    """Impulsive events: bursts far outside the 50 Hz band (robust 8 sigma on either
-    axis), counted once when closer than 20 ms."""
+def _spike_times(ax: np.ndarray, az: np.ndarray, fs: float) -> np.ndarray:
+    """Start times [s from the first sample] of impulsive events: bursts far outside
+    the 50 Hz band (robust 8 sigma on either axis), one per cluster closer than 20 ms."""
     hit = np.zeros(ax.size, bool)
     for a in (ax, az):
         resid = a - lowpass(a, fs, 50.0)
@@ -121,8 +122,9 @@ def _count_spikes(ax: np.ndarray, az: np.ndarray, fs: float) -> int:
             hit |= np.abs(resid) > 8 * mad
     hits = np.flatnonzero(hit)
     if hits.size == 0:
-        return 0
-    return int(1 + np.count_nonzero(np.diff(hits) > 0.02 * fs))
+        return np.zeros(0)
+    first = np.concatenate([[True], np.diff(hits) > 0.02 * fs])
+    return hits[first] / fs
 
 
 def _nominal_window(ax: np.ndarray, fs: float, run: ScreenRun) -> tuple[int, int, str]:
@@ -271,10 +273,10 @@ def _accelerations(chans, s: Accelerometer, zero, rest: slice | None, run, warni
 
 def _condition(ax, az, s: Accelerometer, fs: float, run, warnings):
     """Spikes counted, the board's RC filter undone in-band, Eq. (8) at 4 Hz (step 3)."""
-    spikes = _count_spikes(ax, az, fs)
-    if spikes:
+    spikes = _spike_times(ax, az, fs)
+    if spikes.size:
         warnings.append(
-            f"{run.name}: sensor {s.id}: {spikes} impulsive events above the "
+            f"{run.name}: sensor {s.id}: {spikes.size} impulsive events above the "
             "50 Hz band (material impacts?); attenuated by the 50 Hz low-pass"
         )
     if s.aa_filter_hz is not None:

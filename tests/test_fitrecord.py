@@ -165,6 +165,7 @@ def _run_fit(f_alpha_m_initial, at_bound=False):
         t_on=0.5,
         t_off=22.0,
         params=ModelParams(),
+        cost=0.1,
     )
 
 

@@ -9,6 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
 import h5py
 import pytest
 
@@ -86,19 +91,18 @@ def test_recovers_suspension_and_motor(run1, factor):
     assert ss.amplitude_z_mm == pytest.approx(run1["summary"]["amplitude_z_mm"], rel=0.03)
 
 
-@pytest.mark.slow
-def test_declared_switch_times_are_used(run1):
-    """The manifest's motor times reach the fit, to the exciter turn (issue 12): within
-    5 ms of the twin's truth, from a structure 30 % off."""
-    true = ModelParams()
-    s = true.screen
-    start = dc.replace(true, screen=dc.replace(s, **{k: 1.3 * getattr(s, k) for k in FREE}))
+def test_declared_switch_times_are_used(run1, monkeypatch):
+    """The manifest's motor times reach the fit and are replayed as they are (issue 12):
+    a phase match would move them by up to half a turn where the model is off. The
+    least squares are cut to one evaluation: what is checked is the plumbing."""
+    import vscreen.identification.screen_fit as sf
+
+    real = sf.least_squares
+    monkeypatch.setattr(sf, "least_squares", lambda *a, **kw: real(*a, **kw | {"max_nfev": 1}))
     assert run1["declared"] == pytest.approx(run1["truth"], abs=1e-6)
-    fit = _fit(start, run1, switch=run1["declared"])
-    assert fit.t_on == pytest.approx(run1["truth"][0], abs=5e-3)
-    assert fit.t_off == pytest.approx(run1["truth"][1], abs=5e-3)
-    for name in ("k_sx", "k_sz"):
-        assert fit.values[name] == pytest.approx(getattr(s, name), rel=TOL[name]), name
+    declared = (run1["declared"][0] + 0.004, run1["declared"][1] - 0.002)  # off the phase
+    fit = _fit(ModelParams(), run1, switch=declared)
+    assert (fit.t_on, fit.t_off) == declared
 
 
 SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
@@ -112,6 +116,8 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
     ``vscreen twin --params --sensors`` (its machine in the manifest), identified
     from Table 1's suspension: issue 12's tolerances, switch times within 5 ms
     (run3's are not declared)."""
+    import tomli_w
+
     from vscreen.pipeline.identify import identify_screen
     from vscreen.pipeline.paramfile import load_params
 
@@ -123,6 +129,11 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     truth = load_params(SCREENS / "b.toml")
+    # run1 (times declared) and run3 (not): one fit each, in parallel on two cores
+    doc = tomllib.loads((raw / "campaign.toml").read_text())
+    doc["screen_run"] = [r for r in doc["screen_run"] if r["name"] != "run2"]
+    (raw / "campaign.toml").write_text(tomli_w.dumps(doc))
+    (raw / "screen" / "run2.csv.gz").unlink()
     store = tmp_path / "c.h5"
     ingested = run_ingest(raw, store)
     # angled sensors, turning with the riddle: no mounting or gravity complaint

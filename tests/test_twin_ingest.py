@@ -76,7 +76,7 @@ def test_nominal_window_detected_without_motor_times(ingested):
 def test_circular_trajectory_and_impulses(ingested):
     for rec in ingested.screen_records:
         assert rec.summary.j_tl < 0.15  # the single exciter's circle
-        assert sum(sg.spikes for sg in rec.sensors) == 8  # the twin puts 2 per sensor
+        assert sum(sg.spikes.size for sg in rec.sensors) == 8  # the twin puts 2 per sensor
 
 
 def test_twin_damper_records(ingested):
