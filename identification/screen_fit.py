@@ -108,26 +108,48 @@ def at_sensors(params: ModelParams, sensors) -> ModelParams:
     return dc.replace(params, l_a=float(pos[:, 0].mean()), h_a=float(pos[:, 1].mean()))
 
 
-def _simulated_run(params: ModelParams, t_on: float, t_off: float, t_end: float, positions):
+REPLAY_SUBSTEPS = 2.0
+"""RK4 steps per sample in the fit's replays (2 kHz): the normalised envelopes stay
+within 2e-4 of 4 kHz ones (screens A, B), far under the fit's noise, at half the
+cost."""
+CONDITION_MARGIN_S = 3.0
+"""The replays are conditioned (Eq. 8) from this long before the nominal plateau
+that normalises the envelopes, and tapered in over the first two thirds of it:
+the 4 Hz high-pass's start transient has died out after 2 s, and the taper keeps
+the Hilbert transform's periodic wrap smooth (untapered, the jump at the start
+leaks 2.5e-3 into every envelope; tapered, 4e-5 from the whole-run replay)."""
+
+
+def _simulated_run(
+    params: ModelParams, t_on: float, t_off: float, t_end: float, positions, t_from: float = 0.0
+):
     """Replay a run with the model through the measurement's conditioning.
 
     Returns the simulation, the exciter speed [Hz] as :func:`exciter_speed`
-    estimates it, and for each (l, h) in ``positions`` the x and z
-    displacements [m] by Eq. (8) with a 4 Hz high-pass.
+    estimates it, the times [s] from ``t_from`` on and, for each (l, h) in
+    ``positions``, the x and z displacements [m] there by Eq. (8) with a 4 Hz
+    high-pass (conditioned from ``t_from``: the fit needs only the run-down).
     """
     res = simulate(params, Scenario.switched(t_on, t_off, t_end))
     f = model_speed(params, res)[2]
     fset = FilterSettings(highpass_hz=4.0)
+    i0 = int(np.searchsorted(res.t, t_from))
     phi = res.X[:, 2]
     q = (res.qdd[:, 0], res.qdd[:, 1], phi, res.X[:, 6], res.qdd[:, 2])
     c, s = np.cos(phi), np.sin(phi)
     g = params.screen.g
+    tw = res.t[i0:]
+    taper = 1.0
+    if i0 > 0:
+        ramp = np.clip((tw - tw[0]) / (2.0 / 3.0 * CONDITION_MARGIN_S), 0.0, 1.0)
+        taper = 0.5 - 0.5 * np.cos(np.pi * ramp)
     disp = []
     for l_j, h_j in positions:
         ax, az = point_acceleration(l_j, h_j, *q)
         for a in sensor_frame(ax, az, c, s, g):
-            disp.append(double_integrate(a - a[0], params.fs, fset)[2])
-    return res, f, disp
+            # the rest level (the first sample's) is what ingest removes
+            disp.append(double_integrate(a[i0:] - a[0], params.fs, fset)[2] * taper)
+    return res, f, tw, disp
 
 
 def sensor_frame(ax, az, c, s, g: float):
@@ -177,7 +199,7 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     """
     fs = params.fs
     measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
-    res, _, disp = _simulated_run(params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors])
+    res, _, _, disp = _simulated_run(params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors])
     fm, okm = model_speed(params, res)[2:]
     model = passage_speeds(res.t, fm, okm, disp, res.t_off, fs)
     scale = {
@@ -194,6 +216,11 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     )
 
 
+PLATEAU_S = (5.0, 0.5)
+"""The nominal plateau that normalises each envelope: from 5 s to 0.5 s before
+switch-off."""
+
+
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
     """Envelope relative to the nominal plateau (the 4.5 s before switch-off).
 
@@ -201,7 +228,7 @@ def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) 
     the damping that shapes the resonance peaks.
     """
     env = envelope(x, fs)
-    return env / np.median(env[(t > t_off - 5.0) & (t < t_off - 0.5)])
+    return env / np.median(env[(t > t_off - PLATEAU_S[0]) & (t < t_off - PLATEAU_S[1])])
 
 
 IMPACT_WINDOW_S = (0.25, 0.5)
@@ -303,10 +330,19 @@ def fit_screen(
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
 
+    replay = dc.replace(
+        params,
+        numerics=dc.replace(
+            params.numerics, substeps=min(params.numerics.substeps, REPLAY_SUBSTEPS)
+        ),
+    )
+    t_from = t_off - PLATEAU_S[0] - CONDITION_MARGIN_S
+
     def residuals(u, t_on):
-        res, f_sim, disp = _simulated_run(with_u(u), t_on, t_off, float(t[-1]), positions)
+        p = with_fitted(replay, dict(zip(FITTED, np.exp(u), strict=True)))
+        res, f_sim, tw, disp = _simulated_run(p, t_on, t_off, float(t[-1]), positions, t_from)
         parts = [
-            np.interp(t[sel][k], res.t, _normalised_envelope(res.t, d, fs, t_off)) - m
+            np.interp(t[sel][k], tw, _normalised_envelope(tw, d, fs, t_off)) - m
             for d, m, k in zip(disp, measured, keep, strict=True)
         ]
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
