@@ -74,10 +74,12 @@ BOUND_FACTOR = 3.0
 MAX_PASSES = 3
 """Least-squares passes of :func:`fit_screen` at most (each from the last one's end)."""
 ROBUST_SCALE = 0.005
-"""Residual [plateau, half-Hz] beyond which the fit's soft-L1 loss grows linearly:
-a material impact on the deck rings for 10 ms and, double-integrated, lifts a
-displacement envelope by up to 30 % for 0.1 s; with squares, one such spike near
-a resonance peak moves c_xs by 10-20 %. Noise and model error stay below it."""
+"""Residual [plateau, half-Hz] beyond which the fit's soft-L1 loss grows linearly.
+A material impact on the deck rings for 10 ms and, double-integrated, lifts its
+sensor's envelopes by up to 30 % for a few tenths of a second; with squares, one
+such spike near a resonance peak moved c_xs by 10-20 %. The impacts ingest finds
+are left out (:data:`IMPACT_WINDOW_S`); this bounds what they miss. Noise and
+model error stay below it."""
 
 
 def fitted_value(params: ModelParams, name: str) -> float:
@@ -305,7 +307,8 @@ def fit_screen(
     restart
         Start from ``params``'s values of :data:`FITTED` as they are (no
         stiffness start from the passages, f_alpha_m not from the motor-only
-        fit): a refit from another run's result (:func:`refit_from`).
+        fit): a refit from the other runs' result
+        (:func:`vscreen.pipeline.identify.identify_screen` does that).
     """
     params = at_sensors(params, sensors)
     fs = params.fs
@@ -385,7 +388,7 @@ def fit_screen(
         )
         nfev += trial.nfev
         improved = trial.cost < cost * (1 - 1e-3)
-        if trial.cost < cost:
+        if k == 0 or trial.cost < cost:
             ls, u, cost, best_t_on = trial, trial.x, trial.cost, t_on
         if k >= 1 and not improved:
             break

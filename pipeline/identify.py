@@ -263,7 +263,6 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
     done = 0
     if progress:
         progress(0, rounds * len(names))
-    fits: dict[str, ScreenFit] = {}
     with cf.ProcessPoolExecutor(max_workers=workers) as pool:
 
         def run_all(starts: dict[str, ModelParams], restart: bool) -> dict[str, ScreenFit]:
