@@ -127,13 +127,13 @@ def _simulated_run(
 ):
     """Replay a run with the model through the measurement's conditioning.
 
-    Returns the simulation, the exciter speed [Hz] as :func:`exciter_speed`
-    estimates it, the times [s] from ``t_from`` on and, for each (l, h) in
+    Returns the simulation, the exciter speed [Hz] and its mask as
+    :func:`exciter_speed` estimates them, the times [s] from ``t_from`` on and, for each (l, h) in
     ``positions``, the x and z displacements [m] there by Eq. (8) with a 4 Hz
     high-pass (conditioned from ``t_from``: the fit needs only the run-down).
     """
     res = simulate(params, Scenario.switched(t_on, t_off, t_end))
-    f = model_speed(params, res)[2]
+    f, ok = model_speed(params, res)[2:]
     fset = FilterSettings(highpass_hz=4.0)
     i0 = int(np.searchsorted(res.t, t_from))
     phi = res.X[:, 2]
@@ -151,7 +151,7 @@ def _simulated_run(
         for a in sensor_frame(ax, az, c, s, g):
             # the rest level (the first sample's) is what ingest removes
             disp.append(double_integrate(a[i0:] - a[0], params.fs, fset)[2] * taper)
-    return res, f, tw, disp
+    return res, (f, ok), tw, disp
 
 
 def sensor_frame(ax, az, c, s, g: float):
@@ -201,8 +201,9 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     """
     fs = params.fs
     measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
-    res, _, _, disp = _simulated_run(params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors])
-    fm, okm = model_speed(params, res)[2:]
+    res, (fm, okm), _, disp = _simulated_run(
+        params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
+    )
     model = passage_speeds(res.t, fm, okm, disp, res.t_off, fs)
     scale = {
         dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5))
@@ -322,6 +323,7 @@ def fit_screen(
     # tenths of a second (the high-pass runs both ways): those samples are left out
     channels = [(d, s[4] if len(s) > 4 else ()) for s in sensors for d in s[2:4]]
     keep = [_clear_of(t[sel], events) for _, events in channels]
+    t_kept = [t[sel][k] for k in keep]
     measured = [
         _normalised_envelope(t, d, fs, t_off)[sel][k]
         for (d, _), k in zip(channels, keep, strict=True)
@@ -333,20 +335,17 @@ def fit_screen(
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
 
-    replay = dc.replace(
-        params,
-        numerics=dc.replace(
-            params.numerics, substeps=min(params.numerics.substeps, REPLAY_SUBSTEPS)
-        ),
+    replay_numerics = dc.replace(
+        params.numerics, substeps=min(params.numerics.substeps, REPLAY_SUBSTEPS)
     )
     t_from = t_off - PLATEAU_S[0] - CONDITION_MARGIN_S
 
     def residuals(u, t_on):
-        p = with_fitted(replay, dict(zip(FITTED, np.exp(u), strict=True)))
-        res, f_sim, tw, disp = _simulated_run(p, t_on, t_off, float(t[-1]), positions, t_from)
+        p = dc.replace(with_u(u), numerics=replay_numerics)
+        res, (f_sim, _), tw, disp = _simulated_run(p, t_on, t_off, float(t[-1]), positions, t_from)
         parts = [
-            np.interp(t[sel][k], tw, _normalised_envelope(tw, d, fs, t_off)) - m
-            for d, m, k in zip(disp, measured, keep, strict=True)
+            np.interp(tk, tw, _normalised_envelope(tw, d, fs, t_off)) - m
+            for d, m, tk in zip(disp, measured, t_kept, strict=True)
         ]
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
