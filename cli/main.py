@@ -318,6 +318,13 @@ def ingest(
             "--force", help="Replace a file at --store that is not a campaign store, or damaged."
         ),
     ] = False,
+    skip_bad: Annotated[
+        bool,
+        typer.Option(
+            "--skip-bad",
+            help="Ingest the records that pass; record the refused ones in the store.",
+        ),
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Read, check and convert a raw campaign into one HDF5 store."""
@@ -325,7 +332,7 @@ def ingest(
 
     if not as_json:
         typer.echo(f"ingesting {raw_dir} ...", err=True)
-    res = run_ingest(raw_dir, store, command=_command(), force=force)
+    res = run_ingest(raw_dir, store, command=_command(), force=force, skip_bad=skip_bad)
     if as_json:
         _emit_json(res.to_json())
         return
@@ -337,11 +344,14 @@ def ingest(
             f"J_TL {s.j_tl:.3f}"
         )
     for rec in res.damper_records:
-        typer.echo(f"damper test {rec.test.name}: {len(rec.segments)} segments")
+        t = rec.test
+        typer.echo(f"damper test {t.name}: {len(rec.segments)} segments, {t.excitation}")
         for s in rec.segments:
+            lo, hi = s.frequency_range_hz
+            freq = f"{s.frequency_hz:6.3f} Hz" if lo == hi else f"{lo:.3g}-{hi:.3g} Hz"
             typer.echo(
-                f"  {s.current_a:5.2f} A  {1e3 * s.amplitude_m:6.3f} mm  "
-                f"{s.frequency_hz:6.3f} Hz  force {s.force_amplitude_n:8.1f} N"
+                f"  {s.level:5.2f} {t.level_unit}  {1e3 * s.amplitude_m:6.3f} mm  "
+                f"{freq}  force {s.force_amplitude_n:8.1f} N"
             )
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)

@@ -1,16 +1,27 @@
-"""MTS damper records: channels to SI, segmentation by current, piston velocity.
+"""Damper test records: channels to SI, segmentation by control level, piston velocity.
 
 Each record of the manifest is read (:mod:`vscreen.pipeline.rawio`), its force
 and displacement channels are scaled (``value = scale (raw - offset)``), split
-into one segment per current level, and within each segment the steady
-excitation window is found: the span where the moving RMS of the displacement
-over one period stays above half its maximum, less one period at each end (the
-test machine's ramps). The piston velocity is a Savitzky-Golay derivative
-(cubic, window about 1/8 of the excitation period, at least 5 samples), which
-differentiates without the noise gain of a finite difference and without a
-phase shift. Amplitudes are medians over whole periods of each period's half
-peak-to-peak range; the force's is taken after the same Savitzky-Golay
-smoothing, so load-cell noise does not inflate it.
+into one segment per control level (current or voltage), and within each
+segment the window of motion is found *by motion*: the moving standard
+deviation of the displacement (about its moving mean, so a piston resting at
+one end of its stroke counts as rest, not as a large displacement).
+
+- ``excitation = "sine"``: the span where that deviation over one period stays
+  above half its maximum, less one period at each end (the test machine's
+  ramps); amplitudes are medians over whole periods of each period's half
+  peak-to-peak range.
+- ``"sweep"`` and ``"random"``: the whole moving window, from the first to the
+  last sample where the moving RMS of the velocity over 0.2 s exceeds 2 % of
+  its maximum (or three times the rest's noise, when that is larger); the
+  frequency range is where 5 % to 95 % of the displacement's power lies
+  (one Tukey-windowed periodogram), the amplitude is half the displacement's range.
+
+The piston velocity is a Savitzky-Golay derivative (cubic, window about 1/8 of
+the shortest excitation period, at least 5 samples), which differentiates
+without the noise gain of a finite difference and without a phase shift. The
+force's amplitude is taken after the same smoothing, so load-cell noise does
+not inflate it.
 """
 
 from __future__ import annotations
@@ -18,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import periodogram, savgol_filter
 
 from vscreen.model.errors import quote_list
 from vscreen.model.records import JsonRecord
@@ -45,7 +56,8 @@ __all__ = [
 class DamperSegment:
     """One current level of one record, steady window only. SI units."""
 
-    current_a: float
+    level: float
+    """Control level, in the test's ``level_unit`` (A or V)."""
     index: tuple[int, int]
     """Row range [start, stop) of the steady window in the raw file."""
     time: np.ndarray
@@ -54,18 +66,29 @@ class DamperSegment:
     force: np.ndarray
     amplitude_m: float
     frequency_hz: float
+    """Sine: the excitation's frequency; sweep, random: the median of the power [Hz]."""
     force_amplitude_n: float
     displacement_offset_m: float
     force_offset_n: float
+    frequency_range_hz: tuple[float, float]
+    """Where 5 % to 95 % of the displacement's power lies (sine: the frequency twice) [Hz]."""
+    period_samples: int
+    """Samples per period of a steady sine (0 for a sweep or random test)."""
+    savgol_window: int
+    """Window of the Savitzky-Golay velocity [samples]."""
 
 
 @dataclass(frozen=True)
 class SegmentSummary(JsonRecord):
     """One segment in ``vscreen ingest --json``."""
 
-    current_a: float
+    level: float
+    level_unit: str
+    current_a: float | None
+    """The level when the control is a current [A]; None for a voltage."""
     amplitude_mm: float
     frequency_hz: float
+    frequency_range_hz: tuple[float, float]
     force_amplitude_n: float
     samples: int
 
@@ -78,6 +101,8 @@ class DamperTestSummary(JsonRecord):
     file: str
     """Path relative to the campaign folder."""
     sample_rate_hz: float
+    excitation: str
+    control: str
     segments: tuple[SegmentSummary, ...]
 
 
@@ -89,7 +114,6 @@ class DamperRecord:
     raw: RawTable
     segments: tuple[DamperSegment, ...]
     fs: float
-    savgol_window: int
     warnings: tuple[str, ...] = field(default=())
 
     def summary(self, root) -> DamperTestSummary:
@@ -98,11 +122,16 @@ class DamperRecord:
             name=self.test.name,
             file=str(self.test.file.relative_to(root)),
             sample_rate_hz=self.fs,
+            excitation=self.test.excitation,
+            control=self.test.control,
             segments=tuple(
                 SegmentSummary(
-                    current_a=s.current_a,
+                    level=s.level,
+                    level_unit=self.test.level_unit,
+                    current_a=s.level if self.test.control == "current_a" else None,
                     amplitude_mm=1e3 * s.amplitude_m,
                     frequency_hz=s.frequency_hz,
+                    frequency_range_hz=s.frequency_range_hz,
                     force_amplitude_n=s.force_amplitude_n,
                     samples=s.index[1] - s.index[0],
                 )
@@ -153,32 +182,78 @@ def _segments_by_current(i: np.ndarray, fs: float) -> list[tuple[int, int, float
     return out
 
 
+def _moving(x: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Centred moving mean and mean square over ``w`` samples (fewer at the ends)."""
+    c1 = np.concatenate([[0.0], np.cumsum(x)])
+    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    i = np.arange(x.size)
+    lo, hi = np.maximum(i - w // 2, 0), np.minimum(i - w // 2 + w, x.size)
+    n = hi - lo
+    return (c1[hi] - c1[lo]) / n, (c2[hi] - c2[lo]) / n
+
+
+def _moving_std(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving standard deviation about the moving mean: ~0 at rest anywhere."""
+    m, m2 = _moving(x - np.median(x), w)
+    return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
 def _steady_window(x: np.ndarray, period: int) -> tuple[int, int] | None:
+    """Steady sine: where the moving deviation over a period exceeds half its maximum,
+    less one period at each end."""
     if x.size < 3 * period:
         return None
-    d = x - np.median(x)
-    kernel = np.ones(period) / period
-    rms = np.sqrt(np.convolve(d * d, kernel, mode="same"))
-    on = rms > 0.5 * rms.max()
-    idx = np.flatnonzero(on)
-    a, b = int(idx[0]) + period, int(idx[-1]) + 1 - period
+    on = np.flatnonzero(_moving_std(x, period) > 0.5 * _moving_std(x, period).max())
+    a, b = int(on[0]) + period, int(on[-1]) + 1 - period
     return (a, b) if b - a >= 2 * period else None
+
+
+MOTION_WINDOW_S = 0.2
+"""Window of the moving velocity RMS that finds a sweep's or random test's motion [s]."""
+
+
+def _moving_window(v: np.ndarray, fs: float) -> tuple[int, int] | None:
+    """Sweep or random test: first to last sample of motion (rest trimmed)."""
+    w = max(int(MOTION_WINDOW_S * fs), 5)
+    if v.size < 2 * w:
+        return None
+    _, ms = _moving(v, w)
+    r = np.sqrt(ms)
+    quiet = r[r < 0.02 * r.max()]
+    threshold = max(0.02 * r.max(), 3.0 * float(np.median(quiet)) if quiet.size else 0.0)
+    on = np.flatnonzero(r > threshold)
+    # the centred window crosses a small threshold about half a window before
+    # the motion starts and after it ends
+    a = min(int(on[0]) + w // 2, v.size) if on[0] > 0 else 0
+    b = max(int(on[-1]) + 1 - w // 2, a) if on[-1] < v.size - 1 else v.size
+    return (a, b) if b - a >= w else None
+
+
+def _power_band(x: np.ndarray, fs: float) -> tuple[float, float, float]:
+    """Frequencies below which 5 %, 50 % and 95 % of the displacement's power lie [Hz]."""
+    # one periodogram of the whole window: Welch's tapered segments would
+    # under-weight a sweep's first and last frequencies
+    f, p = periodogram(x - np.mean(x), fs=fs, window=("tukey", 0.1))
+    c = np.cumsum(p[1:])
+    c /= c[-1]
+    lo, mid, hi = (float(f[1:][np.searchsorted(c, q)]) for q in (0.05, 0.5, 0.95))
+    return lo, mid, hi
 
 
 def _spans_from_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int, float]]:
     bounds = _segments_by_events(raw, test)
-    if len(bounds) != len(test.currents_a):
+    if len(bounds) != len(test.levels):
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: the file has "
             f"{len(bounds)} segments between DAQ events, the manifest lists "
-            f"{len(test.currents_a)} currents"
+            f"{len(test.levels)} levels"
         )
-    return [(a, b, c) for (a, b), c in zip(bounds, test.currents_a, strict=True)]
+    return [(a, b, c) for (a, b), c in zip(bounds, test.levels, strict=True)]
 
 
 def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int, float]]:
     spans = []
-    for (t0, t1), c in zip(test.schedule_s, test.currents_a, strict=True):
+    for (t0, t1), c in zip(test.schedule_s, test.levels, strict=True):
         a, b = np.searchsorted(raw.time, [t0, t1])
         spans.append((int(a), int(b), c))
     return spans
@@ -187,22 +262,22 @@ def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int
 def _spans_from_current(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
     cur = test.current_scale * _column(raw, test.current_channel, test)
     spans = _segments_by_current(cur, fs)
-    if not test.currents_a:
+    if not test.levels:
         return spans
-    if len(spans) != len(test.currents_a):
+    if len(spans) != len(test.levels):
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: current channel shows "
-            f"{len(spans)} levels, the manifest lists {len(test.currents_a)}"
+            f"{len(spans)} levels, the manifest lists {len(test.levels)}"
         )
     # the manifest names the set-points; the channel must agree
-    for (a, b, measured), listed in zip(spans, test.currents_a, strict=True):
+    for (a, b, measured), listed in zip(spans, test.levels, strict=True):
         if abs(measured - listed) > 0.05:
             raise ManifestError(
                 f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
                 f"{raw.line(b - 1)}: current channel reads {measured:.3f} A, the "
                 f"manifest lists {listed:g} A"
             )
-    return [(a, b, c) for (a, b, _), c in zip(spans, test.currents_a, strict=True)]
+    return [(a, b, c) for (a, b, _), c in zip(spans, test.levels, strict=True)]
 
 
 def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
@@ -211,6 +286,8 @@ def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, f
         return _spans_from_events(raw, test)
     if test.segmentation == "schedule":
         return _spans_from_schedule(raw, test)
+    if test.segmentation == "file":
+        return [(0, raw.time.size, test.levels[0])]
     return _spans_from_current(raw, test, fs)
 
 
@@ -226,8 +303,11 @@ def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
             f"{test.file}: damper_test {test.name!r}: force and displacement "
             "channels carry identical data (duplicated channel?)"
         )
-    for name, col in ((test.force_channel, fraw), (test.displacement_channel, xraw)):
-        check_clipping(col, name, raw)
+    for name, col, limits, si in (
+        (test.force_channel, fraw, test.force_limits, (test.force_scale, "N")),
+        (test.displacement_channel, xraw, test.displacement_limits, (test.displacement_scale, "m")),
+    ):
+        check_clipping(col, name, raw, limits, si)
     force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
     disp = test.displacement_scale * (xraw - (test.displacement_offset or 0.0))
     return force, disp
@@ -240,45 +320,65 @@ def _segment(
     force: np.ndarray,
     disp: np.ndarray,
     fs: float,
-    period: int,
-    window: int,
     warnings: list[str],
 ) -> DamperSegment:
-    """One current level: steady window, offsets, piston velocity, amplitudes."""
-    a, b, current = span
-    w = _steady_window(disp[a:b], period)
-    if w is None:
-        raise RawFormatError(
-            f"{raw.path}: lines {raw.line(a)}-{raw.line(b - 1)}: no steady "
-            f"excitation of at least two periods in the {current:g} A "
-            "segment"
-        )
+    """One control level: window of motion, offsets, piston velocity, amplitudes."""
+    a, b, level = span
+    lines = f"lines {raw.line(a)}-{raw.line(b - 1)}"
+    where = f"{raw.path}: {lines}: {level:g} {test.level_unit} segment"
+    sine = test.excitation == "sine"
+    if sine:
+        period = max(int(round(fs / test.frequency_hz)), 4)
+        w = _steady_window(disp[a:b], period)
+        if w is None:
+            raise RawFormatError(f"{where}: no steady excitation of at least two periods")
+        window = max(5, int(round(period / 8)) | 1)
+    else:
+        coarse = savgol_filter(disp[a:b], max(5, int(0.02 * fs) | 1), 3, deriv=1, delta=1 / fs)
+        w = _moving_window(coarse, fs)
+        if w is None:
+            raise RawFormatError(
+                f"{where}: no motion of at least {MOTION_WINDOW_S:g} s above the rest's noise"
+            )
+        period = 0
     i0, i1 = a + w[0], a + w[1]
     x = disp[i0:i1]
     f = force[i0:i1]
-    freq = dominant_frequency(x, fs)
-    # Offsets: means over whole periods. A median would land on one plateau
-    # of a square-ish MR force (1.2 kN off at 1 A), a partial period biases a mean.
-    whole = max(int(round(int((i1 - i0) * freq / fs) * fs / freq)), 1)
+    if sine:
+        freq = dominant_frequency(x, fs)
+        band = (freq, freq)
+        # Offsets: means over whole periods. A median would land on one plateau
+        # of a square-ish MR force (1.2 kN off at 1 A), a partial period biases a mean.
+        whole = max(int(round(int((i1 - i0) * freq / fs) * fs / freq)), 1)
+    else:
+        lo, freq, hi = _power_band(x, fs)
+        band = (lo, hi)
+        window = max(5, int(round(fs / hi / 8)) | 1)
+        whole = x.size
     x0 = float(np.mean(x[:whole])) if test.displacement_offset is None else 0.0
     f0 = float(np.mean(f[:whole])) if test.force_offset is None else 0.0
     x = x - x0
     f = f - f0
     v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
-    if abs(freq - test.frequency_hz) > 0.1 * test.frequency_hz:
+    amp = amplitude(x, period) if sine else 0.5 * float(np.ptp(x))
+    f_amp = savgol_filter(f, window, 3)
+    f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))
+    name = f"{raw.path.name}: {level:g} {test.level_unit} segment"
+    if test.frequency_hz is not None and not (
+        band[0] - 0.1 * test.frequency_hz <= test.frequency_hz <= band[1] + 0.1 * test.frequency_hz
+    ):
         warnings.append(
-            f"{raw.path.name}: {current:g} A segment oscillates at {freq:.3g} Hz,"
-            f" the manifest says {test.frequency_hz:g} Hz"
+            f"{name} oscillates at {freq:.3g} Hz, the manifest says {test.frequency_hz:g} Hz"
         )
-    amp = amplitude(x, period)
-    if abs(amp - 1e-3 * test.amplitude_mm) > 0.2 * 1e-3 * test.amplitude_mm:
+    if test.amplitude_mm is not None and abs(amp - 1e-3 * test.amplitude_mm) > 2e-4 * (
+        test.amplitude_mm
+    ):
         warnings.append(
-            f"{raw.path.name}: {current:g} A segment has amplitude "
-            f"{1e3 * amp:.3g} mm, the manifest says {test.amplitude_mm:g} mm "
-            "(check displacement_scale)"
+            f"{name} has amplitude {1e3 * amp:.3g} mm, the manifest says "
+            f"{test.amplitude_mm:g} mm (check displacement_scale)"
         )
     return DamperSegment(
-        current_a=float(current),
+        level=float(level),
         index=(i0, i1),
         time=raw.time[i0:i1] - raw.time[i0],
         displacement=x,
@@ -286,14 +386,17 @@ def _segment(
         force=f,
         amplitude_m=amp,
         frequency_hz=freq,
-        force_amplitude_n=amplitude(savgol_filter(f, window, 3), period),
+        force_amplitude_n=f_amp,
         displacement_offset_m=x0,
         force_offset_n=f0,
+        frequency_range_hz=band,
+        period_samples=period,
+        savgol_window=window,
     )
 
 
 def process_damper_test(test: DamperTest) -> DamperRecord:
-    """Read, check, scale and segment one MTS record of the manifest."""
+    """Read, check, scale and segment one damper record of the manifest."""
     raw = read_raw(test.file, test.format)
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
@@ -304,17 +407,7 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             f"{test.sample_rate_hz:g}"
         )
     force, disp = _scaled_channels(raw, test, warnings)
-    period = max(int(round(fs / test.frequency_hz)), 4)
-    window = max(5, int(round(period / 8)) | 1)
     segments = tuple(
-        _segment(raw, test, span, force, disp, fs, period, window, warnings)
-        for span in _spans(raw, test, fs)
+        _segment(raw, test, span, force, disp, fs, warnings) for span in _spans(raw, test, fs)
     )
-    return DamperRecord(
-        test=test,
-        raw=raw,
-        segments=segments,
-        fs=fs,
-        savgol_window=window,
-        warnings=tuple(warnings),
-    )
+    return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

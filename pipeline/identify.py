@@ -90,15 +90,18 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
         for name, g in h5["damper_tests"].items():
             fs = float(g.attrs["sample_rate_hz"])
             for seg in g["segments"].values():
-                cur = round(float(seg.attrs["current_a"]), 6)
-                out.setdefault(cur, []).append(
+                a = seg.attrs
+                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
+                period = a.get("period_samples")
+                period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
+                out.setdefault(level, []).append(
                     DamperRecordData(
                         name=h5_name(name),
                         x=seg["displacement"][...],
                         v=seg["velocity"][...],
                         force=seg["force"][...],
                         dt=1.0 / fs,
-                        period=int(round(fs / float(seg.attrs["frequency_hz"]))),
+                        period=int(period),
                     )
                 )
     return dict(sorted(out.items()))

@@ -29,8 +29,9 @@ from vscreen.pipeline.h5store import (
     write_dataset,
     write_store,
 )
-from vscreen.pipeline.manifest import Manifest, load_manifest
+from vscreen.pipeline.manifest import Manifest, ManifestError, load_manifest
 from vscreen.pipeline.paramfile import dumps
+from vscreen.pipeline.rawio import RawFormatError
 from vscreen.pipeline.screenrun import (
     TIME_DOMAIN,
     TRAJECTORY,
@@ -55,6 +56,8 @@ class IngestResult(JsonRecord):
     damper_tests: tuple[DamperTestSummary, ...]
     warnings: tuple[str, ...]
     inputs: dict[str, str] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    """With ``--skip-bad``: each refused record's name and why it was refused."""
     """SHA-256 of the manifest and every raw file, by path relative to the campaign folder."""
     manifest: Manifest | None = field(default=None, metadata={"json": False})
     damper_records: tuple[DamperRecord, ...] = field(default=(), metadata={"json": False})
@@ -74,8 +77,11 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     g = h5.require_group("damper_tests").create_group(h5_key(t.name))
     g.attrs.update(
         file=str(t.file.relative_to(root)),
-        amplitude_mm=t.amplitude_mm,
-        frequency_hz=t.frequency_hz,
+        amplitude_mm=math.nan if t.amplitude_mm is None else t.amplitude_mm,
+        frequency_hz=math.nan if t.frequency_hz is None else t.frequency_hz,
+        excitation=t.excitation,
+        control=t.control,
+        level_unit=t.level_unit,
         sample_rate_hz=rec.fs,
         force_channel=t.force_channel,
         displacement_channel=t.displacement_channel,
@@ -83,7 +89,7 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         force_sign=t.force_sign,
         displacement_scale=t.displacement_scale,
         segmentation=t.segmentation,
-        velocity_method=f"Savitzky-Golay derivative, cubic, {rec.savgol_window} samples",
+        velocity_method="Savitzky-Golay derivative, cubic (window per segment)",
         warnings_json=json.dumps(list(rec.warnings)),
     )
     raw = g.create_group("raw")
@@ -101,7 +107,9 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     for k, s in enumerate(rec.segments):
         sg = g.create_group(f"segments/{k:02d}")
         sg.attrs.update(
-            current_a=s.current_a,
+            level=s.level,
+            level_unit=t.level_unit,
+            **({"current_a": s.level} if t.control == "current_a" else {}),
             row_start=s.index[0],
             row_stop=s.index[1],
             amplitude_m=s.amplitude_m,
@@ -109,6 +117,9 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
             force_amplitude_n=s.force_amplitude_n,
             displacement_offset_m=s.displacement_offset_m,
             force_offset_n=s.force_offset_n,
+            frequency_range_hz=s.frequency_range_hz,
+            period_samples=s.period_samples,
+            savgol_window=s.savgol_window,
         )
         write_dataset(sg, "time", s.time, "s", "from the start of the steady window")
         write_dataset(sg, "displacement", s.displacement, "m", "piston, offset removed")
@@ -211,7 +222,11 @@ def _existing_fingerprint(store: Path, force: bool) -> str | None:
 
 
 def run_ingest(
-    raw_dir: str | Path, store: str | Path | None = None, command: str = "", force: bool = False
+    raw_dir: str | Path,
+    store: str | Path | None = None,
+    command: str = "",
+    force: bool = False,
+    skip_bad: bool = False,
 ) -> IngestResult:
     """Read and check a raw campaign folder and write its HDF5 store.
 
@@ -220,6 +235,8 @@ def run_ingest(
     raw_dir : folder holding ``campaign.toml`` and the raw files
     store : HDF5 file to write; ``campaign.h5`` in the current folder by default
     force : replace a file at ``store`` that is not a campaign store (or is damaged)
+    skip_bad : ingest the records that pass and record the refused ones (by default
+        every refusal is reported, then the ingest fails and the store is unchanged)
 
     Raises
     ------
@@ -233,12 +250,12 @@ def run_ingest(
         fingerprint = _fingerprint(manifest, inputs)
         same = _existing_fingerprint(store, force) == fingerprint
         if same:
-            records, screens = _process(manifest, None)
-            warnings = _warnings(manifest, records, screens)
+            records, screens, skipped = _process(manifest, None, skip_bad)
+            warnings = _warnings(manifest, records, screens, skipped)
         else:
             with write_store(store) as h5:
-                records, screens = _process(manifest, h5)
-                warnings = _warnings(manifest, records, screens)
+                records, screens, skipped = _process(manifest, h5, skip_bad)
+                warnings = _warnings(manifest, records, screens, skipped)
                 h5.attrs.update(
                     kind="campaign",
                     campaign=manifest.name,
@@ -253,6 +270,7 @@ def run_ingest(
                     fingerprint=fingerprint,
                     machine_toml=dumps(manifest.machine_params),
                     machine_given_json=json.dumps(manifest.machine),
+                    skipped_json=json.dumps(skipped),
                 )
     return IngestResult(
         store=store,
@@ -262,29 +280,73 @@ def run_ingest(
         damper_tests=tuple(r.summary(manifest.root) for r in records),
         warnings=tuple(warnings),
         inputs=inputs,
+        skipped=skipped,
         manifest=manifest,
         damper_records=records,
         screen_records=screens,
     )
 
 
-def _warnings(manifest: Manifest, records, screens) -> list[str]:
-    return manifest.machine_warnings() + [w for r in records + screens for w in r.warnings]
+def _warnings(manifest: Manifest, records, screens, skipped: dict[str, str]) -> list[str]:
+    return (
+        manifest.machine_warnings()
+        + [w for r in records + screens for w in r.warnings]
+        + [f"skipped {name} (--skip-bad): {why}" for name, why in skipped.items()]
+    )
 
 
-def _process(manifest: Manifest, h5: h5py.File | None):
-    """Every damper test and screen run, written to ``h5`` when given."""
+def _attempt(name: str, refused: dict[str, Exception], work):
+    """Run ``work()``; a refusal of this one record is kept, not raised."""
+    try:
+        return work()
+    except (RawFormatError, ManifestError, FileNotFoundError) as exc:
+        refused[name] = exc
+        return None
+
+
+def _process(manifest: Manifest, h5: h5py.File | None, skip_bad: bool = False):
+    """Every damper test and screen run, written to ``h5`` when given.
+
+    Every record is checked before any refusal is raised, so one bad file does
+    not hide the others; with ``skip_bad`` the refused ones are left out and
+    returned by name with the reason.
+    """
+    refused: dict[str, Exception] = {}
     recs = []
     for t in manifest.damper_tests:
-        recs.append(process_damper_test(t))
-        if h5 is not None:
-            _write_damper(h5, recs[-1], manifest.root)
+        rec = _attempt(f"damper_test {t.name!r}", refused, lambda t=t: process_damper_test(t))
+        if rec is not None:
+            recs.append(rec)
+            if h5 is not None:
+                _write_damper(h5, rec, manifest.root)
     scr = []
     for r in manifest.screen_runs:
         if h5 is None:
-            scr.append(process_screen_run(r, manifest, sink=lambda *_: None))
+            group, sink = None, lambda *_: None
+        else:
+            group, sink = _screen_sink(h5, r.name)
+        rec = _attempt(
+            f"screen_run {r.name!r}",
+            refused,
+            lambda r=r, sink=sink: process_screen_run(r, manifest, sink=sink),
+        )
+        if rec is None:
+            if group is not None:
+                del h5[group.name]
             continue
-        group, sink = _screen_sink(h5, r.name)
-        scr.append(process_screen_run(r, manifest, sink=sink))
-        _write_screen(group, scr[-1], manifest.root)
-    return tuple(recs), tuple(scr)
+        scr.append(rec)
+        if group is not None:
+            _write_screen(group, rec, manifest.root)
+    if refused and not skip_bad:
+        if len(refused) == 1:
+            raise next(iter(refused.values()))
+        lines = "\n".join(f"  {k}: {e}" for k, e in refused.items())
+        total = len(manifest.damper_tests) + len(manifest.screen_runs)
+        # the first refusal's kind, so a caller catching it sees what it expects
+        raise type(next(iter(refused.values())))(
+            f"{manifest.path}: {len(refused)} of {total} records refused (--skip-bad ingests "
+            f"the others):\n{lines}"
+        )
+    if not recs and not scr:
+        raise RawFormatError(f"{manifest.path}: every record was refused; nothing to ingest")
+    return tuple(recs), tuple(scr), {k: str(e) for k, e in refused.items()}

@@ -30,6 +30,7 @@ from vscreen.pipeline.paramfile import params_from_dict
 
 __all__ = [
     "Accelerometer",
+    "CONTROLS",
     "DamperTest",
     "Logger",
     "Manifest",
@@ -40,7 +41,10 @@ __all__ = [
 ]
 
 FORMATS = ("auto", "logger_csv", "csv", "mts_text")
-SEGMENTATIONS = ("events", "current_channel", "schedule")
+SEGMENTATIONS = ("events", "current_channel", "schedule", "file")
+EXCITATIONS = ("sine", "sweep", "random")
+CONTROLS = {"current_a": "A", "voltage_v": "V"}
+"""The damper's control input: manifest key -> unit of its levels."""
 
 
 class ManifestError(VscreenError, ValueError):
@@ -56,8 +60,14 @@ class DamperTest:
     format: str
     force_channel: str
     displacement_channel: str
-    amplitude_mm: float
-    frequency_hz: float
+    amplitude_mm: float | None
+    """Nominal stroke amplitude [mm]; optional for a sweep or random test."""
+    frequency_hz: float | None
+    """Excitation frequency [Hz]; optional for a sweep or random test."""
+    excitation: str = "sine"
+    """``sine`` (steady, whole periods kept), ``sweep`` or ``random`` (whole moving window)."""
+    control: str = "current_a"
+    """What the levels are: ``current_a`` [A] or ``voltage_v`` [V]."""
     force_scale: float = 1.0
     """N per file unit of the force column (1 for a column already in a force unit)."""
     force_offset: float | None = None
@@ -68,10 +78,20 @@ class DamperTest:
     displacement_offset: float | None = None
     sample_rate_hz: float | None = None
     segmentation: str = "events"
-    currents_a: tuple[float, ...] = ()
+    levels: tuple[float, ...] = ()
+    """Control level of each segment, in the unit of ``control``."""
     current_channel: str | None = None
     current_scale: float = 1.0
     schedule_s: tuple[tuple[float, float], ...] = ()
+    force_limits: tuple[float, float] | None = None
+    """Declared range of the force channel [file unit]: samples at it are saturated."""
+    displacement_limits: tuple[float, float] | None = None
+    """Declared range of the displacement channel [file unit]."""
+
+    @property
+    def level_unit(self) -> str:
+        """Unit of the control levels (``A`` or ``V``)."""
+        return CONTROLS[self.control]
 
 
 @dataclass(frozen=True)
@@ -234,6 +254,37 @@ def _offset(table, key, where):
     return _get(table, key, where, float)
 
 
+def _levels(t: dict, where: str, control: str, seg: str) -> tuple[float, ...]:
+    """The control levels: ``levels``, or ``currents_a`` / ``voltages_v`` matching ``control``."""
+    named = {"current_a": "currents_a", "voltage_v": "voltages_v"}
+    given = [k for k in ("levels", *named.values()) if k in t]
+    if len(given) > 1:
+        raise ManifestError(f"{where}{given[1]}: give the levels once ({' or '.join(given)})")
+    key = given[0] if given else named[control]
+    if key in named.values() and key != named[control]:
+        raise ManifestError(f"{where}{key}: control = {quote(control)}; name them {named[control]}")
+    unit = CONTROLS[control]
+    top = 10.0 if unit == "A" else 1000.0
+    levels = t.get(key, [])
+    if not isinstance(levels, list) or not all(
+        isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= top for c in levels
+    ):
+        raise ManifestError(f"{where}{key}: expected a list of levels in {unit} (0 to {top:g})")
+    if seg != "current_channel" and not levels:
+        raise ManifestError(f"{where}{key}: required unless segmentation = 'current_channel'")
+    if seg == "file" and len(levels) != 1:
+        raise ManifestError(f"{where}{key}: segmentation = 'file' takes one level, the file's")
+    return tuple(float(c) for c in levels)
+
+
+def _limits(t: dict, key: str, where: str):
+    """A declared channel range ``[low, high]`` in the file's unit, or None."""
+    pair = _pair(t, key, where, "[low, high] in the file's unit", required=False)
+    if pair is not None and not pair[0] < pair[1]:
+        raise ManifestError(f"{where}{key}: expected [low, high] with low < high")
+    return pair
+
+
 def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     where = f"{where0}damper_test[{k}]."
     known = {
@@ -244,34 +295,34 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "displacement_channel",
         "amplitude_mm",
         "frequency_hz",
+        "excitation",
+        "control",
         "force_scale",
         "force_offset",
         "force_sign",
+        "force_limits",
         "displacement_scale",
         "displacement_offset",
+        "displacement_limits",
         "sample_rate_hz",
         "segmentation",
+        "levels",
         "currents_a",
+        "voltages_v",
         "current_channel",
         "current_scale",
         "schedule_s",
     }
-    for key in t:
-        if key not in known:
-            raise ManifestError(f"{where}{key}: unknown key (known: {', '.join(sorted(known))})")
+    _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
     seg = _choice(t, "segmentation", where, SEGMENTATIONS, "events")
-    currents = t.get("currents_a", [])
-    if not isinstance(currents, list) or not all(
-        isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 10 for c in currents
-    ):
-        raise ManifestError(f"{where}currents_a: expected a list of currents in A (0 to 10)")
-    if seg != "current_channel" and not currents:
-        raise ManifestError(f"{where}currents_a: required unless segmentation = 'current_channel'")
+    excitation = _choice(t, "excitation", where, EXCITATIONS, "sine")
+    control = _choice(t, "control", where, tuple(CONTROLS), "current_a")
+    levels = _levels(t, where, control, seg)
     schedule = t.get("schedule_s", [])
     if seg == "schedule":
-        what = "one [start, end] in s per current"
-        if not isinstance(schedule, list) or len(schedule) != len(currents):
+        what = "one [start, end] in s per level"
+        if not isinstance(schedule, list) or len(schedule) != len(levels):
             raise ManifestError(f"{where}schedule_s: expected {what}")
         schedule = [_pair({"schedule_s": w}, "schedule_s", where, what) for w in schedule]
         if not all(0 <= a < b for a, b in schedule):
@@ -283,8 +334,11 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     sign = _get(t, "force_sign", where, float, False, 1.0)
     if sign not in (1.0, -1.0):
         raise ManifestError(f"{where}force_sign: must be 1 or -1")
+    nominal = {}
     for key in ("amplitude_mm", "frequency_hz"):
-        if _get(t, key, where, float) <= 0:
+        # a steady sine is checked against its nominal stroke and frequency
+        nominal[key] = _get(t, key, where, float, excitation == "sine")
+        if nominal[key] is not None and nominal[key] <= 0:
             raise ManifestError(f"{where}{key}: must be > 0")
     return DamperTest(
         name=_name(t, where),
@@ -292,19 +346,22 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         format=fmt,
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
-        amplitude_mm=_get(t, "amplitude_mm", where, float),
-        frequency_hz=_get(t, "frequency_hz", where, float),
+        excitation=excitation,
+        control=control,
         force_scale=_positive(t, "force_scale", where, "N per file unit"),
         force_offset=_offset(t, "force_offset", where),
         force_sign=sign,
+        force_limits=_limits(t, "force_limits", where),
         displacement_scale=_positive(t, "displacement_scale", where, "m per file unit"),
         displacement_offset=_offset(t, "displacement_offset", where),
+        displacement_limits=_limits(t, "displacement_limits", where),
         sample_rate_hz=_positive(t, "sample_rate_hz", where, "Hz", None),
         segmentation=seg,
-        currents_a=tuple(float(c) for c in currents),
+        levels=levels,
         current_channel=t.get("current_channel"),
         current_scale=_positive(t, "current_scale", where, "A per file unit"),
         schedule_s=tuple(schedule) if seg == "schedule" else (),
+        **nominal,
     )
 
 

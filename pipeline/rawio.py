@@ -386,11 +386,16 @@ def _read_table(path: Path, fmt: str, where: str) -> RawTable:
     tcol = next((n for n in names if n.lower() in ("time", "t")), None)
     if tcol is None:
         raise RawFormatError(f"{where}no time column (expected 'Time (s)' or 'time [s]')")
+    warnings = []
     if not units[tcol]:
-        raise RawFormatError(f"{where}time column {tcol!r} has no unit; write e.g. 'Time (s)'")
+        # many rigs write a bare "time"; seconds is what they mean, and a wrong
+        # guess shows against the manifest's sample_rate_hz
+        warnings.append(f"{path.name}: time column {tcol!r} has no unit: read as seconds")
     truncated = _last_line_truncated(path)
     n = len(next(iter(cols.values())))
-    table = _finish(path, fmt, cols, units, preamble, [], np.zeros(n), first, where, [], truncated)
+    table = _finish(
+        path, fmt, cols, units, preamble, [], np.zeros(n), first, where, warnings, truncated
+    )
     t = table.columns.pop(tcol)
     return RawTable(
         path=table.path,
@@ -546,28 +551,82 @@ def repair_bad_samples(x: np.ndarray, name: str, raw: RawTable, warnings: list[s
     return x
 
 
-def check_clipping(x: np.ndarray, name: str, raw: RawTable) -> None:
-    """Flat runs at the extremes are a saturated channel (rail or range limit); a channel
-    that never changes carries no signal."""
+CLIP_RUN = 3
+"""Consecutive samples at a rail that make a saturation (with a fast approach) [-]."""
+CLIP_APPROACH = 0.25
+"""Approach speed, as a fraction of the channel's fast slope (99th percentile of the
+sample-to-sample change), above which a flat run at a rail is saturation [-]."""
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of the runs of True in ``mask``."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def _unit_of(raw: RawTable, name: str) -> str:
+    unit = raw.units.get(name, "")
+    if not unit and raw.format == "logger_csv" and name.upper().startswith("CH"):
+        unit = "V"
+    return f" {unit}" if unit else ""
+
+
+def check_clipping(
+    x: np.ndarray,
+    name: str,
+    raw: RawTable,
+    limits: tuple[float, float] | None = None,
+    si: tuple[float, str] | None = None,
+) -> None:
+    """Refuse a saturated channel; a channel that never changes carries no signal.
+
+    Saturation is a sample at a declared range limit (``limits``, in the
+    file's unit), or a run of at least :data:`CLIP_RUN` samples at the
+    channel's maximum or minimum that the signal reaches moving fast toward it
+    (its change over the two samples before the run, or after it, is at least
+    :data:`CLIP_APPROACH` of the channel's fast slope). A piston resting at
+    one end of its stroke, or a slow rounded reversal that sits a few samples
+    on one quantisation step, arrives slowly and is not saturation. ``si``
+    (scale, unit) adds the limit in SI to the message.
+    """
     if x.size and x.max() == x.min():
         raise RawFormatError(
             f"{raw.path}: channel {quote(name)} is constant at {x[0]:g} over the whole file: "
             "no signal (sensor not connected, or the wrong channel?)"
         )
+    unit = _unit_of(raw, name)
+
+    def said(value: float) -> str:
+        return f"{value:g}{unit}" + (f" (= {si[0] * value:.4g} {si[1]})" if si else "")
+
+    if limits is not None:
+        for value, side, at in (
+            (limits[1], "upper", x >= limits[1]),
+            (limits[0], "lower", x <= limits[0]),
+        ):
+            if at.any():
+                raise RawFormatError(
+                    f"{raw.path}: line {raw.line(int(np.argmax(at)))}: channel {name!r} is "
+                    f"clipped at its declared {side} limit {said(value)} ({int(at.sum())} "
+                    "samples); the test saturated the sensor or the logger range"
+                )
+    step = np.abs(np.diff(x))
+    fast = float(np.percentile(step, 99)) if step.size else 0.0
     for value, side in ((x.max(), "upper"), (x.min(), "lower")):
         at = x == value
-        if at.sum() < max(5, 0.001 * x.size):
-            continue
-        longest = max(
-            len(r)
-            for r in np.split(
-                np.flatnonzero(at), np.flatnonzero(np.diff(np.flatnonzero(at)) > 1) + 1
-            )
-        )
-        if longest >= 3:
-            r = int(np.argmax(at))
+        clipped = []
+        for a, b in _runs(at):
+            if b - a < CLIP_RUN:
+                continue
+            before = abs(float(x[a - 1] - x[a - 3])) / 2 if a >= 3 else 0.0
+            after = abs(float(x[b + 2] - x[b])) / 2 if b + 2 < x.size else 0.0
+            if max(before, after) >= CLIP_APPROACH * fast > 0:
+                clipped.append((a, b))
+        if clipped:
+            a = clipped[0][0]
+            n = sum(b - a for a, b in clipped)
             raise RawFormatError(
-                f"{raw.path}: line {raw.line(r)}: channel {name!r} is clipped "
-                f"at its {side} limit {value:g} ({int(at.sum())} samples); the "
-                "test saturated the sensor or the logger range"
+                f"{raw.path}: line {raw.line(a)}: channel {name!r} is clipped at its {side} "
+                f"limit {said(value)} ({len(clipped)} flat runs, {n} samples, reached "
+                "moving fast); the test saturated the sensor or the logger range"
             )

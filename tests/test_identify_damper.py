@@ -110,7 +110,7 @@ def test_real_campaign(tmp_path):
     assert [f.current_a for f in res.fits] == [0.0, 0.25, 0.5, 0.75, 1.0]
     for f in res.fits:
         assert all(v < 0.2 for v in f.record_nrmse.values())  # fitted, per record
-        assert set(res.holdout[f.current_a]) == {"2mm_5Hz", "5mm_3Hz"}
+        assert set(res.holdout[f.current_a]) == {"2mm_5Hz", "5mm_3Hz", "10mm_2Hz"}
         assert all(v < 0.5 for v in res.holdout[f.current_a].values())  # predicted
     # hysteretic force grows with current; the current model interpolates it
     fh = [f.parameters["hysteretic_force"].value for f in res.fits]

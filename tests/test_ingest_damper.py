@@ -30,9 +30,9 @@ def real(tmp_path_factory):
 
 
 def test_real_files_five_segments_with_their_currents(real):
-    assert [r.test.name for r in real.damper_records] == ["2mm_5Hz", "5mm_3Hz"]
+    assert [r.test.name for r in real.damper_records] == ["2mm_5Hz", "5mm_3Hz", "10mm_2Hz"]
     for rec in real.damper_records:
-        assert [s.current_a for s in rec.segments] == CURRENTS
+        assert [s.level for s in rec.segments] == CURRENTS
         for s in rec.segments:
             assert s.frequency_hz == pytest.approx(rec.test.frequency_hz, rel=0.05)
 
@@ -41,10 +41,10 @@ def test_real_files_five_segments_with_their_currents(real):
 def test_real_force_amplitude_matches_authors_segmentation(real, test, prefix):
     rec = real.damper_records[test]
     for s in rec.segments:
-        d = np.loadtxt(SAMPLE / "preprocessed" / f"{prefix}{TAGS[s.current_a]}.txt")
+        d = np.loadtxt(SAMPLE / "preprocessed" / f"{prefix}{TAGS[s.level]}.txt")
         period = int(round(rec.fs / s.frequency_hz))
         theirs = amplitude(d[:, 3], period)
-        assert s.force_amplitude_n == pytest.approx(theirs, rel=0.02), s.current_a
+        assert s.force_amplitude_n == pytest.approx(theirs, rel=0.02), s.level
         assert 1e3 * s.amplitude_m == pytest.approx(amplitude(d[:, 1], period), rel=0.02)
 
 
@@ -166,7 +166,7 @@ def test_segment_count_mismatch(tmp_path):
             "currents_a = [0.0, 0.25, 0.5, 0.75, 1.0]", "currents_a = [0.0, 1.0]", 1
         ),
     )
-    with pytest.raises(ManifestError, match="5 segments.*lists 2 currents"):
+    with pytest.raises(ManifestError, match="5 segments.*lists 2 levels"):
         run_ingest(root, tmp_path / "c.h5")
 
 
@@ -323,7 +323,7 @@ def _plain_damper(tmp_path, t):
 def test_schedule_segmentation_of_plain_csv(tmp_path):
     res = run_ingest(_plain_damper(tmp_path, np.arange(12000) / 1000.0), tmp_path / "c.h5")
     segs = res.damper_records[0].segments
-    assert [s.current_a for s in segs] == [0.0, 1.0]
+    assert [s.level for s in segs] == [0.0, 1.0]
     assert [round(s.force_amplitude_n) for s in segs] == [300, 900]
     assert segs[0].amplitude_m == pytest.approx(0.004, rel=0.01)
 

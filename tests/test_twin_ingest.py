@@ -84,7 +84,7 @@ def test_twin_damper_records(ingested):
     assert names == ["15mm_1p5Hz", "5mm_6Hz", "2mm_20Hz"]
     with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
         for rec in ingested.damper_records:
-            assert [s.current_a for s in rec.segments] == [0.0, 1.0]
+            assert [s.level for s in rec.segments] == [0.0, 1.0]
             g = h5[f"damper_tests/{rec.test.name}"]
             force = g["force"][...]
             for s in rec.segments:

@@ -1,0 +1,216 @@
+"""Damper records that are not one steady sine from the UTFSM rig.
+
+Rest before and after the test (at one end of the stroke), slow rounded
+reversals on a coarse quantisation, swept sines and random histories, a
+voltage-driven rig that writes one level per plain-CSV file, and several bad
+records in one campaign.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from vscreen.model.boucwen import bw_response
+from vscreen.model.params import BoucWenParams
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.manifest import ManifestError
+from vscreen.pipeline.rawio import RawFormatError
+
+FS = 100.0
+MODEL = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=120 / 1.0, c=900.0)
+"""A damper of the UTFSM kind at a low level (yields over ~0.03 mm, ~120 N hysteretic)."""
+
+
+def _force(x: np.ndarray, fs: float, level: float) -> np.ndarray:
+    v = np.gradient(x, 1 / fs)
+    f, _ = bw_response(MODEL, x, v, 1 / fs)
+    return (1 + level) * f
+
+
+def _write_csv(path: Path, t, x_m, f_n, q_mm: float = 0.01) -> None:
+    """time [s], displacement [mm] quantised to q_mm, force [N] as a rig writes them."""
+    x_mm = np.round(x_m * 1e3 / q_mm) * q_mm
+    rows = "".join(f"{a:.3f},{b:.2f},{c:.1f}\n" for a, b, c in zip(t, x_mm, f_n, strict=True))
+    path.write_text("time,displacement,force\n" + rows)
+
+
+def _rig(tmp_path: Path, motions: dict[str, tuple[np.ndarray, float]], extra: str = "") -> Path:
+    """A voltage-driven rig: one file per level, plain CSV without units, 100 Hz."""
+    root = tmp_path / "rig"
+    root.mkdir(exist_ok=True)
+    text = ['[campaign]\nname = "rig"\n']
+    for name, (x, level) in motions.items():
+        t = np.arange(x.size) / FS
+        _write_csv(root / f"{name}.csv", t, x, _force(x, FS, level))
+        text.append(
+            f'[[damper_test]]\nname = "{name}"\nfile = "{name}.csv"\nformat = "csv"\n'
+            'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+            "displacement_scale = 0.001\nsample_rate_hz = 100\n"
+            f'segmentation = "file"\ncontrol = "voltage_v"\nvoltages_v = [{level}]\n{extra}'
+        )
+    (root / "campaign.toml").write_text("\n".join(text))
+    return root
+
+
+def _slow_sine_resting_at_top(amp=0.0125, freq=0.25, rest_s=0.9, cycles=5) -> np.ndarray:
+    """A slow large stroke that starts and ends resting at the top of its stroke."""
+    t = np.arange(int(cycles * FS / freq)) / FS
+    rest = np.full(int(rest_s * FS), amp)
+    return np.concatenate([rest, amp * np.cos(2 * np.pi * freq * t), rest])
+
+
+def test_rest_at_one_end_and_slow_reversals_are_not_clipping(tmp_path):
+    x = _slow_sine_resting_at_top()
+    res = run_ingest(
+        _rig(tmp_path, {"slow": (x, 0.0)}, "amplitude_mm = 12.5\nfrequency_hz = 0.25\n"),
+        tmp_path / "c.h5",
+    )
+    (seg,) = res.damper_records[0].segments
+    # the rest is trimmed by motion: the window starts after it (one period of ramp less)
+    assert seg.index[0] >= int(0.9 * FS)
+    assert seg.index[1] <= x.size - int(0.9 * FS)
+    # offset of the displacement is the stroke's centre, not pulled toward the resting end
+    assert abs(seg.displacement_offset_m) < 1e-4
+    assert seg.amplitude_m == pytest.approx(0.0125, rel=0.01)
+    assert res.damper_tests[0].segments[0].level_unit == "V"
+    assert res.damper_tests[0].segments[0].current_a is None
+    with h5py.File(res.store) as h5:
+        a = h5["damper_tests/slow/segments/00"].attrs
+        assert a["level_unit"] == "V" and "current_a" not in a
+
+
+def test_true_saturation_is_still_refused_with_its_unit(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    x = np.clip(0.005 * np.sin(2 * np.pi * 2 * t), -1, 0.004)  # a rail at 4 mm
+    root = _rig(tmp_path, {"sat": (x, 0.0)}, "amplitude_mm = 5\nfrequency_hz = 2\n")
+    rail = r"'displacement' is clipped at its upper limit 4 \(= 0.004 m\)"
+    with pytest.raises(RawFormatError, match=rail):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_declared_range_limit(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2 * t)
+    extra = "amplitude_mm = 5\nfrequency_hz = 2\ndisplacement_limits = [-4.5, 4.5]\n"
+    with pytest.raises(RawFormatError, match="clipped at its declared upper limit 4.5"):
+        run_ingest(_rig(tmp_path, {"lim": (x, 0.0)}, extra), tmp_path / "c.h5")
+
+
+def _chirp(f0=0.5, f1=8.0, seconds=20.0, amp=0.004, rest_s=1.5) -> np.ndarray:
+    t = np.arange(int(seconds * FS)) / FS
+    phase = 2 * np.pi * (f0 * t + 0.5 * (f1 - f0) / seconds * t**2)
+    x = amp * np.sin(phase) * np.minimum(1, t / 0.5)  # a short amplitude ramp
+    rest = np.zeros(int(rest_s * FS))
+    return np.concatenate([rest, x, np.full(rest.size, x[-1])])
+
+
+def _random(seconds=20.0, rms=0.002, band=(0.3, 6.0), seed=3, rest_s=1.5) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    n = int(seconds * FS)
+    spec = np.fft.rfft(rng.standard_normal(n))
+    f = np.fft.rfftfreq(n, 1 / FS)
+    spec[(f < band[0]) | (f > band[1])] = 0
+    x = np.fft.irfft(spec, n)
+    x *= rms / x.std() * np.minimum(1, np.minimum(np.arange(n), n - np.arange(n)) / 50)
+    return np.concatenate([np.zeros(int(rest_s * FS)), x, np.zeros(int(rest_s * FS))])
+
+
+@pytest.mark.parametrize(("kind", "motion"), [("sweep", _chirp()), ("random", _random())])
+def test_sweep_and_random_keep_their_moving_window(tmp_path, kind, motion):
+    root = _rig(tmp_path, {kind: (motion, 0.5)}, f'excitation = "{kind}"\n')
+    res = run_ingest(root, tmp_path / "c.h5")
+    (seg,) = res.damper_records[0].segments
+    rest = int(1.5 * FS)
+    # rest trimmed, the motion kept whole (within the detector's resolution)
+    assert rest - 0.3 * FS <= seg.index[0] <= rest + 0.3 * FS
+    assert motion.size - rest - 0.3 * FS <= seg.index[1] <= motion.size - rest + 0.3 * FS
+    assert seg.period_samples == 0
+    lo, hi = seg.frequency_range_hz
+    if kind == "sweep":
+        assert 0.4 <= lo <= 1.5 and 6.5 <= hi <= 8.5
+    else:
+        assert 0.2 <= lo <= 1.0 and 3.0 <= hi <= 6.5
+    # the Savitzky-Golay velocity follows the motion
+    v = np.gradient(motion, 1 / FS)[seg.index[0] : seg.index[1]]
+    assert np.sqrt(np.mean((seg.velocity - v) ** 2)) < 0.05 * np.sqrt(np.mean(v**2))
+
+
+def test_every_refusal_is_reported_and_skip_bad_ingests_the_rest(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    good = 0.005 * np.sin(2 * np.pi * 2 * t)
+    root = _rig(
+        tmp_path,
+        {"good": (good, 0.0), "bad1": (good, 1.0), "bad2": (good, 2.0)},
+        "amplitude_mm = 5\nfrequency_hz = 2\n",
+    )
+    for name in ("bad1", "bad2"):  # cut each file to a header and one row
+        f = root / f"{name}.csv"
+        f.write_text("".join(f.read_text().splitlines(keepends=True)[:2]))
+    store = tmp_path / "c.h5"
+    with pytest.raises(RawFormatError, match=r"2 of 3 records refused") as err:
+        run_ingest(root, store)
+    msg = str(err.value)
+    assert "'bad1'" in msg and "'bad2'" in msg and "bad1.csv" in msg and "bad2.csv" in msg
+    assert not store.exists()
+    res = run_ingest(root, store, skip_bad=True)
+    assert [r.test.name for r in res.damper_records] == ["good"]
+    assert set(res.skipped) == {"damper_test 'bad1'", "damper_test 'bad2'"}
+    assert any(w.startswith("skipped damper_test 'bad1'") for w in res.warnings)
+    with h5py.File(store) as h5:
+        assert set(json.loads(h5.attrs["skipped_json"])) == set(res.skipped)
+        assert list(h5["damper_tests"]) == ["good"]
+
+
+def test_cli_skip_bad(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    good = 0.005 * np.sin(2 * np.pi * 2 * t)
+    root = _rig(
+        tmp_path, {"good": (good, 0.0), "bad": (good, 1.0)}, "amplitude_mm = 5\nfrequency_hz = 2\n"
+    )
+    (root / "bad.csv").write_text("time,displacement,force\n0,1,2\n")
+    cmd = [sys.executable, "-m", "vscreen.cli.main", "ingest", str(root), "--store"]
+    proc = subprocess.run([*cmd, str(tmp_path / "a.h5")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "bad.csv" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run(
+        [*cmd, str(tmp_path / "b.h5"), "--skip-bad"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "skipped damper_test 'bad'" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ("levels = [0.0]", "give the levels once"),
+        ('control = "current_a"', "control = 'current_a'; name them currents_a"),
+        ('excitation = "step"', "excitation: expected one of sine, sweep, random"),
+        ("displacement_limits = [5, -5]", "low < high"),
+    ],
+)
+def test_manifest_levels_and_excitation_errors(tmp_path, edit, message):
+    t = np.arange(int(8 * FS)) / FS
+    sine = "amplitude_mm = 5\nfrequency_hz = 2\n"
+    root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, sine)
+    m = root / "campaign.toml"
+    text = m.read_text()
+    if edit.startswith("control"):
+        text = text.replace('control = "voltage_v"', edit)
+    else:
+        text += edit + "\n"
+    m.write_text(text)
+    with pytest.raises(ManifestError, match=message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_sine_needs_its_frequency(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, "amplitude_mm = 5\n")
+    with pytest.raises(ManifestError, match="frequency_hz: missing"):
+        run_ingest(root, tmp_path / "c.h5")
