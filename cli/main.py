@@ -374,19 +374,47 @@ def identify(
     ] = Path("campaign.h5"),
     free_n: FreeNOpt = False,
     params: ParamsOpt = None,
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="Damper model class: eq11 (the paper's), eq11tanh, spencer, or auto "
+            "(every class; the best at predicting records it did not see).",
+        ),
+    ] = "eq11",
+    holdout: Annotated[
+        str | None,
+        typer.Option(
+            "--holdout",
+            help="Damper tests to leave out of the fit and predict, NAME[,NAME...].",
+        ),
+    ] = None,
     report: Annotated[
         bool, typer.Option("--report", help="Print each fit's full report (lmfit style).")
     ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Identify model parameters from an ingested campaign (Sec. 3.3, 3.6)."""
+    from vscreen.model.dampers import MODEL_CLASSES
     from vscreen.pipeline.identify import identify_damper, identify_screen
 
+    if model != "auto" and model not in MODEL_CLASSES:
+        raise OptionError(f"--model {model!r}: expected auto or one of {', '.join(MODEL_CLASSES)}")
+    if target is Target.screen and (model != "eq11" or holdout):
+        raise OptionError("--model and --holdout apply to --target damper only")
+    held = tuple(h.strip() for h in holdout.split(",") if h.strip()) if holdout else ()
     with _progress(f"identify {target.value}") as progress:
         if target is Target.screen:
             res = identify_screen(store, _base(params), command=_command(), progress=progress)
         else:
-            res = identify_damper(store, free_n=free_n, command=_command(), progress=progress)
+            res = identify_damper(
+                store,
+                free_n=free_n,
+                command=_command(),
+                progress=progress,
+                model=model,
+                holdout=held,
+            )
     if as_json:
         _emit_json(res.to_json())
         return
@@ -398,18 +426,35 @@ def identify(
             flag = "" if p.determined else "  (poorly determined)"
             typer.echo(f"{key:<10} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
     else:
-        for f in res.fits:
-            if report:
-                typer.echo(f"{f.current_a:g} A\n{f.fit_report()}")
-                continue
-            nr = ", ".join(f"{k} {v:.3f}" for k, v in f.record_nrmse.items())
-            typer.echo(f"{f.current_a:5.2f} A  NRMSE {nr}")
-            for p in f.parameters.values():
-                flag = "" if p.determined else "  (undetermined)"
-                typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
+        _echo_damper(res, report)
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
     typer.echo(f"stored in {res.store} (identification/{target.value}), {res.seconds:.1f} s")
+
+
+def _echo_damper(res, report: bool) -> None:
+    """The damper identification as text: the choice, then per level NRMSE and parameters."""
+    u = res.level_unit
+    if res.scores:
+        score = ", ".join(f"{k} {v:.4f}" for k, v in res.scores.items())
+        typer.echo(f"model {res.model_class} (auto; leave-one-out score {score})")
+    else:
+        typer.echo(f"model {res.model_class}")
+    for f in res.fits:
+        if report:
+            typer.echo(f"{f.current_a:g} {u}\n{f.fit_report()}")
+            continue
+        nr = ", ".join(f"{k} {v:.3f}" for k, v in f.record_nrmse.items())
+        typer.echo(f"{f.current_a:5.2f} {u}  NRMSE {nr}")
+        if f.holdout_nrmse:
+            loo = ", ".join(f"{k} {v:.3f}" for k, v in f.holdout_nrmse.items())
+            typer.echo(f"        leave-one-out {loo}")
+        if f.heldout_nrmse:
+            ho = ", ".join(f"{k} {v:.3f}" for k, v in f.heldout_nrmse.items())
+            typer.echo(f"        held out      {ho}")
+        for p in f.parameters.values():
+            flag = "" if p.determined else "  (undetermined)"
+            typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
 
 
 StoreOpt = Annotated[
@@ -423,6 +468,45 @@ SchedulerOpt = Annotated[
         "needs vscreen[dask]. Local processes by default.",
     ),
 ]
+
+
+@app.command()
+@user_errors
+def predict(
+    target: Annotated[Target, typer.Option(help="damper: apply an identified damper model.")],
+    model: Annotated[
+        Path,
+        typer.Option(
+            "--model", help="Campaign store whose identified damper model to apply.", dir_okay=False
+        ),
+    ],
+    store: Annotated[
+        Path,
+        typer.Option(
+            "--store", help="Campaign store with the damper records to predict.", dir_okay=False
+        ),
+    ] = Path("campaign.h5"),
+    as_json: JsonOpt = False,
+) -> None:
+    """Predict the damper records of one store with the model identified in another."""
+    from vscreen.pipeline.predict import predict_damper
+
+    if target is not Target.damper:
+        raise OptionError("predict: only --target damper is available")
+    res = predict_damper(model, store, command=_command())
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    typer.echo(f"model {res.model['class']} from {res.model['store']}")
+    for r in res.records:
+        typer.echo(
+            f"  {r.name:<20} {r.level:5.2f} {r.level_unit}  NRMSE {r.nrmse:.3f}  "
+            f"peak force error {r.peak_force_error_n:+8.1f} N  ({r.n_samples} samples)"
+        )
+    typer.echo(f"worst NRMSE {res.worst_nrmse:.3f}")
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"stored in {res.store} (prediction/damper), {res.seconds:.1f} s")
 
 
 @app.command()

@@ -1,6 +1,13 @@
-"""Least-squares identification of the Bouc-Wen model (Eq. 11) from damper records.
+"""Least-squares identification of the damper model family from damper records.
 
-Parameterisation. (alpha, beta, A, gamma) have an exact scale redundancy:
+The classes are those of :mod:`vscreen.model.dampers`: ``eq11`` (Eq. 11),
+``eq11tanh`` (Eq. 11 with a saturating viscous term) and ``spencer``
+(Spencer et al. 1997). Eq. (11) is fitted as below; the richer classes start
+from its optimum (each reduces to it, see their parameterisations at the
+end of this docstring) and are refined by the same least squares, so they
+never end worse than Eq. (11) on the training records.
+
+Eq. (11) parameterisation. (alpha, beta, A, gamma) have an exact scale redundancy:
 p -> s p leaves the force unchanged. vscreen fits the scale-free combinations
 instead, and fixes the scale by saturating p at 1 (A = alpha + beta):
 
@@ -28,6 +35,20 @@ above 25 %, or at a bound; the force offset is judged against the force
 scale), or, the yield displacement, when it is shorter than the piston travel
 in one sample of the best-sampled record: Table 1's 0 A model yields over
 23 um, a quarter of what a 1 kHz record of a 0.1 m/s stroke moves.
+
+``eq11tanh``: the four Eq. (11) combinations plus ``tanh_force`` f_v [N] and
+``tanh_velocity`` v_v [m/s] (log-scaled). Started from Eq. (11)'s optimum
+with f_v a fraction of F_h taken from it (several starts, the best kept).
+
+``spencer``: ``hysteretic_force`` alpha [N] (z saturating at 1),
+``yield_displacement`` 1/A [m], ``shape`` beta/gamma [-], ``c0``, ``c1``
+[N s/m] (log-scaled), ``k0``, ``k1`` [N/m]; its scale redundancy is fixed
+as Eq. (11)'s. Started from Eq. (11)'s optimum with c1 a multiple of c
+(Spencer's model with c1 -> inf and k0 = k1 = 0 is Eq. 11).
+
+NRMSE, everywhere: RMS(prediction - measurement) / RMS(measurement -
+mean(measurement)) over the record's window (the steady window of a sine,
+the moving window of a sweep or random test).
 """
 
 from __future__ import annotations
@@ -47,15 +68,24 @@ from vscreen.identification.fitrecord import (
     nrmse,
     residual_statistics,
 )
-from vscreen.model.boucwen import bw_response, from_invariants
-from vscreen.model.params import BoucWenParams
+from vscreen.model.boucwen import from_invariants
+from vscreen.model.dampers import (
+    MODEL_CLASSES,
+    BoucWenTanhParams,
+    DamperModel,
+    SpencerParams,
+    periodic_response,
+)
 
 __all__ = [
-    "BWFit",
+    "CLASS_PARAMETERS",
+    "DamperFit",
     "DamperRecordData",
     "INVARIANT_NAMES",
     "current_model",
     "fit_bouc_wen",
+    "fit_damper",
+    "model_at_level",
     "model_force",
 ]
 
@@ -77,29 +107,29 @@ class DamperRecordData:
     period: int = 0
 
 
-def model_force(model: BoucWenParams, rec: DamperRecordData) -> np.ndarray:
-    """Eq. (11) force along a record's motion, started on its periodic loop [N]."""
-    k = min(rec.period, rec.x.size)
-    if k <= 0:
-        return bw_response(model, rec.x, rec.v, rec.dt)[0]
-    f, _ = bw_response(
-        model, np.concatenate([rec.x[:k], rec.x]), np.concatenate([rec.v[:k], rec.v]), rec.dt
-    )
-    return f[k:]
+def model_force(model: DamperModel, rec: DamperRecordData) -> np.ndarray:
+    """A model's force along a record's motion, started on its periodic loop [N]."""
+    return periodic_response(model, rec.x, rec.v, rec.dt, rec.period)
 
 
 @dataclass(frozen=True, kw_only=True)
-class BWFit(FitResult):
-    """Result of :func:`fit_bouc_wen` for one current level: a :class:`FitResult` and the model."""
+class DamperFit(FitResult):
+    """One model class fitted at one control level: a :class:`FitResult` and the model."""
 
     current_a: float
-    """Current level [A]."""
-    model: BoucWenParams
-    """The Eq. (11) parameters, scale fixed by p saturating at 1 (A = alpha + beta)."""
+    """Control level [A, or V for a voltage-driven damper: the store's ``level_unit``]."""
+    model: DamperModel
+    """The model; for Eq. (11) with the scale fixed by p saturating at 1 (A = alpha + beta)."""
+    model_class: str = "eq11"
+    """Its class (a key of :data:`vscreen.model.dampers.MODEL_CLASSES`)."""
     force_offset_n: float
     """Fitted constant force offset [N] (0 when not fitted)."""
     record_nrmse: dict[str, float] = field(default_factory=dict)
     """Per record: NRMSE of the fitted force [-]."""
+    holdout_nrmse: dict[str, float] = field(default_factory=dict)
+    """Per training record: NRMSE of this class fitted without that record [-]."""
+    heldout_nrmse: dict[str, float] = field(default_factory=dict)
+    """Per ``--holdout`` record (never used for fitting): NRMSE [-]."""
 
     def predict(self, rec: DamperRecordData) -> np.ndarray:
         """Model force for a record's motion [N]."""
@@ -109,6 +139,13 @@ class BWFit(FitResult):
 INVARIANT_NAMES = ("hysteretic_force", "yield_displacement", "shape", "viscous")
 """The scale-free combinations of Eq. (11) that the fit identifies."""
 
+CLASS_PARAMETERS = {
+    "eq11": INVARIANT_NAMES,
+    "eq11tanh": (*INVARIANT_NAMES, "tanh_force", "tanh_velocity"),
+    "spencer": ("hysteretic_force", "yield_displacement", "shape", "c0", "c1", "k0", "k1"),
+}
+"""The identified parameters of each class (a force offset may be added to any)."""
+
 _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "hysteretic_force": ("N", 1.0, 2e4, True),
     "yield_displacement": ("m", 1e-6, 5e-3, True),
@@ -116,7 +153,39 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "viscous": ("N s/m", 0.0, 2e4, False),
     "n": ("1", 0.5, 4.0, False),
     "force_offset": ("N", -500.0, 500.0, False),
+    "tanh_force": ("N", 0.0, 2e4, False),
+    "tanh_velocity": ("m/s", 1e-4, 1.0, True),
+    "c0": ("N s/m", 1.0, 2e5, True),
+    "c1": ("N s/m", 10.0, 1e7, True),
+    "k0": ("N/m", 0.0, 1e6, False),
+    "k1": ("N/m", 0.0, 1e6, False),
 }
+_SPENCER_MIN_YIELD = 1e-5
+"""Spencer's yield displacement lower bound [m]: below it the z equation's substeps
+(:func:`vscreen.model.dampers.spencer_response`) make a fit impractically slow."""
+
+
+def _build(kind: str, level: float, d: dict[str, float]) -> DamperModel:
+    """The model of class ``kind`` from its identified parameters ``d``."""
+    if kind == "spencer":
+        A = 1.0 / d["yield_displacement"]
+        r = d["shape"]
+        return SpencerParams(
+            current=level,
+            alpha=d["hysteretic_force"],
+            c0=d["c0"],
+            k0=d["k0"],
+            c1=d["c1"],
+            k1=d["k1"],
+            A=A,
+            gamma=A / (1.0 + r),
+            beta=r * A / (1.0 + r),
+            n=2.0,
+        )
+    bw = from_invariants(level, *(d[k] for k in INVARIANT_NAMES), d.get("n", 2.0))
+    if kind == "eq11tanh":
+        return BoucWenTanhParams(bw=bw, f_v=d["tanh_force"], v_v=d["tanh_velocity"])
+    return bw
 
 
 @dataclass(frozen=True)
@@ -126,6 +195,7 @@ class _Problem:
     records: list[DamperRecordData]
     current: float
     names: tuple[str, ...]
+    kind: str = "eq11"
 
     @cached_property
     def logs(self) -> np.ndarray:
@@ -147,17 +217,23 @@ class _Problem:
     def physical(self, u) -> np.ndarray:
         return np.array([math.exp(a) if lg else a for a, lg in zip(u, self.logs, strict=True)])
 
+    def lower(self) -> list[float]:
+        lo = [_SPEC[k][1] for k in self.names]
+        if self.kind == "spencer":
+            lo[self.names.index("yield_displacement")] = _SPENCER_MIN_YIELD
+        return lo
+
+    def upper(self) -> list[float]:
+        return [_SPEC[k][2] for k in self.names]
+
     def bounds_u(self) -> tuple[np.ndarray, np.ndarray]:
-        lo = self.to_u([_SPEC[k][1] for k in self.names])
-        hi = self.to_u([_SPEC[k][2] for k in self.names])
-        return lo, hi
+        return self.to_u(self.lower()), self.to_u(self.upper())
 
-    def unpack(self, u) -> tuple[BoucWenParams, float]:
+    def unpack(self, u) -> tuple[DamperModel, float]:
         d = dict(zip(self.names, self.physical(u), strict=True))
-        model = from_invariants(self.current, *(d[k] for k in INVARIANT_NAMES), d.get("n", 2.0))
-        return model, d.get("force_offset", 0.0)
+        return _build(self.kind, self.current, d), d.get("force_offset", 0.0)
 
-    def raw_residuals(self, model: BoucWenParams, f0: float) -> list[np.ndarray]:
+    def raw_residuals(self, model: DamperModel, f0: float) -> list[np.ndarray]:
         return [model_force(model, r) + f0 - r.force for r in self.records]
 
     def residuals(self, u) -> np.ndarray:
@@ -185,7 +261,7 @@ def _global_start(prob: _Problem, seed: int, maxiter: int) -> tuple[np.ndarray, 
     return de.x, int(de.nfev)
 
 
-def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
+def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> DamperFit:
     """The fit record of a least-squares optimum: uncertainty, flags, statistics."""
     model, f0 = prob.unpack(ls.x)
     p_hat = prob.physical(ls.x)
@@ -222,8 +298,8 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
         p_hat,
         se,
         units=[_SPEC[k][0] for k in names],
-        lower=[_SPEC[k][1] for k in names],
-        upper=[_SPEC[k][2] for k in names],
+        lower=prob.lower(),
+        upper=prob.upper(),
         initial=prob.physical(u0),
         # a force offset may well be ~0: judged against the force scale
         scale=[prob.f_scale if k == "force_offset" else None for k in names],
@@ -234,7 +310,7 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
     if not ls.success:
         warnings.append(f"{label}least squares did not converge ({ls.message})")
     force = np.concatenate([r.force for r in prob.records])
-    return BWFit(
+    return DamperFit(
         parameters=params,
         correlation=corr,
         **residual_statistics(ls.fun, raw_all, force, n_eff, len(names)),
@@ -244,6 +320,7 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> BWFit:
         warnings=tuple(warnings),
         current_a=prob.current,
         model=model,
+        model_class=prob.kind,
         force_offset_n=float(f0),
         record_nrmse={
             r.name: nrmse(r.force + e, r.force) for r, e in zip(prob.records, raw, strict=True)
@@ -258,7 +335,7 @@ def fit_bouc_wen(
     offset: bool = False,
     seed: int = 0,
     maxiter: int = 60,
-) -> BWFit:
+) -> DamperFit:
     """Fit Eq. (11) jointly to the records of one current level.
 
     Parameters
@@ -295,21 +372,127 @@ def fit_bouc_wen(
     return _summarise(prob, ls, x0, nfev0)
 
 
-def current_model(fits: list[BWFit], degree: int = 2) -> dict[str, list[float]]:
-    """Invariants as polynomials in current (least squares, degree <= levels - 1).
+def _refine(prob: _Problem, starts: list[np.ndarray], nfev0: int, max_nfev: int) -> DamperFit:
+    """Bounded least squares from each start (search coordinates); the lowest cost kept."""
+    lo, hi = prob.bounds_u()
+    span = hi - lo
+    best = None
+    for u0 in starts:
+        # strictly inside the bounds: trf needs a feasible interior start
+        u0 = np.clip(u0, lo + 1e-9 * span, hi - 1e-9 * span)
+        ls = least_squares(
+            prob.residuals,
+            u0,
+            bounds=(lo, hi),
+            x_scale="jac",
+            method="trf",
+            xtol=1e-10,
+            ftol=1e-10,
+            gtol=1e-10,
+            max_nfev=max_nfev,
+        )
+        nfev0 += ls.nfev
+        if best is None or ls.cost < best[0].cost:
+            best = (ls, u0)
+    return _summarise(prob, best[0], best[1], nfev0)
 
-    Returns coefficients, highest power first (``numpy.polyval``), for
-    hysteretic_force [N], log of yield_displacement [log m], shape [-],
-    viscous [N s/m] and, when the fits identified it, the exponent n [-]
-    (:func:`vscreen.model.boucwen.model_at_current` evaluates them).
+
+def fit_damper(
+    records: list[DamperRecordData],
+    current: float,
+    kind: str = "eq11",
+    offset: bool = False,
+    free_n: bool = False,
+    seed: int = 0,
+    start: DamperFit | None = None,
+) -> DamperFit:
+    """Fit one class of the family jointly to the records of one control level.
+
+    Parameters
+    ----------
+    records : the excitation cases measured at this level
+    current : the control level [A or V]
+    kind : ``eq11``, ``eq11tanh`` or ``spencer``
+    offset : fit a constant force offset (real dampers: gas pre-load, load-cell zero)
+    free_n : Eq. (11) only: fit the exponent n too
+    seed : seed of Eq. (11)'s differential-evolution start
+    start : an Eq. (11) fit of the same records to start from (fitted when None)
+    """
+    if kind not in MODEL_CLASSES:
+        raise ValueError(f"unknown damper model class {kind!r} ({', '.join(MODEL_CLASSES)})")
+    if kind == "eq11":
+        return fit_bouc_wen(records, current, free_n=free_n, offset=offset, seed=seed)
+    base = start or fit_bouc_wen(records, current, offset=offset, seed=seed)
+    b = base.values
+    names = (*CLASS_PARAMETERS[kind], *(["force_offset"] if offset else []))
+    prob = _Problem(list(records), current, names, kind)
+    f_h, x_y, r, c = (b[k] for k in INVARIANT_NAMES)
+    vmax = max(float(np.max(np.abs(rec.v))) for rec in records)
+    common = {
+        "yield_displacement": max(x_y, _SPENCER_MIN_YIELD),
+        "shape": float(np.clip(r, -0.9, 0.9)),
+    }
+    common["force_offset"] = b.get("force_offset", 0.0)
+    starts = []
+    if kind == "eq11tanh":
+        for share in (0.2, 0.5):
+            for knee in (0.05, 0.3):
+                d = {
+                    **common,
+                    "hysteretic_force": (1 - share) * f_h,
+                    "viscous": c,
+                    "tanh_force": share * f_h,
+                    "tanh_velocity": knee * vmax,
+                }
+                starts.append(prob.to_u([d[k] for k in names]))
+    else:
+        for ratio in (3.0, 30.0):
+            d = {**common, "hysteretic_force": f_h, "c0": max(c, 2.0), "c1": ratio * max(c, 2.0)}
+            d |= {"k0": 0.0, "k1": 0.0}
+            starts.append(prob.to_u([d[k] for k in names]))
+    return _refine(prob, starts, base.nfev, max_nfev=100 * len(names))
+
+
+_LOG_IN_LEVEL = {"yield_displacement", "tanh_velocity", "c1"}
+"""Parameters interpolated in level as their logarithm (they span decades)."""
+
+
+def current_model(fits: list[DamperFit], degree: int = 2) -> dict[str, list[float]]:
+    """The class's parameters as polynomials in the control level (least squares,
+    degree <= levels - 1).
+
+    Returns coefficients, highest power first (``numpy.polyval``), of each
+    identified parameter of the fits' class (:data:`CLASS_PARAMETERS`; the
+    exponent n too when Eq. 11's was freed), of the logarithm for
+    yield_displacement, tanh_velocity and c1 (:func:`model_at_level`
+    evaluates them; :func:`vscreen.model.boucwen.model_at_current` does for
+    Eq. 11).
     """
     i = np.array([f.current_a for f in fits])
     deg = min(degree, len(fits) - 1)
-    names = [*INVARIANT_NAMES, *(["n"] if all("n" in f.parameters for f in fits) else [])]
+    kind = fits[0].model_class
+    names = [*CLASS_PARAMETERS[kind], *(["n"] if all("n" in f.parameters for f in fits) else [])]
     out = {}
     for name in names:
         y = np.array([f.parameters[name].value for f in fits])
-        if name == "yield_displacement":
+        if name in _LOG_IN_LEVEL:
             y = np.log(y)
         out[name] = np.polyfit(i, y, deg).tolist()
     return out
+
+
+def model_at_level(kind: str, coeffs: dict[str, list[float]], level: float) -> DamperModel:
+    """The level-dependent model of class ``kind`` at any level (:func:`current_model`).
+
+    Each parameter is its polynomial at ``level``, kept within the fit's
+    bounds (forces, dampings and stiffnesses nonnegative).
+    """
+    d = {}
+    for name, c in coeffs.items():
+        value = float(np.polyval(c, level))
+        value = math.exp(value) if name in _LOG_IN_LEVEL else value
+        lo, hi = _SPEC[name][1], _SPEC[name][2]
+        if kind == "spencer" and name == "yield_displacement":
+            lo = _SPENCER_MIN_YIELD
+        d[name] = min(max(value, lo), hi)
+    return _build(kind, level, d)

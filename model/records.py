@@ -65,7 +65,14 @@ def from_jsonable(tp, data):
     args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
         kinds = [a for a in args if a is not type(None)]
-        return from_jsonable(kinds[0], data) if len(kinds) == 1 else data
+        if len(kinds) == 1:
+            return from_jsonable(kinds[0], data)
+        # a union of records: the one whose fields are exactly the keys written
+        for k in kinds:
+            if dataclasses.is_dataclass(k) and isinstance(data, dict):
+                if {f.name for f in dataclasses.fields(k) if f.init} == set(data):
+                    return from_jsonable(k, data)
+        return data
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         hints = _hints(tp)
         kwargs = {

@@ -1,9 +1,11 @@
 """The ``identify`` stage: fit models to a campaign store and store the result.
 
-``--target damper``: the Bouc-Wen model (Eq. 11) per current level, jointly
-over all records at that level, with standard errors, correlations, per-record
-NRMSE, a leave-one-record-out check, and, with three or more levels, a
-current-dependent model. Results go to ``identification/damper`` in the store
+``--target damper``: a class of the damper model family (Eq. 11 by default;
+``--model auto`` tries every class and keeps the one that predicts records it
+did not see best) per control level, jointly over all records at that level,
+with standard errors, correlations, per-record NRMSE, a leave-one-record-out
+check, the NRMSE of ``--holdout`` records and, with three or more levels, a
+level-dependent model. Results go to ``identification/damper`` in the store
 (rewritten atomically: the store is copied, updated and renamed).
 """
 
@@ -21,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from vscreen.identification.bw_fit import (
-    BWFit,
+    DamperFit,
     DamperRecordData,
     current_model,
-    fit_bouc_wen,
+    fit_damper,
 )
 from vscreen.identification.fitrecord import FitParameter, nrmse
 from vscreen.identification.screen_fit import (
@@ -34,6 +36,7 @@ from vscreen.identification.screen_fit import (
     fit_screen,
     with_fitted,
 )
+from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.frequency import LinearMode, linear_modes
 from vscreen.model.params import ModelParams
 from vscreen.model.records import JsonRecord
@@ -61,34 +64,65 @@ __all__ = [
 ]
 
 
+TIE_NRMSE = 0.005
+"""Leave-one-out NRMSE within which a richer class does not beat a simpler one [-]."""
+
+
 @dataclass(frozen=True)
 class DamperIdentification(JsonRecord):
     """What ``vscreen identify --target damper`` did (the ``identification/damper`` record)."""
 
     store: Path
-    fits: tuple[BWFit, ...]
-    """One fit per current level, lowest first."""
+    fits: tuple[DamperFit, ...]
+    """One fit per control level of the chosen class, lowest level first."""
     holdout: dict[float, dict[str, float]]
-    """Per current [A] and record: NRMSE of the model fitted without that record [-]."""
+    """Per level and training record: NRMSE of the chosen class fitted without that
+    record (leave-one-out) [-]."""
     current_model: dict[str, list[float]] | None
-    """Polynomials in current of the invariants (:func:`current_model`), three levels or more."""
+    """The chosen class's parameters as polynomials in level (:func:`current_model`),
+    three levels or more."""
     warnings: tuple[str, ...]
     seconds: float
     target: str = "damper"
+    model_class: str = "eq11"
+    """The chosen class (a key of :data:`vscreen.model.dampers.MODEL_CLASSES`)."""
+    requested: str = "eq11"
+    """What ``--model`` asked for: one class, or ``auto``."""
+    level_unit: str = "A"
+    """Unit of the control levels (A: current; V: voltage)."""
+    heldout: dict[float, dict[str, float]] = field(default_factory=dict)
+    """Per level and ``--holdout`` record: NRMSE of the chosen class, which never saw it [-]."""
+    candidates: dict[float, dict[str, DamperFit]] = field(default_factory=dict)
+    """Per level, every class tried (its fit, train, leave-one-out and held-out NRMSE)."""
+    scores: dict[str, float] = field(default_factory=dict)
+    """Per class tried: the score it was chosen by (mean leave-one-out NRMSE over levels
+    and records; mean BIC per level with a single training record) [-]."""
 
-    def bounds(self) -> tuple[BWFit, BWFit] | None:
-        """The fits at the lowest and highest current (Eq. 13's bounds), two levels or more."""
-        return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
+    def bounds(self) -> tuple[DamperFit, DamperFit] | None:
+        """The Eq. (11) fits at the lowest and highest level (Eq. 13's bounds), two or more.
+
+        The simulator runs Eq. (11); with another class chosen, its Eq. (11)
+        candidates are the bounds (``validate`` says so in a warning).
+        """
+        fits = self.fits
+        if self.model_class != "eq11":
+            fits = tuple(c["eq11"] for c in self.candidates.values() if "eq11" in c)
+        return (fits[0], fits[-1]) if len(fits) >= 2 else None
 
 
-def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
-    """Damper segments of a campaign store, grouped by current [A]."""
+def read_damper_records(
+    store: Path, with_unit: bool = False
+) -> dict[float, list[DamperRecordData]] | tuple[dict[float, list[DamperRecordData]], str]:
+    """Damper segments of a campaign store, grouped by control level (and, with
+    ``with_unit``, the levels' unit)."""
+    units = set()
     with open_campaign(store) as h5:
         if "damper_tests" not in h5 or not len(h5["damper_tests"]):
             raise StoreError(f"{store}: the store holds no damper tests to identify")
         out: dict[float, list[DamperRecordData]] = {}
         for name, g in h5["damper_tests"].items():
             fs = float(g.attrs["sample_rate_hz"])
+            units.add(str(g.attrs.get("level_unit", "A")))
             for seg in g["segments"].values():
                 a = seg.attrs
                 level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
@@ -104,7 +138,13 @@ def read_damper_records(store: Path) -> dict[float, list[DamperRecordData]]:
                         period=int(period),
                     )
                 )
-    return dict(sorted(out.items()))
+    if len(units) > 1:
+        raise StoreError(
+            f"{store}: damper tests driven by current and by voltage ({', '.join(sorted(units))}):"
+            " identify them from separate campaigns"
+        )
+    out = dict(sorted(out.items()))
+    return (out, units.pop()) if with_unit else out
 
 
 def _write_damper(
@@ -115,9 +155,13 @@ def _write_damper(
     read: dict[str, str],
 ) -> None:
     with rewrite_group(store, "identification/damper", result, command, read) as g:
+        g.attrs.update(model_class=result.model_class, level_unit=result.level_unit)
         for f in result.fits:
-            lg = g.create_group(f"{f.current_a:g}A")
-            lg.attrs["current_a"] = f.current_a
+            lg = g.create_group(f"{f.current_a:g}{result.level_unit}")
+            lg.attrs.update(level=f.current_a, level_unit=result.level_unit)
+            if result.level_unit == "A":
+                lg.attrs["current_a"] = f.current_a
+            lg.attrs["model_class"] = f.model_class
             for k, p in f.parameters.items():
                 lg.attrs[f"{k}"] = p.value
                 lg.attrs[f"{k}_stderr"] = p.stderr
@@ -128,17 +172,50 @@ def _write_damper(
                     f"{h5_key(rec.name)}_model_force",
                     f.predict(rec),
                     "N",
-                    "fitted Bouc-Wen force along the record's motion",
+                    f"fitted {f.model_class} force along the record's motion",
                 )
 
 
-def leave_one_out(recs: list[DamperRecordData], current: float, **fit_options) -> dict[str, float]:
-    """NRMSE of each record predicted by the model fitted to the others [-]."""
+def leave_one_out(
+    recs: list[DamperRecordData], current: float, kind: str = "eq11", **fit_options
+) -> dict[str, float]:
+    """NRMSE of each record predicted by the class fitted to the others [-]."""
     out = {}
     for j, rec in enumerate(recs):
-        sub = fit_bouc_wen(recs[:j] + recs[j + 1 :], current, **fit_options)
+        sub = fit_damper(recs[:j] + recs[j + 1 :], current, kind, **fit_options)
         out[rec.name] = nrmse(sub.predict(rec), rec.force)
     return out
+
+
+def _fit_level(args) -> dict[str, DamperFit]:
+    """Every requested class at one level: fit, leave-one-out, held-out NRMSE."""
+    level, train, test, kinds, options = args
+    base = fit_damper(train, level, "eq11", **options)
+    out = {}
+    for kind in kinds:
+        opts = {k: v for k, v in options.items() if kind == "eq11" or k != "free_n"}
+        fit = base if kind == "eq11" else fit_damper(train, level, kind, start=base, **opts)
+        loo = leave_one_out(train, level, kind, **opts) if len(train) >= 2 else {}
+        held = {r.name: nrmse(fit.predict(r), r.force) for r in test}
+        out[kind] = dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
+    return out
+
+
+def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict]:
+    """The class with the lowest mean leave-one-out NRMSE; within :data:`TIE_NRMSE`
+    of it, the simplest. Without leave-one-out (one training record): lowest BIC."""
+    loo = all(c[k].holdout_nrmse for c in candidates.values() for k in kinds)
+    scores = {}
+    for k in kinds:
+        if loo:
+            scores[k] = float(
+                np.mean([v for c in candidates.values() for v in c[k].holdout_nrmse.values()])
+            )
+        else:
+            scores[k] = float(np.mean([c[k].bic for c in candidates.values()]))
+    best = min(scores.values())
+    tie = TIE_NRMSE if loo else 2.0  # BIC: a difference under 2 is no evidence
+    return next(k for k in kinds if scores[k] <= best + tie), scores
 
 
 def identify_damper(
@@ -147,39 +224,80 @@ def identify_damper(
     offset: bool = True,
     command: str = "",
     progress=None,
+    model: str = "eq11",
+    holdout: tuple[str, ...] = (),
+    workers: int | None = None,
 ) -> DamperIdentification:
-    """Fit Eq. (11) per current level of a campaign store; write and return the result.
+    """Fit the damper model family per control level of a campaign store; write and
+    return the result.
 
     Parameters
     ----------
     store : campaign store from ``vscreen ingest``
-    free_n : fit the exponent n too (and carry it into the current-dependent model)
+    free_n : fit Eq. (11)'s exponent n too (and carry it into the level-dependent model)
     offset : fit a constant force offset per level
-    progress : optional callable(done, total), once per current level
+    model : ``eq11`` (the paper's), ``eq11tanh``, ``spencer``, or ``auto``: every class,
+        the one with the lowest leave-one-record-out NRMSE chosen (ties to the simpler)
+    holdout : names of damper tests left out of every fit and predicted (NRMSE)
+    workers : processes for the levels (default: the machine's cores, at most the levels)
+    progress : optional callable(done, total), once per level
     """
     store = Path(store)
     t0 = time.perf_counter()
     read = read_state(store)
-    groups = read_damper_records(store)
-    fits, holdout, warnings = [], {}, []
+    groups, unit = read_damper_records(store, with_unit=True)
+    kinds = tuple(MODEL_CLASSES) if model == "auto" else (model,)
+    if model != "auto" and model not in MODEL_CLASSES:
+        raise StoreError(f"--model {model!r}: expected auto or one of {', '.join(MODEL_CLASSES)}")
+    names = {r.name for recs in groups.values() for r in recs}
+    unknown = [h for h in holdout if h not in names]
+    if unknown:
+        raise StoreError(
+            f"{store}: --holdout {', '.join(unknown)}: no such damper test (the store has "
+            f"{', '.join(sorted(names))})"
+        )
     options = {"free_n": free_n, "offset": offset}
+    jobs, warnings = [], []
+    for level, recs in groups.items():
+        train = [r for r in recs if r.name not in holdout]
+        if not train:
+            warnings.append(f"{level:g} {unit}: every record is held out; level not identified")
+            continue
+        jobs.append((level, train, [r for r in recs if r.name in holdout], kinds, options))
+    if not jobs:
+        raise StoreError(f"{store}: --holdout leaves no record to fit at any level")
     if progress:
-        progress(0, len(groups))
-    for k, (cur, recs) in enumerate(groups.items()):
-        fit = fit_bouc_wen(recs, cur, **options)
-        fits.append(fit)
-        warnings += fit.warnings
-        if len(recs) >= 2:
-            holdout[cur] = leave_one_out(recs, cur, **options)
-        if progress:
-            progress(k + 1, len(groups))
+        progress(0, len(jobs))
+    candidates = {}
+    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
+    if n_workers > 1:
+        with cf.ProcessPoolExecutor(n_workers) as pool:
+            for k, (job, res) in enumerate(zip(jobs, pool.map(_fit_level, jobs), strict=True)):
+                candidates[job[0]] = res
+                if progress:
+                    progress(k + 1, len(jobs))
+    else:
+        for k, job in enumerate(jobs):
+            candidates[job[0]] = _fit_level(job)
+            if progress:
+                progress(k + 1, len(jobs))
+    chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
+    fits = [c[chosen] for c in candidates.values()]
+    for f in fits:
+        warnings += [w.replace(" A: ", f" {unit}: ", 1) for w in f.warnings]
     result = DamperIdentification(
         store=store,
         fits=tuple(fits),
-        holdout=holdout,
+        holdout={f.current_a: f.holdout_nrmse for f in fits if f.holdout_nrmse},
         current_model=current_model(fits) if len(fits) >= 3 else None,
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
+        model_class=chosen,
+        requested=model,
+        level_unit=unit,
+        heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
+        candidates=candidates,
+        scores=scores,
     )
     _write_damper(store, result, command, groups, read)
     return result

@@ -188,17 +188,28 @@ def validation_params(
     else:
         warnings.append("screen not identified: suspension and motor friction from Table 1")
     bounds = damper.bounds() if damper else None
+    if damper and damper.level_unit != "A":
+        bounds = None
+        warnings.append(
+            "damper identified against a voltage: the paper's controller bounds are currents,"
+            " 0 A / 1 A from Table 1"
+        )
+    elif bounds and damper.model_class != "eq11":
+        warnings.append(
+            f"damper model class {damper.model_class} was chosen; the simulator runs Eq. (11), "
+            "so the validation uses the Eq. (11) fits of the same records as its bounds"
+        )
     if bounds:
         lo, hi = bounds
         params = dc.replace(params, damper=dc.replace(params.damper, lb=lo.model, ub=hi.model))
-        prov["damper_lb"] = f"identified at {lo.current_a:g} A"
-        prov["damper_ub"] = f"identified at {hi.current_a:g} A"
+        prov["damper_lb"] = f"identified at {lo.current_a:g} A (Eq. 11)"
+        prov["damper_ub"] = f"identified at {hi.current_a:g} A (Eq. 11)"
         if (lo.current_a, hi.current_a) != (0.0, 1.0):
             warnings.append(
                 f"damper bounds identified at {lo.current_a:g} A and {hi.current_a:g} A,"
                 " not at 0 A and 1 A"
             )
-    else:
+    elif not damper or damper.level_unit == "A":
         warnings.append("damper not identified at two current levels: 0 A / 1 A from Table 1")
     return params, prov, warnings
 

@@ -209,44 +209,86 @@ def frequency_response(h5):
     )
 
 
-def damper_overlays(h5):
-    ident = h5.get("identification/damper")
-    if ident is None or "damper_tests" not in h5:
-        return None
-    levels = sorted((g.attrs["current_a"], g) for g in ident.values() if "current_a" in g.attrs)
-    if not levels:
-        return None
-    tests = list(h5["damper_tests"].items())
+def _level(attrs) -> float:
+    """A segment's or fit's control level (stores before levels: its current)."""
+    return float(attrs["level"] if "level" in attrs else attrs["current_a"])
+
+
+def _loops(tests, pick, lo_hi, unit: str):
+    """Force-velocity and force-displacement loops, measured and modelled, per test.
+
+    ``pick(name, level)`` gives the model force of test ``name`` at ``level`` (None: none).
+    """
     fig, axs = plt.subplots(
         len(tests), 2, figsize=(10, 3 * len(tests)), squeeze=False, layout="constrained"
     )
     for row, (name, tg) in enumerate(tests):
-        for cur, lg in (levels[0], levels[-1]) if len(levels) > 1 else levels:
+        for level in lo_hi:
             seg = next(
-                (s for s in tg["segments"].values() if abs(s.attrs["current_a"] - cur) < 1e-6),
-                None,
+                (s for s in tg["segments"].values() if abs(_level(s.attrs) - level) < 1e-6), None
             )
-            key = f"{name}_model_force"
-            if seg is None or key not in lg:
+            fm = pick(name, level)
+            if seg is None or fm is None:
                 continue
             x, v, f = seg["displacement"][...], seg["velocity"][...], seg["force"][...]
-            fm = lg[key][...]
-            for ax, u, scale, lab in (
-                (axs[row, 0], v, 1e3, "velocity [mm/s]"),
-                (axs[row, 1], x, 1e3, "displacement [mm]"),
+            for ax, u, lab in (
+                (axs[row, 0], v, "velocity [mm/s]"),
+                (axs[row, 1], x, "displacement [mm]"),
             ):
-                ax.plot(u * scale, f, ".", ms=1, alpha=0.4, label=f"measured {cur:g} A")
-                ax.plot(u * scale, fm, lw=0.8, label=f"model {cur:g} A")
+                ax.plot(1e3 * u, f, ".", ms=1, alpha=0.4, label=f"measured {level:g} {unit}")
+                ax.plot(1e3 * u, fm, lw=0.8, label=f"model {level:g} {unit}")
                 ax.set(xlabel=lab, ylabel="force [N]", title=h5_name(name))
                 ax.grid(alpha=0.3)
     axs[0, 0].legend(fontsize=7, markerscale=8)
+    return fig
+
+
+def damper_overlays(h5):
+    ident = h5.get("identification/damper")
+    if ident is None or "damper_tests" not in h5:
+        return None
+    groups = {_level(g.attrs): g for g in ident.values() if {"level", "current_a"} & set(g.attrs)}
+    if not groups:
+        return None
+    levels = sorted(groups)
+    unit = str(ident.attrs.get("level_unit", "A"))
+    kind = str(ident.attrs.get("model_class", "eq11"))
+
+    def pick(name, level):
+        key = f"{name}_model_force"
+        return groups[level][key][...] if key in groups[level] else None
+
+    fig = _loops(list(h5["damper_tests"].items()), pick, sorted({levels[0], levels[-1]}), unit)
     return Figure(
         "fig14_16",
         "MR damper: measured and fitted force",
         "Paper Fig. 14-16: force-velocity and force-displacement loops of each excitation "
-        "case at the lowest and highest current; model: Eq. (11) fitted jointly over the "
-        "cases of each current. Velocity by Savitzky-Golay differentiation of the measured "
+        f"case at the lowest and highest level; model: {kind} fitted jointly over the "
+        "cases of each level. Velocity by Savitzky-Golay differentiation of the measured "
         "displacement.",
+        _png(fig),
+    )
+
+
+def damper_prediction(h5):
+    g = h5.get("prediction/damper")
+    if g is None or "damper_tests" not in h5:
+        return None
+    tests = list(h5["damper_tests"].items())
+    levels = sorted({_level(s.attrs) for _, tg in tests for s in tg["segments"].values()})
+    unit = str(tests[0][1].attrs.get("level_unit", "A"))
+
+    def pick(name, level):
+        key = f"{name}_{level:g}{unit}_predicted_force"
+        return g[key][...] if key in g else None
+
+    fig = _loops(tests, pick, sorted({levels[0], levels[-1]}), unit)
+    return Figure(
+        "damper_prediction",
+        "MR damper: records not used for fitting, predicted",
+        f"Force of each record of this store at its lowest and highest level, measured and "
+        f"predicted by the {g.attrs.get('model_class', '?')} model identified in "
+        f"{g.attrs.get('model_store', '?')} (vscreen predict; no refitting).",
         _png(fig),
     )
 
@@ -436,6 +478,7 @@ FIGURES = (
     screen_trajectories,
     frequency_response,
     damper_overlays,
+    damper_prediction,
     passive,
     dissipative_domain,
     active,

@@ -25,6 +25,7 @@ else:  # pragma: no cover
 from vscreen.identification.fitrecord import FitParameter
 from vscreen.identification.screen_fit import FITTED, fitted_unit, fitted_value
 from vscreen.model.boucwen import invariants
+from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.params import MACHINE_KEYS, ModelParams, dotted_info, get_dotted, in_tables
 from vscreen.model.records import JsonRecord
 from vscreen.model.screen import DAMPER_NAMES
@@ -39,6 +40,7 @@ from vscreen.pipeline.h5store import (
 )
 from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
 from vscreen.pipeline.paramfile import load_params, params_from_dict
+from vscreen.pipeline.predict import DamperPrediction
 from vscreen.pipeline.validate import ValidationResult, validation_is_current
 from vscreen.reports.figures import all_figures
 
@@ -157,7 +159,7 @@ def _table1(
                 continue
             rows.append(
                 {
-                    "name": f"damper {fit.current_a:g} A: {name}",
+                    "name": f"damper {fit.current_a:g} {damper.level_unit}: {name}",
                     "unit": unit,
                     "value": _fmt(p.value),
                     "stderr": _fmt(p.stderr, 2),
@@ -234,6 +236,39 @@ def write_report(
     )
 
 
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{100 * v:.1f} %"
+
+
+def _candidates(damper: DamperIdentification) -> list[dict]:
+    """One row per class tried: its score and its mean train / leave-one-out / held-out NRMSE."""
+    kinds = dict.fromkeys(k for c in damper.candidates.values() for k in c)
+    rows = []
+    for kind in kinds:
+        fits = [c[kind] for c in damper.candidates.values() if kind in c]
+
+        unseen = [x for f in fits for d in (f.holdout_nrmse, f.heldout_nrmse) for x in d.values()]
+
+        def mean(attr, fits=fits):
+            v = [x for f in fits for x in getattr(f, attr).values()]
+            return float(sum(v) / len(v)) if v else None
+
+        rows.append(
+            {
+                "kind": kind,
+                "description": MODEL_CLASSES.get(kind, ""),
+                "chosen": kind == damper.model_class,
+                "train": _pct(mean("record_nrmse")),
+                "loo": _pct(mean("holdout_nrmse")),
+                "heldout": _pct(mean("heldout_nrmse")),
+                "worst": _pct(max(unseen, default=None)),
+                "bic": _fmt(sum(f.bic for f in fits) / len(fits), 5),
+                "k": len(fits[0].parameters),
+            }
+        )
+    return rows
+
+
 def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     screen = read_record(h5, "identification/screen", ScreenIdentification)
     damper = read_record(h5, "identification/damper", DamperIdentification)
@@ -261,15 +296,15 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         {
             "current": f"{fit.current_a:g}",
             "record": rec,
-            "nrmse": f"{100 * v:.1f} %",
-            "holdout": f"{100 * ho:.1f} %"
-            if (ho := damper.holdout.get(fit.current_a, {}).get(rec)) is not None
-            else "—",
+            "nrmse": _pct(fit.record_nrmse.get(rec)) if rec in fit.record_nrmse else "not fitted",
+            "holdout": _pct(fit.holdout_nrmse.get(rec, fit.heldout_nrmse.get(rec))),
             "converged": "yes" if fit.success else "NO",
         }
         for fit in (damper.fits if damper else ())
-        for rec, v in fit.record_nrmse.items()
+        for rec in (*fit.record_nrmse, *fit.heldout_nrmse)
     ]
+    candidates = _candidates(damper) if damper else []
+    prediction = read_record(h5, "prediction/damper", DamperPrediction)
     screen_fit = [
         {
             "name": name,
@@ -320,6 +355,12 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "dampers": DAMPER_NAMES,
         "passive": passive,
         "damper_fit": damper_fit,
+        "damper_class": (
+            f"{damper.model_class}, {MODEL_CLASSES.get(damper.model_class, '')}" if damper else ""
+        ),
+        "level_unit": damper.level_unit if damper else "A",
+        "candidates": candidates,
+        "prediction": prediction,
         "screen_fit": screen_fit,
         "screen_names": FITTED,
         "stages": stages,

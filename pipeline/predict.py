@@ -1,0 +1,170 @@
+"""The ``predict`` stage: a damper model identified in one campaign, applied to another.
+
+``vscreen predict --target damper --model MODEL_STORE --store TEST_STORE``
+takes the damper model that ``vscreen identify --target damper`` stored in
+MODEL_STORE (any class of the family), evaluates it at each damper record's
+control level of TEST_STORE without refitting — through the level-dependent
+form when the model was identified at three levels or more, else at the
+identified level itself — and reports the NRMSE and the error of the peak
+force of each record. A level outside the identified range is held at the
+nearest end of it, with a warning per record: nothing is extrapolated in
+silence. Results and the predicted forces go to ``prediction/damper`` of
+TEST_STORE (rewritten atomically).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vscreen.identification.bw_fit import DamperFit, model_at_level, model_force
+from vscreen.identification.fitrecord import nrmse
+from vscreen.model.dampers import DamperModel
+from vscreen.model.records import JsonRecord
+from vscreen.pipeline.h5store import (
+    StoreError,
+    h5_key,
+    open_campaign,
+    read_record,
+    read_state,
+    rewrite_group,
+    write_dataset,
+)
+from vscreen.pipeline.identify import DamperIdentification, read_damper_records
+
+__all__ = ["DamperPrediction", "PredictedRecord", "predict_damper"]
+
+LEVEL_MATCH = 1e-6
+"""Levels closer than this are the same level [A or V]."""
+
+
+@dataclass(frozen=True)
+class PredictedRecord(JsonRecord):
+    """One damper record of the test store, predicted by the model."""
+
+    name: str
+    current_a: float | None
+    """The record's level when the control is a current [A]; None for a voltage."""
+    level: float
+    level_unit: str
+    nrmse: float
+    """RMS(pred - meas) / RMS(meas - mean(meas)) over the record's window [-]."""
+    peak_force_error_n: float
+    """Predicted minus measured peak force, each half its 0.5-99.5 percentile range [N]."""
+    n_samples: int
+
+
+@dataclass(frozen=True)
+class DamperPrediction(JsonRecord):
+    """What ``vscreen predict --target damper`` did (``prediction/damper`` of the test store)."""
+
+    store: Path
+    model: dict[str, str]
+    """``class`` (the model's) and ``store`` (where it was identified)."""
+    records: tuple[PredictedRecord, ...]
+    worst_nrmse: float
+    warnings: tuple[str, ...]
+    seconds: float
+    target: str = "damper"
+    identified_levels: tuple[float, ...] = field(default=())
+    """The levels the model was identified at [level unit]."""
+
+
+def _peak(f: np.ndarray) -> float:
+    lo, hi = np.percentile(f, [0.5, 99.5])
+    return 0.5 * float(hi - lo)
+
+
+def model_for_level(ident: DamperIdentification, level: float) -> tuple[DamperModel, float]:
+    """The identified model at ``level`` (within the identified range) and its force offset [N]."""
+    fits: tuple[DamperFit, ...] = ident.fits
+    levels = np.array([f.current_a for f in fits])
+    offset = float(np.interp(level, levels, [f.force_offset_n for f in fits]))
+    same = np.flatnonzero(np.abs(levels - level) < LEVEL_MATCH)
+    if same.size:
+        return fits[int(same[0])].model, offset
+    if ident.current_model:
+        return model_at_level(ident.model_class, ident.current_model, level), offset
+    return fits[int(np.argmin(np.abs(levels - level)))].model, offset
+
+
+def predict_damper(
+    model_store: str | Path, store: str | Path, command: str = ""
+) -> DamperPrediction:
+    """Apply the damper model identified in ``model_store`` to every damper record of
+    ``store``; write and return the result.
+
+    Raises
+    ------
+    StoreError
+        No damper model in ``model_store``, no damper records in ``store``, or
+        the two measure the control level in different units.
+    """
+    t0 = time.perf_counter()
+    model_store, store = Path(model_store), Path(store)
+    with open_campaign(model_store) as h5:
+        ident = read_record(h5, "identification/damper", DamperIdentification)
+    if ident is None or not ident.fits:
+        raise StoreError(
+            f"{model_store}: no identified damper model; run vscreen identify --target damper "
+            f"--store {model_store} first"
+        )
+    read = read_state(store)
+    groups, unit = read_damper_records(store, with_unit=True)
+    if unit != ident.level_unit:
+        raise StoreError(
+            f"{store}: its damper levels are in {unit}, the model's ({model_store}) in "
+            f"{ident.level_unit}: a model of a current-driven damper cannot predict a "
+            "voltage-driven one"
+        )
+    levels = [f.current_a for f in ident.fits]
+    lo, hi = min(levels), max(levels)
+    records, warnings, forces = [], [], {}
+    for level, recs in groups.items():
+        used = min(max(level, lo), hi)
+        model, offset = model_for_level(ident, used)
+        for rec in recs:
+            if used != level:
+                warnings.append(
+                    f"{rec.name} at {level:g} {unit}: outside the model's identified range "
+                    f"{lo:g}-{hi:g} {unit}; predicted with the model at {used:g} {unit} "
+                    "(not extrapolated)"
+                )
+            pred = model_force(model, rec) + offset
+            forces[(rec.name, level)] = pred
+            records.append(
+                PredictedRecord(
+                    name=rec.name,
+                    current_a=level if unit == "A" else None,
+                    level=level,
+                    level_unit=unit,
+                    nrmse=nrmse(pred, rec.force),
+                    peak_force_error_n=_peak(pred) - _peak(rec.force),
+                    n_samples=int(rec.force.size),
+                )
+            )
+    result = DamperPrediction(
+        store=store,
+        model={"class": ident.model_class, "store": str(model_store)},
+        records=tuple(records),
+        worst_nrmse=max((r.nrmse for r in records), default=math.nan),
+        warnings=tuple(warnings),
+        seconds=time.perf_counter() - t0,
+        identified_levels=tuple(levels),
+    )
+    with rewrite_group(store, "prediction/damper", result, command, read) as g:
+        g.attrs.update(model_class=ident.model_class, model_store=str(model_store))
+        for (name, level), pred in forces.items():
+            write_dataset(
+                g,
+                f"{h5_key(name)}_{level:g}{unit}_predicted_force",
+                pred,
+                "N",
+                f"force predicted by the {ident.model_class} model of {model_store} "
+                "(not fitted to this record)",
+            )
+    return result
