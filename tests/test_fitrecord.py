@@ -134,7 +134,9 @@ def test_free_n_survives_the_current_dependent_model():
         names = {"hysteretic_force": 100 + 500 * cur, "yield_displacement": 1e-3, "shape": -0.5}
         names |= {"viscous": 500.0, "n": n}
         return SimpleNamespace(
-            current_a=cur, parameters={k: SimpleNamespace(value=v) for k, v in names.items()}
+            current_a=cur,
+            model_class="eq11",
+            parameters={k: SimpleNamespace(value=v) for k, v in names.items()},
         )
 
     coeffs = current_model([level(0.0, 1.5), level(0.5, 1.6), level(1.0, 1.7)])

@@ -1,0 +1,301 @@
+"""The damper model family: invariants, limits, recovery, the choice, and ``vscreen predict``."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from vscreen.identification.bw_fit import DamperRecordData, fit_damper
+from vscreen.model.boucwen import bw_response, from_invariants
+from vscreen.model.dampers import (
+    BoucWenTanhParams,
+    SpencerParams,
+    damper_response,
+    dissipated_energy,
+    periodic_response,
+    spencer_limit_eq11,
+)
+from vscreen.pipeline.identify import identify_damper
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.predict import predict_damper
+
+FS = 1000.0
+CASES = ((0.002, 5.0), (0.005, 3.0), (0.010, 2.0))
+"""(amplitude [m], frequency [Hz]) of the three excitation cases, as the UTFSM campaign."""
+
+
+def _sine(amp: float, freq: float, cycles: int = 6):
+    t = np.arange(int(cycles * FS / freq)) / FS
+    w = 2 * np.pi * freq
+    return amp * np.sin(w * t), amp * w * np.cos(w * t)
+
+
+def _models():
+    bw = from_invariants(0.5, f_h=400.0, x_y=2e-4, r=0.4, c=1500.0)
+    return [
+        bw,
+        BoucWenTanhParams(bw=bw, f_v=150.0, v_v=0.02),
+        SpencerParams(
+            current=0.5,
+            alpha=400.0,
+            c0=1500.0,
+            k0=2000.0,
+            c1=4e4,
+            k1=300.0,
+            A=5e3,
+            gamma=3e3,
+            beta=2e3,
+        ),
+    ]
+
+
+@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+@pytest.mark.parametrize(("amp", "freq"), CASES)
+def test_every_class_dissipates_over_a_cycle(model, amp, freq):
+    x, v = _sine(amp, freq)
+    period = int(FS / freq)
+    f = periodic_response(model, x, v, 1 / FS, period)
+    # the energy taken from the riddle over whole steady cycles is positive
+    assert dissipated_energy(f[-period:], v[-period:], 1 / FS) > 0
+
+
+def test_eq11tanh_with_no_tanh_force_is_eq11_exactly():
+    bw = _models()[0]
+    x, v = _sine(0.005, 3.0)
+    a = damper_response(BoucWenTanhParams(bw=bw, f_v=0.0, v_v=0.05), x, v, 1 / FS)
+    np.testing.assert_array_equal(a, bw_response(bw, x, v, 1 / FS)[0])
+
+
+def test_spencer_limits_are_eq11_and_a_dashpot():
+    x, v = _sine(0.005, 3.0)
+    sp = SpencerParams(
+        current=0.0, alpha=300.0, c0=800.0, k0=0.0, c1=1e9, k1=0.0, A=8e3, gamma=5e3, beta=3e3
+    )
+    f_sp = damper_response(sp, x, v, 1 / FS)
+    f_bw = damper_response(spencer_limit_eq11(sp), x, v, 1 / FS)
+    assert np.max(np.abs(f_sp - f_bw)) < 1e-3 * np.max(np.abs(f_bw))
+    dash = SpencerParams(current=0.0, alpha=0.0, c0=800.0, k0=0.0, c1=2400.0, k1=0.0)
+    f = damper_response(dash, x, v, 1 / FS)
+    np.testing.assert_allclose(f[10:], -(800 * 2400 / 3200) * v[10:], rtol=1e-3, atol=1e-6)
+
+
+def test_spencer_stiff_state_is_stable_at_the_sampling_step():
+    # 1 A on the UTFSM damper: yield over 20 um, 0.13 m/s; explicit steps of 1 ms would blow up
+    sp = SpencerParams(
+        current=1.0, alpha=1200.0, c0=4000.0, k0=80.0, c1=7e4, k1=0.0, A=5e4, gamma=3e4, beta=2e4
+    )
+    x, v = _sine(0.010, 2.0)
+    f = damper_response(sp, x, v, 1 / FS)
+    fine = damper_response(
+        sp,
+        np.interp(np.arange(4 * x.size) / 4, np.arange(x.size), x),
+        np.interp(np.arange(4 * x.size) / 4, np.arange(x.size), v),
+        0.25 / FS,
+    )
+    assert np.all(np.isfinite(f)) and np.max(np.abs(f)) < 2e4
+    assert np.max(np.abs(f - fine[::4])) < 0.01 * np.max(np.abs(f))
+
+
+def _records(model, level=0.5, noise=5.0, seed=1):
+    rng = np.random.default_rng(seed)
+    out = []
+    for amp, freq in CASES:
+        x, v = _sine(amp, freq)
+        period = int(FS / freq)
+        f = periodic_response(model, x, v, 1 / FS, period)
+        out.append(
+            DamperRecordData(
+                name=f"{amp * 1e3:g}mm_{freq:g}Hz",
+                x=x,
+                v=v,
+                force=f + noise * rng.standard_normal(f.size),
+                dt=1 / FS,
+                period=period,
+            )
+        )
+    return out
+
+
+def test_eq11tanh_recovery():
+    truth = _models()[1]
+    fit = fit_damper(_records(truth), 0.5, "eq11tanh", offset=True)
+    v = fit.values
+    assert v["tanh_force"] == pytest.approx(150.0, rel=0.1)
+    assert v["tanh_velocity"] == pytest.approx(0.02, rel=0.15)
+    assert v["viscous"] == pytest.approx(1500.0, rel=0.05)
+    assert v["hysteretic_force"] == pytest.approx(400.0, rel=0.1)
+    assert max(fit.record_nrmse.values()) < 0.02
+
+
+def test_spencer_fits_its_own_records():
+    truth = _models()[2]
+    fit = fit_damper(_records(truth), 0.5, "spencer", offset=True)
+    assert fit.model_class == "spencer"
+    # the force is recovered; its parameters trade off (c1 vs k0), reported as correlations
+    assert max(fit.record_nrmse.values()) < 0.03
+
+
+def _eq11_at(level):
+    return from_invariants(level, f_h=150 + 900 * level, x_y=2e-4, r=0.3, c=900 + 600 * level)
+
+
+def _one_campaign(tmp_path, name, levels, model_at):
+    """A current-driven rig writing plain CSV (time, mm, N): one file per case, its levels
+    one after the other, segmented by a schedule."""
+    root = tmp_path / name
+    root.mkdir()
+    text = [f'[campaign]\nname = "{name}"\n']
+    for amp, freq in CASES:
+        rows, sched, t0 = [], [], 0.0
+        for level in levels:
+            x, v = _sine(amp, freq, cycles=8)
+            f = periodic_response(model_at(level), x, v, 1 / FS, int(FS / freq))
+            f += 3.0 * np.random.default_rng(int(100 * level)).standard_normal(f.size)
+            t = t0 + np.arange(x.size) / FS
+            rows += [f"{a:.4f},{1e3 * b:.5f},{c:.2f}\n" for a, b, c in zip(t, x, f, strict=True)]
+            sched.append(f"[{t0:.4f}, {t[-1]:.4f}]")
+            t0 = t[-1] + 1 / FS
+        stem = f"{amp * 1e3:g}mm_{freq:g}Hz"
+        (root / f"{stem}.csv").write_text("time (s),displacement (mm),force (N)\n" + "".join(rows))
+        text.append(
+            f'[[damper_test]]\nname = "{stem}"\nfile = "{stem}.csv"\n'
+            'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+            f"amplitude_mm = {amp * 1e3:g}\nfrequency_hz = {freq:g}\n"
+            f'segmentation = "schedule"\ncurrents_a = [{", ".join(f"{lv:g}" for lv in levels)}]\n'
+            f"schedule_s = [{', '.join(sched)}]\n"
+        )
+    (root / "campaign.toml").write_text("\n".join(text))
+    return root
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("predict")
+    store = tmp / "train.h5"
+    run_ingest(_one_campaign(tmp, "train", [0.0, 0.5, 1.0], _eq11_at), store)
+    res = identify_damper(store, model="eq11", holdout=("10mm_2Hz",))
+    return tmp, store, res
+
+
+def test_holdout_is_never_fitted_and_is_predicted(trained):
+    _, _, res = trained
+    for f in res.fits:
+        assert set(f.record_nrmse) == {"2mm_5Hz", "5mm_3Hz"}
+        assert set(f.heldout_nrmse) == {"10mm_2Hz"}
+        assert f.heldout_nrmse["10mm_2Hz"] < 0.03  # Eq. 11 truth: predicted to the noise
+    assert set(res.heldout[0.5]) == {"10mm_2Hz"}
+    rec = json.loads(json.dumps(res.to_json()))
+    assert rec["model_class"] == "eq11" and rec["level_unit"] == "A"
+    assert set(rec["candidates"]["0.5"]) == {"eq11"}
+
+
+def test_predict_other_currents_warns_outside_the_range(trained):
+    tmp, model_store, _ = trained
+    test_store = tmp / "test.h5"
+    run_ingest(_one_campaign(tmp, "test", [0.25, 0.75, 1.4], _eq11_at), test_store)
+    res = predict_damper(model_store, test_store)
+    assert {(r.name, r.level) for r in res.records} == {
+        (n, lv) for n in ("2mm_5Hz", "5mm_3Hz", "10mm_2Hz") for lv in (0.25, 0.75, 1.4)
+    }
+    inside = [r for r in res.records if r.level < 1.0]
+    # the level-dependent model interpolates parameters linear in current
+    assert max(r.nrmse for r in inside) < 0.05
+    outside = [w for w in res.warnings if "outside the model's identified range" in w]
+    assert len(outside) == 3 and all("1.4 A" in w for w in outside)
+    with h5py.File(test_store) as h5:
+        g = h5["prediction/damper"]
+        assert "2mm_5Hz_0.25A_predicted_force" in g
+        assert json.loads(g.attrs["json"])["model"]["class"] == "eq11"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "predict",
+            "--target",
+            "damper",
+            "--model",
+            str(model_store),
+            "--store",
+            str(test_store),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(out) >= {"target", "model", "records", "worst_nrmse", "warnings"}
+    assert set(out["records"][0]) >= {
+        "name",
+        "current_a",
+        "nrmse",
+        "peak_force_error_n",
+        "n_samples",
+    }
+
+
+def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
+    _, store, _ = trained
+    res = identify_damper(store, model="auto")
+    assert set(res.scores) == {"eq11", "eq11tanh", "spencer"}
+    assert res.model_class == "eq11"  # the richer classes tie: the simpler is kept
+    assert all(set(c) == set(res.scores) for c in res.candidates.values())
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--model", "kwok"], "--model 'kwok': expected auto or one of eq11, eq11tanh, spencer"),
+        (["--holdout", "nope"], "--holdout nope: no such damper test"),
+    ],
+)
+def test_cli_identify_errors(trained, args, message):
+    _, store, _ = trained
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "identify",
+            "--target",
+            "damper",
+            "--store",
+            str(store),
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_predict_without_a_model_is_one_line(tmp_path, trained):
+    tmp, _, _ = trained
+    store = tmp / "bare.h5"
+    run_ingest(_one_campaign(tmp_path, "bare", [0.0], _eq11_at), store)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "predict",
+            "--target",
+            "damper",
+            "--model",
+            str(store),
+            "--store",
+            str(store),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2 and "no identified damper model" in proc.stderr
