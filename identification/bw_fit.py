@@ -358,21 +358,12 @@ def fit_bouc_wen(
         nfev0 = start.nfev
     else:
         x0, nfev0 = _global_start(prob, seed, maxiter)
-    ls = least_squares(
-        prob.residuals,
-        x0,
-        bounds=(lo, hi),
-        x_scale="jac",
-        method="trf",
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-12,
-        max_nfev=2000,
-    )
-    return _summarise(prob, ls, x0, nfev0)
+    return _refine(prob, [x0], nfev0, max_nfev=2000, tol=1e-12)
 
 
-def _refine(prob: _Problem, starts: list[np.ndarray], nfev0: int, max_nfev: int) -> DamperFit:
+def _refine(
+    prob: _Problem, starts: list[np.ndarray], nfev0: int, max_nfev: int, tol: float = 1e-10
+) -> DamperFit:
     """Bounded least squares from each start (search coordinates); the lowest cost kept."""
     lo, hi = prob.bounds_u()
     span = hi - lo
@@ -386,9 +377,9 @@ def _refine(prob: _Problem, starts: list[np.ndarray], nfev0: int, max_nfev: int)
             bounds=(lo, hi),
             x_scale="jac",
             method="trf",
-            xtol=1e-10,
-            ftol=1e-10,
-            gtol=1e-10,
+            xtol=tol,
+            ftol=tol,
+            gtol=tol,
             max_nfev=max_nfev,
         )
         nfev0 += ls.nfev
