@@ -274,14 +274,16 @@ def model_at_current(coeffs: dict[str, list[float]], current: float) -> BoucWenP
 
 
 def dissipative_domain(
-    lb: BoucWenParams,
-    ub: BoucWenParams,
+    lb,
+    ub,
     frequency_hz: float = DISSIPATIVE_FREQUENCY_HZ,
     amplitude_m: float = DISSIPATIVE_AMPLITUDE_M,
     cycles: int = 3,
     fs: float = 20000.0,
 ) -> dict[str, np.ndarray]:
     """Force bounds over one steady cycle of a sinusoidal piston motion (Fig. 21).
+
+    ``lb``, ``ub``: models of any class of the family (:mod:`vscreen.model.dampers`).
 
     Returns
     -------
@@ -293,8 +295,11 @@ def dissipative_domain(
     w = 2 * np.pi * frequency_hz
     x, v = amplitude_m * np.sin(w * t), amplitude_m * w * np.cos(w * t)
     last = t >= t[-1] - 1.0 / frequency_hz
-    f_lb, _ = bw_response(lb, x, v, 1.0 / fs)
-    f_ub, _ = bw_response(ub, x, v, 1.0 / fs)
+    # here, not at the top: the family's module builds on this one
+    from vscreen.model.dampers import damper_response
+
+    f_lb = damper_response(lb, x, v, 1.0 / fs)
+    f_ub = damper_response(ub, x, v, 1.0 / fs)
     return {
         "time": t[last] - t[last][0],
         "displacement": x[last],

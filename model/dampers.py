@@ -28,10 +28,12 @@ piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
   1: ``A = gamma + beta`` for ``n = 2``; ``alpha`` is then a force [N].
 
   Stiffness: with a small yield displacement ``1/A`` the ``z`` equation is
-  stiff (its rate is ``~ n A |v - dy/dt|``, 10^4 1/s at 1 A on the UTFSM
-  damper). :func:`spencer_response` integrates it by RK4 with as many
-  substeps per sample as keep the step's ``rate * h`` at most 0.5, the
-  input linearly interpolated within the sample.
+  stiff (its rate is up to ``n (gamma - beta) |v - dy/dt|``, 10^5 1/s for
+  Table 1's 0 A model in the screen). But ``dz/dt`` is ``dw/dt`` times a
+  function of ``z`` with ``w = x - y``: ``z`` is a path function of ``w``,
+  moved exactly as Eq. (11)'s ``p`` is along ``x``; only ``y`` is stepped, by
+  RK4 (:func:`spencer_advance`), with the input linearly interpolated within
+  the sample.
 
 Limits (tested): ``spencer`` with ``c1 -> inf``, ``k0 = k1 = 0`` reduces to
 Eq. (11) with ``gamma_bw = alpha`` and ``c_bw = c0``; with ``alpha = 0``,
@@ -40,13 +42,11 @@ Eq. (11) with ``gamma_bw = alpha`` and ``c_bw = c0``; with ``alpha = 0``,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from vscreen.model._jit import njit
-from vscreen.model.boucwen import bw_response
-from vscreen.model.params import BoucWenParams
+from vscreen.model.boucwen import bw_path, bw_response
+from vscreen.model.params import BoucWenParams, BoucWenTanhParams, DamperModel, SpencerParams
 
 __all__ = [
     "MODEL_CLASSES",
@@ -54,62 +54,15 @@ __all__ = [
     "DamperModel",
     "SpencerParams",
     "damper_response",
+    "spencer_advance",
+    "spencer_force",
+    "spencer_rates",
     "dissipated_energy",
     "periodic_response",
     "spencer_limit_eq11",
     "spencer_response",
 ]
 
-
-def _p(unit: str, source: str, default: float = 0.0) -> float:
-    return field(default=default, metadata={"unit": unit, "source": source})
-
-
-@dataclass(frozen=True)
-class BoucWenTanhParams:
-    """Eq. (11) with a saturating viscous term ``f_v tanh(v / v_v)`` at one control level."""
-
-    bw: BoucWenParams
-    """The Eq. (11) part (its ``c`` is the high-velocity slope)."""
-    f_v: float = _p("N", "identified")
-    """Force of the saturating viscous term [N]."""
-    v_v: float = _p("m/s", "identified", 0.01)
-    """Velocity over which that term saturates [m/s]."""
-
-    @property
-    def current(self) -> float:
-        """Control level of this model [A or V]."""
-        return self.bw.current
-
-
-@dataclass(frozen=True)
-class SpencerParams:
-    """Spencer et al. (1997) modified Bouc-Wen model at one control level, z saturating at 1."""
-
-    current: float = _p("A", "control level")
-    """Control level of this model [A or V]."""
-    alpha: float = _p("N", "identified", 100.0)
-    """Hysteretic force alpha (z saturates at 1) [N]."""
-    c0: float = _p("N s/m", "identified", 1000.0)
-    """Viscous damping at large velocity c0 [N s/m]."""
-    k0: float = _p("N/m", "identified")
-    """Stiffness at large velocity k0 [N/m]."""
-    c1: float = _p("N s/m", "identified", 1e4)
-    """Series dashpot c1, the roll-off at low velocity [N s/m]."""
-    k1: float = _p("N/m", "identified")
-    """Accumulator stiffness k1 [N/m]."""
-    A: float = _p("1/m", "identified", 1e4)
-    """A [1/m]: 1/A is the yield displacement of z."""
-    gamma: float = _p("1/m", "identified", 6e3)
-    """gamma [1/m^n] (gamma + beta = A: z saturates at 1)."""
-    beta: float = _p("1/m", "identified", 4e3)
-    """beta [1/m^n]."""
-    n: float = _p("1", "Spencer et al. 1997 (n = 2)", 2.0)
-    """Exponent n [-]."""
-
-
-DamperModel = BoucWenParams | BoucWenTanhParams | SpencerParams
-"""Any model of the family at one control level."""
 
 MODEL_CLASSES = {
     "eq11": "Bouc-Wen, Eq. (11) in the paper",
@@ -120,12 +73,64 @@ MODEL_CLASSES = {
 
 
 @njit
-def _spencer_rates(z, y, x, v, alpha, c0, k0, c1, gamma, beta, A, n):
+def spencer_rates(z, y, x, v, alpha, c0, k0, c1, gamma, beta, A, n):
+    """dz/dt [1/s] and dy/dt [m/s] of Spencer's model at piston displacement x, velocity v."""
     yd = (alpha * z + c0 * v + k0 * (x - y)) / (c0 + c1)
     u = v - yd
     az = abs(z)
     zd = -gamma * abs(u) * z * az ** (n - 1.0) - beta * u * az**n + A * u
     return zd, yd
+
+
+@njit
+def spencer_force(z, y, x, v, alpha, c0, k0, c1, k1, gamma, beta, A, n):
+    """Force on the riddle of Spencer's model, -(c1 dy/dt + k1 x) [N]."""
+    _, yd = spencer_rates(z, y, x, v, alpha, c0, k0, c1, gamma, beta, A, n)
+    return -(c1 * yd + k1 * x)
+
+
+@njit
+def _yd(z, y, x, v, alpha, c0, k0, c1):
+    return (alpha * z + c0 * v + k0 * (x - y)) / (c0 + c1)
+
+
+@njit
+def spencer_advance(z, y, x0, x1, v0, v1, tau, alpha, c0, k0, c1, gamma, beta, A, n):
+    """Move (z, y) over tau seconds along the piston path (x0, v0) -> (x1, v1), linear in time.
+
+    z is a path function of the Bouc-Wen element's own displacement w = x - y
+    (dz/dw = A - gamma sgn(z dw) |z|^n - beta |z|^n, Eq. 11's form), so it is
+    moved exactly along w by :func:`~vscreen.model.boucwen.bw_path` (turning
+    points of w located on its Hermite interpolant) — no step limit however
+    small the yield displacement 1/A. y follows a smooth ODE and is stepped
+    by RK4, with substeps only where its own rate (A alpha + k0) / (c0 + c1)
+    times the step exceeds 0.5.
+    """
+    if tau <= 0.0:
+        return z, y
+    m = int((A * abs(alpha) + k0) / (c0 + c1) * tau / 0.5) + 1
+    h = tau / m
+    dx, dv = x1 - x0, v1 - v0
+    for j in range(m):
+        s0, s1 = j / m, (j + 1.0) / m
+        sm = 0.5 * (s0 + s1)
+        xa, va = x0 + dx * s0, v0 + dv * s0
+        xb, vb = x0 + dx * sm, v0 + dv * sm
+        xc, vc = x0 + dx * s1, v0 + dv * s1
+        wa = xa - y
+        k1 = _yd(z, y, xa, va, alpha, c0, k0, c1)
+        y2 = y + 0.5 * h * k1
+        z2 = bw_path(z, wa, xb - y2, va - k1, vb - k1, 0.5 * h, gamma, beta, A, n)
+        k2 = _yd(z2, y2, xb, vb, alpha, c0, k0, c1)
+        y3 = y + 0.5 * h * k2
+        z3 = bw_path(z, wa, xb - y3, va - k1, vb - k2, 0.5 * h, gamma, beta, A, n)
+        k3 = _yd(z3, y3, xb, vb, alpha, c0, k0, c1)
+        y4 = y + h * k3
+        z4 = bw_path(z, wa, xc - y4, va - k1, vc - k3, h, gamma, beta, A, n)
+        k4 = _yd(z4, y4, xc, vc, alpha, c0, k0, c1)
+        y += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+        z = bw_path(z, wa, xc - y, va - k1, vc - k4, h, gamma, beta, A, n)
+    return z, y
 
 
 @njit
@@ -142,33 +147,12 @@ def _spencer(x, v, dt, prm, z0, y0, f_out, state):
         prm[8],
     )
     z, y = z0, y0
-    slow = A * abs(alpha) / (c0 + c1) + k0 / (c0 + c1)
     for i in range(x.size):
         if i > 0:
-            rate = n * (abs(gamma) + abs(beta)) * max(abs(v[i]), abs(v[i - 1])) + slow
-            m = int(rate * dt / 0.5) + 1
-            h = dt / m
-            dx, dv = x[i] - x[i - 1], v[i] - v[i - 1]
-            for j in range(m):
-                s0, s1 = j / m, (j + 1.0) / m
-                sm = 0.5 * (s0 + s1)
-                xa, va = x[i - 1] + dx * s0, v[i - 1] + dv * s0
-                xb, vb = x[i - 1] + dx * sm, v[i - 1] + dv * sm
-                xc, vc = x[i - 1] + dx * s1, v[i - 1] + dv * s1
-                z1, y1 = _spencer_rates(z, y, xa, va, alpha, c0, k0, c1, gamma, beta, A, n)
-                z2, y2 = _spencer_rates(
-                    z + 0.5 * h * z1, y + 0.5 * h * y1, xb, vb, alpha, c0, k0, c1, gamma, beta, A, n
-                )
-                z3, y3 = _spencer_rates(
-                    z + 0.5 * h * z2, y + 0.5 * h * y2, xb, vb, alpha, c0, k0, c1, gamma, beta, A, n
-                )
-                z4, y4 = _spencer_rates(
-                    z + h * z3, y + h * y3, xc, vc, alpha, c0, k0, c1, gamma, beta, A, n
-                )
-                z += h * (z1 + 2.0 * z2 + 2.0 * z3 + z4) / 6.0
-                y += h * (y1 + 2.0 * y2 + 2.0 * y3 + y4) / 6.0
-        _, yd = _spencer_rates(z, y, x[i], v[i], alpha, c0, k0, c1, gamma, beta, A, n)
-        f_out[i] = -(c1 * yd + k1 * x[i])
+            z, y = spencer_advance(
+                z, y, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, c0, k0, c1, gamma, beta, A, n
+            )
+        f_out[i] = spencer_force(z, y, x[i], v[i], alpha, c0, k0, c1, k1, gamma, beta, A, n)
     state[0] = z
     state[1] = y
 

@@ -18,6 +18,9 @@ from vscreen.model.errors import VscreenError
 __all__ = [
     "MACHINE_KEYS",
     "BoucWenParams",
+    "BoucWenTanhParams",
+    "DamperModel",
+    "SpencerParams",
     "ControllerParams",
     "DamperParams",
     "ModelParams",
@@ -135,6 +138,55 @@ class BoucWenParams:
     """Exponent n_bw [-]."""
 
 
+@dataclass(frozen=True)
+class BoucWenTanhParams:
+    """Eq. (11) with a saturating viscous term ``f_v tanh(v / v_v)`` at one control level
+    (:mod:`vscreen.model.dampers`)."""
+
+    bw: BoucWenParams = field(default_factory=BoucWenParams)
+    """The Eq. (11) part (its ``c`` is the high-velocity slope)."""
+    f_v: float = _p(0.0, "N", "identified", "nonnegative")
+    """Force of the saturating viscous term [N]."""
+    v_v: float = _p(0.01, "m/s", "identified")
+    """Velocity over which that term saturates [m/s]."""
+
+    @property
+    def current(self) -> float:
+        """Control level of this model [A or V]."""
+        return self.bw.current
+
+
+@dataclass(frozen=True)
+class SpencerParams:
+    """Spencer et al. (1997) modified Bouc-Wen model at one control level, z saturating at 1
+    (:mod:`vscreen.model.dampers`)."""
+
+    current: float = _p(0.0, "A", "control level", "nonnegative")
+    """Control level of this model [A or V]."""
+    alpha: float = _p(100.0, "N", "identified", "nonnegative")
+    """Hysteretic force alpha (z saturates at 1) [N]."""
+    c0: float = _p(1000.0, "N s/m", "identified")
+    """Viscous damping at large velocity c0 [N s/m]."""
+    k0: float = _p(0.0, "N/m", "identified", "nonnegative")
+    """Stiffness at large velocity k0 [N/m]."""
+    c1: float = _p(1e4, "N s/m", "identified")
+    """Series dashpot c1, the roll-off at low velocity [N s/m]."""
+    k1: float = _p(0.0, "N/m", "identified", "nonnegative")
+    """Accumulator stiffness k1 [N/m]."""
+    A: float = _p(1e4, "1/m", "identified")
+    """A [1/m]: 1/A is the yield displacement of z."""
+    gamma: float = _p(6e3, "1/m^n", "identified", "any")
+    """gamma [1/m^n] (gamma + beta = A: z saturates at 1)."""
+    beta: float = _p(4e3, "1/m^n", "identified", "any")
+    """beta [1/m^n]."""
+    n: float = _p(2.0, "1", "Spencer et al. 1997")
+    """Exponent n [-]."""
+
+
+DamperModel = BoucWenParams | BoucWenTanhParams | SpencerParams
+"""Any model of the damper family at one control level."""
+
+
 def _ub_default() -> BoucWenParams:
     return BoucWenParams(
         current=1.0, alpha=5840.0, beta=-4620.0, A=1216.0, gamma=1351.0, c=1341.5, n=2.0
@@ -153,10 +205,10 @@ class DamperParams:
     """Rear damper attachment, longitudinal position [m]."""
     h_mrr: float = _p(0.169, "m", "Table 1", "any")
     """Rear damper attachment, height [m]."""
-    lb: BoucWenParams = field(default_factory=BoucWenParams)
-    """Lower-bound model, 0 A (Table 1)."""
-    ub: BoucWenParams = field(default_factory=_ub_default)
-    """Upper-bound model, 1 A (Table 1)."""
+    lb: DamperModel = field(default_factory=BoucWenParams)
+    """Lower-bound model, 0 A (Table 1's Eq. 11; any class of the family)."""
+    ub: DamperModel = field(default_factory=_ub_default)
+    """Upper-bound model, 1 A (Table 1's Eq. 11; any class of the family)."""
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from vscreen.model.motor import (
     kloss_branch_torque,
     smooth_sign,
 )
-from vscreen.model.params import ModelParams
+from vscreen.model.params import BoucWenParams, BoucWenTanhParams, ModelParams, SpencerParams
 
 __all__ = [
     "DAMPER_NAMES",
@@ -56,7 +56,14 @@ BW_LB = 29  # alpha, beta, A, gamma, c, n of the 0 A model
 BW_UB = 35  # same for the 1 A model
 BW_ALPHA, BW_BETA, BW_A, BW_GAMMA, BW_C, BW_N = range(6)  # offsets within a Bouc-Wen block
 N_MRX, N_MRZ, EPS_PHI, EPS_MOTOR = range(41, 45)
-NP = 45
+DM_LB = 45  # damper class and its extra parameters, 0 A (lower-bound) model
+DM_UB = 57  # same for the 1 A model
+# offsets within a class block: class (0 Eq. 11, 1 Eq. 11 + tanh, 2 Spencer), the tanh
+# term's f_v and v_v, then Spencer's alpha, c0, k0, c1, k1, gamma, beta, A, n
+DM_KIND, DM_FV, DM_VV = range(3)
+SP_ALPHA, SP_C0, SP_K0, SP_C1, SP_K1, SP_GAMMA, SP_BETA, SP_A, SP_N = range(3, 12)
+NP = 69
+DAMPER_KINDS = {"BoucWenParams": 0, "BoucWenTanhParams": 1, "SpencerParams": 2}
 
 DAMPER_NAMES = ("front_horizontal", "front_vertical", "rear_horizontal", "rear_vertical")
 """Damper order used in every array: index j, axis j % 2 (0: x, 1: z), front if j < 2."""
@@ -96,14 +103,26 @@ def pack(params: ModelParams) -> np.ndarray:
         m.f_alpha_m,
     ]
     P[25:29] = [d.l_mrf, d.h_mrf, d.l_mrr, d.h_mrr]
-    for base, bw in ((BW_LB, d.lb), (BW_UB, d.ub)):
+    P[41:45] = [c.n_mr_x, c.n_mr_z, nu.eps_phi, nu.eps_motor]
+    for base, dm, model in ((BW_LB, DM_LB, d.lb), (BW_UB, DM_UB, d.ub)):
+        P[dm : dm + 12] = 0.0
+        P[dm + DM_KIND] = DAMPER_KINDS[type(model).__name__]
+        bw = model.bw if isinstance(model, BoucWenTanhParams) else model
+        if isinstance(model, SpencerParams):
+            sp = model
+            P[dm + SP_ALPHA : dm + SP_N + 1] = [
+                sp.alpha, sp.c0, sp.k0, sp.c1, sp.k1, sp.gamma, sp.beta, sp.A, sp.n
+            ]  # fmt: skip
+            # the Eq. (11) block is unused by a Spencer model; kept finite
+            bw = BoucWenParams(current=sp.current)
+        if isinstance(model, BoucWenTanhParams):
+            P[dm + DM_FV], P[dm + DM_VV] = model.f_v, model.v_v
         P[base + BW_ALPHA] = bw.alpha
         P[base + BW_BETA] = bw.beta
         P[base + BW_A] = bw.A
         P[base + BW_GAMMA] = bw.gamma
         P[base + BW_C] = bw.c
         P[base + BW_N] = bw.n
-    P[41:45] = [c.n_mr_x, c.n_mr_z, nu.eps_phi, nu.eps_motor]
     return P
 
 

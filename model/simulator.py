@@ -26,6 +26,7 @@ from vscreen.model.controller import (
     semi_active_force,
     virtual_exciter_force,
 )
+from vscreen.model.dampers import spencer_advance, spencer_force
 from vscreen.model.errors import ResourceError, SimulationError, available_memory
 from vscreen.model.kinematics import point_acceleration, point_position
 from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
@@ -46,9 +47,36 @@ __all__ = [
 ]
 
 
+@njit(inline=True)
+def _model_force(P, base, dm, p, y, u, v):
+    """Force of one damper model (class per P[dm + DM_KIND]) at state (p or z, y) [N]."""
+    kind = P[dm + S.DM_KIND]
+    if kind == 2.0:
+        return spencer_force(
+            p,
+            y,
+            u,
+            v,
+            P[dm + S.SP_ALPHA],
+            P[dm + S.SP_C0],
+            P[dm + S.SP_K0],
+            P[dm + S.SP_C1],
+            P[dm + S.SP_K1],
+            P[dm + S.SP_GAMMA],
+            P[dm + S.SP_BETA],
+            P[dm + S.SP_A],
+            P[dm + S.SP_N],
+        )
+    f = bw_force(p, v, P[base + S.BW_GAMMA], P[base + S.BW_C])
+    if kind == 1.0:
+        f -= P[dm + S.DM_FV] * math.tanh(v / P[dm + S.DM_VV])
+    return f
+
+
 @njit
 def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
-    """Forces of the four dampers for state X and Bouc-Wen states ps (0 A then 1 A)."""
+    """Forces of the four dampers for state X and damper states ps (hysteretic 0 A then
+    1 A in ps[:8], Spencer's internal displacements likewise in ps[8:])."""
     fe = exciter_force(P[S.M_E], P[S.R_E], X[6] + X[7])
     fax, faz = virtual_exciter_force(X[3], X[2], fe, dalpha, P[S.N_MRX], P[S.N_MRZ])
     for j in range(4):
@@ -59,8 +87,8 @@ def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
             fub[j] = math.nan
             continue
         u, v = S.damper_kinematics(P, X, j)
-        flb[j] = bw_force(ps[j], v, P[S.BW_LB + S.BW_GAMMA], P[S.BW_LB + S.BW_C])
-        fub[j] = bw_force(ps[4 + j], v, P[S.BW_UB + S.BW_GAMMA], P[S.BW_UB + S.BW_C])
+        flb[j] = _model_force(P, S.BW_LB, S.DM_LB, ps[j], ps[8 + j], u, v)
+        fub[j] = _model_force(P, S.BW_UB, S.DM_UB, ps[4 + j], ps[12 + j], u, v)
         if mode == 1:
             fmr[j] = flb[j]
         elif mode == 2:
@@ -73,10 +101,33 @@ def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
 
 @njit
 def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
-    """Bouc-Wen states at a stage reached after tau seconds from the step start."""
+    """Damper states at a stage reached after tau seconds from the step start.
+
+    Eq. (11) states move exactly along the piston path (:func:`bw_path`);
+    Spencer's (z, y) by substepped RK4 along it (:func:`spencer_advance`).
+    """
     for j in range(4):
         u, v = S.damper_kinematics(P, X, j)
-        for k, base in ((0, S.BW_LB), (4, S.BW_UB)):
+        for k, base, dm in ((0, S.BW_LB, S.DM_LB), (4, S.BW_UB, S.DM_UB)):
+            if P[dm + S.DM_KIND] == 2.0:
+                ps[k + j], ps[8 + k + j] = spencer_advance(
+                    p_n[k + j],
+                    p_n[8 + k + j],
+                    u_n[j],
+                    u,
+                    v_n[j],
+                    v,
+                    tau,
+                    P[dm + S.SP_ALPHA],
+                    P[dm + S.SP_C0],
+                    P[dm + S.SP_K0],
+                    P[dm + S.SP_C1],
+                    P[dm + S.SP_GAMMA],
+                    P[dm + S.SP_BETA],
+                    P[dm + S.SP_A],
+                    P[dm + S.SP_N],
+                )
+                continue
             ps[k + j] = bw_path(
                 p_n[k + j],
                 u_n[j],
@@ -89,6 +140,7 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
                 P[base + S.BW_A],
                 P[base + S.BW_N],
             )
+            ps[8 + k + j] = p_n[8 + k + j]
 
 
 @njit(inline=True)
@@ -120,7 +172,7 @@ def _work():
         e8.copy(),
         e8.copy(),
         e8.copy(),
-        e8.copy(),
+        np.zeros(16),
         np.zeros(4),
         np.zeros(4),
         np.zeros(4),
@@ -335,9 +387,14 @@ def _run_impl(
     W = _work()
     M = np.empty((4, 4))
     Xb = np.empty(8)
-    pb = np.empty(8)
+    pb = np.empty(16)
     dX = np.empty(8)
     fmr, falg, flb, fub = W[8], W[9], W[10], W[11]
+    # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load
+    for j in range(4):
+        u0, _ = S.damper_kinematics(P, X, j)
+        p[8 + j] = u0
+        p[12 + j] = u0
     i_stop = -1
     quiet = 0
     n_done = n_out
@@ -473,7 +530,7 @@ class SimulationResult:
     damper_force : per damper (DAMPER_NAMES) the actual F_mr, desired F_alg, and
         the 0 A and 1 A bounds [N], shape (n, 4, 4); bounds NaN without dampers
     piston : piston displacement [m] and velocity [m/s] per damper, shape (n, 4, 2)
-    p_bw : Bouc-Wen states, 0 A then 1 A models, shape (n, 8)
+    p_bw : hysteretic states (Eq. 11 p or Spencer z), 0 A then 1 A models, shape (n, 8)
     t_on, t_off : motor switch-on and switch-off times [s] (None when not in the run)
     t_stop : exciter standstill time [s] or None
     """
@@ -518,7 +575,7 @@ class SimulationResult:
         return slice(max(int(round(t0 * fs)), 0), min(int(round(t1 * fs)), self.t.size))
 
 
-_DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + 8  # the arrays of _allocate, per sample
+_DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + 16  # the arrays of _allocate, per sample
 
 
 def _allocate(n):
@@ -536,7 +593,7 @@ def _allocate(n):
         np.empty((n, 2)),
         np.full((n, 4, 4), np.nan),
         np.full((n, 4, 2), np.nan),
-        np.empty((n, 8)),
+        np.empty((n, 16)),
     )
 
 
@@ -546,7 +603,7 @@ def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop,
     n_done, i_stop = _run(
         P,
         X0,
-        np.zeros(8),
+        np.zeros(16),
         n,
         n_sub,
         dt,
@@ -634,7 +691,7 @@ def simulate(
         motor_torque=mot,
         damper_force=f,
         piston=pis,
-        p_bw=p,
+        p_bw=p[:, :8],
         params=params,
         scenario=sc,
         t_on=t_on,
@@ -683,7 +740,7 @@ def simulate_prescribed(
         motor_torque=mot,
         damper_force=f,
         piston=pis,
-        p_bw=p,
+        p_bw=p[:, :8],
         params=params,
         scenario=sc,
         t_on=None,

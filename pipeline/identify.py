@@ -99,15 +99,8 @@ class DamperIdentification(JsonRecord):
     and records; mean BIC per level with a single training record) [-]."""
 
     def bounds(self) -> tuple[DamperFit, DamperFit] | None:
-        """The Eq. (11) fits at the lowest and highest level (Eq. 13's bounds), two or more.
-
-        The simulator runs Eq. (11); with another class chosen, its Eq. (11)
-        candidates are the bounds (``validate`` says so in a warning).
-        """
-        fits = self.fits
-        if self.model_class != "eq11":
-            fits = tuple(c["eq11"] for c in self.candidates.values() if "eq11" in c)
-        return (fits[0], fits[-1]) if len(fits) >= 2 else None
+        """The fits at the lowest and highest level (Eq. 13's bounds), two levels or more."""
+        return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
 
 
 def read_damper_records(

@@ -194,16 +194,11 @@ def validation_params(
             "damper identified against a voltage: the paper's controller bounds are currents,"
             " 0 A / 1 A from Table 1"
         )
-    elif bounds and damper.model_class != "eq11":
-        warnings.append(
-            f"damper model class {damper.model_class} was chosen; the simulator runs Eq. (11), "
-            "so the validation uses the Eq. (11) fits of the same records as its bounds"
-        )
     if bounds:
         lo, hi = bounds
         params = dc.replace(params, damper=dc.replace(params.damper, lb=lo.model, ub=hi.model))
-        prov["damper_lb"] = f"identified at {lo.current_a:g} A (Eq. 11)"
-        prov["damper_ub"] = f"identified at {hi.current_a:g} A (Eq. 11)"
+        prov["damper_lb"] = f"identified at {lo.current_a:g} A ({lo.model_class})"
+        prov["damper_ub"] = f"identified at {hi.current_a:g} A ({hi.model_class})"
         if (lo.current_a, hi.current_a) != (0.0, 1.0):
             warnings.append(
                 f"damper bounds identified at {lo.current_a:g} A and {hi.current_a:g} A,"

@@ -299,3 +299,66 @@ def test_predict_without_a_model_is_one_line(tmp_path, trained):
         timeout=300,
     )
     assert proc.returncode == 2 and "no identified damper model" in proc.stderr
+
+
+def _spencer_of(bw, c1=1e8):
+    """Spencer's model in its Eq. (11) limit (c1 -> inf, k0 = k1 = 0) for an Eq. (11) model."""
+    from vscreen.model.boucwen import invariants
+
+    inv = invariants(bw)
+    r, a = inv["shape"], 1 / inv["yield_displacement_m"]
+    return SpencerParams(
+        current=bw.current, alpha=inv["hysteretic_force_n"], c0=bw.c, c1=c1, A=a,
+        gamma=a / (1 + r), beta=r * a / (1 + r),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("control", ["1A", "semi"])
+def test_simulator_runs_every_class(control):
+    import dataclasses as dc
+
+    from vscreen.model.params import ModelParams
+    from vscreen.model.simulator import Scenario, simulate
+
+    base = ModelParams()
+    d = base.damper
+    sc = Scenario(kind="nominal", control=control, t_nominal=1.0, t_preroll=1.0, dalpha=-2.356)
+    ref = simulate(base, sc).damper_force[:, :, 0]
+    tanh0 = dc.replace(
+        base,
+        damper=dc.replace(
+            d, lb=BoucWenTanhParams(bw=d.lb, f_v=0.0), ub=BoucWenTanhParams(bw=d.ub, f_v=0.0)
+        ),
+    )
+    np.testing.assert_array_equal(simulate(tanh0, sc).damper_force[:, :, 0], ref)
+    limit = dc.replace(base, damper=dc.replace(d, lb=_spencer_of(d.lb), ub=_spencer_of(d.ub)))
+    f = simulate(limit, sc).damper_force[:, :, 0]
+    assert np.max(np.abs(f - ref)) < 0.01 * np.max(np.abs(ref))
+    # a saturating viscous term adds force where the piston moves slowly, none at rest
+    more = dc.replace(
+        base,
+        damper=dc.replace(
+            d, lb=BoucWenTanhParams(bw=d.lb, f_v=50.0), ub=BoucWenTanhParams(bw=d.ub, f_v=50.0)
+        ),
+    )
+    r = simulate(more, sc)
+    assert np.all(np.isfinite(r.damper_force[:, :, 0]))
+    assert np.mean(np.abs(r.damper_force[:, :, 2])) > np.mean(
+        np.abs(simulate(base, sc).damper_force[:, :, 2])
+    )
+
+
+def test_validation_takes_the_chosen_class_as_its_bounds(trained, tmp_path):
+    import shutil
+
+    from vscreen.model.params import BoucWenTanhParams as Tanh
+    from vscreen.pipeline.validate import validation_params
+
+    _, store, _ = trained
+    copy = tmp_path / "c.h5"
+    shutil.copy(store, copy)
+    res = identify_damper(copy, model="eq11tanh")
+    params, prov, _ = validation_params(copy)
+    assert isinstance(params.damper.lb, Tanh) and isinstance(params.damper.ub, Tanh)
+    assert params.damper.ub == res.fits[-1].model
+    assert prov["damper_ub"] == "identified at 1 A (eq11tanh)"
