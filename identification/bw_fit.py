@@ -167,6 +167,7 @@ _SPENCER_MIN_YIELD = 1e-5
 
 def _build(kind: str, level: float, d: dict[str, float]) -> DamperModel:
     """The model of class ``kind`` from its identified parameters ``d``."""
+    d = {k: float(v) for k, v in d.items()}
     if kind == "spencer":
         A = 1.0 / d["yield_displacement"]
         r = d["shape"]

@@ -32,8 +32,8 @@ piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
   Table 1's 0 A model in the screen). But ``dz/dt`` is ``dw/dt`` times a
   function of ``z`` with ``w = x - y``: ``z`` is a path function of ``w``,
   moved exactly as Eq. (11)'s ``p`` is along ``x``; only ``y`` is stepped, by
-  RK4 (:func:`spencer_advance`), with the input linearly interpolated within
-  the sample.
+  RK4 (:func:`spencer_advance`), the input interpolated within the sample on
+  the cubic Hermite curve of its end points.
 
 Limits (tested): ``spencer`` with ``c1 -> inf``, ``k0 = k1 = 0`` reduces to
 Eq. (11) with ``gamma_bw = alpha`` and ``c_bw = c0``; with ``alpha = 0``,
@@ -95,8 +95,21 @@ def _yd(z, y, x, v, alpha, c0, k0, c1):
 
 
 @njit
+def _hermite(x0, x1, v0, v1, tau, s):
+    """Piston displacement and velocity at fraction s of the interval, on the cubic Hermite
+    interpolant of the end points: y's error is then fourth order in the step, as RK4's."""
+    s2 = s * s
+    s3 = s2 * s
+    x = (2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * tau * v0
+    x += (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * tau * v1
+    v = (6 * s2 - 6 * s) * (x0 - x1) / tau + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
+    return x, v
+
+
+@njit
 def spencer_advance(z, y, x0, x1, v0, v1, tau, alpha, c0, k0, c1, gamma, beta, A, n):
-    """Move (z, y) over tau seconds along the piston path (x0, v0) -> (x1, v1), linear in time.
+    """Move (z, y) over tau seconds along the piston path (x0, v0) -> (x1, v1) (its cubic
+    Hermite interpolant).
 
     z is a path function of the Bouc-Wen element's own displacement w = x - y
     (dz/dw = A - gamma sgn(z dw) |z|^n - beta |z|^n, Eq. 11's form), so it is
@@ -110,13 +123,12 @@ def spencer_advance(z, y, x0, x1, v0, v1, tau, alpha, c0, k0, c1, gamma, beta, A
         return z, y
     m = int((A * abs(alpha) + k0) / (c0 + c1) * tau / 0.5) + 1
     h = tau / m
-    dx, dv = x1 - x0, v1 - v0
     for j in range(m):
         s0, s1 = j / m, (j + 1.0) / m
         sm = 0.5 * (s0 + s1)
-        xa, va = x0 + dx * s0, v0 + dv * s0
-        xb, vb = x0 + dx * sm, v0 + dv * sm
-        xc, vc = x0 + dx * s1, v0 + dv * s1
+        xa, va = _hermite(x0, x1, v0, v1, tau, s0)
+        xb, vb = _hermite(x0, x1, v0, v1, tau, sm)
+        xc, vc = _hermite(x0, x1, v0, v1, tau, s1)
         wa = xa - y
         k1 = _yd(z, y, xa, va, alpha, c0, k0, c1)
         y2 = y + 0.5 * h * k1

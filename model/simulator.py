@@ -100,15 +100,22 @@ def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
 
 
 @njit
-def _bw_stage(P, X, p_n, u_n, v_n, tau, ps):
+def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
     """Damper states at a stage reached after tau seconds from the step start.
 
     Eq. (11) states move exactly along the piston path (:func:`bw_path`);
-    Spencer's (z, y) by substepped RK4 along it (:func:`spencer_advance`).
+    Spencer's (z, y) by RK4 along it (:func:`spencer_advance`). Within a step
+    (``final`` False) only the models the dynamics use are moved — 0 A for
+    ``0A``, 1 A for ``1A``, both for ``semi``, none for ``active`` — the other's
+    force at a stage is never used; at the step's end every state is.
     """
     for j in range(4):
         u, v = S.damper_kinematics(P, X, j)
         for k, base, dm in ((0, S.BW_LB, S.DM_LB), (4, S.BW_UB, S.DM_UB)):
+            if not final and not (mode == 4 or mode == (1 if k == 0 else 2)):
+                ps[k + j] = p_n[k + j]
+                ps[8 + k + j] = p_n[8 + k + j]
+                continue
             if P[dm + S.DM_KIND] == 2.0:
                 ps[k + j], ps[8 + k + j] = spencer_advance(
                     p_n[k + j],
@@ -151,7 +158,7 @@ def _deriv(
         if tau == 0.0:
             ps[:] = p_n
         else:
-            _bw_stage(P, X, p_n, u_n, v_n, tau, ps)
+            _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, False)
         _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
     mk, mm = S.eom(P, X, fmr, motor, prescribed, M, qdd)
     for k in range(4):
@@ -253,7 +260,7 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     for k in range(8):
         X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
     if mode != 0:
-        _bw_stage(P, X, p, u_n, v_n, h, ps)
+        _bw_stage(P, X, p, u_n, v_n, h, ps, mode, True)
         p[:] = ps
     return mk, mm
 
