@@ -153,7 +153,7 @@ def _one_campaign(tmp_path, name, levels, model_at):
     for amp, freq in CASES:
         rows, sched, t0 = [], [], 0.0
         for level in levels:
-            x, v = _sine(amp, freq, cycles=8)
+            x, v = _sine(amp, freq, cycles=6)
             f = periodic_response(model_at(level), x, v, 1 / FS, int(FS / freq))
             f += 3.0 * np.random.default_rng(int(100 * level)).standard_normal(f.size)
             t = t0 + np.arange(x.size) / FS
