@@ -447,12 +447,17 @@ def fit_damper(
 
 _LOG_IN_LEVEL = {"yield_displacement", "tanh_velocity", "c1"}
 """Parameters interpolated in level as their logarithm (they span decades)."""
+MONOTONE_IN_LEVEL = {"hysteretic_force", "viscous", "tanh_force", "c0"}
+"""Parameters the field can only raise (MR fluid's yield stress and plastic viscosity
+grow with the coil's current, and so with its voltage): kept non-decreasing in level."""
 
 
 def current_model(fits: list[DamperFit], degree: int = 2) -> dict[str, list[float]]:
     """The class's parameters as polynomials in the control level (least squares,
     degree <= levels - 1).
 
+    Parameters of :data:`MONOTONE_IN_LEVEL` are kept non-decreasing over the
+    identified range (a line, or the mean, where the quadratic is not).
     Returns coefficients, highest power first (``numpy.polyval``), of each
     identified parameter of the fits' class (:data:`CLASS_PARAMETERS`; the
     exponent n too when Eq. 11's was freed), of the logarithm for
@@ -464,12 +469,20 @@ def current_model(fits: list[DamperFit], degree: int = 2) -> dict[str, list[floa
     deg = min(degree, len(fits) - 1)
     kind = fits[0].model_class
     names = [*CLASS_PARAMETERS[kind], *(["n"] if all("n" in f.parameters for f in fits) else [])]
+    grid = np.linspace(i.min(), i.max(), 101)
     out = {}
     for name in names:
         y = np.array([f.parameters[name].value for f in fits])
         if name in _LOG_IN_LEVEL:
             y = np.log(y)
-        out[name] = np.polyfit(i, y, deg).tolist()
+        c = np.polyfit(i, y, deg)
+        # a force that the field raises must not fall between identified levels:
+        # the quadratic, else a line, else the mean
+        for d in range(deg - 1, -1, -1):
+            if name not in MONOTONE_IN_LEVEL or np.all(np.diff(np.polyval(c, grid)) >= 0):
+                break
+            c = np.polyfit(i, y, d)
+        out[name] = np.asarray(c, float).tolist()
     return out
 
 

@@ -362,3 +362,26 @@ def test_validation_takes_the_chosen_class_as_its_bounds(trained, tmp_path):
     assert isinstance(params.damper.lb, Tanh) and isinstance(params.damper.ub, Tanh)
     assert params.damper.ub == res.fits[-1].model
     assert prov["damper_ub"] == "identified at 1 A (eq11tanh)"
+
+
+def test_level_model_keeps_forces_monotone():
+    from types import SimpleNamespace
+
+    from vscreen.identification.bw_fit import current_model
+
+    def level(cur, fh):
+        values = {"hysteretic_force": fh, "yield_displacement": 1e-4, "shape": 0.3}
+        values |= {"viscous": 900.0}
+        return SimpleNamespace(
+            current_a=cur,
+            model_class="eq11",
+            parameters={k: SimpleNamespace(value=v) for k, v in values.items()},
+        )
+
+    # a dip at the middle level (noise): the quadratic would fall then rise
+    coeffs = current_model([level(0.0, 100.0), level(0.5, 60.0), level(1.0, 1000.0)])
+    grid = np.linspace(0, 1, 51)
+    assert np.all(np.diff(np.polyval(coeffs["hysteretic_force"], grid)) >= 0)
+    # a quadratic that is monotone is kept
+    coeffs = current_model([level(0.0, 100.0), level(0.5, 400.0), level(1.0, 1000.0)])
+    assert len(coeffs["hysteretic_force"]) == 3

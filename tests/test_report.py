@@ -128,6 +128,25 @@ def test_report_renders_in_chromium(campaign, tmp_path):
     assert 'src="http' not in src and 'href="http' not in src
 
 
+def test_report_shows_a_prediction(campaign, tmp_path):
+    # the twin's damper model applied to records (here the campaign's own: the section
+    # and its figure are what is checked), then the report as a person sees it
+    from vscreen.pipeline.predict import predict_damper
+
+    out, _ = campaign
+    store = tmp_path / "c.h5"
+    shutil.copy(out / "campaign.h5", store)
+    res = predict_damper(store, store)
+    html = tmp_path / "report.html"
+    rep = write_report(store, html)
+    assert "damper_prediction" in rep.figures
+    seen = render(html, tmp_path / "report.png")
+    assert seen["errors"] == [] and all(seen["images"])
+    assert "Prediction of records not used for fitting" in seen["text"]
+    assert f"Worst NRMSE {100 * res.worst_nrmse:.1f} %" in seen["text"]
+    assert "MR damper (eq11, Bouc-Wen, Eq. (11) in the paper)" in seen["text"]
+
+
 @pytest.fixture(scope="module")
 def hostile_store(tmp_path_factory):
     """The twin with a sensor and a description that are HTML, ingested and validated."""
