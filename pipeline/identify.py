@@ -52,6 +52,7 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.screenrun import RunSummary
+from vscreen.pipeline.workers import process_pool
 
 __all__ = [
     "DamperIdentification",
@@ -264,7 +265,7 @@ def identify_damper(
     candidates = {}
     n_workers = min(workers or os.cpu_count() or 1, len(jobs))
     if n_workers > 1:
-        with cf.ProcessPoolExecutor(n_workers) as pool:
+        with process_pool(n_workers) as pool:
             for k, (job, res) in enumerate(zip(jobs, pool.map(_fit_level, jobs), strict=True)):
                 candidates[job[0]] = res
                 if progress:
@@ -377,7 +378,7 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
     done = 0
     if progress:
         progress(0, rounds * len(names))
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+    with process_pool(workers) as pool:
 
         def run_all(starts: dict[str, ModelParams], restart: bool) -> dict[str, ScreenFit]:
             nonlocal done

@@ -21,7 +21,6 @@ import contextlib
 import dataclasses as dc
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +53,7 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
+from vscreen.pipeline.workers import process_pool
 
 __all__ = [
     "ACTIVE_DALPHA",
@@ -248,7 +248,7 @@ def _executor(executor: cf.Executor | None, scheduler: str | None):
         yield executor
         return
     if not scheduler:
-        with cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        with process_pool() as pool:
             yield pool
         return
     try:

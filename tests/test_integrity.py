@@ -755,6 +755,19 @@ def test_fuzzed_campaigns_through_the_cli_print_one_line(tmp_path):
 # -- fault injection: SIGKILL at random moments --------------------------------------------
 
 
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc; empty elsewhere)."""
+    out = []
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+            out.append(int(d.name))
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", ["ingest", "identify"])
 def test_killed_runs_leave_the_store_intact_and_are_cleaned_up(tmp_path, stage):
@@ -772,8 +785,14 @@ def test_killed_runs_leave_the_store_intact_and_are_cleaned_up(tmp_path, stage):
         time.sleep(delay)
         if p.poll() is not None:
             break  # it finished before the kill; the store is then the new one
+        children = _children(p.pid)
         p.kill()
         p.wait()
+        # its worker processes go with it (they would wait on a dead parent forever)
+        deadline = time.monotonic() + 5.0
+        while any(Path(f"/proc/{c}").exists() for c in children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [c for c in children if Path(f"/proc/{c}").exists()], children
         now = store.read_bytes()
         if now != before:  # killed after the rename: then it is the whole new store
             with open_campaign(store) as h5:
