@@ -144,6 +144,16 @@ def _eq11_at(level):
     return from_invariants(level, f_h=150 + 900 * level, x_y=2e-4, r=0.3, c=900 + 600 * level)
 
 
+def _vscreen(*args: str) -> subprocess.CompletedProcess:
+    """The CLI in a subprocess, as a user runs it."""
+    return subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
 def _one_campaign(tmp_path, name, levels, model_at):
     """A current-driven rig writing plain CSV (time, mm, N): one file per case, its levels
     one after the other, segmented by a schedule."""
@@ -211,23 +221,15 @@ def test_predict_other_currents_warns_outside_the_range(trained):
         g = h5["prediction/damper"]
         assert "2mm_5Hz_0.25A_predicted_force" in g
         assert json.loads(g.attrs["json"])["model"]["class"] == "eq11"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vscreen.cli.main",
-            "predict",
-            "--target",
-            "damper",
-            "--model",
-            str(model_store),
-            "--store",
-            str(test_store),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    proc = _vscreen(
+        "predict",
+        "--target",
+        "damper",
+        "--model",
+        str(model_store),
+        "--store",
+        str(test_store),
+        "--json",
     )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
@@ -258,22 +260,7 @@ def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
 )
 def test_cli_identify_errors(trained, args, message):
     _, store, _ = trained
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vscreen.cli.main",
-            "identify",
-            "--target",
-            "damper",
-            "--store",
-            str(store),
-            *args,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = _vscreen("identify", "--target", "damper", "--store", str(store), *args)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
 
 
@@ -281,23 +268,7 @@ def test_predict_without_a_model_is_one_line(tmp_path, trained):
     tmp, _, _ = trained
     store = tmp / "bare.h5"
     run_ingest(_one_campaign(tmp_path, "bare", [0.0], _eq11_at), store)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vscreen.cli.main",
-            "predict",
-            "--target",
-            "damper",
-            "--model",
-            str(store),
-            "--store",
-            str(store),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = _vscreen("predict", "--target", "damper", "--model", str(store), "--store", str(store))
     assert proc.returncode == 2 and "no identified damper model" in proc.stderr
 
 
