@@ -334,6 +334,9 @@ def _segment(
             raise RawFormatError(f"{where}: no steady excitation of at least two periods")
         window = max(5, int(round(period / 8)) | 1)
     else:
+        short = max(5, int(0.02 * fs) | 1, 2 * int(MOTION_WINDOW_S * fs))
+        if b - a < short:
+            raise RawFormatError(f"{where}: {b - a} samples, too short to find its motion")
         coarse = savgol_filter(disp[a:b], max(5, int(0.02 * fs) | 1), 3, deriv=1, delta=1 / fs)
         w = _moving_window(coarse, fs)
         if w is None:

@@ -214,3 +214,10 @@ def test_sine_needs_its_frequency(tmp_path):
     root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, "amplitude_mm = 5\n")
     with pytest.raises(ManifestError, match="frequency_hz: missing"):
         run_ingest(root, tmp_path / "c.h5")
+
+
+def test_a_too_short_random_record_is_one_line(tmp_path):
+    x = _random()[400:412]
+    root = _rig(tmp_path, {"tiny": (x, 0.0)}, 'excitation = "random"\n')
+    with pytest.raises(RawFormatError, match="12 samples, too short to find its motion"):
+        run_ingest(root, tmp_path / "c.h5")
