@@ -161,8 +161,17 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "k1": ("N/m", 0.0, 1e6, False),
 }
 _SPENCER_MIN_YIELD = 1e-5
-"""Spencer's yield displacement lower bound [m]: below it the z equation's substeps
-(:func:`vscreen.model.dampers.spencer_response`) make a fit impractically slow."""
+"""Spencer's yield displacement lower bound [m]. It dates from a substepped z; z is now
+moved exactly (:func:`vscreen.model.dampers.spencer_advance`) and the bound only limits
+the search (the UTFSM records' Spencer fits at 0 A and 1 A yield over 47 and 194 um)."""
+
+
+def _bounds(kind: str, name: str) -> tuple[float, float]:
+    """Search bounds of parameter ``name`` in class ``kind`` [its unit]."""
+    lo, hi = _SPEC[name][1], _SPEC[name][2]
+    if kind == "spencer" and name == "yield_displacement":
+        lo = _SPENCER_MIN_YIELD
+    return lo, hi
 
 
 def _build(kind: str, level: float, d: dict[str, float]) -> DamperModel:
@@ -197,6 +206,7 @@ class _Problem:
     current: float
     names: tuple[str, ...]
     kind: str = "eq11"
+    unit: str = "A"
 
     @cached_property
     def logs(self) -> np.ndarray:
@@ -219,13 +229,10 @@ class _Problem:
         return np.array([math.exp(a) if lg else a for a, lg in zip(u, self.logs, strict=True)])
 
     def lower(self) -> list[float]:
-        lo = [_SPEC[k][1] for k in self.names]
-        if self.kind == "spencer":
-            lo[self.names.index("yield_displacement")] = _SPENCER_MIN_YIELD
-        return lo
+        return [_bounds(self.kind, k)[0] for k in self.names]
 
     def upper(self) -> list[float]:
-        return [_SPEC[k][2] for k in self.names]
+        return [_bounds(self.kind, k)[1] for k in self.names]
 
     def bounds_u(self) -> tuple[np.ndarray, np.ndarray]:
         return self.to_u(self.lower()), self.to_u(self.upper())
@@ -281,7 +288,7 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> DamperFit:
         ]
     )
     _, se, corr = covariance(J, var_fun, n_obs, n_eff)
-    label = f"{prob.current:g} A: "
+    label = f"{prob.current:g} {prob.unit}: "
     warnings = []
     if not np.all(np.isfinite(se)):
         warnings.append(f"{label}the fit is singular (J^T J not invertible); no standard errors")
@@ -336,6 +343,7 @@ def fit_bouc_wen(
     offset: bool = False,
     seed: int = 0,
     maxiter: int = 60,
+    unit: str = "A",
 ) -> DamperFit:
     """Fit Eq. (11) jointly to the records of one current level.
 
@@ -347,14 +355,15 @@ def fit_bouc_wen(
     offset : fit a constant force offset (real dampers: gas pre-load, load-cell zero)
     seed : seed of the differential-evolution start
     maxiter : generations of the differential evolution
+    unit : unit of the level in messages (A, or V for a voltage-driven damper)
     """
     names = (*INVARIANT_NAMES, *(["n"] if free_n else []), *(["force_offset"] if offset else []))
-    prob = _Problem(list(records), current, names)
+    prob = _Problem(list(records), current, names, unit=unit)
     lo, hi = prob.bounds_u()
     if free_n:
         # the global search runs with n = 2 (closed-form steps, ~100x cheaper than
         # the numerical ones of a general n); n is then freed from that optimum
-        start = fit_bouc_wen(records, current, offset=offset, seed=seed, maxiter=maxiter)
+        start = fit_bouc_wen(records, current, offset=offset, seed=seed, maxiter=maxiter, unit=unit)
         x0 = np.clip(prob.to_u([start.values.get(k, 2.0) for k in names]), lo, hi)
         nfev0 = start.nfev
     else:
@@ -397,6 +406,7 @@ def fit_damper(
     free_n: bool = False,
     seed: int = 0,
     start: DamperFit | None = None,
+    unit: str = "A",
 ) -> DamperFit:
     """Fit one class of the family jointly to the records of one control level.
 
@@ -409,15 +419,16 @@ def fit_damper(
     free_n : Eq. (11) only: fit the exponent n too
     seed : seed of Eq. (11)'s differential-evolution start
     start : an Eq. (11) fit of the same records to start from (fitted when None)
+    unit : unit of the level in messages (A, or V for a voltage-driven damper)
     """
     if kind not in MODEL_CLASSES:
         raise ValueError(f"unknown damper model class {kind!r} ({', '.join(MODEL_CLASSES)})")
     if kind == "eq11":
-        return fit_bouc_wen(records, current, free_n=free_n, offset=offset, seed=seed)
-    base = start or fit_bouc_wen(records, current, offset=offset, seed=seed)
+        return fit_bouc_wen(records, current, free_n=free_n, offset=offset, seed=seed, unit=unit)
+    base = start or fit_bouc_wen(records, current, offset=offset, seed=seed, unit=unit)
     b = base.values
     names = (*CLASS_PARAMETERS[kind], *(["force_offset"] if offset else []))
-    prob = _Problem(list(records), current, names, kind)
+    prob = _Problem(list(records), current, names, kind, unit)
     f_h, x_y, r, c = (b[k] for k in INVARIANT_NAMES)
     vmax = max(float(np.max(np.abs(rec.v))) for rec in records)
     common = {
@@ -496,8 +507,6 @@ def model_at_level(kind: str, coeffs: dict[str, list[float]], level: float) -> D
     for name, c in coeffs.items():
         value = float(np.polyval(c, level))
         value = math.exp(value) if name in _LOG_IN_LEVEL else value
-        lo, hi = _SPEC[name][1], _SPEC[name][2]
-        if kind == "spencer" and name == "yield_displacement":
-            lo = _SPENCER_MIN_YIELD
+        lo, hi = _bounds(kind, name)
         d[name] = min(max(value, lo), hi)
     return _build(kind, level, d)

@@ -56,7 +56,6 @@ __all__ = [
     "damper_response",
     "spencer_advance",
     "spencer_force",
-    "spencer_rates",
     "dissipated_energy",
     "periodic_response",
     "spencer_limit_eq11",
@@ -73,25 +72,15 @@ MODEL_CLASSES = {
 
 
 @njit
-def spencer_rates(z, y, x, v, alpha, c0, k0, c1, gamma, beta, A, n):
-    """dz/dt [1/s] and dy/dt [m/s] of Spencer's model at piston displacement x, velocity v."""
-    yd = (alpha * z + c0 * v + k0 * (x - y)) / (c0 + c1)
-    u = v - yd
-    az = abs(z)
-    zd = -gamma * abs(u) * z * az ** (n - 1.0) - beta * u * az**n + A * u
-    return zd, yd
-
-
-@njit
-def spencer_force(z, y, x, v, alpha, c0, k0, c1, k1, gamma, beta, A, n):
-    """Force on the riddle of Spencer's model, -(c1 dy/dt + k1 x) [N]."""
-    _, yd = spencer_rates(z, y, x, v, alpha, c0, k0, c1, gamma, beta, A, n)
-    return -(c1 * yd + k1 * x)
-
-
-@njit
 def _yd(z, y, x, v, alpha, c0, k0, c1):
+    """dy/dt of Spencer's model at piston displacement x, velocity v [m/s]."""
     return (alpha * z + c0 * v + k0 * (x - y)) / (c0 + c1)
+
+
+@njit
+def spencer_force(z, y, x, v, alpha, c0, k0, c1, k1):
+    """Force on the riddle of Spencer's model, -(c1 dy/dt + k1 x) [N]."""
+    return -(c1 * _yd(z, y, x, v, alpha, c0, k0, c1) + k1 * x)
 
 
 @njit
@@ -164,7 +153,7 @@ def _spencer(x, v, dt, prm, z0, y0, f_out, state):
             z, y = spencer_advance(
                 z, y, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, c0, k0, c1, gamma, beta, A, n
             )
-        f_out[i] = spencer_force(z, y, x[i], v[i], alpha, c0, k0, c1, k1, gamma, beta, A, n)
+        f_out[i] = spencer_force(z, y, x[i], v[i], alpha, c0, k0, c1, k1)
     state[0] = z
     state[1] = y
 

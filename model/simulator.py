@@ -62,10 +62,6 @@ def _model_force(P, base, dm, p, y, u, v):
             P[dm + S.SP_K0],
             P[dm + S.SP_C1],
             P[dm + S.SP_K1],
-            P[dm + S.SP_GAMMA],
-            P[dm + S.SP_BETA],
-            P[dm + S.SP_A],
-            P[dm + S.SP_N],
         )
     f = bw_force(p, v, P[base + S.BW_GAMMA], P[base + S.BW_C])
     if kind == 1.0:

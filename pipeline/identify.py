@@ -12,6 +12,7 @@ level-dependent model. Results go to ``identification/damper`` in the store
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses as dc
 import json
 import math
@@ -250,7 +251,7 @@ def identify_damper(
             f"{store}: --holdout {', '.join(unknown)}: no such damper test (the store has "
             f"{', '.join(sorted(names))})"
         )
-    options = {"free_n": free_n, "offset": offset}
+    options = {"free_n": free_n, "offset": offset, "unit": unit}
     jobs, warnings = [], []
     for level, recs in groups.items():
         train = [r for r in recs if r.name not in holdout]
@@ -264,21 +265,16 @@ def identify_damper(
         progress(0, len(jobs))
     candidates = {}
     n_workers = min(workers or os.cpu_count() or 1, len(jobs))
-    if n_workers > 1:
-        with process_pool(n_workers) as pool:
-            for k, (job, res) in enumerate(zip(jobs, pool.map(_fit_level, jobs), strict=True)):
-                candidates[job[0]] = res
-                if progress:
-                    progress(k + 1, len(jobs))
-    else:
-        for k, job in enumerate(jobs):
-            candidates[job[0]] = _fit_level(job)
+    with process_pool(n_workers) if n_workers > 1 else contextlib.nullcontext() as pool:
+        results = (pool.map if pool else map)(_fit_level, jobs)
+        for k, (job, res) in enumerate(zip(jobs, results, strict=True)):
+            candidates[job[0]] = res
             if progress:
                 progress(k + 1, len(jobs))
     chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
     fits = [c[chosen] for c in candidates.values()]
     for f in fits:
-        warnings += [w.replace(" A: ", f" {unit}: ", 1) for w in f.warnings]
+        warnings += f.warnings
     result = DamperIdentification(
         store=store,
         fits=tuple(fits),
