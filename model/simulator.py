@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import literally
 
 from vscreen.model import screen as S
 from vscreen.model._jit import njit
@@ -45,6 +44,12 @@ __all__ = [
     "simulate_prescribed",
     "steady_state",
 ]
+
+
+@njit
+def _copy(src, dst):
+    for k in range(src.size):
+        dst[k] = src[k]
 
 
 @njit(inline=True)
@@ -152,7 +157,7 @@ def _deriv(
 ):
     if mode != 0:
         if tau == 0.0:
-            ps[:] = p_n
+            _copy(p_n, ps)
         else:
             _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, False)
         _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
@@ -163,18 +168,13 @@ def _deriv(
     return mk, mm
 
 
-@njit
 def _work():
-    """Work arrays of :func:`_rk4`: stage state, four slopes, stage Bouc-Wen states,
-    piston displacement and velocity at the step start, damper forces (actual,
-    desired, 0 A, 1 A), accelerations, a scratch slope."""
-    e8 = np.zeros(8)
+    """Work arrays of :func:`_rk4`: stage state, the four stage slopes (4, 8), stage
+    damper states, piston displacement and velocity at the step start, damper forces
+    (actual, desired, 0 A, 1 A), accelerations, a scratch slope."""
     return (
-        e8.copy(),
-        e8.copy(),
-        e8.copy(),
-        e8.copy(),
-        e8.copy(),
+        np.zeros(8),
+        np.zeros((4, 8)),
         np.zeros(16),
         np.zeros(4),
         np.zeros(4),
@@ -191,73 +191,45 @@ def _work():
 def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
     """One RK4 step of X and the exact Bouc-Wen update of p, in place.
 
-    The four stages are written out: a loop over them makes numba iterate a
-    tuple of arrays and costs half the speed of the whole integrator.
-
-    W is a tuple of work arrays (see :func:`_work`); on return W[1] holds the
+    W is a tuple of work arrays (see :func:`_work`); on return W[1][0] holds the
     slope at the step start. Returns the motor torques there.
     """
-    Xs, k1, k2, k3, k4, ps, u_n, v_n, fmr, falg, flb, fub, qdd, _ = W
+    Xs, K, ps, u_n, v_n, fmr, falg, flb, fub, qdd, _ = W
     if mode != 0:
         for j in range(4):
             u_n[j], v_n[j] = S.damper_kinematics(P, X, j)
-    mk, mm = _deriv(
-        P, X, p, u_n, v_n, 0.0, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k1
-    )
+    mk = mm = 0.0
+    for s in range(4):
+        c = 0.0 if s == 0 else (0.5 if s < 3 else 1.0)
+        for k in range(8):
+            Xs[k] = X[k] if s == 0 else X[k] + c * h * K[s - 1, k]
+        a, b = _deriv(
+            P,
+            Xs,
+            p,
+            u_n,
+            v_n,
+            c * h,
+            mode,
+            dalpha,
+            motor,
+            prescribed,
+            ps,
+            fmr,
+            falg,
+            flb,
+            fub,
+            M,
+            qdd,
+            K[s],
+        )
+        if s == 0:
+            mk, mm = a, b
     for k in range(8):
-        Xs[k] = X[k] + 0.5 * h * k1[k]
-    _deriv(
-        P,
-        Xs,
-        p,
-        u_n,
-        v_n,
-        0.5 * h,
-        mode,
-        dalpha,
-        motor,
-        prescribed,
-        ps,
-        fmr,
-        falg,
-        flb,
-        fub,
-        M,
-        qdd,
-        k2,
-    )
-    for k in range(8):
-        Xs[k] = X[k] + 0.5 * h * k2[k]
-    _deriv(
-        P,
-        Xs,
-        p,
-        u_n,
-        v_n,
-        0.5 * h,
-        mode,
-        dalpha,
-        motor,
-        prescribed,
-        ps,
-        fmr,
-        falg,
-        flb,
-        fub,
-        M,
-        qdd,
-        k3,
-    )
-    for k in range(8):
-        Xs[k] = X[k] + h * k3[k]
-    _deriv(
-        P, Xs, p, u_n, v_n, h, mode, dalpha, motor, prescribed, ps, fmr, falg, flb, fub, M, qdd, k4
-    )
-    for k in range(8):
-        X[k] += h * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]) / 6.0
+        X[k] += h * (K[0, k] + 2.0 * K[1, k] + 2.0 * K[2, k] + K[3, k]) / 6.0
     if mode != 0:
         _bw_stage(P, X, p, u_n, v_n, h, ps, mode, True)
-        p[:] = ps
+        _copy(ps, p)
     return mk, mm
 
 
@@ -265,8 +237,8 @@ def _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M):
 def _redo_split(P, X, p, h, mode, dalpha, branch, W, M, Xb, pb, g0, g1):
     """Redo a step from (Xb, pb) in two parts split where the speed crosses the threshold."""
     frac = min(max(g0 / (g0 - g1), 0.0), 1.0)
-    X[:] = Xb
-    p[:] = pb
+    _copy(Xb, X)
+    _copy(pb, p)
     _rk4(P, X, p, frac * h, mode, dalpha, branch, False, W, M)
     _rk4(P, X, p, (1.0 - frac) * h, mode, dalpha, 3 - branch, False, W, M)
 
@@ -289,10 +261,11 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
         motor = kloss_branch(g0 + w_th, w_th)
         near = abs(g0) <= 1.0  # rad/s: no single step moves the motor speed farther
         if near:
-            Xb[:] = X
-            pb[:] = p
+            _copy(X, Xb)
+            _copy(p, pb)
     mk, mm = _rk4(P, X, p, h, mode, dalpha, motor, prescribed, W, M)
-    dX0[:] = W[1]
+    for k in range(8):
+        dX0[k] = W[1][0, k]
     if near:
         g1 = P[S.P_E] * (X[6] + X[7]) - w_th
         if kloss_branch(g1 + w_th, w_th) != motor:
@@ -300,11 +273,16 @@ def _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, dX0):
     return mk, mm
 
 
-@njit
+@njit(nrt=False)
 def _run(
     P,
-    X0,
-    p0,
+    X,
+    p,
+    W,
+    M,
+    Xb,
+    pb,
+    dX,
     n_out,
     n_sub,
     dt_out,
@@ -324,75 +302,20 @@ def _run(
     o_pis,
     o_p,
 ):
-    """Integrate and record n_out samples; returns (samples written, index of exciter stop).
+    """Integrate from state X and damper states p (both advanced in place) and record
+    n_out samples; returns (samples written, index of exciter stop).
 
-    Compiled once per damper mode and drive type (``literally``): with those
-    known at compile time the unused force paths vanish from the inner loop,
-    which makes it about three times faster.
-    """
-    return _run_impl(
-        P,
-        X0,
-        p0,
-        n_out,
-        n_sub,
-        dt_out,
-        i_on,
-        i_off,
-        literally(mode),
-        dalpha,
-        literally(prescribed),
-        stop_at_rest,
-        w_stop,
-        v_settle,
-        n_hold,
-        o_x,
-        o_qdd,
-        o_mot,
-        o_f,
-        o_pis,
-        o_p,
-    )
-
-
-@njit
-def _run_impl(
-    P,
-    X0,
-    p0,
-    n_out,
-    n_sub,
-    dt_out,
-    i_on,
-    i_off,
-    mode,
-    dalpha,
-    prescribed,
-    stop_at_rest,
-    w_stop,
-    v_settle,
-    n_hold,
-    o_x,
-    o_qdd,
-    o_mot,
-    o_f,
-    o_pis,
-    o_p,
-):
-    """Body of :func:`_run`.
-
-    The accelerations and torques recorded at a sample are the first RK4
-    stage of the step that leaves it, so they cost no extra evaluation.
+    One compiled specialisation serves every damper mode and drive type (runtime
+    values, not compile-time literals: a specialisation each cost ~45 s of
+    compiling for no measurable speed). Compiled without reference counting
+    (``nrt=False``; nothing is allocated inside, W, M, Xb, pb and dX are work
+    arrays from :func:`_work`): the atomic increments numba otherwise emits for
+    every array handed to a helper took 60 % of the run time. The accelerations
+    and torques recorded at a sample are the first RK4 stage of the step that
+    leaves it, so they cost no extra evaluation.
     """
     h = dt_out / n_sub
-    X = X0.copy()
-    p = p0.copy()
-    W = _work()
-    M = np.empty((4, 4))
-    Xb = np.empty(8)
-    pb = np.empty(16)
-    dX = np.empty(8)
-    fmr, falg, flb, fub = W[8], W[9], W[10], W[11]
+    fmr, falg, flb, fub = W[5], W[6], W[7], W[8]
     # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load
     for j in range(4):
         u0, _ = S.damper_kinematics(P, X, j)
@@ -403,8 +326,10 @@ def _run_impl(
     n_done = n_out
     for i in range(n_out):
         on = i_on <= i < i_off
-        o_x[i, :] = X
-        o_p[i, :] = p
+        for k in range(8):
+            o_x[i, k] = X[k]
+        for k in range(16):
+            o_p[i, k] = p[k]
         if mode != 0:  # without dampers the force arrays stay NaN
             _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
             for j in range(4):
@@ -443,16 +368,17 @@ def _run_impl(
                 flb,
                 fub,
                 M,
-                W[12],
+                W[9],
                 dX,
             )
         else:
             for sub in range(n_sub):
-                mks, mms = _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, W[13])
+                mks, mms = _step(P, X, p, h, mode, dalpha, on, prescribed, W, M, Xb, pb, W[10])
                 if sub == 0:
                     mk, mm = mks, mms
-                    dX[:] = W[13]
-        o_qdd[i, :] = dX[4:]
+                    _copy(W[10], dX)
+        for k in range(4):
+            o_qdd[i, k] = dX[4 + k]
         o_mot[i, 0] = mk
         o_mot[i, 1] = mm
         if i == n_done - 1:
@@ -605,8 +531,13 @@ def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop,
     n_hold = max(int(round(sc.t_hold / dt)), 1)
     n_done, i_stop = _run(
         P,
-        X0,
+        X0.copy(),
         np.zeros(16),
+        _work(),
+        np.empty((4, 4)),
+        np.empty(8),
+        np.empty(16),
+        np.empty(8),
         n,
         n_sub,
         dt,
