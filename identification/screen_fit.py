@@ -27,8 +27,11 @@ determined of the seven, and its standard error says so.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import contextlib
 import dataclasses as dc
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,14 +133,17 @@ def _simulated_run(
     Returns the simulation, the exciter speed [Hz] and its mask as
     :func:`exciter_speed` estimates them, the times [s] from ``t_from`` on and, for each (l, h) in
     ``positions``, the x and z displacements [m] there by Eq. (8) with a 4 Hz
-    high-pass (conditioned from ``t_from``: the fit needs only the run-down).
+    high-pass (conditioned from ``t_from``: the fit needs only the run-down), as
+    the rows of one array.
     """
     res = simulate(params, Scenario.switched(t_on, t_off, t_end))
     f, ok = model_speed(params, res)[2:]
     fset = FilterSettings(highpass_hz=4.0)
     i0 = int(np.searchsorted(res.t, t_from))
-    phi = res.X[:, 2]
-    q = (res.qdd[:, 0], res.qdd[:, 1], phi, res.X[:, 6], res.qdd[:, 2])
+    # the first sample (its level is the rest level ingest removes), then t_from on
+    idx = np.r_[0, i0 : res.t.size]
+    phi = res.X[idx, 2]
+    q = (res.qdd[idx, 0], res.qdd[idx, 1], phi, res.X[idx, 6], res.qdd[idx, 2])
     c, s = np.cos(phi), np.sin(phi)
     g = params.screen.g
     tw = res.t[i0:]
@@ -145,12 +151,14 @@ def _simulated_run(
     if i0 > 0:
         ramp = np.clip((tw - tw[0]) / (2.0 / 3.0 * CONDITION_MARGIN_S), 0.0, 1.0)
         taper = 0.5 - 0.5 * np.cos(np.pi * ramp)
-    disp = []
-    for l_j, h_j in positions:
-        ax, az = point_acceleration(l_j, h_j, *q)
-        for a in sensor_frame(ax, az, c, s, g):
-            # the rest level (the first sample's) is what ingest removes
-            disp.append(double_integrate(a[i0:] - a[0], params.fs, fset)[2] * taper)
+    acc = np.array(
+        [
+            a
+            for l_j, h_j in positions
+            for a in sensor_frame(*point_acceleration(l_j, h_j, *q), c, s, g)
+        ]
+    )
+    disp = double_integrate(acc[:, 1:] - acc[:, :1], params.fs, fset)[2] * taper
     return res, (f, ok), tw, disp
 
 
@@ -225,13 +233,15 @@ switch-off."""
 
 
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
-    """Envelope relative to the nominal plateau (the 4.5 s before switch-off).
+    """Envelope relative to the nominal plateau (the 4.5 s before switch-off), along
+    the last axis of ``x``.
 
     A sensor's gain error (+-3 % with nominal sensitivities) would otherwise bias
     the damping that shapes the resonance peaks.
     """
     env = envelope(x, fs)
-    return env / np.median(env[(t > t_off - PLATEAU_S[0]) & (t < t_off - PLATEAU_S[1])])
+    plateau = (t > t_off - PLATEAU_S[0]) & (t < t_off - PLATEAU_S[1])
+    return env / np.median(env[..., plateau], axis=-1, keepdims=True)
 
 
 IMPACT_WINDOW_S = (0.25, 0.5)
@@ -246,6 +256,66 @@ def _clear_of(t: np.ndarray, events) -> np.ndarray:
     for e in events:
         ok &= (t < e - IMPACT_WINDOW_S[0]) | (t > e + IMPACT_WINDOW_S[1])
     return ok
+
+
+FTOL = 1e-5
+"""Relative objective change that ends a pass. The objective is soft-L1 over
+correlated samples: one standard error of the best-determined combination is
+worth about cost / n_eff (n_eff ~ 500), and the trust region's last steps shrink
+geometrically (ratio ~0.8); stopping at 1e-5 leaves under 0.2 standard errors
+(on the twin the values agree to 0.01 standard errors with 1e-8, at 60 % of
+the replays)."""
+COARSE_SUBSTEPS = 1.0
+"""RK4 steps per sample in a coarse fit's replays (1 kHz)."""
+COARSE_FTOL = 1e-2
+"""Relative objective change that ends a coarse fit's pass."""
+
+
+def _soft_l1_cost(f: np.ndarray) -> float:
+    """The objective ``least_squares`` minimises with ``loss="soft_l1"`` and
+    ``f_scale=ROBUST_SCALE``, for residuals ``f``."""
+    z = (f / ROBUST_SCALE) ** 2
+    return float(ROBUST_SCALE**2 * np.sum(np.sqrt(1.0 + z) - 1.0))
+
+
+DIFF_STEP = 1e-3
+"""Relative step of the central differences: h = DIFF_STEP * max(1, |u|) in the log
+parameters u (scipy's ``diff_step`` convention)."""
+
+
+def _jacobian(fun, u, f0, lower, upper, pool, central: bool = True) -> np.ndarray:
+    """Finite-difference Jacobian of ``fun`` at ``u`` (f0 = fun(u)); the evaluations
+    run concurrently on ``pool`` (a thread pool: the simulator and the filters
+    release the GIL) or one after another (None).
+
+    ``central``: second order, 2n evaluations. The damping parameters trade along
+    a curved, narrow valley where forward differences stall the trust region
+    10-30 % short of the minimum (screen A, benchmarks/screens); where a central
+    step would leave the bounds, the one-sided second-order formula inward.
+    Otherwise forward differences (n evaluations, backward at the upper bound).
+    """
+    h = DIFF_STEP * np.maximum(1.0, np.abs(u))
+    plan = []  # per column: offsets, their weights, the weight of f0, the divisor
+    for i in range(u.size):
+        inward = h[i] if u[i] - h[i] < lower[i] else -h[i]
+        if not central:
+            d = h[i] if u[i] + h[i] <= upper[i] else -h[i]
+            plan.append(((d,), (1.0,), -1.0, d))
+        elif u[i] - h[i] < lower[i] or u[i] + h[i] > upper[i]:
+            plan.append(((inward, 2 * inward), (4.0, -1.0), -3.0, 2 * inward))
+        else:
+            plan.append(((-h[i], h[i]), (-1.0, 1.0), 0.0, 2 * h[i]))
+    points = []
+    for i, (offsets, *_) in enumerate(plan):
+        for d in offsets:
+            x = u.copy()
+            x[i] += d
+            points.append(x)
+    values = iter(list(pool.map(fun, points)) if pool is not None else [fun(x) for x in points])
+    J = np.empty((f0.size, u.size))
+    for i, (_, weights, w0, divisor) in enumerate(plan):
+        J[:, i] = (w0 * f0 + sum(w * next(values) for w in weights)) / divisor
+    return J
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -276,6 +346,8 @@ def fit_screen(
     nominal: tuple[float, float],
     switch: tuple[float | None, float | None] = (None, None),
     restart: bool = False,
+    threads: int | None = None,
+    coarse: bool = False,
 ) -> ScreenFit:
     """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
@@ -310,6 +382,13 @@ def fit_screen(
         stiffness start from the passages, f_alpha_m not from the motor-only
         fit): a refit from the other runs' result
         (:func:`vscreen.pipeline.identify.identify_screen` does that).
+    threads
+        Threads for the Jacobian's replays (default: the machine's cores).
+    coarse
+        Only find the basin: replays at :data:`COARSE_SUBSTEPS`, forward
+        differences, passes ended at :data:`COARSE_FTOL`, for a start that a full
+        fit then finishes. Its ``cost`` is still measured with full replays, so it
+        compares with a full fit's; its standard errors are rough.
     """
     params = at_sensors(params, sensors)
     fs = params.fs
@@ -335,18 +414,26 @@ def fit_screen(
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
 
-    replay_numerics = dc.replace(
-        params.numerics, substeps=min(params.numerics.substeps, REPLAY_SUBSTEPS)
-    )
+    fine = min(params.numerics.substeps, REPLAY_SUBSTEPS)
+    search = min(fine, COARSE_SUBSTEPS) if coarse else fine
     t_from = t_off - PLATEAU_S[0] - CONDITION_MARGIN_S
 
+    last: list = [None, None]
+
     def residuals(u, t_on):
-        p = dc.replace(with_u(u), numerics=replay_numerics)
+        # least_squares asks for the Jacobian where it has just evaluated: the
+        # Jacobian's f0 is that (the replays of the differences run uncached)
+        # (copies: least_squares scales what it gets in place for the robust loss)
+        key = (u.tobytes(), t_on)
+        if last[0] != key:
+            last[:] = key, _residuals(u, t_on)
+        return last[1].copy()
+
+    def _residuals(u, t_on, substeps=search):
+        p = dc.replace(with_u(u), numerics=dc.replace(params.numerics, substeps=substeps))
         res, (f_sim, _), tw, disp = _simulated_run(p, t_on, t_off, float(t[-1]), positions, t_from)
-        parts = [
-            np.interp(tk, tw, _normalised_envelope(tw, d, fs, t_off)) - m
-            for d, m, tk in zip(disp, measured, t_kept, strict=True)
-        ]
+        envs = _normalised_envelope(tw, disp, fs, t_off)
+        parts = [np.interp(tk, tw, e) - m for e, m, tk in zip(envs, measured, t_kept, strict=True)]
         f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
@@ -364,34 +451,37 @@ def fit_screen(
     # in the damping valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh
     # trust region leaves it.
     nfev, cost = 0, math.inf
-    for k in range(MAX_PASSES):
-        if switch[0] is None and k < 2:
-            t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
-            if k == 0:  # the phase fixes t_on only modulo a turn
-                t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
-        trial = least_squares(
-            residuals,
-            u,
-            bounds=bounds,
-            args=(t_on,),
-            # central differences: the damping parameters trade along a curved,
-            # narrow valley where one-sided ones stall the trust region 10-30 %
-            # short of the minimum (screen A, benchmarks/screens)
-            jac="3-point",
-            diff_step=1e-3,
-            loss="soft_l1",
-            f_scale=ROBUST_SCALE,
-            xtol=1e-8,
-            ftol=1e-8,
-            max_nfev=100,
-        )
-        nfev += trial.nfev
-        improved = trial.cost < cost * (1 - 1e-3)
-        if k == 0 or trial.cost < cost:
-            ls, u, cost, best_t_on = trial, trial.x, trial.cost, t_on
-        if k >= 1 and not improved:
-            break
+    n_threads = threads or os.cpu_count() or 1
+    pool_cm = cf.ThreadPoolExecutor(n_threads) if n_threads > 1 else contextlib.nullcontext()
+    with pool_cm as pool:
+        for k in range(MAX_PASSES):
+            if switch[0] is None and k < 2:
+                t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
+                if k == 0:  # the phase fixes t_on only modulo a turn
+                    t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
+            trial = least_squares(
+                residuals,
+                u,
+                jac=lambda x, t_on: _jacobian(
+                    lambda v: _residuals(v, t_on), x, residuals(x, t_on), *bounds, pool, not coarse
+                ),
+                bounds=bounds,
+                args=(t_on,),
+                loss="soft_l1",
+                f_scale=ROBUST_SCALE,
+                xtol=1e-8,
+                ftol=COARSE_FTOL if coarse else FTOL,
+                max_nfev=100,
+            )
+            nfev += trial.nfev
+            improved = trial.cost < cost * (1 - 1e-3)
+            if k == 0 or trial.cost < cost:
+                ls, u, cost, best_t_on = trial, trial.x, trial.cost, t_on
+            if k >= 1 and not improved:
+                break
     t_on = best_t_on
+    # a coarse fit's objective as a fine one measures it: comparable with a refit's
+    cost = _soft_l1_cost(_residuals(ls.x, t_on, fine)) if coarse else float(ls.cost)
     vals = np.exp(ls.x)
     # envelopes smoothed over 50 ms and speed estimates are correlated over
     # about that: count 20 independent samples per second, and the 2 x n
@@ -426,7 +516,7 @@ def fit_screen(
         t_on=t_on,
         t_off=t_off,
         params=with_u(ls.x),
-        cost=float(ls.cost),
+        cost=cost,
     )
 
 

@@ -14,6 +14,7 @@ phase lag), for comparison with an online implementation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.signal import butter, sosfilt, sosfiltfilt
@@ -40,29 +41,39 @@ class FilterSettings:
         )
 
 
+@lru_cache(maxsize=64)
+def _design(order: int, fc: float, btype: str, fs: float) -> np.ndarray:
+    # a design costs as much as filtering 20 000 samples; the fits reuse a few
+    return butter(order, fc, btype, fs=fs, output="sos")
+
+
 def _apply(sos, x, causal):
-    return sosfilt(sos, x) if causal else sosfiltfilt(sos, x)
+    """Filter along the last axis (each row of a 2-D array is one signal)."""
+    sos = sos.copy()  # scipy wants a writable one; the cached design stays intact
+    return sosfilt(sos, x, axis=-1) if causal else sosfiltfilt(sos, x, axis=-1)
 
 
 def lowpass(x: np.ndarray, fs: float, fc: float, order: int = 4, causal: bool = False):
-    """Butterworth low-pass [unit of x]."""
-    return _apply(butter(order, fc, "lowpass", fs=fs, output="sos"), x, causal)
+    """Butterworth low-pass along the last axis [unit of x]."""
+    return _apply(_design(order, float(fc), "lowpass", float(fs)), x, causal)
 
 
 def highpass(x: np.ndarray, fs: float, fc: float, order: int = 4, causal: bool = False):
-    """Butterworth high-pass [unit of x]."""
-    return _apply(butter(order, fc, "highpass", fs=fs, output="sos"), x, causal)
+    """Butterworth high-pass along the last axis [unit of x]."""
+    return _apply(_design(order, float(fc), "highpass", float(fs)), x, causal)
 
 
 def _cumtrapz(x: np.ndarray, dt: float) -> np.ndarray:
     out = np.empty_like(x)
-    out[0] = 0.0
-    np.cumsum(0.5 * (x[1:] + x[:-1]) * dt, out=out[1:])
+    out[..., 0] = 0.0
+    np.cumsum(0.5 * (x[..., 1:] + x[..., :-1]) * dt, axis=-1, out=out[..., 1:])
     return out
 
 
 def double_integrate(a: np.ndarray, fs: float, settings: FilterSettings = FilterSettings()):
     """Velocity [m/s] and displacement [m] from acceleration [m/s^2] by Eq. (8).
+
+    ``a`` is one signal or several, one per row (the last axis is time).
 
     Returns
     -------
@@ -71,7 +82,7 @@ def double_integrate(a: np.ndarray, fs: float, settings: FilterSettings = Filter
     c = settings.causal
     dt = 1.0 / fs
     a = lowpass(np.asarray(a, float), fs, settings.lowpass_hz, settings.lowpass_order, c)
-    hp = butter(settings.highpass_order, settings.highpass_hz, "highpass", fs=fs, output="sos")
+    hp = _design(settings.highpass_order, float(settings.highpass_hz), "highpass", float(fs))
     a_hp = _apply(hp, a, c)
     v = _apply(hp, _cumtrapz(a_hp, dt), c)
     x = _apply(hp, _cumtrapz(v, dt), c)

@@ -7,6 +7,7 @@ that every stage measures a signal the same way.
 from __future__ import annotations
 
 import numpy as np
+from scipy.fft import next_fast_len
 from scipy.signal import hilbert
 
 __all__ = ["amplitude", "dominant_frequency", "envelope"]
@@ -50,7 +51,18 @@ def dominant_frequency(x: np.ndarray, fs: float) -> float:
 
 
 def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
-    """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds."""
-    env = np.abs(hilbert(x))
+    """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds.
+
+    Along the last axis (each row of a 2-D array is one signal). The analytic
+    signal is taken over the signal zero-padded to a fast FFT length: a length
+    with a large prime factor made one transform four times slower. The moving
+    mean (``smooth_s * fs`` samples, zero beyond the ends) is centred as
+    ``np.convolve(..., mode="same")`` centres it.
+    """
+    x = np.asarray(x, float)
+    n_t = x.shape[-1]
+    env = np.abs(hilbert(x, N=next_fast_len(n_t), axis=-1)[..., :n_t])
     n = max(int(smooth_s * fs), 1)
-    return np.convolve(env, np.ones(n) / n, mode="same")
+    pad = [(0, 0)] * (env.ndim - 1) + [(n // 2 + 1, (n - 1) // 2)]
+    c = np.cumsum(np.pad(env, pad), axis=-1)
+    return (c[..., n:] - c[..., :-n]) / n

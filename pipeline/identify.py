@@ -11,7 +11,6 @@ level-dependent model. Results go to ``identification/damper`` in the store
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import dataclasses as dc
 import json
@@ -359,58 +358,59 @@ def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
 
 
 def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> dict[str, ScreenFit]:
-    """Fit the runs in parallel on the local cores, then refit each from the others.
+    """Fit the runs, then refit each from the others.
+
+    One run after the other: each fit spreads its Jacobian's replays over the
+    local cores (threads), which keeps every core busy whatever the number of
+    runs (three runs in processes on two cores left one idle half the time).
 
     The damping parameters of one run can stall in a local minimum of its
     envelope match (screen A of benchmarks/screens from 30 % below: c_xs -13 %
     with a 2 % standard error, where the other runs found the truth). Runs of one
-    screen share its parameters, so with two runs or more each is refitted from
-    the combination of the others (:func:`combine_runs`) and the lower of the two
-    objectives kept; a refit that starts in its own minimum ends in a few steps.
+    screen share its parameters, so with two runs or more each is first fitted
+    coarsely (``fit_screen(coarse=True)``: it only has to find its basin), then
+    refitted in full from the combination of the others (:func:`combine_runs`).
+    Where that refit ends above the objective of the run's own coarse fit, the
+    run's own basin is the better one and the coarse fit is finished from there.
     """
     names = list(runs_data)
-    rounds = 2 if len(names) > 1 else 1
-    workers = min(len(names), os.cpu_count() or 1)
+    several = len(names) > 1
+    total = len(names) * (2 if several else 1)
     done = 0
     if progress:
-        progress(0, rounds * len(names))
-    with process_pool(workers) as pool:
+        progress(0, total)
 
-        def run_all(starts: dict[str, ModelParams], restart: bool) -> dict[str, ScreenFit]:
-            nonlocal done
-            futures = {
-                pool.submit(fit_screen, starts[n], *runs_data[n], restart=restart): n for n in names
-            }
-            out = {}
-            for fut in cf.as_completed(futures):
-                name = futures[fut]
-                try:
-                    out[name] = fut.result()
-                except ValueError as exc:
-                    raise StoreError(
-                        f"{store}: run {h5_name(name)}: {exc} "
-                        "(needs start-up, nominal phase and run-down)"
-                    ) from None
-                done += 1
-                if progress:
-                    progress(done, rounds * len(names))
-            return out
+    def fit(name: str, start: ModelParams, **kw) -> ScreenFit:
+        nonlocal done
+        try:
+            out = fit_screen(start, *runs_data[name], **kw)
+        except ValueError as exc:
+            raise StoreError(
+                f"{store}: run {h5_name(name)}: {exc} (needs start-up, nominal phase and run-down)"
+            ) from None
+        done += 1
+        if progress:
+            progress(done, max(total, done))
+        return out
 
-        fits = run_all(dict.fromkeys(names, params), restart=False)
-        if rounds == 2:
-            starts = {n: with_fitted(params, _others(fits, n)) for n in names}
-            refits = run_all(starts, restart=True)
-            for n, refit in refits.items():
-                if refit.cost < fits[n].cost:
-                    gain = 1.0 - refit.cost / fits[n].cost
-                    note = (
-                        f"refitted from the other runs' values: objective {100 * gain:.1f} % "
-                        "lower (the first fit had stalled in a local minimum)"
-                    )
-                    fits[n] = dc.replace(
-                        refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ())
-                    )
-    return {name: fits[name] for name in names}
+    if not several:
+        return {name: fit(name, params) for name in names}
+    first = {n: fit(n, params, coarse=True) for n in names}
+    fits = {}
+    for n in names:
+        refit = fit(n, with_fitted(params, _others(first, n)), restart=True)
+        if refit.cost <= first[n].cost:
+            gain = 1.0 - refit.cost / first[n].cost
+            note = (
+                f"refitted from the other runs' values: objective {100 * gain:.1f} % "
+                "lower than the run's own fit (that had stalled in a local minimum)"
+            )
+            fits[n] = dc.replace(refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ()))
+        else:
+            total += 1
+            own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
+            fits[n] = fit(n, own, restart=True)
+    return fits
 
 
 def _write_screen(
