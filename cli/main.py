@@ -147,6 +147,18 @@ def _progress(label: str):
         yield update
 
 
+def _simulator_ready() -> None:
+    """Load the compiled simulator; the first time on a machine it compiles, and says so."""
+    from vscreen.model.simulator import COMPILE_S, load_kernels
+
+    load_kernels(
+        lambda: typer.echo(
+            f"vscreen: compiling the simulator, once: ~{COMPILE_S} s (cached for later runs)",
+            err=True,
+        )
+    )
+
+
 ParamsOpt = Annotated[
     Path | None,
     typer.Option(
@@ -199,6 +211,7 @@ def simulate(
         t_nominal=t_nominal,
     )
     model = _model(params)
+    _simulator_ready()
     if not as_json:
         typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
     run = run_simulation(scenario=sc, output=output, params=model, command=_command())
@@ -244,6 +257,7 @@ def frequency_response_cmd(
     )
 
     p = _model(params)
+    _simulator_ready()
     with _progress("frequency response") as progress:
         fr = frequency_response(p, control=control.value, progress=progress)
     record = {
@@ -293,6 +307,7 @@ def twin(
 
     model = _model(params)
     layout = load_layout(sensors) if sensors else TWIN_SENSORS
+    _simulator_ready()
     with _progress("twin") as progress:
         res = write_twin(out_dir, seed, model, progress=progress, layout=layout)
     if as_json:
@@ -403,6 +418,8 @@ def identify(
     if target is Target.screen and (model != "eq11" or holdout):
         raise OptionError("--model and --holdout apply to --target damper only")
     held = tuple(h.strip() for h in holdout.split(",") if h.strip()) if holdout else ()
+    if target is Target.screen:
+        _simulator_ready()
     with _progress(f"identify {target.value}") as progress:
         if target is Target.screen:
             res = identify_screen(store, _base(params), command=_command(), progress=progress)
@@ -520,6 +537,7 @@ def validate(
     """Validate the trajectory controller in simulation with the identified models (Sec. 4)."""
     from vscreen.pipeline.validate import run_validation
 
+    _simulator_ready()
     with _progress("validate") as progress:
         res = run_validation(
             store, _base(params), scheduler=scheduler, progress=progress, command=_command()
@@ -564,6 +582,8 @@ def report(
     """Write the HTML report of a validated campaign store (--validate: validate first)."""
     from vscreen.reports.campaign import report_campaign
 
+    if validate:
+        _simulator_ready()
     with _progress("validate") if validate else contextlib.nullcontext() as progress:
         res = report_campaign(
             store,
@@ -604,6 +624,7 @@ def run(
     """Ingest, identify damper and screen, validate and report, in one go."""
     from vscreen.reports.campaign import run_campaign
 
+    _simulator_ready()
     res = run_campaign(
         raw_dir,
         out,
@@ -618,7 +639,8 @@ def run(
         return
     for stage, items in res.report.warnings.items():
         typer.echo(f"{stage}: {len(items)} warning(s) (listed in the report)", err=True)
-    typer.echo(f"wrote {res.report.html} in {res.seconds:.0f} s")
+    took = ", ".join(f"{k} {v:.0f} s" for k, v in res.stage_seconds.items())
+    typer.echo(f"wrote {res.report.html} in {res.seconds:.0f} s ({took})")
 
 
 def main() -> None:  # pragma: no cover

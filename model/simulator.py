@@ -13,6 +13,8 @@ exact. ``benchmarks/simulate.py`` measures accuracy against DOP853.
 from __future__ import annotations
 
 import math
+import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +42,7 @@ __all__ = [
     "Scenario",
     "SimulationResult",
     "SteadyState",
+    "load_kernels",
     "simulate",
     "simulate_prescribed",
     "steady_state",
@@ -561,6 +564,34 @@ def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop,
             "stiffnesses and damping, or raise numerics.substeps"
         )
     return tuple(a[:n_done] for a in out), i_stop
+
+
+COMPILE_S = 15
+"""What compiling the simulator takes the first time on a machine [s], about
+(12 s measured on two cores; ``benchmarks/e2e.py``)."""
+
+
+def load_kernels(notify=None, after_s: float = 1.0) -> float:
+    """Make the compiled simulator ready; returns the seconds it took.
+
+    numba compiles the kernel on its first use and caches it on disk
+    (``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``): about
+    :data:`COMPILE_S` seconds once, then a fraction of a second to load. A
+    two-sample simulation does it here, so that a caller can say so:
+    ``notify()`` is called from a timer thread if it is still at work after
+    ``after_s`` seconds, i.e. when it compiles rather than loads.
+    """
+    t0 = time.perf_counter()
+    timer = threading.Timer(after_s, notify) if notify else None
+    if timer:
+        timer.daemon = True
+        timer.start()
+    try:
+        simulate(ModelParams(), Scenario(kind="nominal", t_nominal=0.002, t_preroll=0.002))
+    finally:
+        if timer:
+            timer.cancel()
+    return time.perf_counter() - t0
 
 
 def simulate(

@@ -28,6 +28,8 @@ class CampaignResult(JsonRecord):
     stages: dict[str, dict]
     report: ReportResult
     seconds: float
+    stage_seconds: dict[str, float]
+    """Wall time of each stage that ran [s]."""
 
 
 @dataclass(frozen=True)
@@ -81,31 +83,53 @@ def run_campaign(
     store = out_dir / "campaign.h5"
     log = log or (lambda msg: None)
     stages: dict[str, dict] = {}
-    log(f"ingest {raw_dir}")
-    stages["ingest"] = run_ingest(raw_dir, store, command=command).to_json()
+    seconds: dict[str, float] = {}
+
+    def stage(name: str, label: str, func):
+        log(label)
+        ts = time.perf_counter()
+        out = func()
+        seconds[name] = time.perf_counter() - ts
+        return out
+
+    stages["ingest"] = stage(
+        "ingest", f"ingest {raw_dir}", lambda: run_ingest(raw_dir, store, command=command).to_json()
+    )
     with open_campaign(store) as h5:
         has = {k: k in h5 and len(h5[k]) > 0 for k in ("damper_tests", "screen_runs")}
     if has["damper_tests"]:
-        log("identify damper")
-        res = identify_damper(store, free_n=free_n, command=command)
-        stages["identify_damper"] = res.to_json()
+        stages["identify_damper"] = stage(
+            "identify_damper",
+            "identify damper",
+            lambda: identify_damper(store, free_n=free_n, command=command).to_json(),
+        )
     else:
         stages["identify_damper"] = {"skipped": "the campaign has no damper tests"}
     if has["screen_runs"]:
-        log("identify screen")
-        stages["identify_screen"] = identify_screen(store, params, command=command).to_json()
+        stages["identify_screen"] = stage(
+            "identify_screen",
+            "identify screen",
+            lambda: identify_screen(store, params, command=command).to_json(),
+        )
     else:
         stages["identify_screen"] = {"skipped": "the campaign has no screen runs"}
-    log("validate")
-    val = run_validation(store, params, scheduler=scheduler, command=command)
-    stages["validate"] = val.to_json()
-    truth = raw_dir / "truth" / "truth.toml"
-    log("report")
-    rep = write_report(
-        store,
-        out_dir / "report.html",
-        truth if truth.exists() else None,
-        command=command,
-        base=params,
+    stages["validate"] = stage(
+        "validate",
+        "validate",
+        lambda: run_validation(store, params, scheduler=scheduler, command=command).to_json(),
     )
-    return CampaignResult(stages=stages, report=rep, seconds=time.perf_counter() - t0)
+    truth = raw_dir / "truth" / "truth.toml"
+    rep = stage(
+        "report",
+        "report",
+        lambda: write_report(
+            store,
+            out_dir / "report.html",
+            truth if truth.exists() else None,
+            command=command,
+            base=params,
+        ),
+    )
+    return CampaignResult(
+        stages=stages, report=rep, seconds=time.perf_counter() - t0, stage_seconds=seconds
+    )
