@@ -196,11 +196,28 @@ def simulate(
         Path | None, typer.Option("-o", "--output", help="Write the run to this HDF5 file.")
     ] = None,
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Write PNG figures here.", file_okay=False)
+        Path | None,
+        typer.Option(
+            "--plot",
+            help="Write PNG figures here (holds the whole run in memory).",
+            file_okay=False,
+        ),
+    ] = None,
+    output_hz: Annotated[
+        float | None,
+        typer.Option(
+            "--output-hz",
+            help="Record at this rate [Hz] (the sampling frequency divided by a whole "
+            "number; the integration step stays).",
+        ),
     ] = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase."""
+    """Simulate the screen (Sec. 2-4 of the paper) and summarise the nominal phase.
+
+    The run is streamed to the output file a minute at a time, so its length is
+    bounded by the disk, not by memory (except with --plot).
+    """
     from vscreen.model.simulator import Scenario
     from vscreen.pipeline.simulation import run_simulation
 
@@ -214,7 +231,16 @@ def simulate(
     _simulator_ready()
     if not as_json:
         typer.echo(f"simulating: {sc.kind} scenario, control {sc.control} ...", err=True)
-    run = run_simulation(scenario=sc, output=output, params=model, command=_command())
+    with _progress("simulate") if not as_json else contextlib.nullcontext() as progress:
+        run = run_simulation(
+            scenario=sc,
+            output=output,
+            params=model,
+            command=_command(),
+            keep=plot is not None,
+            output_hz=output_hz,
+            progress=progress,
+        )
     record = run.to_json()
     if plot is not None:
         from vscreen.reports.simfigures import plot_simulation

@@ -44,6 +44,7 @@ __all__ = [
     "SteadyState",
     "load_kernels",
     "simulate",
+    "simulate_chunks",
     "simulate_prescribed",
     "steady_state",
 ]
@@ -286,6 +287,9 @@ def _run(
     Xb,
     pb,
     dX,
+    st,
+    i_base,
+    final,
     n_out,
     n_sub,
     dt_out,
@@ -319,16 +323,18 @@ def _run(
     """
     h = dt_out / n_sub
     fmr, falg, flb, fub = W[5], W[6], W[7], W[8]
-    # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load
-    for j in range(4):
-        u0, _ = S.damper_kinematics(P, X, j)
-        p[8 + j] = u0
-        p[12 + j] = u0
-    i_stop = -1
-    quiet = 0
+    if i_base == 0:
+        # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load
+        for j in range(4):
+            u0, _ = S.damper_kinematics(P, X, j)
+            p[8 + j] = u0
+            p[12 + j] = u0
+    i_stop = st[0]
+    quiet = st[1]
     n_done = n_out
     for i in range(n_out):
-        on = i_on <= i < i_off
+        gi = i_base + i
+        on = i_on <= gi < i_off
         for k in range(8):
             o_x[i, k] = X[k]
         for k in range(16):
@@ -343,14 +349,15 @@ def _run(
                 u, v = S.damper_kinematics(P, X, j)
                 o_pis[i, j, 0] = u
                 o_pis[i, j, 1] = v
-        if stop_at_rest and i >= i_off:
+        if stop_at_rest and gi >= i_off:
             if i_stop < 0 and abs(X[6] + X[7]) < w_stop:
-                i_stop = i
+                i_stop = gi
             if i_stop >= 0:
                 quiet = quiet + 1 if math.hypot(X[4], X[5]) < v_settle else 0
                 if quiet >= n_hold:
                     n_done = i + 1
-        if i == n_done - 1:  # last sample: its slope needs one evaluation of its own
+        if i == n_done - 1 and (final or n_done < n_out):
+            # the run's last sample: its slope needs one evaluation of its own
             motor = MOTOR_OFF
             if on and not prescribed:
                 motor = kloss_branch(P[S.P_E] * (X[6] + X[7]), P[S.W_TH])
@@ -386,7 +393,9 @@ def _run(
         o_mot[i, 1] = mm
         if i == n_done - 1:
             break
-    return n_done, i_stop
+    st[0] = i_stop
+    st[1] = quiet
+    return n_done
 
 
 @dataclass(frozen=True)
@@ -502,9 +511,11 @@ class SimulationResult:
         )
 
     def window(self, t0: float, t1: float) -> slice:
-        """Sample slice of [t0, t1) [s]."""
+        """Sample slice of [t0, t1) [s] (also of a part that does not start at t = 0)."""
         fs = self.params.fs
-        return slice(max(int(round(t0 * fs)), 0), min(int(round(t1 * fs)), self.t.size))
+        start = float(self.t[0]) if self.t.size else 0.0
+        i0, i1 = int(round((t0 - start) * fs)), int(round((t1 - start) * fs))
+        return slice(max(i0, 0), min(max(i1, 0), self.t.size))
 
 
 _DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + 16  # the arrays of _allocate, per sample
@@ -529,41 +540,49 @@ def _allocate(n):
     )
 
 
-def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario):
-    out = _allocate(n)
+def _chunks(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, chunk):
+    """Integrate n samples (fewer if the run stops at rest), ``chunk`` at a time.
+
+    Yields (index of the chunk's first sample, its arrays, exciter stop index or
+    -1 so far, whether it is the last). The arrays are reused from one chunk to
+    the next: copy what you keep.
+    """
+    out = _allocate(min(chunk, n))
     n_hold = max(int(round(sc.t_hold / dt)), 1)
-    n_done, i_stop = _run(
-        P,
-        X0.copy(),
-        np.zeros(16),
-        _work(),
-        np.empty((4, 4)),
-        np.empty(8),
-        np.empty(16),
-        np.empty(8),
-        n,
-        n_sub,
-        dt,
-        i_on,
-        i_off,
-        mode,
-        dalpha,
-        prescribed,
-        stop,
-        sc.w_stop,
-        sc.v_settle,
-        n_hold,
-        *out,
+    X, p = X0.copy(), np.zeros(16)
+    work = (_work(), np.empty((4, 4)), np.empty(8), np.empty(16), np.empty(8))
+    st = np.array([-1, 0], dtype=np.int64)  # exciter stop index, samples at rest so far
+    i_base = 0
+    while i_base < n:
+        m = min(chunk, n - i_base)
+        if m < out[0].shape[0]:
+            out = tuple(a[:m] for a in out)
+        final = i_base + m == n
+        n_done = _run(
+            P, X, p, *work, st, i_base, final, m, n_sub, dt, i_on, i_off, mode, dalpha,
+            prescribed, stop, sc.w_stop, sc.v_settle, n_hold, *out,
+        )  # fmt: skip
+        states = out[0][:n_done]
+        if not np.isfinite(states).all():
+            k = i_base + int(np.argmax(~np.isfinite(states).all(axis=1)))
+            raise SimulationError(
+                f"the simulation diverged at t = {k * dt:.4g} s (a state became infinite or "
+                "NaN): the parameters make the model too stiff for the step; check the "
+                "masses, stiffnesses and damping, or raise numerics.substeps"
+            )
+        last = final or n_done < m
+        yield i_base, tuple(a[:n_done] for a in out), int(st[0]), last
+        if last:
+            return
+        i_base += m
+
+
+def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario):
+    """The whole run in memory: (arrays, exciter stop index or -1)."""
+    ((_, arrays, i_stop, _),) = _chunks(
+        P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, max(n, 1)
     )
-    states = out[0][:n_done]
-    if not np.isfinite(states).all():
-        k = int(np.argmax(~np.isfinite(states).all(axis=1)))
-        raise SimulationError(
-            f"the simulation diverged at t = {k * dt:.4g} s (a state became infinite or NaN): "
-            "the parameters make the model too stiff for the step; check the masses, "
-            "stiffnesses and damping, or raise numerics.substeps"
-        )
-    return tuple(a[:n_done] for a in out), i_stop
+    return arrays, i_stop
 
 
 COMPILE_S = 15
@@ -594,22 +613,10 @@ def load_kernels(notify=None, after_s: float = 1.0) -> float:
     return time.perf_counter() - t0
 
 
-def simulate(
-    params: ModelParams | None = None, scenario: Scenario | None = None
-) -> SimulationResult:
-    """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
-
-    Parameters
-    ----------
-    params : model parameters; Table 1 when None
-    scenario : what to run; the paper's 28-s start-up/nominal/run-down when None
-
-    Returns
-    -------
-    SimulationResult sampled at ``params.fs``.
-    """
-    params = params or ModelParams()
-    sc = scenario or Scenario()
+def _plan(params: ModelParams, sc: Scenario):
+    """What :func:`simulate` integrates: the packed parameters, the initial state
+    (after the pre-roll of a ``nominal`` scenario), the sample count, the motor's
+    switch indices, and the warnings so far."""
     P = S.pack(params)
     fs = params.fs
     dt = 1.0 / fs
@@ -633,24 +640,21 @@ def simulate(
                 f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll"
             )
         n = int(round(sc.t_nominal * fs)) + 1
-        arrays, _ = _integrate(P, X0, n, n_sub, dt, 0, n + 1, mode, sc.dalpha, False, False, sc)
-        t_on, t_off, t_stop = None, None, None
+        i_on, i_off, stop = 0, n + 1, False
     else:
         i_on = int(round(sc.t_rest * fs))
         i_off = i_on + int(round((sc.t_startup + sc.t_nominal) * fs))
         n = i_off + int(round(sc.t_rundown_max * fs)) + 1
-        arrays, i_stop = _integrate(
-            P, X0, n, n_sub, dt, i_on, i_off, mode, sc.dalpha, False, True, sc
-        )
-        t_on, t_off = i_on * dt, i_off * dt
-        t_stop = i_stop * dt if i_stop >= 0 else None
-        if t_stop is None:
-            warnings.append(
-                f"run-down: exciter did not stop within {sc.t_rundown_max:g} s of switch-off"
-            )
+        stop = True
+    return (P, X0, n, n_sub, dt, i_on, i_off, mode, sc.dalpha, False, stop, sc), warnings
+
+
+def _result(params, sc, arrays, i_base, i_on, i_off, i_stop, warnings) -> SimulationResult:
     x, qdd, mot, f, pis, p = arrays
+    dt = 1.0 / params.fs
+    full = sc.kind == "full"
     return SimulationResult(
-        t=np.arange(x.shape[0]) * dt,
+        t=(i_base + np.arange(x.shape[0])) * dt,
         X=x,
         qdd=qdd,
         motor_torque=mot,
@@ -659,11 +663,63 @@ def simulate(
         p_bw=p[:, :8],
         params=params,
         scenario=sc,
-        t_on=t_on,
-        t_off=t_off,
-        t_stop=t_stop,
+        t_on=i_on * dt if full else None,
+        t_off=i_off * dt if full else None,
+        t_stop=i_stop * dt if full and i_stop >= 0 else None,
         warnings=tuple(warnings),
     )
+
+
+def _rundown_warning(sc: Scenario, i_stop: int) -> list[str]:
+    if sc.kind == "full" and i_stop < 0:
+        return [f"run-down: exciter did not stop within {sc.t_rundown_max:g} s of switch-off"]
+    return []
+
+
+def simulate(
+    params: ModelParams | None = None, scenario: Scenario | None = None
+) -> SimulationResult:
+    """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
+
+    Parameters
+    ----------
+    params : model parameters; Table 1 when None
+    scenario : what to run; the paper's 28-s start-up/nominal/run-down when None
+
+    Returns
+    -------
+    SimulationResult sampled at ``params.fs``.
+    """
+    params = params or ModelParams()
+    sc = scenario or Scenario()
+    args, warnings = _plan(params, sc)
+    arrays, i_stop = _integrate(*args)
+    i_on, i_off = args[5], args[6]
+    return _result(
+        params, sc, arrays, 0, i_on, i_off, i_stop, warnings + _rundown_warning(sc, i_stop)
+    )
+
+
+def simulate_chunks(
+    params: ModelParams | None = None, scenario: Scenario | None = None, chunk_s: float = 60.0
+):
+    """:func:`simulate`, delivered ``chunk_s`` seconds at a time, for runs too long to
+    hold: memory stays that of one chunk (about 0.45 MB per second of chunk at 1 kHz).
+
+    Yields :class:`SimulationResult` parts in order, their ``t`` continuing from
+    the previous part's; a run that stops at rest ends early. The exciter's stop
+    time and the run-down warning are known only in the last part. The parts'
+    arrays are reused: copy what you keep past the next iteration. Identical,
+    sample for sample, to :func:`simulate`.
+    """
+    params = params or ModelParams()
+    sc = scenario or Scenario()
+    args, warnings = _plan(params, sc)
+    chunk = max(int(round(chunk_s * params.fs)), 1)
+    i_on, i_off = args[5], args[6]
+    for i_base, arrays, i_stop, last in _chunks(*args, chunk):
+        w = warnings + _rundown_warning(sc, i_stop) if last else warnings
+        yield _result(params, sc, arrays, i_base, i_on, i_off, i_stop if last else -1, w)
 
 
 def simulate_prescribed(
@@ -697,21 +753,7 @@ def simulate_prescribed(
         False,
         sc,
     )
-    x, qdd, mot, f, pis, p = arrays
-    return SimulationResult(
-        t=np.arange(n) / fs,
-        X=x,
-        qdd=qdd,
-        motor_torque=mot,
-        damper_force=f,
-        piston=pis,
-        p_bw=p[:, :8],
-        params=params,
-        scenario=sc,
-        t_on=None,
-        t_off=None,
-        t_stop=None,
-    )
+    return _result(params, sc, arrays, 0, 0, n + 1, -1, [])
 
 
 @dataclass(frozen=True)
