@@ -5,8 +5,8 @@ Measures, on this machine, each as the median of ``--repeat`` runs:
   * the simulator in-process, warm: the paper's passive 28-s scenario and the
     semi-active 6-s one (``benchmarks/simulate.py`` has their accuracy),
   * ``vscreen run sample_data/twin``, cold and warm, per stage (the ``--json``
-    record's ``stage_seconds``), and its peak memory (resident set of the whole
-    process tree, sampled every 50 ms),
+    record's ``stage_seconds``), and its peak memory (proportional set size of the
+    whole process tree, worker processes included, sampled every 50 ms),
   * with ``--install``: the README's first command on a fresh clone and virtual
     environment (clone, ``python3 -m venv``, ``pip install -e .``, ``vscreen run``),
     install and every compilation included. pip's download cache is whatever
@@ -46,8 +46,22 @@ GOALS = {  # name: (goal, unit), issue 13
 }
 
 
+def _pss_kb(pid: int) -> int | None:
+    """Proportional set size [kB]: shared pages (a forked worker's) counted once."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 def _tree_rss_mb(pid: int) -> float:
-    """Resident memory of a process and all its descendants [MB] (Linux /proc)."""
+    """Memory of a process and all its descendants [MB] (Linux /proc): the sum of
+    their proportional set sizes, or of their resident sets where that is missing
+    (which counts the pages forked workers share with their parent twice)."""
     children: dict[int, list[int]] = {}
     rss: dict[int, int] = {}
     for entry in os.scandir("/proc"):
@@ -61,12 +75,14 @@ def _tree_rss_mb(pid: int) -> float:
         p = int(entry.name)
         children.setdefault(int(fields[1]), []).append(p)
         rss[p] = int(fields[21])  # pages
-    total, todo = 0, [pid]
+    total, todo = 0.0, [pid]
+    page_kb = os.sysconf("SC_PAGE_SIZE") / 1024
     while todo:
         p = todo.pop()
-        total += rss.get(p, 0)
+        pss = _pss_kb(p)
+        total += pss if pss is not None else rss.get(p, 0) * page_kb
         todo.extend(children.get(p, ()))
-    return total * os.sysconf("SC_PAGE_SIZE") / 1e6
+    return total * 1024 / 1e6
 
 
 def _timed(cmd: list[str], env: dict | None = None, cwd: Path = ROOT) -> tuple[float, float, str]:
