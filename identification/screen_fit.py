@@ -263,8 +263,7 @@ FTOL = 1e-5
 correlated samples: one standard error of the best-determined combination is
 worth about cost / n_eff (n_eff ~ 500), and the trust region's last steps shrink
 geometrically (ratio ~0.8); stopping at 1e-5 leaves under 0.2 standard errors
-(on the twin the values agree to 0.01 standard errors with 1e-8, at 60 % of
-the replays)."""
+(on the twin the values agree with 1e-8's to 0.01 standard errors)."""
 COARSE_SUBSTEPS = 1.0
 """RK4 steps per sample in a coarse fit's replays (1 kHz)."""
 COARSE_FTOL = 1e-2
@@ -421,9 +420,9 @@ def fit_screen(
     last: list = [None, None]
 
     def residuals(u, t_on):
-        # least_squares asks for the Jacobian where it has just evaluated: the
-        # Jacobian's f0 is that (the replays of the differences run uncached)
-        # (copies: least_squares scales what it gets in place for the robust loss)
+        # least_squares asks for the Jacobian where it has just evaluated, so the
+        # Jacobian's f0 comes from here; copies, since least_squares scales what
+        # it gets in place for the robust loss
         key = (u.tobytes(), t_on)
         if last[0] != key:
             last[:] = key, _residuals(u, t_on)

@@ -310,7 +310,10 @@ def _run(
     o_p,
 ):
     """Integrate from state X and damper states p (both advanced in place) and record
-    n_out samples; returns (samples written, index of exciter stop).
+    n_out samples, the run's samples i_base on; returns the samples written (fewer
+    when the run stops at rest). ``st`` carries (exciter stop index or -1, samples
+    at rest so far) from one chunk to the next; ``final``: the run ends with this
+    chunk.
 
     One compiled specialisation serves every damper mode and drive type (runtime
     values, not compile-time literals: a specialisation each cost ~45 s of
