@@ -296,12 +296,12 @@ def _jacobian(fun, u, f0, lower, upper, pool, central: bool = True) -> np.ndarra
     h = DIFF_STEP * np.maximum(1.0, np.abs(u))
     plan = []  # per column: offsets, their weights, the weight of f0, the divisor
     for i in range(u.size):
-        inward = h[i] if u[i] - h[i] < lower[i] else -h[i]
         if not central:
             d = h[i] if u[i] + h[i] <= upper[i] else -h[i]
             plan.append(((d,), (1.0,), -1.0, d))
         elif u[i] - h[i] < lower[i] or u[i] + h[i] > upper[i]:
-            plan.append(((inward, 2 * inward), (4.0, -1.0), -3.0, 2 * inward))
+            d = h[i] if u[i] - h[i] < lower[i] else -h[i]  # inward
+            plan.append(((d, 2 * d), (4.0, -1.0), -3.0, 2 * d))
         else:
             plan.append(((-h[i], h[i]), (-1.0, 1.0), 0.0, 2 * h[i]))
     points = []

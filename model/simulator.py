@@ -428,6 +428,13 @@ class Scenario:
     t_hold: float = 0.2
     """... continuously for this long [s]."""
 
+    @property
+    def nominal_end(self) -> float:
+        """End of the nominal phase [s] from the first sample (switch-off for ``full``)."""
+        if self.kind == "full":
+            return self.t_rest + self.t_startup + self.t_nominal
+        return self.t_nominal
+
     @classmethod
     def switched(cls, t_on: float, t_off: float, t_end: float, **kw) -> Scenario:
         """The ``full`` scenario with the motor switched at given times, to ``t_end`` [s].

@@ -45,6 +45,7 @@ __all__ = [
     "store_machine",
     "store_state",
     "vscreen_version",
+    "append_dataset",
     "write_dataset",
     "write_store",
 ]
@@ -76,23 +77,37 @@ def vscreen_version() -> str:
         return "unknown"
 
 
+_STORAGE = dict(compression="gzip", compression_opts=4, shuffle=True, fletcher32=True)
+"""How every non-empty dataset is stored: compressed and checksummed."""
+
+
 def write_dataset(group: h5py.Group, name: str, data, unit: str, doc: str) -> h5py.Dataset:
     """Write one compressed, checksummed dataset with its unit and description."""
     data = np.ascontiguousarray(data)
     if data.dtype.kind == "f":
         data = data.astype(np.float64, copy=False)
     chunk = (min(max(data.shape[0], 1), 65536),) + data.shape[1:] if data.ndim else None
-    ds = group.create_dataset(
-        name,
-        data=data,
-        chunks=chunk if data.size else None,
-        compression="gzip" if data.size else None,
-        compression_opts=4 if data.size else None,
-        shuffle=bool(data.size),
-        fletcher32=bool(data.size),
-    )
+    storage = dict(chunks=chunk, **_STORAGE) if data.size else {}
+    ds = group.create_dataset(name, data=data, **storage)
     ds.attrs["unit"] = unit
     ds.attrs["description"] = doc
+    return ds
+
+
+def append_dataset(group: h5py.Group, name: str, data, unit: str, doc: str) -> h5py.Dataset:
+    """Append float64 samples to a resizable 1-D dataset, stored as :func:`write_dataset`
+    stores one; created with its unit and description on the first call."""
+    data = np.ascontiguousarray(data, dtype=np.float64)
+    if name not in group:
+        ds = group.create_dataset(
+            name, shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(65536,), **_STORAGE
+        )
+        ds.attrs["unit"] = unit
+        ds.attrs["description"] = doc
+    ds = group[name]
+    n = ds.shape[0]
+    ds.resize((n + data.shape[0],))
+    ds[n:] = data
     return ds
 
 

@@ -390,7 +390,7 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
             ) from None
         done += 1
         if progress:
-            progress(done, max(total, done))
+            progress(done, total)
         return out
 
     if not several:

@@ -23,7 +23,7 @@ from vscreen.model.simulator import (
     simulate_chunks,
     steady_state,
 )
-from vscreen.pipeline.h5store import vscreen_version, write_dataset, write_store
+from vscreen.pipeline.h5store import append_dataset, vscreen_version, write_dataset, write_store
 from vscreen.pipeline.paramfile import dumps, load_params
 
 __all__ = [
@@ -150,26 +150,7 @@ def write_simulation(
 def _append(h5, part: SimulationResult) -> None:
     """Append a part of a run to the store's (resizable) series."""
     for group, name, values, unit, doc in _series(part):
-        g = h5.require_group(group) if group else h5
-        values = np.ascontiguousarray(values, dtype=np.float64)
-        if name not in g:
-            ds = g.create_dataset(
-                name,
-                shape=(0,),
-                maxshape=(None,),
-                dtype=np.float64,
-                chunks=(65536,),
-                compression="gzip",
-                compression_opts=4,
-                shuffle=True,
-                fletcher32=True,
-            )
-            ds.attrs["unit"] = unit
-            ds.attrs["description"] = doc
-        ds = g[name]
-        n = ds.shape[0]
-        ds.resize((n + values.shape[0],))
-        ds[n:] = values
+        append_dataset(h5.require_group(group) if group else h5, name, values, unit, doc)
 
 
 _ARRAYS = ("t", "X", "qdd", "motor_torque", "damper_force", "piston", "p_bw")
@@ -182,10 +163,9 @@ def _concat(parts: list[SimulationResult]) -> SimulationResult:
     return dc.replace(parts[-1], **joined)
 
 
-def _summary_window(params: ModelParams, sc: Scenario, window: float = 5.0):
+def _summary_window(sc: Scenario, window: float = 5.0):
     """Times [s] between which :func:`steady_state` looks, with a second's margin."""
-    end = sc.t_rest + sc.t_startup + sc.t_nominal if sc.kind == "full" else sc.t_nominal
-    return end - min(window, 0.5 * sc.t_nominal) - 1.0, end + 1.0
+    return sc.nominal_end - min(window, 0.5 * sc.t_nominal) - 1.0, sc.nominal_end + 1.0
 
 
 def stream_simulation(
@@ -202,7 +182,7 @@ def stream_simulation(
     length. Returns the summary, the part of the run it was taken from (with the
     run's switch and stop times and warnings) and the number of samples.
     """
-    t_a, t_b = _summary_window(params, scenario)
+    t_a, t_b = _summary_window(scenario)
     kept: list[SimulationResult] = []
     last, samples = None, 0
     with write_store(Path(output)) if output else contextlib.nullcontext() as h5:
@@ -285,9 +265,7 @@ def run_simulation(
         if output is not None:
             write_simulation(result, output, summary, command)
         return SimulationRun(result=result, summary=summary, store=output, samples=result.t.size)
-    total = sc.t_nominal if sc.kind == "nominal" else sc.t_rest + sc.t_startup + sc.t_nominal
-    if sc.kind == "full":
-        total += sc.t_rundown_max
+    total = sc.nominal_end + (sc.t_rundown_max if sc.kind == "full" else 0.0)
     summary, tail, samples = stream_simulation(
         params,
         sc,
