@@ -40,12 +40,13 @@ from scipy.signal import savgol_filter
 
 from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams
-from vscreen.model.simulator import Scenario, SimulationResult, simulate
+from vscreen.model.simulator import RunState, Scenario, SimulationResult, simulate
 
 __all__ = [
     "MotorFit",
     "exciter_speed",
     "fit_motor_friction",
+    "locked_state",
     "match_exciter_phase",
     "model_speed",
     "resolve_turn",
@@ -129,6 +130,12 @@ class MotorFit:
     window_hz: tuple[float, float]
 
 
+RESUME_S = 3.0
+"""A phase-locked run-down replay of the motor fit resumes this long before
+switch-off [s]: the motor settles to a new friction's slip within a few tenths
+of a second."""
+
+
 def fit_motor_friction(
     params: ModelParams,
     t: np.ndarray,
@@ -136,11 +143,16 @@ def fit_motor_friction(
     ok: np.ndarray,
     nominal: tuple[float, float],
     bounds=(0.2, 10.0),
+    acc: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> MotorFit:
     """Fit f_alpha_m by matching the simulated run-down speed to the measured one.
 
     The switch times come from :func:`switch_times`, corrected by the bias that
-    the same estimator shows on the model's replay of the run.
+    the same estimator shows on the model's replay of the run. With the
+    measured averaged accelerations ``acc = (ax, az)`` [m/s^2], each search's
+    replays resume :data:`RESUME_S` before switch-off from a state locked to the
+    measured exciter phase (:func:`locked_state`, of the search's starting
+    friction): a smoother objective, at a third of the cost of replays from rest.
     """
     t_on0, t_off0, f_n = switch_times(t, f, ok, nominal)
     lo, hi = 7.0, f_n - 1.0
@@ -150,32 +162,35 @@ def fit_motor_friction(
     def with_fam(fam: float) -> ModelParams:
         return dc.replace(params, motor=dc.replace(params.motor, f_alpha_m=float(fam)))
 
-    def speed_rms(fam: float, t_on: float, t_off: float) -> tuple[float, np.ndarray]:
-        res = simulate(with_fam(fam), Scenario.switched(t_on, t_off, float(t[-1])))
+    def speed_rms(fam: float, t_on: float, t_off: float, start) -> tuple[float, np.ndarray]:
+        res = simulate(with_fam(fam), Scenario.switched(t_on, t_off, float(t[-1])), start)
         # align on the switch-off: compare the run-down shapes, not the times
         f_sim = np.interp(t_sel - t_off + res.t_off, res.t, model_speed(params, res)[2])
         return float(np.sqrt(np.mean((f_sim - f_sel) ** 2))), f_sim
 
-    def best(t_on: float, t_off: float) -> float:
+    def best(fam0: float, t_on: float, t_off: float) -> tuple[float, RunState | None]:
+        start = None
+        if acc is not None:
+            start = locked_state(with_fam(fam0), t, *acc, t_on, t_off, t_off - RESUME_S)
         opt = minimize_scalar(
-            lambda v: speed_rms(v, t_on, t_off)[0],
+            lambda v: speed_rms(v, t_on, t_off, start)[0],
             bounds=bounds,
             method="bounded",
             options={"xatol": 1e-4},
         )
-        return float(opt.x)
+        return float(opt.x), start
 
-    fam = best(t_on0, t_off0)
+    fam, _ = best(params.motor.f_alpha_m, t_on0, t_off0)
     res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
     _, _, fm, okm = model_speed(params, res)
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
     t_on, t_off = 2 * t_on0 - b_on, 2 * t_off0 - b_off
-    fam = best(t_on, t_off)
+    fam, start = best(fam, t_on, t_off)
     # standard error from the curvature of the sum of squares (n_eff: the speed is
     # smoothed over 0.1 s, so about 10 independent values per second)
     h = 0.01 * fam
-    r0, f0 = speed_rms(fam, t_on, t_off)
-    _, fp = speed_rms(fam + h, t_on, t_off)
+    r0, f0 = speed_rms(fam, t_on, t_off, start)
+    _, fp = speed_rms(fam + h, t_on, t_off, start)
     jac = (fp - f0) / h
     n_eff = max((t_sel[-1] - t_sel[0]) * 10.0, 1.0)
     sigma2 = r0**2 * f_sel.size / max(n_eff - 1, 1)
@@ -227,6 +242,58 @@ def match_exciter_phase(
     # shifting the whole run by one turn changes nothing: stay near the input
     turn = 2 * math.pi / abs(w)
     return float(t_start + (t_on - t_start + turn / 2) % turn - turn / 2)
+
+
+LOCK_S = (2.5, 0.5)
+"""The window of the nominal phase, from and to [s] before switch-off, whose
+measured exciter phase a run-down replay is locked to (:func:`locked_state`)."""
+
+
+def locked_state(
+    params: ModelParams,
+    t: np.ndarray,
+    ax: np.ndarray,
+    az: np.ndarray,
+    t_on: float,
+    t_off: float,
+    t_state: float,
+) -> RunState:
+    """The model's state at ``t_state`` [s] of the nominal phase, its exciter
+    shifted along the steady cycle into phase with the measured averaged
+    accelerations ``ax, az`` [m/s^2] over :data:`LOCK_S` before ``t_off``.
+
+    A replay resumed from it (``simulate(..., start=)``) switches off with the
+    measured exciter angle, which the run-down is sensitive to: on Table 1's
+    model, 1 ms (7 deg) at switch-off moves the normalised envelopes of the
+    run-down by 2e-3 RMS and its speed above 7 Hz by 0.03 Hz RMS, through the
+    unbalanced mass's gravity torque at low speed. A replay from rest reaches
+    switch-off with the phase its speed error has integrated over the whole
+    nominal phase (0.7 rad for parameters 1 % off, over 13 s), which made the
+    fit's objective ripple with the parameters. The model's nominal phase is
+    simulated from ``t_on`` to switch-off; it is steady, so its state at any time
+    of the cycle is valid at any other: the shift is a whole number of samples
+    along it and a first-order Taylor step for the remainder (at most half a
+    sample).
+    """
+    res = simulate(params, Scenario.switched(t_on, t_off, t_off - 0.5))
+    sel = (t > t_off - LOCK_S[0]) & (t < t_off - LOCK_S[1])
+    ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
+    axs, azs = point_acceleration(
+        params.l_a, params.h_a, res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6],
+        res.qdd[:, 2],
+    )  # fmt: skip
+    ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
+    d = float(np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim)))))
+    w = (ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0])
+    fs = params.fs
+    # the measured angle at t is the model's at t + d / w
+    target = (t_state + d / w - res.t[0]) * fs
+    j = int(round(target))
+    r = (target - j) / fs
+    slope = np.concatenate([res.X[j, 4:], res.qdd[j]])
+    return RunState(
+        i=int(round(t_state * fs)), X=res.X[j] + r * slope, p=res.damper_states[j].copy()
+    )
 
 
 def resolve_turn(

@@ -32,7 +32,7 @@ import contextlib
 import dataclasses as dc
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -45,17 +45,19 @@ from vscreen.identification.fitrecord import (
     residual_statistics,
 )
 from vscreen.identification.motor_fit import (
+    MotorFit,
     exciter_speed,
     fit_motor_friction,
+    locked_state,
     match_exciter_phase,
-    model_speed,
     resolve_turn,
 )
-from vscreen.model.filters import FilterSettings, double_integrate
+from vscreen.model.filters import FilterSettings, double_integrate_fft
 from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams, field_info
+from vscreen.model.screen import static_equilibrium
 from vscreen.model.signals import envelope
-from vscreen.model.simulator import Scenario, simulate
+from vscreen.model.simulator import RunState, Scenario, simulate
 
 __all__ = [
     "FITTED",
@@ -118,37 +120,51 @@ REPLAY_SUBSTEPS = 2.0
 within 2e-4 of 4 kHz ones (screens A, B), far under the fit's noise, at half the
 cost."""
 CONDITION_MARGIN_S = 3.0
-"""The replays are conditioned (Eq. 8) from this long before the nominal plateau
-that normalises the envelopes, and tapered in over the first two thirds of it:
-the 4 Hz high-pass's start transient has died out after 2 s, and the taper keeps
-the Hilbert transform's periodic wrap smooth (untapered, the jump at the start
-leaks 2.5e-3 into every envelope; tapered, 4e-5 from the whole-run replay)."""
+"""The replays are conditioned (Eq. 8, as one frequency response:
+:func:`~vscreen.model.filters.double_integrate_fft`) from this long before the
+nominal plateau that normalises the envelopes, their accelerations tapered in
+over the first two thirds of it, so that the transform sees a signal that starts
+at rest: the normalised envelopes of the run-down are then within 1e-4 of the
+whole run's conditioned with the forward-backward filters (RMS 7e-6)."""
 
 
 def _simulated_run(
-    params: ModelParams, t_on: float, t_off: float, t_end: float, positions, t_from: float = 0.0
+    params: ModelParams,
+    t_on: float,
+    t_off: float,
+    t_end: float,
+    positions,
+    t_from: float = 0.0,
+    start: RunState | None = None,
 ):
     """Replay a run with the model through the measurement's conditioning.
 
-    Returns the simulation, the exciter speed [Hz] and its mask as
-    :func:`exciter_speed` estimates them, the times [s] from ``t_from`` on and, for each (l, h) in
+    Returns the simulation, (times [s], exciter speed [Hz], its mask) as
+    :func:`exciter_speed` estimates it (from half a second before switch-off when
+    ``t_from`` > 0), the times [s] from ``t_from`` on and, for each (l, h) in
     ``positions``, the x and z displacements [m] there by Eq. (8) with a 4 Hz
     high-pass (conditioned from ``t_from``: the fit needs only the run-down), as
-    the rows of one array.
+    the rows of one array, as analytic signals (complex: the real part is the
+    displacement, the modulus its envelope). ``start``: resume the replay from this state (at or
+    before ``t_from``) instead of simulating from rest.
     """
-    res = simulate(params, Scenario.switched(t_on, t_off, t_end))
-    f, ok = model_speed(params, res)[2:]
+    res = simulate(params, Scenario.switched(t_on, t_off, t_end), start)
+    # the speed from half a second before switch-off: the fit compares the run-down
+    j = int(np.searchsorted(res.t, t_off - 0.5)) if t_from > 0 else 0
+    q = (res.qdd[j:, 0], res.qdd[j:, 1], res.X[j:, 2], res.X[j:, 6], res.qdd[j:, 2])
+    speed = (res.t[j:], *exciter_speed(*point_acceleration(params.l_a, params.h_a, *q), params.fs))
     fset = FilterSettings(highpass_hz=4.0)
     i0 = int(np.searchsorted(res.t, t_from))
-    # the first sample (its level is the rest level ingest removes), then t_from on
-    idx = np.r_[0, i0 : res.t.size]
-    phi = res.X[idx, 2]
-    q = (res.qdd[idx, 0], res.qdd[idx, 1], phi, res.X[idx, 6], res.qdd[idx, 2])
+    # the rest level ingest removes (the static equilibrium's), then t_from on
+    X = np.vstack([static_equilibrium(params), res.X[i0:]])
+    qdd = np.vstack([np.zeros(4), res.qdd[i0:]])
+    phi = X[:, 2]
+    q = (qdd[:, 0], qdd[:, 1], phi, X[:, 6], qdd[:, 2])
     c, s = np.cos(phi), np.sin(phi)
     g = params.screen.g
     tw = res.t[i0:]
     taper = 1.0
-    if i0 > 0:
+    if t_from > 0:
         ramp = np.clip((tw - tw[0]) / (2.0 / 3.0 * CONDITION_MARGIN_S), 0.0, 1.0)
         taper = 0.5 - 0.5 * np.cos(np.pi * ramp)
     acc = np.array(
@@ -158,8 +174,8 @@ def _simulated_run(
             for a in sensor_frame(*point_acceleration(l_j, h_j, *q), c, s, g)
         ]
     )
-    disp = double_integrate(acc[:, 1:] - acc[:, :1], params.fs, fset)[2] * taper
-    return res, (f, ok), tw, disp
+    disp = double_integrate_fft((acc[:, 1:] - acc[:, :1]) * taper, params.fs, fset, analytic=True)
+    return res, speed, tw, disp
 
 
 def sensor_frame(ax, az, c, s, g: float):
@@ -209,7 +225,7 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     """
     fs = params.fs
     measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
-    res, (fm, okm), _, disp = _simulated_run(
+    res, (_, fm, okm), _, disp = _simulated_run(
         params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
     )
     model = passage_speeds(res.t, fm, okm, disp, res.t_off, fs)
@@ -234,7 +250,7 @@ switch-off."""
 
 def _normalised_envelope(t: np.ndarray, x: np.ndarray, fs: float, t_off: float) -> np.ndarray:
     """Envelope relative to the nominal plateau (the 4.5 s before switch-off), along
-    the last axis of ``x``.
+    the last axis of ``x`` (a signal, or its analytic signal: complex).
 
     A sensor's gain error (+-3 % with nominal sensitivities) would otherwise bias
     the damping that shapes the resonance peaks.
@@ -334,6 +350,8 @@ class ScreenFit(FitResult):
     cost: float
     """The minimised soft-L1 objective (:data:`ROBUST_SCALE`) [-]: what tells two
     fits of one run apart."""
+    motor: MotorFit | None = field(default=None, metadata={"json": False})
+    """The motor-only fit the joint fit started from (not stored)."""
 
 
 def fit_screen(
@@ -347,6 +365,7 @@ def fit_screen(
     restart: bool = False,
     threads: int | None = None,
     coarse: bool = False,
+    motor: MotorFit | None = None,
 ) -> ScreenFit:
     """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
@@ -388,11 +407,18 @@ def fit_screen(
         differences, passes ended at :data:`COARSE_FTOL`, for a start that a full
         fit then finishes. Its ``cost`` is still measured with full replays, so it
         compares with a full fit's; its standard errors are rough.
+    motor
+        The run's motor-only fit (switch times, the start of f_alpha_m) from an
+        earlier fit of it (``ScreenFit.motor``), instead of fitting it again.
     """
     params = at_sensors(params, sensors)
     fs = params.fs
     f, ok = exciter_speed(ax, az, fs)
-    mf = fit_motor_friction(params, t, f, ok, nominal)
+    fine = min(params.numerics.substeps, REPLAY_SUBSTEPS)
+    if motor is None:
+        replay = dc.replace(params, numerics=dc.replace(params.numerics, substeps=fine))
+        motor = fit_motor_friction(replay, t, f, ok, nominal, acc=(ax, az))
+    mf = motor
     t_off = mf.t_off if switch[1] is None else switch[1]
     sel = (t > t_off) & (t < t_off + 7.0)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
@@ -413,27 +439,37 @@ def fit_screen(
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
 
-    fine = min(params.numerics.substeps, REPLAY_SUBSTEPS)
     search = min(fine, COARSE_SUBSTEPS) if coarse else fine
     t_from = t_off - PLATEAU_S[0] - CONDITION_MARGIN_S
+    t_end = float(t[-1])
+
+    def at(u, substeps):
+        return dc.replace(with_u(u), numerics=dc.replace(params.numerics, substeps=substeps))
+
+    def replay_start(u, substeps):
+        # every replay of a pass resumes from its start's state at t_from, in
+        # phase with the measurement
+        return locked_state(at(u, substeps), t, ax, az, t_on, t_off, t_from)
 
     last: list = [None, None]
 
-    def residuals(u, t_on):
+    def residuals(u, start):
         # least_squares asks for the Jacobian where it has just evaluated, so the
         # Jacobian's f0 comes from here; copies, since least_squares scales what
         # it gets in place for the robust loss
-        key = (u.tobytes(), t_on)
+        key = (u.tobytes(), id(start))
         if last[0] != key:
-            last[:] = key, _residuals(u, t_on)
+            last[:] = key, _residuals(u, start)
         return last[1].copy()
 
-    def _residuals(u, t_on, substeps=search):
-        p = dc.replace(with_u(u), numerics=dc.replace(params.numerics, substeps=substeps))
-        res, (f_sim, _), tw, disp = _simulated_run(p, t_on, t_off, float(t[-1]), positions, t_from)
+    def _residuals(u, start, substeps=search):
+        p = at(u, substeps)
+        res, (ts, f_sim, _), tw, disp = _simulated_run(
+            p, t_on, t_off, t_end, positions, t_from, start
+        )
         envs = _normalised_envelope(tw, disp, fs, t_off)
         parts = [np.interp(tk, tw, e) - m for e, m, tk in zip(envs, measured, t_kept, strict=True)]
-        f_sim = np.interp(t[spd] - t_off + res.t_off, res.t, f_sim)
+        f_sim = np.interp(t[spd] - t_off + res.t_off, ts, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
     start = {k: fitted_value(params, k) for k in FITTED}
@@ -442,30 +478,30 @@ def fit_screen(
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
     u = u0
-    # The exciter phase at switch-off is matched with the model at hand; after
-    # the first fit the model has changed, so match again and refit. A declared
-    # switch-on time is the logger's: replayed as it is (the phase match is only
-    # as good as the model, a few ms off from a start 30 % off). The fit is
-    # restarted until it stops improving: from 30 % off, a first pass can stall
-    # in the damping valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh
-    # trust region leaves it.
+    # Each pass resumes its replays from the state at t_from of its starting
+    # point, locked to the measured exciter phase. The fit is restarted until it
+    # stops improving: from 30 % off, a first pass can stall in the damping
+    # valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh trust region (and
+    # a fresh phase lock) leaves it.
     nfev, cost = 0, math.inf
     n_threads = threads or os.cpu_count() or 1
     pool_cm = cf.ThreadPoolExecutor(n_threads) if n_threads > 1 else contextlib.nullcontext()
     with pool_cm as pool:
         for k in range(MAX_PASSES):
-            if switch[0] is None and k < 2:
-                t_on = match_exciter_phase(with_u(u), t, ax, az, t_on, t_off, nominal)
-                if k == 0:  # the phase fixes t_on only modulo a turn
-                    t_on = resolve_turn(with_u(u), t, f, ok, t_on, t_off, nominal)
+            state = replay_start(u, search)
             trial = least_squares(
                 residuals,
                 u,
-                jac=lambda x, t_on: _jacobian(
-                    lambda v: _residuals(v, t_on), x, residuals(x, t_on), *bounds, pool, not coarse
-                ),
+                jac=lambda x, state: _jacobian(
+                    lambda v: _residuals(v, state),
+                    x,
+                    residuals(x, state),
+                    *bounds,
+                    pool,
+                    not coarse,
+                ),  # fmt: skip
                 bounds=bounds,
-                args=(t_on,),
+                args=(state,),
                 loss="soft_l1",
                 f_scale=ROBUST_SCALE,
                 xtol=1e-8,
@@ -475,12 +511,16 @@ def fit_screen(
             nfev += trial.nfev
             improved = trial.cost < cost * (1 - 1e-3)
             if k == 0 or trial.cost < cost:
-                ls, u, cost, best_t_on = trial, trial.x, trial.cost, t_on
+                ls, u, cost = trial, trial.x, trial.cost
             if k >= 1 and not improved:
                 break
-    t_on = best_t_on
-    # a coarse fit's objective as a fine one measures it: comparable with a refit's
-    cost = _soft_l1_cost(_residuals(ls.x, t_on, fine)) if coarse else float(ls.cost)
+    if coarse:  # its objective as a fine one measures it: comparable with a refit's
+        cost = _soft_l1_cost(_residuals(ls.x, replay_start(ls.x, fine), fine))
+    if switch[0] is None:
+        # the replays are phase-locked before switch-off and do not depend on
+        # t_on; the identified model's replay from rest (the report's) does
+        t_on = match_exciter_phase(with_u(ls.x), t, ax, az, t_on, t_off, nominal)
+        t_on = resolve_turn(with_u(ls.x), t, f, ok, t_on, t_off, nominal)
     vals = np.exp(ls.x)
     # envelopes smoothed over 50 ms and speed estimates are correlated over
     # about that: count 20 independent samples per second, and the 2 x n
@@ -516,6 +556,7 @@ def fit_screen(
         t_off=t_off,
         params=with_u(ls.x),
         cost=cost,
+        motor=mf,
     )
 
 

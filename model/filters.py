@@ -17,9 +17,16 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.signal import butter, sosfilt, sosfiltfilt
+from scipy.fft import ifft, irfft, next_fast_len, rfft
+from scipy.signal import butter, sosfilt, sosfiltfilt, sosfreqz
 
-__all__ = ["FilterSettings", "double_integrate", "highpass", "lowpass"]
+__all__ = [
+    "FilterSettings",
+    "double_integrate",
+    "double_integrate_fft",
+    "highpass",
+    "lowpass",
+]
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,52 @@ def double_integrate(a: np.ndarray, fs: float, settings: FilterSettings = Filter
     v = _apply(hp, _cumtrapz(a_hp, dt), c)
     x = _apply(hp, _cumtrapz(v, dt), c)
     return a, v, x
+
+
+@lru_cache(maxsize=16)
+def _displacement_response(n_fft: int, fs: float, settings: FilterSettings) -> np.ndarray:
+    """Frequency response [s^2] at the ``rfft`` bins of ``n_fft`` samples of the
+    zero-phase chain of :func:`double_integrate`, acceleration to displacement:
+    |low-pass|^2 |high-pass|^6 and the trapezoidal rule twice,
+    (T/2 (1 + z^-1) / (1 - z^-1))^2; zero at DC, where the high-passes are."""
+    w = 2.0 * np.pi * np.arange(n_fft // 2 + 1) / n_fft
+    lp = sosfreqz(_design(settings.lowpass_order, settings.lowpass_hz, "lowpass", fs), w)[1]
+    hp = sosfreqz(_design(settings.highpass_order, settings.highpass_hz, "highpass", fs), w)[1]
+    z = np.exp(-1j * w[1:])
+    H = np.zeros(w.size, complex)
+    H[1:] = np.abs(lp[1:]) ** 2 * np.abs(hp[1:]) ** 6 * (0.5 / fs * (1 + z) / (1 - z)) ** 2
+    return H
+
+
+def double_integrate_fft(
+    a: np.ndarray,
+    fs: float,
+    settings: FilterSettings = FilterSettings(),
+    pad_s: float = 2.0,
+    analytic: bool = False,
+) -> np.ndarray:
+    """Displacement [m] from acceleration [m/s^2]: the zero-phase chain of
+    :func:`double_integrate` applied as one frequency response, along the last
+    axis, over the signal zero-padded by ``pad_s`` seconds [s].
+
+    Away from the ends (a few times 1 / highpass_hz) it is the same linear
+    operator as the forward-backward filters, for a fifth of their cost; at the
+    ends it treats the signal as zero outside, so give it one that starts and
+    ends at rest or tapered (the screen fit's replays). Zero-phase only.
+    ``analytic``: return the analytic signal (complex; its real part is the
+    displacement, its modulus the envelope), from the same transform.
+    """
+    if settings.causal:
+        raise ValueError("double_integrate_fft: zero-phase only (settings.causal is set)")
+    a = np.asarray(a, float)
+    n_t = a.shape[-1]
+    n_fft = next_fast_len(n_t + int(pad_s * fs), real=True)
+    spec = rfft(a, n_fft, axis=-1) * _displacement_response(n_fft, float(fs), settings)
+    if not analytic:
+        return irfft(spec, n_fft, axis=-1)[..., :n_t]
+    # one-sided spectrum, doubled but at DC and Nyquist: the analytic signal's
+    spec[..., 1 : (n_fft + 1) // 2] *= 2.0
+    return ifft(spec, n_fft, axis=-1)[..., :n_t]
 
 
 def undo_first_order_lowpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:

@@ -55,13 +55,17 @@ def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
 
     Along the last axis (each row of a 2-D array is one signal). The analytic
     signal is taken over the signal zero-padded to a fast FFT length: a length
-    with a large prime factor made one transform four times slower. The moving
-    mean (``smooth_s * fs`` samples, zero beyond the ends) is centred as
-    ``np.convolve(..., mode="same")`` centres it.
+    with a large prime factor made one transform four times slower. A complex
+    ``x`` is taken as the analytic signal itself. The moving mean (``smooth_s *
+    fs`` samples, zero beyond the ends) is centred as ``np.convolve(...,
+    mode="same")`` centres it.
     """
-    x = np.asarray(x, float)
+    x = np.asarray(x)
     n_t = x.shape[-1]
-    env = np.abs(hilbert(x, N=next_fast_len(n_t), axis=-1)[..., :n_t])
+    if np.iscomplexobj(x):
+        env = np.abs(x)
+    else:
+        env = np.abs(hilbert(x.astype(float), N=next_fast_len(n_t), axis=-1)[..., :n_t])
     n = max(int(smooth_s * fs), 1)
     pad = [(0, 0)] * (env.ndim - 1) + [(n // 2 + 1, (n - 1) // 2)]
     c = np.cumsum(np.pad(env, pad), axis=-1)

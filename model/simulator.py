@@ -39,6 +39,7 @@ __all__ = [
     "CONTROL_MODES",
     "PASSIVE_MODES",
     "SCENARIO_KINDS",
+    "RunState",
     "Scenario",
     "SimulationResult",
     "SteadyState",
@@ -469,6 +470,19 @@ class Scenario:
 
 
 @dataclass(frozen=True)
+class RunState:
+    """A run's state at one of its samples, to resume it from there
+    (:meth:`SimulationResult.state_at`)."""
+
+    i: int
+    """Sample index in the run (time i / fs [s])."""
+    X: np.ndarray
+    """States (x_s, z_s, phi_s, alpha_e, rates) [m, rad, m/s, rad/s], shape (8,)."""
+    p: np.ndarray
+    """Hysteretic states and Spencer's internal displacements, shape (16,)."""
+
+
+@dataclass(frozen=True)
 class SimulationResult:
     """Sampled output of :func:`simulate`, SI units.
 
@@ -484,6 +498,9 @@ class SimulationResult:
     p_bw : hysteretic states (Eq. 11 p or Spencer z), 0 A then 1 A models, shape (n, 8)
     t_on, t_off : motor switch-on and switch-off times [s] (None when not in the run)
     t_stop : exciter standstill time [s] or None
+    damper_states : every hysteretic state, p_bw's then Spencer's internal
+        displacements y [m] (0 A then 1 A models), shape (n, 16): what
+        :meth:`state_at` needs to resume the run
     """
 
     t: np.ndarray
@@ -499,6 +516,18 @@ class SimulationResult:
     t_off: float | None
     t_stop: float | None
     warnings: tuple[str, ...] = field(default=())
+    damper_states: np.ndarray | None = None
+
+    def state_at(self, t: float) -> RunState:
+        """The run's state at its sample nearest ``t`` [s], to resume it from there
+        (:func:`simulate`'s ``start``)."""
+        i = min(max(int(round(t * self.params.fs)) - int(round(self.t[0] * self.params.fs)), 0),
+                self.t.size - 1)  # fmt: skip
+        return RunState(
+            i=int(round(self.t[i] * self.params.fs)),
+            X=self.X[i].copy(),
+            p=self.damper_states[i].copy(),
+        )
 
     @property
     def exciter_speed(self) -> np.ndarray:
@@ -550,19 +579,23 @@ def _allocate(n):
     )
 
 
-def _chunks(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, chunk):
-    """Integrate n samples (fewer if the run stops at rest), ``chunk`` at a time.
+def _chunks(
+    P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, chunk, start=None
+):
+    """Integrate n samples (fewer if the run stops at rest), ``chunk`` at a time,
+    from the initial state X0 or from ``start`` (a :class:`RunState`).
 
     Yields (index of the chunk's first sample, its arrays, exciter stop index or
     -1 so far, whether it is the last). The arrays are reused from one chunk to
     the next: copy what you keep.
     """
-    out = _allocate(min(chunk, n))
     n_hold = max(int(round(sc.t_hold / dt)), 1)
-    X, p = X0.copy(), np.zeros(16)
+    X, p, i_base = X0.copy(), np.zeros(16), 0
+    if start is not None:
+        X, p, i_base = start.X.copy(), start.p.copy(), start.i
     work = (_work(), np.empty((4, 4)), np.empty(8), np.empty(16), np.empty(8))
     st = np.array([-1, 0], dtype=np.int64)  # exciter stop index, samples at rest so far
-    i_base = 0
+    out = _allocate(min(chunk, max(n - i_base, 1)))
     while i_base < n:
         m = min(chunk, n - i_base)
         if m < out[0].shape[0]:
@@ -587,10 +620,12 @@ def _chunks(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc
         i_base += m
 
 
-def _integrate(P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario):
-    """The whole run in memory: (arrays, exciter stop index or -1)."""
+def _integrate(
+    P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc: Scenario, start=None
+):
+    """The whole run (from ``start`` on) in memory: (arrays, exciter stop index or -1)."""
     ((_, arrays, i_stop, _),) = _chunks(
-        P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, max(n, 1)
+        P, X0, n, n_sub, dt, i_on, i_off, mode, dalpha, prescribed, stop, sc, max(n, 1), start
     )
     return arrays, i_stop
 
@@ -671,6 +706,7 @@ def _result(params, sc, arrays, i_base, i_on, i_off, i_stop, warnings) -> Simula
         damper_force=f,
         piston=pis,
         p_bw=p[:, :8],
+        damper_states=p,
         params=params,
         scenario=sc,
         t_on=i_on * dt if full else None,
@@ -687,7 +723,9 @@ def _rundown_warning(sc: Scenario, i_stop: int) -> list[str]:
 
 
 def simulate(
-    params: ModelParams | None = None, scenario: Scenario | None = None
+    params: ModelParams | None = None,
+    scenario: Scenario | None = None,
+    start: RunState | None = None,
 ) -> SimulationResult:
     """Simulate a scenario from the static equilibrium (Sec. 3.3, 4.1, 4.4).
 
@@ -695,6 +733,11 @@ def simulate(
     ----------
     params : model parameters; Table 1 when None
     scenario : what to run; the paper's 28-s start-up/nominal/run-down when None
+    start : resume the scenario from this state, at its sample, instead of
+        from its beginning (a state of another run, or of this one with other
+        parameters, as :meth:`SimulationResult.state_at` gives it); the
+        result's samples begin there. An exciter at rest before ``start`` is
+        not seen by the run-down's stop test.
 
     Returns
     -------
@@ -703,10 +746,13 @@ def simulate(
     params = params or ModelParams()
     sc = scenario or Scenario()
     args, warnings = _plan(params, sc)
-    arrays, i_stop = _integrate(*args)
+    if start is not None and not 0 <= start.i < args[2]:
+        raise ParameterError(f"start: sample {start.i} is outside the scenario's {args[2]} samples")
+    arrays, i_stop = _integrate(*args, start)
     i_on, i_off = args[5], args[6]
+    i_base = 0 if start is None else start.i
     return _result(
-        params, sc, arrays, 0, i_on, i_off, i_stop, warnings + _rundown_warning(sc, i_stop)
+        params, sc, arrays, i_base, i_on, i_off, i_stop, warnings + _rundown_warning(sc, i_stop)
     )
 
 

@@ -398,7 +398,7 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
     first = {n: fit(n, params, coarse=True) for n in names}
     fits = {}
     for n in names:
-        refit = fit(n, with_fitted(params, _others(first, n)), restart=True)
+        refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=first[n].motor)
         if refit.cost <= first[n].cost:
             gain = 1.0 - refit.cost / first[n].cost
             note = (
@@ -409,7 +409,7 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
         else:
             total += 1
             own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
-            fits[n] = fit(n, own, restart=True)
+            fits[n] = fit(n, own, restart=True, motor=first[n].motor)
     return fits
 
 
