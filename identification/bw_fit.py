@@ -344,6 +344,7 @@ def fit_bouc_wen(
     seed: int = 0,
     maxiter: int = 60,
     unit: str = "A",
+    warm: DamperFit | None = None,
 ) -> DamperFit:
     """Fit Eq. (11) jointly to the records of one current level.
 
@@ -356,11 +357,16 @@ def fit_bouc_wen(
     seed : seed of the differential-evolution start
     maxiter : generations of the differential evolution
     unit : unit of the level in messages (A, or V for a voltage-driven damper)
+    warm : an Eq. (11) fit of overlapping records (leave-one-out: the fit to all
+        of them) whose optimum starts the local refinement, instead of the
+        global search
     """
     names = (*INVARIANT_NAMES, *(["n"] if free_n else []), *(["force_offset"] if offset else []))
     prob = _Problem(list(records), current, names, unit=unit)
     lo, hi = prob.bounds_u()
-    if free_n:
+    if warm is not None:
+        x0, nfev0 = _warm_start(prob, warm), 0
+    elif free_n:
         # the global search runs with n = 2 (closed-form steps, ~100x cheaper than
         # the numerical ones of a general n); n is then freed from that optimum
         start = fit_bouc_wen(records, current, offset=offset, seed=seed, maxiter=maxiter, unit=unit)
@@ -369,6 +375,14 @@ def fit_bouc_wen(
     else:
         x0, nfev0 = _global_start(prob, seed, maxiter)
     return _refine(prob, [x0], nfev0, max_nfev=2000, tol=1e-12)
+
+
+def _warm_start(prob: _Problem, warm: DamperFit) -> np.ndarray:
+    """``warm``'s optimum in ``prob``'s search coordinates, inside its bounds (a
+    parameter ``warm`` lacks: its default, n = 2 and no offset)."""
+    d = {"n": 2.0, "force_offset": 0.0, **warm.values}
+    lo, hi = prob.bounds_u()
+    return np.clip(prob.to_u([d[k] for k in prob.names]), lo, hi)
 
 
 def _refine(
@@ -407,6 +421,7 @@ def fit_damper(
     seed: int = 0,
     start: DamperFit | None = None,
     unit: str = "A",
+    warm: DamperFit | None = None,
 ) -> DamperFit:
     """Fit one class of the family jointly to the records of one control level.
 
@@ -420,15 +435,21 @@ def fit_damper(
     seed : seed of Eq. (11)'s differential-evolution start
     start : an Eq. (11) fit of the same records to start from (fitted when None)
     unit : unit of the level in messages (A, or V for a voltage-driven damper)
+    warm : a fit of this class to overlapping records (leave-one-out: the fit to
+        all of them) whose optimum starts a local refinement too: for Eq. (11)
+        instead of the global search, for the others beside the standard
+        starts from ``start`` (the lowest objective kept)
     """
     if kind not in MODEL_CLASSES:
         raise ValueError(f"unknown damper model class {kind!r} ({', '.join(MODEL_CLASSES)})")
     if kind == "eq11":
-        return fit_bouc_wen(records, current, free_n=free_n, offset=offset, seed=seed, unit=unit)
-    base = start or fit_bouc_wen(records, current, offset=offset, seed=seed, unit=unit)
-    b = base.values
+        return fit_bouc_wen(
+            records, current, free_n=free_n, offset=offset, seed=seed, unit=unit, warm=warm
+        )
     names = (*CLASS_PARAMETERS[kind], *(["force_offset"] if offset else []))
     prob = _Problem(list(records), current, names, kind, unit)
+    base = start or fit_bouc_wen(records, current, offset=offset, seed=seed, unit=unit)
+    b = base.values
     f_h, x_y, r, c = (b[k] for k in INVARIANT_NAMES)
     vmax = max(float(np.max(np.abs(rec.v))) for rec in records)
     common = {
@@ -453,6 +474,8 @@ def fit_damper(
             d = {**common, "hysteretic_force": f_h, "c0": max(c, 2.0), "c1": ratio * max(c, 2.0)}
             d |= {"k0": 0.0, "k1": 0.0}
             starts.append(prob.to_u([d[k] for k in names]))
+    if warm is not None:
+        starts.insert(0, _warm_start(prob, warm))
     return _refine(prob, starts, base.nfev, max_nfev=100 * len(names))
 
 

@@ -162,10 +162,14 @@ def _simulated_run(
     q = (qdd[:, 0], qdd[:, 1], phi, X[:, 6], qdd[:, 2])
     c, s = np.cos(phi), np.sin(phi)
     g = params.screen.g
-    tw = res.t[i0:]
+    # a fixed length to t_end, whenever the replay stops (the screen at rest
+    # after): its transform, and so the envelopes, then move smoothly with the
+    # parameters
+    n_out = max(int(round((t_end - res.t[i0]) * params.fs)) + 1, res.t.size - i0)
+    tw = res.t[i0] + np.arange(n_out) / params.fs
     taper = 1.0
     if t_from > 0:
-        ramp = np.clip((tw - tw[0]) / (2.0 / 3.0 * CONDITION_MARGIN_S), 0.0, 1.0)
+        ramp = np.clip((res.t[i0:] - tw[0]) / (2.0 / 3.0 * CONDITION_MARGIN_S), 0.0, 1.0)
         taper = 0.5 - 0.5 * np.cos(np.pi * ramp)
     acc = np.array(
         [
@@ -174,7 +178,9 @@ def _simulated_run(
             for a in sensor_frame(*point_acceleration(l_j, h_j, *q), c, s, g)
         ]
     )
-    disp = double_integrate_fft((acc[:, 1:] - acc[:, :1]) * taper, params.fs, fset, analytic=True)
+    disp = double_integrate_fft(
+        (acc[:, 1:] - acc[:, :1]) * taper, params.fs, fset, analytic=True, n_out=n_out
+    )
     return res, speed, tw, disp
 
 
@@ -191,23 +197,25 @@ def sensor_frame(ax, az, c, s, g: float):
     return ax * c - (az + g) * s, ax * s + (az + g) * c - g
 
 
-def passage_speeds(t, f, ok, disp, t_off: float, fs: float) -> dict[str, float]:
+def passage_speeds(t, f, ok, disp, t_off: float, fs: float, t_disp=None) -> dict[str, float]:
     """Exciter speed [Hz] at the x and z resonance passages of the run-down.
 
-    ``disp``: each sensor's x and z displacements, alternating. The passage is
-    the largest normalised envelope of the sensors' mean x (z) in the 7 s after
-    switch-off; a signal without a clear passage (peak under 1.5 times its
-    nominal plateau) is left out.
+    ``disp``: each sensor's x and z displacements, alternating, at the times
+    ``t_disp`` [s] (default: ``t``, the speed's). The passage is the largest
+    normalised envelope of the sensors' mean x (z) in the 7 s after switch-off;
+    a signal without a clear passage (peak under 1.5 times its nominal plateau)
+    is left out.
     """
     out = {}
-    sel = (t > t_off) & (t < t_off + 7.0)
+    td = t if t_disp is None else t_disp
+    sel = (td > t_off) & (td < t_off + 7.0)
     good = ok & (f > 0)
     for k, dof in enumerate(("x", "z")):
         mean = np.mean(disp[k::2], axis=0)
-        env = _normalised_envelope(t, mean, fs, t_off)
+        env = _normalised_envelope(td, mean, fs, t_off)
         i = np.flatnonzero(sel)[int(np.argmax(env[sel]))]
         if env[i] > 1.5 and good.any():
-            out[dof] = float(np.interp(t[i], t[good], f[good]))
+            out[dof] = float(np.interp(td[i], t[good], f[good]))
     return out
 
 
@@ -225,10 +233,10 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     """
     fs = params.fs
     measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
-    res, (_, fm, okm), _, disp = _simulated_run(
+    res, (ts, fm, okm), tw, disp = _simulated_run(
         params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
     )
-    model = passage_speeds(res.t, fm, okm, disp, res.t_off, fs)
+    model = passage_speeds(ts, fm, okm, disp, res.t_off, fs, tw)
     scale = {
         dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5))
         for dof in ("x", "z")

@@ -117,6 +117,7 @@ def double_integrate_fft(
     settings: FilterSettings = FilterSettings(),
     pad_s: float = 2.0,
     analytic: bool = False,
+    n_out: int | None = None,
 ) -> np.ndarray:
     """Displacement [m] from acceleration [m/s^2]: the zero-phase chain of
     :func:`double_integrate` applied as one frequency response, along the last
@@ -128,11 +129,16 @@ def double_integrate_fft(
     ends at rest or tapered (the screen fit's replays). Zero-phase only.
     ``analytic``: return the analytic signal (complex; its real part is the
     displacement, its modulus the envelope), from the same transform.
+    ``n_out``: samples to return (default: as many as ``a`` has); beyond the end
+    of ``a``, the response to a signal at rest. A fixed ``n_out`` keeps the
+    transform's length fixed for signals of varying length (the fit's replays,
+    which stop when the screen has settled), so the result moves smoothly with
+    them.
     """
     if settings.causal:
         raise ValueError("double_integrate_fft: zero-phase only (settings.causal is set)")
     a = np.asarray(a, float)
-    n_t = a.shape[-1]
+    n_t = max(a.shape[-1], n_out or 0)
     n_fft = next_fast_len(n_t + int(pad_s * fs), real=True)
     spec = rfft(a, n_fft, axis=-1) * _displacement_response(n_fft, float(fs), settings)
     if not analytic:

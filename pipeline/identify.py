@@ -171,13 +171,29 @@ def _write_damper(
 
 
 def leave_one_out(
-    recs: list[DamperRecordData], current: float, kind: str = "eq11", **fit_options
+    recs: list[DamperRecordData],
+    current: float,
+    kind: str = "eq11",
+    warm: DamperFit | None = None,
+    base: DamperFit | None = None,
+    **fit_options,
 ) -> dict[str, float]:
-    """NRMSE of each record predicted by the class fitted to the others [-]."""
+    """NRMSE of each record predicted by the class fitted to the others [-].
+
+    ``warm``: the class's fit to all of ``recs``; each refit starts from its
+    optimum (``fit_damper(warm=)``): Eq. (11)'s instead of the global search,
+    another class's beside its standard starts, which come from Eq. (11)'s refit,
+    itself started from ``base`` (Eq. 11's fit to all of ``recs``) when given.
+    benchmarks/leave_one_out.py measures the scores against refits from scratch.
+    """
     out = {}
     for j, rec in enumerate(recs):
-        sub = fit_damper(recs[:j] + recs[j + 1 :], current, kind, **fit_options)
-        out[rec.name] = nrmse(sub.predict(rec), rec.force)
+        sub = recs[:j] + recs[j + 1 :]
+        start = None
+        if kind != "eq11" and base is not None:
+            start = fit_damper(sub, current, "eq11", warm=base, **fit_options)
+        fit = fit_damper(sub, current, kind, start=start, warm=warm, **fit_options)
+        out[rec.name] = nrmse(fit.predict(rec), rec.force)
     return out
 
 
@@ -189,7 +205,9 @@ def _fit_level(args) -> dict[str, DamperFit]:
     for kind in kinds:
         opts = {k: v for k, v in options.items() if kind == "eq11" or k != "free_n"}
         fit = base if kind == "eq11" else fit_damper(train, level, kind, start=base, **opts)
-        loo = leave_one_out(train, level, kind, **opts) if len(train) >= 2 else {}
+        loo = {}
+        if len(train) >= 2:
+            loo = leave_one_out(train, level, kind, warm=fit, base=base, **opts)
         held = {r.name: nrmse(fit.predict(r), r.force) for r in test}
         out[kind] = dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
     return out
