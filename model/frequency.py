@@ -71,6 +71,33 @@ def _peak(f: np.ndarray, a: np.ndarray) -> float:
     return float(f[i])
 
 
+SETTLE_TOL = 2e-5
+"""Relative change of every RMS between two consecutive windows of ``n_cycles``
+that ends the settling of a frequency response's point [-]."""
+
+
+def _steady_rms(params, fk, n_cycles, t_settle, control, P, tol) -> np.ndarray:
+    """RMS of x_s, z_s, phi_s over ``n_cycles`` cycles of the steady response at
+    ``fk`` [Hz], from the static equilibrium: windows of ``n_cycles`` are
+    simulated one after the other until the RMS changes by less than ``tol``
+    (relative) from one window to the next, or ``t_settle`` [s] has passed."""
+    fs = params.fs
+    n_keep = int(round(n_cycles * fs / fk))
+    state, prev, t = None, None, 0.0
+    while True:
+        res = simulate_prescribed(params, fk, n_keep / fs, control, P=P, start=state)
+        tail = res.X[-n_keep:, :3]
+        rms = np.sqrt(np.mean((tail - tail.mean(axis=0)) ** 2, axis=0))
+        t += n_keep / fs
+        # settled once the change between windows, a fraction of the transient
+        # left, is under tol; 1 s at least, so a slow mode shows in the change
+        if t >= t_settle or (
+            t >= 1.0 and prev is not None and np.all(np.abs(rms - prev) <= tol * rms)
+        ):
+            return rms
+        prev, state = rms, res.state_at(float(res.t[-1]))
+
+
 def frequency_response(
     params: ModelParams | None = None,
     frequencies=None,
@@ -79,19 +106,25 @@ def frequency_response(
     t_settle: float = 8.0,
     control: str = "none",
     progress=None,
+    tol: float = SETTLE_TOL,
 ) -> FrequencyResponse:
     """Steady-state response to the exciter held at constant speeds (Sec. 3.4).
 
     Each point: the exciter at a constant speed from the static equilibrium,
-    ``t_settle`` seconds to let the transient die out (the pitch mode, damped
-    only ~3 %, sets it), then the RMS over ``n_cycles`` cycles, as in the paper.
+    until the transient has died out, then the RMS over ``n_cycles`` cycles, as
+    in the paper. Settled means the RMS over consecutive windows of ``n_cycles``
+    changes by less than ``tol``, within at most ``t_settle`` seconds (the
+    undamped screen's pitch mode, damped only ~3 %, needs about that; with
+    dampers on, a second or two).
 
     Parameters
     ----------
     frequencies : exciter frequencies [Hz]; :func:`default_frequencies` when None
     f_nominal : frequency whose amplitude normalises the curves [Hz] (19.2 Hz)
+    t_settle : the longest settling per point [s]
     control : damper mode, 'none', '0A' or '1A'
     progress : optional callable(done, total)
+    tol : relative RMS change between windows that ends a point's settling [-]
     """
     params = params or ModelParams()
     if control not in PASSIVE_MODES:
@@ -100,14 +133,10 @@ def frequency_response(
     if f.size == 0 or np.any(~np.isfinite(f)) or np.any(f <= 0):
         raise ValueError("frequency_response: frequencies must be finite and > 0 Hz")
     P = S.pack(params)
-    fs = params.fs
     allf = np.append(f, f_nominal)
     rms = np.empty((3, allf.size))
     for k, fk in enumerate(allf):
-        n_keep = int(round(n_cycles * fs / fk))
-        res = simulate_prescribed(params, fk, t_settle + n_keep / fs, control, P=P)
-        tail = res.X[-n_keep:, :3]
-        rms[:, k] = np.sqrt(np.mean((tail - tail.mean(axis=0)) ** 2, axis=0))
+        rms[:, k] = _steady_rms(params, fk, n_cycles, t_settle, control, P, tol)
         if progress is not None:
             progress(k + 1, allf.size)
     curves = rms[:, :-1]

@@ -784,16 +784,20 @@ def simulate_prescribed(
     duration: float,
     control: str = "none",
     P: np.ndarray | None = None,
+    start: RunState | None = None,
 ) -> SimulationResult:
     """Riddle response with the exciter held at a constant speed (Sec. 3.4).
 
-    Starts from the static equilibrium with the exciter already at speed.
+    Starts from the static equilibrium with the exciter already at speed, or
+    continues from ``start`` (the last state of an earlier call at the same
+    speed: ``result.state_at(result.t[-1])``) for ``duration`` more seconds.
     """
     P = S.pack(params) if P is None else P
     fs = params.fs
     X0 = S.static_equilibrium(params)
     X0[7] = 2 * math.pi * exciter_hz
-    n = int(round(duration * fs)) + 1
+    i0 = 0 if start is None else start.i
+    n = i0 + int(round(duration * fs)) + 1
     sc = Scenario(kind="nominal", control=control, t_nominal=duration)
     arrays, _ = _integrate(
         P,
@@ -808,8 +812,9 @@ def simulate_prescribed(
         True,
         False,
         sc,
+        start,
     )
-    return _result(params, sc, arrays, 0, 0, n + 1, -1, [])
+    return _result(params, sc, arrays, i0, 0, n + 1, -1, [])
 
 
 @dataclass(frozen=True)

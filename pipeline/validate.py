@@ -271,18 +271,22 @@ def _executor(executor: cf.Executor | None, scheduler: str | None):
 
 
 def _simulate_all(params, cases, executor, frequencies, progress):
-    """Every case and the three frequency responses, through the executor."""
-    futures = [executor.submit(run_case, params, c) for c in cases]
-    futures += [
+    """Every case and the three frequency responses, through the executor.
+
+    The frequency responses first: each takes as long as a dozen cases, and
+    started last they would leave the other workers idle at the end.
+    """
+    futures = [
         executor.submit(_frequency_task, params, c, frequencies) for c in ("none", "0A", "1A")
     ]
+    futures += [executor.submit(run_case, params, c) for c in cases]
     if progress:
         progress(0, len(futures))
     for k, _ in enumerate(cf.as_completed(futures)):
         if progress:
             progress(k + 1, len(futures))
-    outs = [f.result() for f in futures[: len(cases)]]
-    freq = dict(f.result() for f in futures[len(cases) :])
+    freq = dict(f.result() for f in futures[:3])
+    outs = [f.result() for f in futures[3:]]
     return outs, freq
 
 
