@@ -20,7 +20,7 @@ from vscreen.model.dampers import (
     periodic_response,
     spencer_limit_eq11,
 )
-from vscreen.pipeline.identify import identify_damper
+from vscreen.pipeline.identify import identify_damper, leave_one_out
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.predict import predict_damper
 
@@ -130,6 +130,23 @@ def test_eq11tanh_recovery():
     assert v["viscous"] == pytest.approx(1500.0, rel=0.05)
     assert v["hysteretic_force"] == pytest.approx(400.0, rel=0.1)
     assert max(fit.record_nrmse.values()) < 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["eq11", "eq11tanh"])
+def test_warm_leave_one_out_scores_as_refits_from_scratch(kind):
+    """Each leave-one-out refit started from the fit to all records (not from the
+    global search) scores the held-out record the same, on a truth unlike Eq. 11."""
+    recs = _records(_models()[1], noise=20.0, seed=4)
+    base = fit_damper(recs, 0.5, "eq11", offset=True)
+    full = base if kind == "eq11" else fit_damper(recs, 0.5, kind, start=base, offset=True)
+    cold = leave_one_out(recs, 0.5, kind, offset=True)
+    warm = leave_one_out(recs, 0.5, kind, warm=full, base=base, offset=True)
+    assert warm.keys() == cold.keys() == {r.name for r in recs}
+    for name in cold:
+        assert warm[name] == pytest.approx(cold[name], abs=1e-3), name
+    # and a held-out record is predicted worse than when it is fitted
+    assert all(cold[r] >= full.record_nrmse[r] - 1e-4 for r in cold)
 
 
 def test_spencer_fits_its_own_records():

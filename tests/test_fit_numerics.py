@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import math
 
 import numpy as np
 import pytest
@@ -13,14 +14,19 @@ from hypothesis import strategies as st
 from scipy.optimize import least_squares
 from scipy.signal import hilbert
 
+from vscreen.identification.motor_fit import locked_state
 from vscreen.identification.screen_fit import (
     DIFF_STEP,
     ROBUST_SCALE,
     _jacobian,
     _soft_l1_cost,
 )
-from vscreen.model.filters import FilterSettings, double_integrate
+from vscreen.model.filters import FilterSettings, double_integrate, double_integrate_fft
+from vscreen.model.frequency import frequency_response
+from vscreen.model.kinematics import point_acceleration
+from vscreen.model.params import ModelParams
 from vscreen.model.signals import envelope
+from vscreen.model.simulator import Scenario, simulate
 
 
 def _fun(u):
@@ -97,3 +103,57 @@ def test_envelope_is_the_smoothed_analytic_amplitude():
     np.testing.assert_allclose(env[inner], ref[inner], atol=2e-3)
     true = 1.0 + 0.3 * np.sin(2 * np.pi * 0.5 * t)
     assert np.abs(env[inner] - true[inner]).max() < 5e-3
+
+
+def test_fft_conditioning_is_the_filters_chain_away_from_the_ends():
+    fs, n = 1000.0, 12_000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(3)
+    taper = np.clip(t / 2.0, 0, 1) * np.clip((t[-1] - t) / 2.0, 0, 1)
+    a = taper * (np.sin(2 * np.pi * 19.2 * t) * 25 + rng.normal(0, 1, n))
+    a = np.vstack([a, 0.5 * a[::-1]])
+    fset = FilterSettings(highpass_hz=4.0)
+    ref = double_integrate(a, fs, fset)[2]
+    got = double_integrate_fft(a, fs, fset)
+    mid = slice(3000, n - 3000)
+    assert np.abs(got - ref)[:, mid].max() < 1e-6 * np.abs(ref[:, mid]).max()
+    z = double_integrate_fft(a, fs, fset, analytic=True, n_out=n + 500)
+    assert z.shape == (2, n + 500) and np.iscomplexobj(z)
+    assert np.allclose(z.real[:, :n], got, atol=1e-9 * np.abs(got).max())
+    # the modulus is the envelope: the analytic signal of the same displacement
+    ana = hilbert(got, axis=-1)
+    assert np.allclose(np.abs(z[:, mid]), np.abs(ana[:, mid]), rtol=1e-3)
+    with pytest.raises(ValueError, match="zero-phase"):
+        double_integrate_fft(a, fs, FilterSettings(causal=True))
+
+
+def test_locked_state_puts_the_replay_in_phase_with_a_shifted_run():
+    """A "measured" run switched on a fraction of a turn later: the state locked
+    to its phase is its own state, from the model's unshifted run."""
+    p = ModelParams()
+    t_on, t_off, shift = 0.5, 6.0, 0.0173  # a third of a turn
+    meas = simulate(p, Scenario.switched(t_on + shift, t_off, t_off))
+    ax, az = point_acceleration(
+        p.l_a, p.h_a, meas.qdd[:, 0], meas.qdd[:, 1], meas.X[:, 2], meas.X[:, 6],
+        meas.qdd[:, 2],
+    )  # fmt: skip
+    state = locked_state(p, meas.t, ax, az, t_on, t_off, 4.0)
+    truth = meas.state_at(4.0)
+    assert state.i == truth.i
+    dx = state.X - truth.X
+    dx[3] = math.remainder(dx[3], 2 * math.pi)
+    scale = np.abs(meas.X[3000:4000]).max(axis=0) - np.abs(meas.X[3000:4000]).min(axis=0)
+    assert abs(dx[3]) < 2e-4  # the exciter angle [rad]; 3e-5 measured
+    rest = [0, 1, 2, 4, 5, 6, 7]
+    assert np.all(np.abs(dx[rest]) < 1e-3 * scale[rest])  # 2e-5 of each swing measured
+    # from rest, unlocked, the state is a third of a turn off
+    plain = simulate(p, Scenario.switched(t_on, t_off, t_off)).state_at(4.0)
+    assert abs(math.remainder(plain.X[3] - truth.X[3], 2 * math.pi)) > 1.0
+
+
+def test_frequency_response_settles_to_the_long_runs_value():
+    f = np.array([3.8, 4.7, 5.2, 12.0])
+    for control in ("none", "0A"):
+        fast = frequency_response(frequencies=f, control=control)
+        full = frequency_response(frequencies=f, control=control, tol=0.0)
+        assert np.allclose(fast.normalised, full.normalised, rtol=2e-3)

@@ -42,6 +42,32 @@ def test_chunks_are_the_run_sample_for_sample(sc):
     assert all(p["t_stop"] is None for p in parts[:-1])
 
 
+@pytest.mark.parametrize(
+    "sc",
+    [
+        Scenario(control="1A", t_nominal=2.0),  # Spencer's y and the Bouc-Wen states carried
+        Scenario(kind="nominal", control="semi", dalpha=-0.75 * math.pi, t_nominal=1.5),
+    ],
+    ids=["full-1A", "nominal-semi"],
+)
+def test_a_resumed_run_is_the_run_from_there(sc):
+    whole = simulate(ModelParams(), sc)
+    t = 1.2345
+    part = simulate(ModelParams(), sc, start=whole.state_at(t))
+    i = part.state_at(part.t[0]).i
+    assert part.t[0] == pytest.approx(whole.t[i]) and abs(part.t[0] - t) <= 0.5e-3
+    for k in FIELDS:
+        assert np.array_equal(getattr(part, k), getattr(whole, k)[i:], equal_nan=True), k
+    assert part.t_stop == whole.t_stop
+
+
+def test_a_start_outside_the_scenario_is_refused():
+    sc = Scenario(control="none", t_nominal=1.0, t_rundown_max=0.5)
+    state = simulate(ModelParams(), sc).state_at(0.5)
+    with pytest.raises(ParameterError, match="start"):
+        simulate(ModelParams(), Scenario(kind="nominal", t_nominal=0.2), start=state)
+
+
 def _datasets(path):
     out = {}
     with h5py.File(path) as h5:
