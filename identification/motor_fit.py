@@ -292,7 +292,10 @@ def locked_state(
     r = (target - j) / fs
     slope = np.concatenate([res.X[j, 4:], res.qdd[j]])
     return RunState(
-        i=int(round(t_state * fs)), X=res.X[j] + r * slope, p=res.damper_states[j].copy()
+        i=int(round(t_state * fs)),
+        X=res.X[j] + r * slope,
+        p=res.damper_states[j].copy(),
+        rest=res.X[0].copy(),
     )
 
 

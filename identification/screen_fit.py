@@ -119,13 +119,17 @@ REPLAY_SUBSTEPS = 2.0
 """RK4 steps per sample in the fit's replays (2 kHz): the normalised envelopes stay
 within 2e-4 of 4 kHz ones (screens A, B), far under the fit's noise, at half the
 cost."""
-CONDITION_MARGIN_S = 3.0
-"""The replays are conditioned (Eq. 8, as one frequency response:
-:func:`~vscreen.model.filters.double_integrate_fft`) from this long before the
-nominal plateau that normalises the envelopes, their accelerations tapered in
-over the first two thirds of it, so that the transform sees a signal that starts
-at rest: the normalised envelopes of the run-down are then within 1e-4 of the
-whole run's conditioned with the forward-backward filters (RMS 7e-6)."""
+CONDITION_MARGIN_S = 1.5
+"""The replays start (from the phase-locked state) and are conditioned (Eq. 8,
+as one frequency response: :func:`~vscreen.model.filters.double_integrate_fft`)
+this long before the nominal plateau that normalises the envelopes, their
+accelerations tapered in over the first two thirds of it, so that the transform
+sees a signal that starts at rest: the normalised envelopes of the run-down are
+then within 1e-4 of the whole run's conditioned with the forward-backward
+filters (RMS 7e-6). The filters needed 3 s (their start transient); with the
+transform, 1.5 s gave the same errors on the twin and on screens A and B (seed
+31) and one stalled start fewer (A, seed 47); a shorter plateau (3 s) did not
+(A's dampings 1-2 points further off)."""
 
 
 def _simulated_run(
@@ -145,9 +149,18 @@ def _simulated_run(
     ``positions``, the x and z displacements [m] there by Eq. (8) with a 4 Hz
     high-pass (conditioned from ``t_from``: the fit needs only the run-down), as
     the rows of one array, as analytic signals (complex: the real part is the
-    displacement, the modulus its envelope). ``start``: resume the replay from this state (at or
-    before ``t_from``) instead of simulating from rest.
+    displacement, the modulus its envelope), to ``t_end``. ``start``: resume the
+    replay from this state (at or before ``t_from``) instead of simulating from
+    rest.
     """
+    rest = static_equilibrium(params)
+    if start is not None and start.rest is not None:
+        # the state carried over about this model's static equilibrium, not the
+        # reference's: a stiffness 1 % off moves it by 1 % of the sag (0.1 mm),
+        # an offset the suspension would otherwise ring out
+        X0 = start.X.copy()
+        X0[:3] += rest[:3] - start.rest[:3]
+        start = dc.replace(start, X=X0)
     res = simulate(params, Scenario.switched(t_on, t_off, t_end), start)
     # the speed from half a second before switch-off: the fit compares the run-down
     j = int(np.searchsorted(res.t, t_off - 0.5)) if t_from > 0 else 0
@@ -156,7 +169,7 @@ def _simulated_run(
     fset = FilterSettings(highpass_hz=4.0)
     i0 = int(np.searchsorted(res.t, t_from))
     # the rest level ingest removes (the static equilibrium's), then t_from on
-    X = np.vstack([static_equilibrium(params), res.X[i0:]])
+    X = np.vstack([rest, res.X[i0:]])
     qdd = np.vstack([np.zeros(4), res.qdd[i0:]])
     phi = X[:, 2]
     q = (qdd[:, 0], qdd[:, 1], phi, X[:, 6], qdd[:, 2])
@@ -413,8 +426,9 @@ def fit_screen(
     coarse
         Only find the basin: replays at :data:`COARSE_SUBSTEPS`, forward
         differences, passes ended at :data:`COARSE_FTOL`, for a start that a full
-        fit then finishes. Its ``cost`` is still measured with full replays, so it
-        compares with a full fit's; its standard errors are rough.
+        fit then finishes. Its ``cost`` is still measured with fine replays (and a
+        fresh phase lock), so it compares with a full fit's; its standard errors
+        are rough.
     motor
         The run's motor-only fit (switch times, the start of f_alpha_m) from an
         earlier fit of it (``ScreenFit.motor``), instead of fitting it again.
@@ -459,16 +473,15 @@ def fit_screen(
         # phase with the measurement
         return locked_state(at(u, substeps), t, ax, az, t_on, t_off, t_from)
 
-    last: list = [None, None]
+    last: list = [None, None, None]
 
     def residuals(u, start):
         # least_squares asks for the Jacobian where it has just evaluated, so the
         # Jacobian's f0 comes from here; copies, since least_squares scales what
         # it gets in place for the robust loss
-        key = (u.tobytes(), id(start))
-        if last[0] != key:
-            last[:] = key, _residuals(u, start)
-        return last[1].copy()
+        if last[0] != u.tobytes() or last[1] is not start:
+            last[:] = u.tobytes(), start, _residuals(u, start)
+        return last[2].copy()
 
     def _residuals(u, start, substeps=search):
         p = at(u, substeps)

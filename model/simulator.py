@@ -480,6 +480,9 @@ class RunState:
     """States (x_s, z_s, phi_s, alpha_e, rates) [m, rad, m/s, rad/s], shape (8,)."""
     p: np.ndarray
     """Hysteretic states and Spencer's internal displacements, shape (16,)."""
+    rest: np.ndarray | None = None
+    """The static equilibrium of the model the state comes from, shape (8,), for
+    a caller that carries the state over to other parameters (or None)."""
 
 
 @dataclass(frozen=True)
@@ -521,10 +524,10 @@ class SimulationResult:
     def state_at(self, t: float) -> RunState:
         """The run's state at its sample nearest ``t`` [s], to resume it from there
         (:func:`simulate`'s ``start``)."""
-        i = min(max(int(round(t * self.params.fs)) - int(round(self.t[0] * self.params.fs)), 0),
-                self.t.size - 1)  # fmt: skip
+        fs = self.params.fs
+        i = min(max(int(round(t * fs)) - int(round(self.t[0] * fs)), 0), self.t.size - 1)
         return RunState(
-            i=int(round(self.t[i] * self.params.fs)),
+            i=int(round(self.t[i] * fs)),
             X=self.X[i].copy(),
             p=self.damper_states[i].copy(),
         )
