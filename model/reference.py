@@ -33,7 +33,11 @@ def ode_rhs(P, y, on, mode, dalpha, dy):
     fub = np.empty(4)
     X = y[:8]
     if mode != 0:
-        _damper_forces(P, X, y[8:], mode, dalpha, fmr, falg, flb, fub)
+        # the simulator's 16 hysteretic states: Eq. (11)'s p, then Spencer's
+        # internal displacements, which Eq. (11) models do not read
+        ps = np.zeros(16)
+        ps[:8] = y[8:16]
+        _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
     S.eom(P, X, fmr, MOTOR_AUTO if on else MOTOR_OFF, False, M, qdd)
     dy[:4] = y[4:8]
     dy[4:8] = qdd
