@@ -206,6 +206,22 @@ def fit_motor_friction(
     )
 
 
+def _phase_lead(params, res: SimulationResult, t, ax, az, sel) -> tuple[float, float]:
+    """Phase [rad] by which the measured averaged acceleration vector (``ax, az``
+    at times ``t``) leads the model's (``res`` at (l_a, h_a)) over the samples
+    ``sel``, within half a turn, and the model's signed angular speed there
+    [rad/s]. Model and measurement share the lag between exciter and
+    acceleration, so this is the exciters' phase difference."""
+    ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
+    axs, azs = point_acceleration(
+        params.l_a, params.h_a, res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6],
+        res.qdd[:, 2],
+    )  # fmt: skip
+    ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
+    d = float(np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim)))))
+    return d, float((ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0]))
+
+
 def match_exciter_phase(
     params: ModelParams,
     t: np.ndarray,
@@ -228,14 +244,10 @@ def match_exciter_phase(
     2-4 ms there, 5-10 ms at the end of a 20-s nominal phase).
     """
     sel = (t > nominal[0]) & (t < nominal[0] + 2.0)
-    ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
     t_start = t_on
     for _ in range(iterations):
         res = simulate(params, Scenario.switched(t_on, t_off, float(t[-1])))
-        axs, azs, _, _ = model_speed(params, res)
-        ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
-        d = np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim))))
-        w = (ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0])
+        d, w = _phase_lead(params, res, t, ax, az, sel)
         t_on -= d / w
         if abs(d) < 1e-3:
             break
@@ -276,15 +288,7 @@ def locked_state(
     sample).
     """
     res = simulate(params, Scenario.switched(t_on, t_off, t_off - 0.5))
-    sel = (t > t_off - LOCK_S[0]) & (t < t_off - LOCK_S[1])
-    ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
-    axs, azs = point_acceleration(
-        params.l_a, params.h_a, res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6],
-        res.qdd[:, 2],
-    )  # fmt: skip
-    ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
-    d = float(np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim)))))
-    w = (ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0])
+    d, w = _phase_lead(params, res, t, ax, az, (t > t_off - LOCK_S[0]) & (t < t_off - LOCK_S[1]))
     fs = params.fs
     # the measured angle at t is the model's at t + d / w
     target = (t_state + d / w - res.t[0]) * fs
