@@ -127,9 +127,10 @@ accelerations tapered in over the first two thirds of it, so that the transform
 sees a signal that starts at rest: the normalised envelopes of the run-down are
 then within 1e-4 of the whole run's conditioned with the forward-backward
 filters (RMS 7e-6). The filters needed 3 s (their start transient); with the
-transform, 1.5 s gave the same errors on the twin and on screens A and B (seed
-31) and one stalled start fewer (A, seed 47); a shorter plateau (3 s) did not
-(A's dampings 1-2 points further off)."""
+transform 1.5 s did as well: the twin's values within 0.05 points of 3 s's,
+screens A and B from all three starts within the tolerances with either (seed
+47; seed 31 with 1.5 s), 15 % less time. A shorter plateau (3 s instead of
+:data:`PLATEAU_S`'s 4.5) moved A's dampings 1-2 points further off."""
 
 
 def _simulated_run(
