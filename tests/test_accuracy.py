@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -30,3 +33,26 @@ def test_matches_dop853_reference(control, dalpha):
         f_ref = -p.damper.ub.gamma * ref[:, 12] - p.damper.ub.c * res.piston[:, 0, 1]
         f = res.damper_force[:, 0, 3]
         assert np.sqrt(np.mean((f - f_ref) ** 2)) <= 1e-3 * np.abs(f_ref).max()
+
+
+def test_reference_rhs_runs_as_plain_python():
+    """benchmarks/simulate.py's baseline runs the reference right-hand side with
+    ``NUMBA_DISABLE_JIT=1``, where numba's missing bounds checks no longer hide an
+    index past an array (it once handed the damper forces 8 of their 16 states)."""
+    code = (
+        "import numpy as np;"
+        "from vscreen.model import screen as S;"
+        "from vscreen.model.params import ModelParams;"
+        "from vscreen.model.reference import ode_rhs;"
+        "from vscreen.model.simulator import CONTROL_MODES;"
+        "p = ModelParams(); P = S.pack(p);"
+        "y = np.concatenate([S.static_equilibrium(p), np.zeros(8)]); y[7] = 120.0;"
+        "dy = np.empty(16);"
+        "[ode_rhs(P, y, True, CONTROL_MODES.index(m), -2.356, dy) for m in CONTROL_MODES];"
+        "assert np.isfinite(dy).all(); print('ok')"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
