@@ -38,7 +38,6 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
-from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams
 from vscreen.model.simulator import RunState, Scenario, SimulationResult, simulate
 
@@ -79,15 +78,7 @@ def model_speed(
     a_x, a_z at the averaged location (l_a, h_a) [m/s^2], and the exciter
     frequency [Hz] with its mask, estimated from them by :func:`exciter_speed`.
     """
-    ax, az = point_acceleration(
-        params.l_a,
-        params.h_a,
-        res.qdd[:, 0],
-        res.qdd[:, 1],
-        res.X[:, 2],
-        res.X[:, 6],
-        res.qdd[:, 2],
-    )
+    ax, az = res.point_acceleration(params.l_a, params.h_a)
     return ax, az, *exciter_speed(ax, az, params.fs)
 
 
@@ -213,10 +204,7 @@ def _phase_lead(params, res: SimulationResult, t, ax, az, sel) -> tuple[float, f
     [rad/s]. Model and measurement share the lag between exciter and
     acceleration, so this is the exciters' phase difference."""
     ang_meas = np.unwrap(np.arctan2(az[sel], ax[sel]))
-    axs, azs = point_acceleration(
-        params.l_a, params.h_a, res.qdd[:, 0], res.qdd[:, 1], res.X[:, 2], res.X[:, 6],
-        res.qdd[:, 2],
-    )  # fmt: skip
+    axs, azs = res.point_acceleration(params.l_a, params.h_a)
     ang_sim = np.interp(t[sel], res.t, np.unwrap(np.arctan2(azs, axs)))
     d = float(np.angle(np.mean(np.exp(1j * (ang_meas - ang_sim)))))
     return d, float((ang_sim[-1] - ang_sim[0]) / (t[sel][-1] - t[sel][0]))

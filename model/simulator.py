@@ -661,18 +661,19 @@ def load_kernels(notify=None, after_s: float = 1.0) -> float:
     return time.perf_counter() - t0
 
 
-def _plan(params: ModelParams, sc: Scenario):
+def _plan(params: ModelParams, sc: Scenario, start: RunState | None = None):
     """What :func:`simulate` integrates: the packed parameters, the initial state
-    (after the pre-roll of a ``nominal`` scenario), the sample count, the motor's
-    switch indices, and the warnings so far."""
+    (after the pre-roll of a ``nominal`` scenario; ``start``'s when resumed, with
+    neither the static equilibrium nor the pre-roll computed), the sample count,
+    the motor's switch indices, and the warnings so far."""
     P = S.pack(params)
     fs = params.fs
     dt = 1.0 / fs
     n_sub = int(params.numerics.substeps)
     mode = CONTROL_MODES.index(sc.control)
-    X0 = S.static_equilibrium(params)
+    X0 = S.static_equilibrium(params) if start is None else start.X
     warnings: list[str] = []
-    if sc.kind == "nominal":
+    if sc.kind == "nominal" and start is None:
         n_pre = int(round(sc.t_preroll * fs)) + 1
         (xs, *_), _ = _integrate(
             P, X0, n_pre, n_sub, dt, 0, n_pre + 1, mode, sc.dalpha, False, False, sc
@@ -687,6 +688,7 @@ def _plan(params: ModelParams, sc: Scenario):
                 f"nominal scenario: exciter speed still drifting {drift:.2%} per "
                 f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll"
             )
+    if sc.kind == "nominal":
         n = int(round(sc.t_nominal * fs)) + 1
         i_on, i_off, stop = 0, n + 1, False
     else:
@@ -748,7 +750,7 @@ def simulate(
     """
     params = params or ModelParams()
     sc = scenario or Scenario()
-    args, warnings = _plan(params, sc)
+    args, warnings = _plan(params, sc, start)
     if start is not None and not 0 <= start.i < args[2]:
         raise ParameterError(f"start: sample {start.i} is outside the scenario's {args[2]} samples")
     arrays, i_stop = _integrate(*args, start)

@@ -23,7 +23,6 @@ from vscreen.identification.screen_fit import (
 )
 from vscreen.model.filters import FilterSettings, double_integrate, double_integrate_fft
 from vscreen.model.frequency import frequency_response
-from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams
 from vscreen.model.signals import envelope
 from vscreen.model.simulator import Scenario, simulate
@@ -133,10 +132,7 @@ def test_locked_state_puts_the_replay_in_phase_with_a_shifted_run():
     p = ModelParams()
     t_on, t_off, shift = 0.5, 6.0, 0.0173  # a third of a turn
     meas = simulate(p, Scenario.switched(t_on + shift, t_off, t_off))
-    ax, az = point_acceleration(
-        p.l_a, p.h_a, meas.qdd[:, 0], meas.qdd[:, 1], meas.X[:, 2], meas.X[:, 6],
-        meas.qdd[:, 2],
-    )  # fmt: skip
+    ax, az = meas.point_acceleration(p.l_a, p.h_a)
     state = locked_state(p, meas.t, ax, az, t_on, t_off, 4.0)
     truth = meas.state_at(4.0)
     assert state.i == truth.i
