@@ -193,20 +193,41 @@ def damper_response(model: DamperModel, x: np.ndarray, v: np.ndarray, dt: float)
     raise TypeError(f"not a damper model: {type(model).__name__}")
 
 
+def _loop_length(x: np.ndarray, v: np.ndarray, period: int) -> int:
+    """Samples of the pre-run of :func:`periodic_response`: the one within half a
+    period of ``period`` whose (x, v) is nearest the record's first sample, i.e.
+    the record's first cycle. A whole number of samples need not be a period
+    (3 Hz at 1 kHz), nor is a rig's drive exactly at its nominal frequency."""
+    lo, hi = max(period - period // 2, 1), min(period + period // 2, x.size - 1)
+    if hi <= lo:
+        return period
+    sx = float(np.ptp(x)) or 1.0
+    sv = float(np.ptp(v)) or 1.0
+    d = ((x[lo:hi] - x[0]) / sx) ** 2 + ((v[lo:hi] - v[0]) / sv) ** 2
+    return lo + int(np.argmin(d))
+
+
 def periodic_response(
     model: DamperModel, x: np.ndarray, v: np.ndarray, dt: float, period: int = 0
 ) -> np.ndarray:
     """Force along a record started on its periodic loop [N].
 
-    The model is first run over a copy of the record's first ``period``
-    samples, so its hysteretic state is on the steady loop at the first
-    sample instead of at rest. ``period = 0`` (a sweep or random record,
-    which starts from rest): started from rest.
+    The model is first run over a copy of the record's first cycle (about
+    ``period`` samples: :func:`_loop_length`), shifted so that it ends where
+    the record begins, so its hysteretic state is on the steady loop at the
+    first sample instead of at rest. The shift matters: a piston that drifts
+    by a fraction of a millimetre per cycle (0.45 mm on the UTFSM 10 mm / 2 Hz
+    record at 1 A) would otherwise jump by that much between the copy and the
+    record, more than the 1 A model's yield displacement, and flip its
+    hysteretic state (a 1.6 kN spike in the first 30 ms). ``period = 0`` (a
+    sweep or random record, which starts from rest): started from rest.
     """
     k = min(period, x.size)
     if k <= 0:
         return damper_response(model, x, v, dt)
-    return damper_response(model, np.concatenate([x[:k], x]), np.concatenate([v[:k], v]), dt)[k:]
+    k = _loop_length(x, v, k)
+    pre = x[:k] + (x[0] - x[k])
+    return damper_response(model, np.concatenate([pre, x]), np.concatenate([v[:k], v]), dt)[k:]
 
 
 def spencer_limit_eq11(p: SpencerParams) -> BoucWenParams:

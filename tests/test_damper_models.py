@@ -64,6 +64,24 @@ def test_every_class_dissipates_over_a_cycle(model, amp, freq):
     assert dissipated_energy(f[-period:], v[-period:], 1 / FS) > 0
 
 
+@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+def test_periodic_response_starts_on_the_loop_of_a_drifting_record(model):
+    # 3 Hz at 1 kHz (no whole number of samples per period), a piston drifting
+    # 0.3 mm per cycle, the record cut just after a reversal: what the model
+    # gives from a long run-in is what periodic_response gives from the record
+    # alone (a pre-run that jumps by the drift flips the hysteretic state)
+    freq, amp = 3.0, 0.005
+    t = np.arange(int(8 * FS / freq)) / FS
+    w = 2 * np.pi * freq
+    x = amp * np.sin(w * t) + 0.3e-3 * freq * t
+    v = amp * w * np.cos(w * t) + 0.3e-3 * freq
+    run_in = damper_response(model, x, v, 1 / FS)
+    i0 = int((4 + 0.77) * FS / freq)  # just past the stroke's lower end
+    f = periodic_response(model, x[i0:], v[i0:], 1 / FS, int(FS / freq))
+    err = np.abs(f - run_in[i0:])
+    assert np.max(err) < 0.03 * np.max(np.abs(run_in))
+
+
 def test_eq11tanh_with_no_tanh_force_is_eq11_exactly():
     bw = _models()[0]
     x, v = _sine(0.005, 3.0)
