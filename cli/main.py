@@ -427,7 +427,8 @@ def identify(
         str | None,
         typer.Option(
             "--holdout",
-            help="Damper tests to leave out of the fit and predict, NAME[,NAME...].",
+            help="Damper cases (a test's name or its case) to leave out of the fit and "
+            "predict, NAME[,NAME...].",
         ),
     ] = None,
     report: Annotated[

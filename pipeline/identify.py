@@ -116,6 +116,8 @@ def read_damper_records(
         out: dict[float, list[DamperRecordData]] = {}
         for name, g in h5["damper_tests"].items():
             fs = float(g.attrs["sample_rate_hz"])
+            # a case recorded one file per level is one record name across levels
+            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
             units.add(str(g.attrs.get("level_unit", "A")))
             for seg in g["segments"].values():
                 a = seg.attrs
@@ -124,7 +126,7 @@ def read_damper_records(
                 period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
                 out.setdefault(level, []).append(
                     DamperRecordData(
-                        name=h5_name(name),
+                        name=case,
                         x=seg["displacement"][...],
                         v=seg["velocity"][...],
                         force=seg["force"][...],
@@ -250,7 +252,8 @@ def identify_damper(
     offset : fit a constant force offset per level
     model : ``eq11`` (the paper's), ``eq11tanh``, ``spencer``, or ``auto``: every class,
         the one with the lowest leave-one-record-out NRMSE chosen (ties to the simpler)
-    holdout : names of damper tests left out of every fit and predicted (NRMSE)
+    holdout : damper cases (a test's ``case``, by default its name) left out of every
+        fit and predicted (NRMSE)
     workers : processes for the levels (default: the machine's cores, at most the levels)
     progress : optional callable(done, total), once per level
     """
@@ -265,7 +268,7 @@ def identify_damper(
     unknown = [h for h in holdout if h not in names]
     if unknown:
         raise StoreError(
-            f"{store}: --holdout {', '.join(unknown)}: no such damper test (the store has "
+            f"{store}: --holdout {', '.join(unknown)}: no such damper case (the store has "
             f"{', '.join(sorted(names))})"
         )
     options = {"free_n": free_n, "offset": offset, "unit": unit}

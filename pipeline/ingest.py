@@ -77,6 +77,7 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     g = h5.require_group("damper_tests").create_group(h5_key(t.name))
     g.attrs.update(
         file=str(t.file.relative_to(root)),
+        case=t.case,
         amplitude_mm=math.nan if t.amplitude_mm is None else t.amplitude_mm,
         frequency_hz=math.nan if t.frequency_hz is None else t.frequency_hz,
         excitation=t.excitation,

@@ -87,6 +87,10 @@ class DamperTest:
     """Declared range of the force channel [file unit]: samples at it are saturated."""
     displacement_limits: tuple[float, float] | None = None
     """Declared range of the displacement channel [file unit]."""
+    case: str = ""
+    """The excitation case the records belong to (``name`` if not given): files of
+    one case at other levels are one case to the fit, to ``--holdout`` and to
+    leave-one-out, as the segments of one multi-level file are."""
 
     @property
     def level_unit(self) -> str:
@@ -312,6 +316,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "current_channel",
         "current_scale",
         "schedule_s",
+        "case",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -340,8 +345,13 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         nominal[key] = _get(t, key, where, float, excitation == "sine")
         if nominal[key] is not None and nominal[key] <= 0:
             raise ManifestError(f"{where}{key}: must be > 0")
+    name = _name(t, where)
+    case = _get(t, "case", where, str, False, name)
+    if not case.strip():
+        raise ManifestError(f"{where}case: must not be empty")
     return DamperTest(
-        name=_name(t, where),
+        name=name,
+        case=case,
         file=_campaign_file(t, where, root),
         format=fmt,
         force_channel=_get(t, "force_channel", where, str),
@@ -363,6 +373,25 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         schedule_s=tuple(schedule) if seg == "schedule" else (),
         **nominal,
     )
+
+
+def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:
+    """Tests of one case must not record the same level twice, nor mix controls."""
+    seen: dict[tuple[str, float], str] = {}
+    for t in tests:
+        for level in t.levels:
+            other = seen.setdefault((t.case, round(level, 6)), t.name)
+            if other != t.name:
+                raise ManifestError(
+                    f"{where}damper_test {other!r} and {t.name!r}: both record case "
+                    f"{t.case!r} at {level:g} {t.level_unit}; give one of them another case"
+                )
+    controls: dict[str, str] = {}
+    for t in tests:
+        if controls.setdefault(t.case, t.control) != t.control:
+            raise ManifestError(
+                f"{where}damper_test {t.name!r}: case {t.case!r} mixes current and voltage levels"
+            )
 
 
 def _known(t: dict, known: set, where: str) -> None:
@@ -602,6 +631,7 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ManifestError(f"{where}{kind} names must be unique: {', '.join(sorted(dup))}")
+    _check_cases(tests, where)
     for kind, items in (("damper_test", tests), ("screen_run", runs)):
         for k, t in enumerate(items):
             if not t.file.is_file():

@@ -290,7 +290,7 @@ def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     ("args", "message"),
     [
         (["--model", "kwok"], "--model 'kwok': expected auto or one of eq11, eq11tanh, spencer"),
-        (["--holdout", "nope"], "--holdout nope: no such damper test"),
+        (["--holdout", "nope"], "--holdout nope: no such damper case"),
     ],
 )
 def test_cli_identify_errors(trained, args, message):

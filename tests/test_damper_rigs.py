@@ -221,3 +221,45 @@ def test_a_too_short_random_record_is_one_line(tmp_path):
     root = _rig(tmp_path, {"tiny": (x, 0.0)}, 'excitation = "random"\n')
     with pytest.raises(RawFormatError, match="12 samples, too short to find its motion"):
         run_ingest(root, tmp_path / "c.h5")
+
+
+def _per_level_cases(tmp_path: Path) -> Path:
+    """Two excitation cases, each written one file per level, tied by ``case``."""
+    t = np.arange(int(8 * FS)) / FS
+    motions = {}
+    for case, amp, freq in (("slow", 0.008, 1.0), ("fast", 0.003, 3.0)):
+        for level in (0.0, 2.0):
+            motions[f"{case}_{level:g}V"] = (amp * np.sin(2 * np.pi * freq * t), level)
+    root = _rig(tmp_path, motions)
+    text = root.joinpath("campaign.toml").read_text()
+    for name in motions:
+        case, amp, freq = ("slow", 8, 1) if name.startswith("slow") else ("fast", 3, 3)
+        text = text.replace(
+            f'name = "{name}"\n',
+            f'name = "{name}"\ncase = "{case}"\namplitude_mm = {amp}\nfrequency_hz = {freq}\n',
+        )
+    root.joinpath("campaign.toml").write_text(text)
+    return root
+
+
+def test_files_of_one_case_at_other_levels_are_one_case_to_the_fit(tmp_path):
+    from vscreen.pipeline.identify import identify_damper, read_damper_records
+
+    store = tmp_path / "c.h5"
+    run_ingest(_per_level_cases(tmp_path), store)
+    groups = read_damper_records(store)
+    assert {lvl: sorted(r.name for r in recs) for lvl, recs in groups.items()} == {
+        0.0: ["fast", "slow"],
+        2.0: ["fast", "slow"],
+    }
+    res = identify_damper(store, holdout=("fast",), workers=1)
+    assert {lvl: set(h) for lvl, h in res.heldout.items()} == {0.0: {"fast"}, 2.0: {"fast"}}
+    assert all(h["fast"] < 0.1 for h in res.heldout.values())
+
+
+def test_one_case_may_not_record_a_level_twice(tmp_path):
+    root = _per_level_cases(tmp_path)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace('case = "fast"', 'case = "slow"', 1))
+    with pytest.raises(ManifestError, match=r"both record case 'slow' at 0 V"):
+        run_ingest(root, tmp_path / "c.h5")
