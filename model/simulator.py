@@ -27,7 +27,7 @@ from vscreen.model.controller import (
     semi_active_force,
     virtual_exciter_force,
 )
-from vscreen.model.dampers import spencer_advance, spencer_force
+from vscreen.model.dampers import spencer_force, spencer_stage
 from vscreen.model.errors import ResourceError, SimulationError, available_memory
 from vscreen.model.kinematics import point_acceleration, point_position
 from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
@@ -110,7 +110,8 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
     """Damper states at a stage reached after tau seconds from the step start.
 
     Eq. (11) states move exactly along the piston path (:func:`bw_path`);
-    Spencer's (z, y) by RK4 along it (:func:`spencer_advance`). Within a step
+    Spencer's (z, y) by a third-order rule along it at the step's end, more cheaply at an
+    intermediate stage (:func:`~vscreen.model.dampers.spencer_stage`). Within a step
     (``final`` False) only the models the dynamics use are moved — 0 A for
     ``0A``, 1 A for ``1A``, both for ``semi``, none for ``active`` — the other's
     force at a stage is never used; at the step's end every state is.
@@ -123,7 +124,7 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
                 ps[8 + k + j] = p_n[8 + k + j]
                 continue
             if P[dm + S.DM_KIND] == 2.0:
-                ps[k + j], ps[8 + k + j] = spencer_advance(
+                ps[k + j], ps[8 + k + j] = spencer_stage(
                     p_n[k + j],
                     p_n[8 + k + j],
                     u_n[j],
@@ -139,6 +140,7 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
                     P[dm + S.SP_BETA],
                     P[dm + S.SP_A],
                     P[dm + S.SP_N],
+                    final,
                 )
                 continue
             ps[k + j] = bw_path(
