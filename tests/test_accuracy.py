@@ -56,3 +56,23 @@ def test_reference_rhs_runs_as_plain_python():
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
     )
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_kernel_cache_is_dropped_when_any_model_source_changes(tmp_path):
+    # numba only checks a kernel's own file: a helper edited in another file must
+    # not leave the old compiled code on disk
+    from vscreen.model._jit import _drop_stale_cache
+
+    (tmp_path / "dampers.py").write_text("A = 1\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    kernel = cache / "simulator._step-1.py311.nbi"
+    kernel.write_text("compiled")
+    _drop_stale_cache(tmp_path)  # no digest yet: dropped
+    assert not kernel.exists()
+    kernel.write_text("compiled")
+    _drop_stale_cache(tmp_path)  # sources unchanged: kept
+    assert kernel.exists()
+    (tmp_path / "dampers.py").write_text("A = 2\n")
+    _drop_stale_cache(tmp_path)
+    assert not kernel.exists() and (cache / "numba-sources.sha256").is_file()
