@@ -143,6 +143,33 @@ def read_damper_records(
     return (out, units.pop()) if with_unit else out
 
 
+def record_days(store: Path) -> dict[str, str]:
+    """Per damper case, the day its logger says it was recorded (ISO date; cases
+    without one are left out)."""
+    out: dict[str, str] = {}
+    with open_campaign(store) as h5:
+        for name, g in h5.get("damper_tests", {}).items():
+            started = str(g.attrs.get("started_at", ""))
+            if started:
+                out[str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)] = started[:10]
+    return out
+
+
+def sessions_warning(days: dict[str, str]) -> str | None:
+    """A warning when the damper cases were recorded on more than one day, else None."""
+    by_day: dict[str, list[str]] = {}
+    for case, day in days.items():
+        by_day.setdefault(day, []).append(case)
+    if len(by_day) < 2:
+        return None
+    parts = "; ".join(f"{d}: {', '.join(sorted(c))}" for d, c in sorted(by_day.items()))
+    return (
+        f"damper records from {len(by_day)} days ({parts}): at a low level the force is "
+        "mostly the fluid's viscous force, which changes with its temperature between "
+        "sessions; leave-one-out and --holdout across days measure that as well as the model"
+    )
+
+
 def _write_damper(
     store: Path,
     result: DamperIdentification,
@@ -273,6 +300,8 @@ def identify_damper(
         )
     options = {"free_n": free_n, "offset": offset, "unit": unit}
     jobs, warnings = [], []
+    if w := sessions_warning(record_days(store)):
+        warnings.append(w)
     for level, recs in groups.items():
         train = [r for r in recs if r.name not in holdout]
         if not train:

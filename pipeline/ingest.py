@@ -78,6 +78,9 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     g.attrs.update(
         file=str(t.file.relative_to(root)),
         case=t.case,
+        # when the logger says the record began (ISO, '' if not known): records of
+        # other sessions may differ by the fluid's temperature
+        started_at=rec.raw.header.get("Started", ""),
         amplitude_mm=math.nan if t.amplitude_mm is None else t.amplitude_mm,
         frequency_hz=math.nan if t.frequency_hz is None else t.frequency_hz,
         excitation=t.excitation,

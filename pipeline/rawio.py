@@ -27,6 +27,7 @@ import math
 import re
 import zlib
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -266,6 +267,29 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
     )
 
 
+LOGGER_TIME_FORMATS = ("%m/%d/%Y %I:%M:%S.%f %p", "%m/%d/%Y %I:%M:%S %p", "%Y-%m-%d %H:%M:%S.%f")
+"""How loggers write ``Date/Time`` (the UTFSM export: ``05/13/2022 05:00:29.714 PM``)."""
+
+
+def _logger_start(names: list[str], row: str) -> str:
+    """ISO date and time of a logger export's first row, '' when it has none we can read.
+
+    Only informative (which records were taken in one session), so an odd
+    format is not an error."""
+    if "Date/Time" not in names:
+        return ""
+    cells = row.split(",")
+    if len(cells) <= names.index("Date/Time"):
+        return ""
+    text = cells[names.index("Date/Time")].strip()
+    for fmt in LOGGER_TIME_FORMATS:
+        try:
+            return datetime.strptime(text, fmt).isoformat(timespec="seconds")
+        except ValueError:
+            continue
+    return ""
+
+
 def _read_logger_csv(path: Path, where: str) -> RawTable:
     header: dict[str, str] = {}
     with _open_text(path) as fh:
@@ -296,6 +320,9 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
         if sep:
             header[key.strip()] = value.strip()
     names = [n.strip() for n in lines[size - 1].split(",")]
+    started = _logger_start(names, lines[size] if size < len(lines) else "")
+    if started:
+        header["Started"] = started
     if not names or names[0].lower() != "sample number":
         raise RawFormatError(
             f"{where}line {size}: expected the column names "

@@ -58,6 +58,19 @@ def test_store_contents(real):
         assert seg["force"].attrs["unit"] == "N" and seg["force"].fletcher32
         assert h5["damper_tests/2mm_5Hz/raw/CHANNEL0"].attrs["unit"] == "V"
         assert "Savitzky-Golay" in h5["damper_tests/2mm_5Hz"].attrs["velocity_method"]
+        # the logger's Date/Time of the first row: the 2 mm test is from another session
+        assert h5["damper_tests/2mm_5Hz"].attrs["started_at"] == "2022-04-29T12:11:14"
+        assert h5["damper_tests/10mm_2Hz"].attrs["started_at"] == "2022-05-13T17:00:29"
+
+
+def test_records_of_other_days_are_named_in_a_warning(real):
+    from vscreen.pipeline.identify import record_days, sessions_warning
+
+    days = record_days(real.store)
+    assert days == {"2mm_5Hz": "2022-04-29", "5mm_3Hz": "2022-05-13", "10mm_2Hz": "2022-05-13"}
+    w = sessions_warning(days)
+    assert "2 days (2022-04-29: 2mm_5Hz; 2022-05-13: 10mm_2Hz, 5mm_3Hz)" in w
+    assert sessions_warning({"a": "2022-05-13", "b": "2022-05-13"}) is None
 
 
 def _campaign(tmp_path, edit=None, manifest_edit=None):
