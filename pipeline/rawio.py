@@ -276,12 +276,11 @@ def _logger_start(names: list[str], row: str) -> str:
 
     Only informative (which records were taken in one session), so an odd
     format is not an error."""
-    if "Date/Time" not in names:
-        return ""
+    k = names.index("Date/Time") if "Date/Time" in names else -1
     cells = row.split(",")
-    if len(cells) <= names.index("Date/Time"):
+    if not 0 <= k < len(cells):
         return ""
-    text = cells[names.index("Date/Time")].strip()
+    text = cells[k].strip()
     for fmt in LOGGER_TIME_FORMATS:
         try:
             return datetime.strptime(text, fmt).isoformat(timespec="seconds")
