@@ -496,6 +496,9 @@ def _echo_damper(res, report: bool) -> None:
         if f.heldout_nrmse:
             ho = ", ".join(f"{k} {v:.3f}" for k, v in f.heldout_nrmse.items())
             typer.echo(f"        held out      {ho}")
+        if agree := res.agreement.get(f.current_a):
+            fl = ", ".join(f"{k} {a.floor_nrmse:.3f}" for k, a in agree.items())
+            typer.echo(f"        agreement floor {fl}")
         for p in f.parameters.values():
             flag = "" if p.determined else "  (undetermined)"
             typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vscreen.identification.agreement import RecordAgreement, record_agreement
 from vscreen.identification.bw_fit import (
     DamperFit,
     DamperRecordData,
@@ -56,6 +57,7 @@ from vscreen.pipeline.workers import process_pool
 
 __all__ = [
     "DamperIdentification",
+    "disagreement_warning",
     "ScreenIdentification",
     "identify_damper",
     "identify_screen",
@@ -67,6 +69,12 @@ __all__ = [
 
 TIE_NRMSE = 0.005
 """Leave-one-out NRMSE within which a richer class does not beat a simpler one [-]."""
+DISAGREE_NRMSE = 0.05
+"""Agreement floor above which the records of one level are reported as disagreeing [-]:
+the twin's records, one model with sensor noise, stay at or below 2 %."""
+SATURATED_TRAVEL = 3.0
+"""Travel after a reversal, in yield displacements, beyond which the hysteretic state
+counts as saturated (Eq. 11, n = 2: p = tanh of the travel over x_y past its zero) [-]."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +106,10 @@ class DamperIdentification(JsonRecord):
     scores: dict[str, float] = field(default_factory=dict)
     """Per class tried: the score it was chosen by (mean leave-one-out NRMSE over levels
     and records; mean BIC per level with a single training record) [-]."""
+    agreement: dict[float, dict[str, RecordAgreement]] = field(default_factory=dict)
+    """Per level with two records or more (held-out ones included), each record's force
+    on the saturated branch against the others' (:func:`record_agreement`): the NRMSE
+    below which no model of the piston's motion predicts it from them."""
 
     def bounds(self) -> tuple[DamperFit, DamperFit] | None:
         """The fits at the lowest and highest level (Eq. 13's bounds), two levels or more."""
@@ -242,6 +254,38 @@ def _fit_level(args) -> dict[str, DamperFit]:
     return out
 
 
+def _agreement(
+    groups: dict[float, list[DamperRecordData]], candidates: dict[float, dict[str, DamperFit]]
+) -> dict[float, dict[str, RecordAgreement]]:
+    """Per level, :func:`record_agreement` past :data:`SATURATED_TRAVEL` times the longest
+    yield displacement any class fitted there."""
+    out = {}
+    for level, fits in candidates.items():
+        xy = max(f.parameters["yield_displacement"].value for f in fits.values())
+        if a := record_agreement(groups[level], SATURATED_TRAVEL * xy):
+            out[level] = a
+    return out
+
+
+def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreement]) -> str | None:
+    """A warning naming the records of one level whose agreement floor exceeds
+    :data:`DISAGREE_NRMSE`, else None."""
+    bad = {k: a for k, a in agree.items() if a.floor_nrmse > DISAGREE_NRMSE}
+    if not bad:
+        return None
+    parts = ", ".join(
+        f"{k} {abs(a.relative_bias):.0%} {'more' if a.relative_bias > 0 else 'less'} force"
+        f" than the others there ({a.floor_nrmse:.1%} NRMSE from that alone)"
+        for k, a in bad.items()
+    )
+    return (
+        f"{level:g} {unit}: the records disagree where every model class gives the same "
+        f"force (past the reversals, at the same piston velocity): {parts}; no model of "
+        "the piston's motion predicts them from the others better than that (the fluid's "
+        "temperature, the session or the level may differ)"
+    )
+
+
 def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict]:
     """The class with the lowest mean leave-one-out NRMSE; within :data:`TIE_NRMSE`
     of it, the simplest. Without leave-one-out (one training record): lowest BIC."""
@@ -324,6 +368,8 @@ def identify_damper(
     fits = [c[chosen] for c in candidates.values()]
     for f in fits:
         warnings += f.warnings
+    agreement = _agreement(groups, candidates)
+    warnings += filter(None, (disagreement_warning(k, unit, a) for k, a in agreement.items()))
     result = DamperIdentification(
         store=store,
         fits=tuple(fits),
@@ -337,6 +383,7 @@ def identify_damper(
         heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
         candidates=candidates,
         scores=scores,
+        agreement=agreement,
     )
     _write_damper(store, result, command, groups, read)
     return result

@@ -298,6 +298,9 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             "record": rec,
             "nrmse": _pct(fit.record_nrmse.get(rec)) if rec in fit.record_nrmse else "not fitted",
             "holdout": _pct(fit.holdout_nrmse.get(rec, fit.heldout_nrmse.get(rec))),
+            "floor": _pct(
+                a.floor_nrmse if (a := damper.agreement.get(fit.current_a, {}).get(rec)) else None
+            ),
             "converged": "yes" if fit.success else "NO",
         }
         for fit in (damper.fits if damper else ())

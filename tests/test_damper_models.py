@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
+from vscreen.identification.agreement import record_agreement, saturated_mask
 from vscreen.identification.bw_fit import DamperRecordData, fit_damper
 from vscreen.model.boucwen import bw_response, from_invariants
 from vscreen.model.dampers import (
@@ -20,7 +22,7 @@ from vscreen.model.dampers import (
     periodic_response,
     spencer_limit_eq11,
 )
-from vscreen.pipeline.identify import identify_damper, leave_one_out
+from vscreen.pipeline.identify import disagreement_warning, identify_damper, leave_one_out
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.predict import predict_damper
 
@@ -173,6 +175,45 @@ def test_spencer_fits_its_own_records():
     assert fit.model_class == "spencer"
     # the force is recovered; its parameters trade off (c1 vs k0), reported as correlations
     assert max(fit.record_nrmse.values()) < 0.03
+
+
+@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+def test_records_of_one_damper_agree_past_the_reversals(model):
+    if isinstance(model, SpencerParams):  # k0, k1 make its force depend on more than v
+        model = dataclasses.replace(model, k0=0.0, k1=0.0)
+    agree = record_agreement(_records(model, noise=5.0), travel=6e-4)
+    assert set(agree) == {"2mm_5Hz", "5mm_3Hz", "10mm_2Hz"}
+    for a in agree.values():
+        assert a.floor_nrmse < 0.02 and abs(a.relative_bias) < 0.01
+        assert 0 < a.compared < a.n_samples
+
+
+def test_a_record_with_more_force_is_named_with_its_share():
+    recs = _records(_models()[1], noise=5.0)
+    warm = recs[2]  # 10 mm: 15 % more force, as a colder fluid or another session gives
+    recs[2] = DamperRecordData(warm.name, warm.x, warm.v, 1.15 * warm.force, warm.dt, warm.period)
+    agree = record_agreement(recs, travel=6e-4)
+    assert agree["10mm_2Hz"].relative_bias == pytest.approx(0.15, abs=0.02)
+    assert agree["10mm_2Hz"].floor_nrmse > 0.05  # from the 22 % of it the others cover
+    # 2 mm against the mean of one scaled record and one not; 5 mm, beyond 2 mm's speeds,
+    # against the scaled one alone
+    assert agree["2mm_5Hz"].relative_bias == pytest.approx(1 / 1.075 - 1, abs=0.01)
+    assert 1 / 1.15 - 1 - 0.01 < agree["5mm_3Hz"].relative_bias < 1 / 1.075 - 1
+    w = disagreement_warning(0.5, "A", agree)
+    assert w.startswith("0.5 A: the records disagree") and "10mm_2Hz 15% more force" in w
+    assert disagreement_warning(0.5, "A", record_agreement(_records(_models()[1]), 6e-4)) is None
+
+
+def test_saturated_mask_counts_travel_from_the_last_reversal():
+    # a triangle of 2 mm stroke: 1 mm up, 2 mm down, 2 mm up
+    x = np.concatenate([np.linspace(0, 1e-3, 101), np.linspace(1e-3, -1e-3, 201)[1:]])
+    x = np.concatenate([x, np.linspace(-1e-3, 1e-3, 201)[1:]])
+    v = np.gradient(x)
+    m = saturated_mask(x, v, travel=5e-4)
+    assert not m[:101].any()  # before the first reversal the state is unknown
+    down = m[101:301]
+    assert not down[:45].any() and down[55:195].all()
+    assert m[-100:].all()
 
 
 def _eq11_at(level):

@@ -60,6 +60,9 @@ def test_twin_invariants_recovered(twin_fit):
     assert not zero.determined
     assert any("0 A: yield displacement" in w for w in res.warnings)
     assert res.fits[1].parameters["yield_displacement"].determined
+    # one damper model behind every record: they agree to the sensor noise
+    assert not any("disagree" in w for w in res.warnings)
+    assert max(a.floor_nrmse for lv in res.agreement.values() for a in lv.values()) < 0.025
 
 
 def test_twin_noise_free_force_within_2_percent(twin_fit):
@@ -119,6 +122,13 @@ def test_real_campaign(tmp_path):
     assert fh[2] < invariants(mid)["hysteretic_force_n"] < fh[3]
     rec = json.loads(json.dumps(res.to_json()))
     assert rec["fits"][4]["parameters"]["viscous"]["unit"] == "N s/m"
+    # at 0 A the cases differ where every class gives the same force (the 2 mm one was
+    # recorded another day); at 0.5-1 A they agree within a few percent
+    floor = {lv: {k: a.floor_nrmse for k, a in d.items()} for lv, d in res.agreement.items()}
+    assert floor[0.0]["2mm_5Hz"] > 0.08 and res.agreement[0.0]["2mm_5Hz"].relative_bias > 0.1
+    assert all(v < 0.04 for lv in (0.5, 0.75, 1.0) for v in floor[lv].values())
+    assert any(w.startswith("0 A: the records disagree") for w in res.warnings)
+    assert rec["agreement"]["0.0"]["2mm_5Hz"]["floor_nrmse"] == floor[0.0]["2mm_5Hz"]
 
 
 def test_empty_store_is_an_error(tmp_path):

@@ -1,0 +1,172 @@
+"""Do a level's damper records agree where every model class must agree?
+
+Far enough from a reversal, the hysteretic state of every class in
+:mod:`vscreen.model.dampers` is saturated and its force is a function of the
+piston velocity alone: ``-F_h sign(v) - c v`` for Eq. (11), the same plus
+``-f_v tanh(v / v_v)`` for ``eq11tanh``, and ``c0 v + alpha`` in series with
+``c1`` for Spencer's model with k0 = k1 = 0 (as it is fitted to the UTFSM
+records). On that *saturated branch* two records of one damper at one control
+level must therefore show the same force at the same velocity, whatever their
+stroke, frequency or excitation. Where they do not (the fluid warmer in one
+test, another session, a drifting current), no model of the piston's motion
+predicts one record from the others better than the difference, and that is a
+property of the data, not of the estimator.
+
+:func:`record_agreement` measures it model-free. For each record, its samples
+on the saturated branch (travelled more than ``travel``, and more than a
+quarter of its own peak-to-peak stroke, since the last reversal; speed above a
+tenth of its peak) are compared with the other
+records' force at the same signed velocity: per other record, the median force
+in velocity bins (a fiftieth of the campaign's peak speed wide, three samples
+or more), linearly interpolated; the others' curves averaged where they
+overlap. ``floor_nrmse`` is that difference as the NRMSE it alone adds to a
+prediction of the record:
+
+    sqrt( sum over compared samples (F - F_others)^2 / sum over all samples (F - mean F)^2 )
+
+It is a lower estimate of the held-out NRMSE of any class whose saturated
+force is a function of velocity alone, fitted exactly to the other records:
+it leaves out the reversals, where the classes differ. A damper with a
+stiffness on its saturated branch (a gas accumulator, Spencer's k1) adds
+``k (x_record - x_others)`` at the same velocity, which this comparison counts
+as disagreement, and so does Spencer's k0 > 0, which with c1 makes its force
+depend on the rate (2 % on three sines of a test model with k0 = 2 kN/m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vscreen.model.records import JsonRecord
+
+__all__ = ["RecordAgreement", "record_agreement", "saturated_mask"]
+
+_BINS = 50
+"""Velocity bins per peak speed of the level's records [-]."""
+_MIN_BIN = 3
+"""Samples a bin needs to give a median [-]."""
+_MIN_SPEED = 0.1
+"""Samples slower than this fraction of the record's peak speed are left out [-]:
+near zero speed the force changes fastest with velocity, and a bin's median least
+represents it."""
+_STROKE_FRACTION = 0.25
+"""Travel after a reversal, as a fraction of the record's peak-to-peak stroke, before a
+sample counts as saturated [-]. On the UTFSM records the floors change by at most
+0.3 points between 0.5 mm and 1.3 mm of travel, and by up to 6 points below 0.3 mm
+(Eq. 11's yield displacement at 0.25 A is 49 um there, eq11tanh's 155 um)."""
+_MIN_COMPARED = 20
+"""Compared samples a record needs to be given a floor [-]."""
+
+
+@dataclass(frozen=True)
+class RecordAgreement(JsonRecord):
+    """One record against the others at its level, on the saturated branch."""
+
+    floor_nrmse: float
+    """NRMSE that the disagreement alone adds to a prediction of this record [-]."""
+    bias_n: float
+    """How much more force this record resists the motion with than the others, mean
+    over the compared samples [N] (negative: less)."""
+    relative_bias: float
+    """bias_n over the others' mean |force| there [-]."""
+    compared: int
+    """Samples compared (saturated, and within the others' velocity range) [-]."""
+    n_samples: int
+    """Samples in the record [-]."""
+
+
+def saturated_mask(x: np.ndarray, v: np.ndarray, travel: float) -> np.ndarray:
+    """Samples that moved more than ``travel`` [m] since the piston last reversed,
+    at a speed above a tenth of the record's peak (bool array)."""
+    x = np.asarray(x, float)
+    v = np.asarray(v, float)
+    s = np.sign(v)
+    turn = np.flatnonzero(s[1:] != s[:-1]) + 1
+    start = np.zeros(len(x), dtype=int)
+    start[turn] = turn
+    start = np.maximum.accumulate(start)
+    moved = np.abs(x - x[start])
+    # before the first reversal the travel since the last one is unknown
+    known = np.arange(len(x)) >= (turn[0] if len(turn) else len(x))
+    return known & (moved > travel) & (np.abs(v) > _MIN_SPEED * np.max(np.abs(v), initial=0.0))
+
+
+def _curve(v: np.ndarray, f: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Median force per velocity bin with enough samples: bin centres, medians."""
+    idx = np.digitize(v, edges) - 1
+    centres, medians = [], []
+    for b in range(len(edges) - 1):
+        sel = idx == b
+        if sel.sum() >= _MIN_BIN:
+            centres.append(0.5 * (edges[b] + edges[b + 1]))
+            medians.append(float(np.median(f[sel])))
+    return np.asarray(centres), np.asarray(medians)
+
+
+def _interp(v: np.ndarray, centres: np.ndarray, medians: np.ndarray) -> np.ndarray:
+    """The curve at ``v``, NaN outside its bins and across a missing bin's gap."""
+    out = np.full(len(v), np.nan)
+    if len(centres) < 2:
+        return out
+    width = np.min(np.diff(centres))
+    k = np.searchsorted(centres, v)
+    inside = (k > 0) & (k < len(centres))
+    k = np.clip(k, 1, len(centres) - 1)
+    gap = centres[k] - centres[k - 1] > 1.5 * width
+    ok = inside & ~gap
+    out[ok] = np.interp(v[ok], centres, medians)
+    return out
+
+
+def record_agreement(records: list, travel: float) -> dict[str, RecordAgreement]:
+    """Each record's force on the saturated branch against the other records' (see the
+    module docstring).
+
+    Parameters
+    ----------
+    records : records of one control level (``name``, ``x`` [m], ``v`` [m/s],
+        ``force`` [N]); names must differ
+    travel : piston travel after a reversal beyond which the hysteretic state counts as
+        saturated [m] (a few yield displacements); at least a quarter of each record's
+        peak-to-peak stroke is used
+
+    Returns
+    -------
+    Per record name with enough compared samples, its :class:`RecordAgreement`;
+    empty for fewer than two records.
+    """
+    if len(records) < 2:
+        return {}
+    peak = max(float(np.max(np.abs(r.v))) for r in records)
+    if not peak > 0:
+        return {}
+    edges = np.linspace(-peak, peak, 2 * _BINS + 1)
+    branch = {}
+    for r in records:
+        m = saturated_mask(r.x, r.v, max(travel, _STROKE_FRACTION * float(np.ptp(r.x))))
+        branch[r.name] = (np.asarray(r.v)[m], np.asarray(r.force)[m])
+    curves = {name: _curve(v, f, edges) for name, (v, f) in branch.items()}
+    out = {}
+    for r in records:
+        v, f = branch[r.name]
+        others = [_interp(v, *curves[o.name]) for o in records if o.name != r.name]
+        stack = np.vstack(others)
+        count = np.isfinite(stack).sum(axis=0)
+        ref = np.where(count > 0, np.nansum(stack, axis=0) / np.maximum(count, 1), np.nan)
+        ok = np.isfinite(ref)
+        if ok.sum() < _MIN_COMPARED:
+            continue
+        d = f[ok] - ref[ok]
+        more = -np.sign(v[ok]) * d  # the force resists the motion: more of it, positive
+        force = np.asarray(r.force, float)
+        spread = float(np.sum((force - force.mean()) ** 2))
+        out[r.name] = RecordAgreement(
+            floor_nrmse=float(np.sqrt(np.sum(d**2) / spread)) if spread > 0 else float("nan"),
+            bias_n=float(more.mean()),
+            relative_bias=float(more.mean() / np.mean(np.abs(ref[ok]))),
+            compared=int(ok.sum()),
+            n_samples=len(force),
+        )
+    return out
