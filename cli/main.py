@@ -546,9 +546,10 @@ def predict(
         return
     typer.echo(f"model {res.model['class']} from {res.model['store']}")
     for r in res.records:
+        floor = "" if r.agreement_floor is None else f"  agreement floor {r.agreement_floor:.3f}"
         typer.echo(
             f"  {r.name:<20} {r.level:5.2f} {r.level_unit}  NRMSE {r.nrmse:.3f}  "
-            f"peak force error {r.peak_force_error_n:+8.1f} N  ({r.n_samples} samples)"
+            f"peak force error {r.peak_force_error_n:+8.1f} N  ({r.n_samples} samples){floor}"
         )
     typer.echo(f"worst NRMSE {res.worst_nrmse:.3f}")
     for w in res.warnings:

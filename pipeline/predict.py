@@ -8,12 +8,17 @@ form when the model was identified at three levels or more, else at the
 identified level itself — and reports the NRMSE and the error of the peak
 force of each record. A level outside the identified range is held at the
 nearest end of it, with a warning per record: nothing is extrapolated in
-silence. Results and the predicted forces go to ``prediction/damper`` of
-TEST_STORE (rewritten atomically).
+silence. Where MODEL_STORE still holds the records the model was fitted to,
+each test record at an identified level is also compared with them where every
+model class gives the same force (:func:`~vscreen.identification.agreement.
+record_agreement`): its agreement floor, the NRMSE that a difference there adds
+alone, with a warning above 5 %. Results and the predicted forces go to
+``prediction/damper`` of TEST_STORE (rewritten atomically).
 """
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 import time
 from dataclasses import dataclass, field
@@ -21,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vscreen.identification.bw_fit import DamperFit, model_at_level, model_force
+from vscreen.identification.agreement import record_agreement
+from vscreen.identification.bw_fit import DamperFit, DamperRecordData, model_at_level, model_force
 from vscreen.identification.fitrecord import nrmse
 from vscreen.model.dampers import DamperModel
 from vscreen.model.records import JsonRecord
@@ -34,7 +40,12 @@ from vscreen.pipeline.h5store import (
     rewrite_group,
     write_dataset,
 )
-from vscreen.pipeline.identify import DamperIdentification, read_damper_records
+from vscreen.pipeline.identify import (
+    SATURATED_TRAVEL,
+    DamperIdentification,
+    disagreement_warning,
+    read_damper_records,
+)
 
 __all__ = ["DamperPrediction", "PredictedRecord", "predict_damper"]
 
@@ -56,6 +67,10 @@ class PredictedRecord(JsonRecord):
     peak_force_error_n: float
     """Predicted minus measured peak force, each half its 0.5-99.5 percentile range [N]."""
     n_samples: int
+    agreement_floor: float | None = None
+    """NRMSE that the record's difference from the model store's records at its level
+    adds alone, where every class gives the same force [-]; None when its level was not
+    identified or those records are not in the model store."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +107,34 @@ def model_for_level(ident: DamperIdentification, level: float) -> tuple[DamperMo
     return fits[int(np.argmin(np.abs(levels - level)))].model, offset
 
 
+def _training_records(model_store: Path) -> dict[float, list[DamperRecordData]]:
+    """The damper records of the model's own store, by level (none if it holds none)."""
+    try:
+        return read_damper_records(model_store)
+    except StoreError:
+        return {}
+
+
+def _floor(
+    rec: DamperRecordData,
+    level: float,
+    unit: str,
+    train: dict[float, list[DamperRecordData]],
+    fit: DamperFit | None,
+) -> tuple[float | None, str | None]:
+    """The record's agreement floor against the training records at its level, and a
+    warning when it exceeds the identify stage's threshold."""
+    same = [k for k in train if abs(k - level) < LEVEL_MATCH]
+    if not same or fit is None:
+        return None, None
+    test = dc.replace(rec, name=f"{rec.name} (predicted)")
+    travel = SATURATED_TRAVEL * fit.parameters["yield_displacement"].value
+    a = record_agreement([*train[same[0]], test], travel).get(test.name)
+    if a is None:
+        return None, None
+    return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a})
+
+
 def predict_damper(
     model_store: str | Path, store: str | Path, command: str = ""
 ) -> DamperPrediction:
@@ -123,10 +166,12 @@ def predict_damper(
         )
     levels = [f.current_a for f in ident.fits]
     lo, hi = min(levels), max(levels)
+    train = _training_records(model_store)
     records, warnings, forces = [], [], {}
     for level, recs in groups.items():
         used = min(max(level, lo), hi)
         model, offset = model_for_level(ident, used)
+        fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
         for rec in recs:
             if used != level:
                 warnings.append(
@@ -136,6 +181,9 @@ def predict_damper(
                 )
             pred = model_force(model, rec) + offset
             forces[(rec.name, level)] = pred
+            floor, w = _floor(rec, level, unit, train, fit)
+            if w:
+                warnings.append(w)
             records.append(
                 PredictedRecord(
                     name=rec.name,
@@ -145,6 +193,7 @@ def predict_damper(
                     nrmse=nrmse(pred, rec.force),
                     peak_force_error_n=_peak(pred) - _peak(rec.force),
                     n_samples=int(rec.force.size),
+                    agreement_floor=floor,
                 )
             )
     result = DamperPrediction(

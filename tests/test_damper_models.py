@@ -319,6 +319,25 @@ def test_predict_other_currents_warns_outside_the_range(trained):
     }
 
 
+def test_predict_gives_each_record_its_agreement_with_the_training_records(trained):
+    tmp, model_store, _ = trained
+
+    def hotter(level):  # 15 % less force: what a warmer fluid or another session shows
+        m = _eq11_at(level)
+        return dataclasses.replace(m, gamma=m.gamma / 1.15, c=m.c / 1.15)
+
+    for name, model_at in (("same", _eq11_at), ("hotter", hotter)):
+        store = tmp / f"{name}.h5"
+        run_ingest(_one_campaign(tmp, name, [0.5], model_at), store)
+        res = predict_damper(model_store, store)
+        floors = [r.agreement_floor for r in res.records]
+        disagree = [w for w in res.warnings if w.startswith("0.5 A: the records disagree")]
+        if name == "same":
+            assert max(floors) < 0.03 and not disagree
+        else:
+            assert min(floors) > 0.05 and len(disagree) == 3 and "% less force" in disagree[0]
+
+
 def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     _, store, _ = trained
     res = identify_damper(store, model="auto")
