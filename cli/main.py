@@ -399,6 +399,23 @@ def ingest(
     typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
 
 
+ModelOpt = Annotated[
+    str,
+    typer.Option(
+        "--model",
+        help="Damper model class: eq11 (the paper's), eq11tanh, spencer, or auto "
+        "(every class; the best at predicting records it did not see).",
+    ),
+]
+
+
+def _check_model(model: str) -> None:
+    from vscreen.model.dampers import MODEL_CLASSES
+
+    if model != "auto" and model not in MODEL_CLASSES:
+        raise OptionError(f"--model {model!r}: expected auto or one of {', '.join(MODEL_CLASSES)}")
+
+
 FreeNOpt = Annotated[
     bool, typer.Option("--free-n", help="Fit the Bouc-Wen exponent n too (default n = 2).")
 ]
@@ -415,14 +432,7 @@ def identify(
     ] = Path("campaign.h5"),
     free_n: FreeNOpt = False,
     params: ParamsOpt = None,
-    model: Annotated[
-        str,
-        typer.Option(
-            "--model",
-            help="Damper model class: eq11 (the paper's), eq11tanh, spencer, or auto "
-            "(every class; the best at predicting records it did not see).",
-        ),
-    ] = "eq11",
+    model: ModelOpt = "eq11",
     holdout: Annotated[
         str | None,
         typer.Option(
@@ -437,11 +447,9 @@ def identify(
     as_json: JsonOpt = False,
 ) -> None:
     """Identify model parameters from an ingested campaign (Sec. 3.3, 3.6)."""
-    from vscreen.model.dampers import MODEL_CLASSES
     from vscreen.pipeline.identify import identify_damper, identify_screen
 
-    if model != "auto" and model not in MODEL_CLASSES:
-        raise OptionError(f"--model {model!r}: expected auto or one of {', '.join(MODEL_CLASSES)}")
+    _check_model(model)
     if target is Target.screen and (model != "eq11" or holdout):
         raise OptionError("--model and --holdout apply to --target damper only")
     held = tuple(h.strip() for h in holdout.split(",") if h.strip()) if holdout else ()
@@ -649,12 +657,14 @@ def run(
     ] = Path("vscreen-out"),
     params: ParamsOpt = None,
     free_n: FreeNOpt = False,
+    model: ModelOpt = "eq11",
     scheduler: SchedulerOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Ingest, identify damper and screen, validate and report, in one go."""
     from vscreen.reports.campaign import run_campaign
 
+    _check_model(model)
     _simulator_ready()
     res = run_campaign(
         raw_dir,
@@ -664,6 +674,7 @@ def run(
         command=_command(),
         log=lambda msg: typer.echo(f"[vscreen run] {msg} ...", err=True),
         free_n=free_n,
+        model=model,
     )
     if as_json:
         _emit_json(res.to_json())

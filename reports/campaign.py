@@ -68,6 +68,7 @@ def run_campaign(
     command: str = "",
     log=None,
     free_n: bool = False,
+    model: str = "eq11",
 ) -> CampaignResult:
     """Run every stage on a raw campaign folder; the store and the report go to ``out_dir``.
 
@@ -75,7 +76,8 @@ def run_campaign(
     skipped and say so in their record; the validation then uses Table 1 for
     what was not identified. A twin's ``truth/truth.toml`` beside the raw files,
     if present, is shown in the report's Table 1 (ingest never reads it).
-    ``free_n`` fits the Bouc-Wen exponent too.
+    ``free_n`` fits the Bouc-Wen exponent too; ``model`` is the damper class
+    (``identify --model``: eq11, eq11tanh, spencer or auto).
     """
     t0 = time.perf_counter()
     raw_dir, out_dir = Path(raw_dir), Path(out_dir)
@@ -101,7 +103,7 @@ def run_campaign(
         stages["identify_damper"] = stage(
             "identify_damper",
             "identify damper",
-            lambda: identify_damper(store, free_n=free_n, command=command).to_json(),
+            lambda: identify_damper(store, free_n=free_n, command=command, model=model).to_json(),
         )
     else:
         stages["identify_damper"] = {"skipped": "the campaign has no damper tests"}

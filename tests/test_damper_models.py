@@ -6,6 +6,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -344,6 +345,21 @@ def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     assert set(res.scores) == {"eq11", "eq11tanh", "spencer"}
     assert res.model_class == "eq11"  # the richer classes tie: the simpler is kept
     assert all(set(c) == set(res.scores) for c in res.candidates.values())
+
+
+@pytest.mark.slow
+def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_path):
+    raw = Path(__file__).resolve().parents[1] / "sample_data" / "mts_utfsm"
+    out = tmp_path / "out"
+    proc = _vscreen("run", str(raw), "--out", str(out), "--model", "auto", "--json")
+    assert proc.returncode == 0, proc.stderr
+    ident = json.loads(proc.stdout)["stages"]["identify_damper"]
+    assert ident["requested"] == "auto" and ident["model_class"] in {"eq11tanh", "spencer"}
+    assert ident["scores"][ident["model_class"]] < ident["scores"]["eq11"]
+    assert any(w.startswith("0 A: the records disagree") for w in ident["warnings"])
+    page = (out / "report.html").read_text()
+    assert "agreement floor" in page and "Damper model classes tried" in page
+    assert _vscreen("run", str(raw), "--model", "kwok").stderr.startswith("error: --model 'kwok'")
 
 
 @pytest.mark.parametrize(
