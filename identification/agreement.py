@@ -1,4 +1,5 @@
-"""Do a level's damper records agree where every model class must agree?
+"""Do a level's damper records agree where every model class must agree? And how fast
+do they reverse?
 
 Far enough from a reversal, the hysteretic state of every class in
 :mod:`vscreen.model.dampers` is saturated and its force is a function of the
@@ -31,6 +32,14 @@ stiffness on its saturated branch (a gas accumulator, Spencer's k1) adds
 ``k (x_record - x_others)`` at the same velocity, which this comparison counts
 as disagreement, and so does Spencer's k0 > 0, which with c1 makes its force
 depend on the rate (2 % on three sines of a test model with k0 = 2 kN/m).
+
+:func:`reversal_accelerations` gives the piston's acceleration at each reversal
+(omega^2 times the amplitude for a sine). Near a reversal the piston speed is
+that acceleration times the time since it, so records that reverse at one
+acceleration go through their reversals on one time scale, whatever their
+strokes: how a damper's force at a reversal depends on its rate cannot be
+identified from them (the UTFSM cases 10 mm / 2 Hz, 5 mm / 3 Hz and 2 mm / 5 Hz
+all reverse at 1.6 m/s^2).
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ import numpy as np
 
 from vscreen.model.records import JsonRecord
 
-__all__ = ["RecordAgreement", "record_agreement", "saturated_mask"]
+__all__ = ["RecordAgreement", "record_agreement", "reversal_accelerations", "saturated_mask"]
 
 _BINS = 50
 """Velocity bins per peak speed of the level's records [-]."""
@@ -91,6 +100,17 @@ def saturated_mask(x: np.ndarray, v: np.ndarray, travel: float) -> np.ndarray:
     # before the first reversal the travel since the last one is unknown
     known = np.arange(len(x)) >= (turn[0] if len(turn) else len(x))
     return known & (moved > travel) & (np.abs(v) > _MIN_SPEED * np.max(np.abs(v), initial=0.0))
+
+
+def reversal_accelerations(v: np.ndarray, dt: float) -> np.ndarray:
+    """|dv/dt| at each sign change of the piston velocity [m/s^2] (mean of the two samples
+    either side; central differences)."""
+    v = np.asarray(v, float)
+    if v.size < 3:
+        return np.empty(0)
+    k = np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))
+    a = np.abs(np.gradient(v, dt))
+    return 0.5 * (a[k] + a[k + 1])
 
 
 def _curve(v: np.ndarray, f: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -22,7 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vscreen.identification.agreement import RecordAgreement, record_agreement
+from vscreen.identification.agreement import (
+    RecordAgreement,
+    record_agreement,
+    reversal_accelerations,
+)
 from vscreen.identification.bw_fit import (
     DamperFit,
     DamperRecordData,
@@ -72,6 +76,10 @@ TIE_NRMSE = 0.005
 DISAGREE_NRMSE = 0.05
 """Agreement floor above which the records of one level are reported as disagreeing [-]:
 the twin's records, one model with sensor noise, stay at or below 2 %."""
+RATE_SPREAD = 2.0
+"""Ratio of the fastest to the slowest reversal acceleration of the training records
+(90th over 10th percentile) below which identify warns that the force's rate dependence
+at the reversals is not identifiable from them [-]."""
 SATURATED_TRAVEL = 3.0
 """Travel after a reversal, in yield displacements, beyond which the hysteretic state
 counts as saturated (Eq. 11, n = 2: p = tanh of the travel over x_y past its zero) [-]."""
@@ -106,6 +114,9 @@ class DamperIdentification(JsonRecord):
     scores: dict[str, float] = field(default_factory=dict)
     """Per class tried: the score it was chosen by (mean leave-one-out NRMSE over levels
     and records; mean BIC per level with a single training record) [-]."""
+    reversal_acceleration: dict[str, float] = field(default_factory=dict)
+    """Per training case, the median piston acceleration at its reversals [m/s^2]
+    (:func:`reversal_accelerations`; omega^2 times the amplitude for a sine)."""
     agreement: dict[float, dict[str, RecordAgreement]] = field(default_factory=dict)
     """Per level with two records or more (held-out ones included), each record's force
     on the saturated branch against the others' (:func:`record_agreement`): the NRMSE
@@ -267,6 +278,31 @@ def _agreement(
     return out
 
 
+def _reversal_rates(jobs) -> tuple[dict[str, float], str | None]:
+    """Per training case, the median acceleration at its reversals [m/s^2]; and a warning
+    when all of them reverse within :data:`RATE_SPREAD` of one another."""
+    per: dict[str, list[np.ndarray]] = {}
+    for job in jobs:
+        for r in job[1]:
+            per.setdefault(r.name, []).append(reversal_accelerations(r.v, r.dt))
+    acc = {k: np.concatenate(v) for k, v in per.items()}
+    acc = {k: a for k, a in acc.items() if a.size}
+    med = {k: float(np.median(a)) for k, a in acc.items()}
+    if len(acc) < 2:
+        return med, None
+    lo = min(float(np.percentile(a, 10)) for a in acc.values())
+    hi = max(float(np.percentile(a, 90)) for a in acc.values())
+    if not (lo > 0 and hi / lo < RATE_SPREAD):
+        return med, None
+    cases = ", ".join(f"{k} {a:.2g}" for k, a in sorted(med.items()))
+    return med, (
+        f"the damper cases reverse at about one acceleration ({lo:.2g}-{hi:.2g} m/s^2: "
+        f"{cases}): how the force at a reversal depends on its rate is not identifiable "
+        "from them, nor tested by leave-one-out; add a case at another omega^2 x "
+        "amplitude (a test reversing much faster or slower may be predicted worse)"
+    )
+
+
 def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreement]) -> str | None:
     """A warning naming the records of one level whose agreement floor exceeds
     :data:`DISAGREE_NRMSE`, else None."""
@@ -354,6 +390,9 @@ def identify_damper(
         jobs.append((level, train, [r for r in recs if r.name in holdout], kinds, options))
     if not jobs:
         raise StoreError(f"{store}: --holdout leaves no record to fit at any level")
+    rates, w = _reversal_rates(jobs)
+    if w:
+        warnings.append(w)
     if progress:
         progress(0, len(jobs))
     candidates = {}
@@ -383,6 +422,7 @@ def identify_damper(
         heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
         candidates=candidates,
         scores=scores,
+        reversal_acceleration=rates,
         agreement=agreement,
     )
     _write_damper(store, result, command, groups, read)

@@ -12,7 +12,11 @@ import h5py
 import numpy as np
 import pytest
 
-from vscreen.identification.agreement import record_agreement, saturated_mask
+from vscreen.identification.agreement import (
+    record_agreement,
+    reversal_accelerations,
+    saturated_mask,
+)
 from vscreen.identification.bw_fit import DamperRecordData, fit_damper
 from vscreen.model.boucwen import bw_response, from_invariants
 from vscreen.model.dampers import (
@@ -203,6 +207,14 @@ def test_a_record_with_more_force_is_named_with_its_share():
     w = disagreement_warning(0.5, "A", agree)
     assert w.startswith("0.5 A: the records disagree") and "10mm_2Hz 15% more force" in w
     assert disagreement_warning(0.5, "A", record_agreement(_records(_models()[1]), 6e-4)) is None
+
+
+@pytest.mark.parametrize(("amp", "freq"), CASES)
+def test_reversal_acceleration_of_a_sine_is_omega_squared_amplitude(amp, freq):
+    x, v = _sine(amp, freq)
+    acc = reversal_accelerations(v, 1 / FS)
+    assert acc.size == 2 * 6 - 1 or acc.size == 2 * 6  # six cycles
+    np.testing.assert_allclose(acc, (2 * np.pi * freq) ** 2 * amp, rtol=0.01)
 
 
 def test_saturated_mask_counts_travel_from_the_last_reversal():

@@ -60,8 +60,10 @@ def test_twin_invariants_recovered(twin_fit):
     assert not zero.determined
     assert any("0 A: yield displacement" in w for w in res.warnings)
     assert res.fits[1].parameters["yield_displacement"].determined
-    # one damper model behind every record: they agree to the sensor noise
-    assert not any("disagree" in w for w in res.warnings)
+    # one damper model behind every record: they agree to the sensor noise; the paper's
+    # three cases reverse at 1.3, 7.1 and 31 m/s^2
+    assert not any("disagree" in w or "one acceleration" in w for w in res.warnings)
+    assert res.reversal_acceleration["2mm_20Hz"] > 20 * res.reversal_acceleration["15mm_1p5Hz"]
     assert max(a.floor_nrmse for lv in res.agreement.values() for a in lv.values()) < 0.025
 
 
@@ -128,6 +130,9 @@ def test_real_campaign(tmp_path):
     assert floor[0.0]["2mm_5Hz"] > 0.08 and res.agreement[0.0]["2mm_5Hz"].relative_bias > 0.1
     assert all(v < 0.04 for lv in (0.5, 0.75, 1.0) for v in floor[lv].values())
     assert any(w.startswith("0 A: the records disagree") for w in res.warnings)
+    # the three cases reverse at one acceleration (omega^2 x amplitude, 1.6 m/s^2)
+    assert all(1.4 < a < 1.8 for a in res.reversal_acceleration.values())
+    assert any(w.startswith("the damper cases reverse at about one") for w in res.warnings)
     assert rec["agreement"]["0.0"]["2mm_5Hz"]["floor_nrmse"] == floor[0.0]["2mm_5Hz"]
 
 
