@@ -163,7 +163,16 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
 _SPENCER_MIN_YIELD = 1e-5
 """Spencer's yield displacement lower bound [m]. It dates from a substepped z; z is now
 moved exactly (:func:`vscreen.model.dampers.spencer_advance`) and the bound only limits
-the search (the UTFSM records' Spencer fits at 0 A and 1 A yield over 47 and 194 um)."""
+the search (the UTFSM records' Spencer fits at 0 A and 1 A yield over 44 and 153 um)."""
+
+
+_SPENCER_MAX_SHAPE = 100.0
+"""Spencer's shape beta/gamma upper bound [-]. In Ikhouane & Rodellar's normalised form
+sigma = gamma / A = 1 / (1 + shape): shape < 1 is sigma > 1/2, a z loop that unloads
+steeper than A; shape > 1 (0 < sigma < 1/2) a thinner loop, still dissipative and
+bounded by 1, reversible (z = tanh(A w)) as shape -> inf. Spencer's element sits in
+series with c1, so a thin z loop leaves the hysteresis to the dashpots: rate-dependent.
+The UTFSM fits choose 25-63 there (bounded at 0.99, they sat on the bound)."""
 
 
 def _bounds(kind: str, name: str) -> tuple[float, float]:
@@ -171,6 +180,8 @@ def _bounds(kind: str, name: str) -> tuple[float, float]:
     lo, hi = _SPEC[name][1], _SPEC[name][2]
     if kind == "spencer" and name == "yield_displacement":
         lo = _SPENCER_MIN_YIELD
+    if kind == "spencer" and name == "shape":
+        hi = _SPENCER_MAX_SHAPE
     return lo, hi
 
 
