@@ -5,9 +5,11 @@ fitted to the shipped UTFSM campaign (``sample_data/mts_utfsm``), put in the
 screen as Eq. (13)'s bounds, and the screen is simulated with them: the paper's
 28-s scenario with constant 1 A dampers and the 6-s semi-active one at
 Delta alpha = -3/4 pi. Reported per class: the median wall time of repeated
-warm runs, its ratio to Eq. (11)'s (the baseline, issue goal: richest class
-within 2x), and the relative RMS displacement error against the same class at
-four times the integrator's substeps.
+warm runs, the median over rounds of its ratio to Eq. (11)'s (the baseline,
+issue goal: richest class within 2x; each round runs every class once, so a
+shared machine's drifting speed cancels in the ratio), and the relative RMS
+displacement error against the same class at four times the integrator's
+substeps.
 
 Usage: python benchmarks/damper_classes.py [--repeat N] [--json FILE]
 """
@@ -67,30 +69,34 @@ def main() -> None:
     bounds = identified_bounds()
     rows = []
     for case, sc in CASES.items():
-        base_ms = None
+        params = {}
         for kind, (lo, hi) in bounds.items():
             p = ModelParams()
-            p = dc.replace(p, damper=dc.replace(p.damper, lb=lo, ub=hi))
-            simulate(p, dc.replace(sc, t_nominal=0.2, t_preroll=0.2))  # compile, once
-            times = []
-            for _ in range(args.repeat):
+            params[kind] = dc.replace(p, damper=dc.replace(p.damper, lb=lo, ub=hi))
+            simulate(params[kind], dc.replace(sc, t_nominal=0.2, t_preroll=0.2))  # compile
+        # round-robin: a shared machine's speed drifts; each round times every class once
+        times: dict[str, list[float]] = {k: [] for k in params}
+        for _ in range(args.repeat):
+            for kind, p in params.items():
                 t0 = time.perf_counter()
-                r = simulate(p, sc)
-                times.append(time.perf_counter() - t0)
+                simulate(p, sc)
+                times[kind].append(time.perf_counter() - t0)
+        base = np.array(times["eq11"])
+        for kind, p in params.items():
             fine = dc.replace(p, numerics=dc.replace(p.numerics, substeps=4 * p.numerics.substeps))
-            ms = 1e3 * float(np.median(times))
-            base_ms = base_ms or ms
+            ms = 1e3 * float(np.median(times[kind]))
+            ratio = float(np.median(np.array(times[kind]) / base))
             rows.append(
                 {
                     "case": case,
                     "class": kind,
                     "median_ms": ms,
-                    "ratio_to_eq11": ms / base_ms,
-                    "error_vs_4x_substeps": _error(r, simulate(fine, sc)),
+                    "ratio_to_eq11": ratio,
+                    "error_vs_4x_substeps": _error(simulate(p, sc), simulate(fine, sc)),
                 }
             )
             print(
-                f"{case:<26} {kind:<9} {ms:8.1f} ms  x{ms / base_ms:5.2f}  "
+                f"{case:<26} {kind:<9} {ms:8.1f} ms  x{ratio:5.2f}  "
                 f"error {rows[-1]['error_vs_4x_substeps']:.1e}",
                 flush=True,
             )

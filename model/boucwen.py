@@ -80,18 +80,37 @@ def _quad_solve(p0: float, du: float, kappa: float, A: float) -> float:
 
 
 @njit
-def _quad_to_zero(p0: float, kappa: float, A: float) -> float:
-    """Displacement needed to bring p0 < 0 up to 0 under dp/du = A - kappa p^2 [m]."""
+def _rise(p0: float, du: float, kappa: float, A: float) -> tuple[float, float, bool]:
+    """p0 < 0 moved by du >= 0 under dp/du = A - kappa p^2: (p, 0, False) if it stays
+    below zero, else (0, the displacement left after reaching it, True).
+
+    Exact: u0 = -atanh(p0 / a) / b (kappa > 0), -atan(p0 / a) / b (kappa < 0) with
+    a = sqrt(A / |kappa|), b = sqrt(A |kappa|), is the displacement to zero; the square
+    roots and inverse functions are evaluated once for both (the simulator's Spencer
+    states take this path up to nine times per step)."""
     if kappa > 0.0:
         a = math.sqrt(A / kappa)
         r = p0 / a
-        if r <= -1.0:
-            return math.inf
-        return -math.atanh(r) / math.sqrt(A * kappa)
+        if r <= -1.0:  # zero never reached
+            return _quad_solve(p0, du, kappa, A), 0.0, False
+        b = math.sqrt(A * kappa)
+        th = math.atanh(r)
+        u0 = -th / b
+        if du <= u0:
+            return a * math.tanh(b * du + th), 0.0, False
+        return 0.0, du - u0, True
     if kappa < 0.0:
         a = math.sqrt(-A / kappa)
-        return -math.atan(p0 / a) / math.sqrt(-A * kappa)
-    return -p0 / A
+        b = math.sqrt(-A * kappa)
+        th = math.atan(p0 / a)
+        u0 = -th / b
+        if du <= u0:
+            return a * math.tan(b * du + th), 0.0, False
+        return 0.0, du - u0, True
+    u0 = -p0 / A
+    if du <= u0:
+        return p0 + A * du, 0.0, False
+    return 0.0, du - u0, True
 
 
 @njit
@@ -105,12 +124,9 @@ def _up(p: float, du: float, alpha: float, beta: float, A: float, n: float) -> f
     """Advance p over an increasing displacement du > 0."""
     if n == 2.0:
         if p < 0.0:
-            kneg = beta - alpha
-            u0 = _quad_to_zero(p, kneg, A)
-            if du <= u0:
-                return _quad_solve(p, du, kneg, A)
-            du -= u0
-            p = 0.0
+            p, du, reached = _rise(p, du, beta - alpha, A)
+            if not reached:
+                return p
         return _quad_solve(p, du, alpha + beta, A)
     # General n: RK4 in displacement, step 1/40 of the yield displacement (the slope
     # has a kink in its second derivative at p = 0, which costs RK4 its order there).
