@@ -26,6 +26,7 @@ from vscreen.model.dampers import (
     dissipated_energy,
     periodic_response,
     spencer_limit_eq11,
+    spencer_response,
 )
 from vscreen.pipeline.identify import disagreement_warning, identify_damper, leave_one_out
 from vscreen.pipeline.ingest import run_ingest
@@ -69,6 +70,18 @@ def test_every_class_dissipates_over_a_cycle(model, amp, freq):
     f = periodic_response(model, x, v, 1 / FS, period)
     # the energy taken from the riddle over whole steady cycles is positive
     assert dissipated_energy(f[-period:], v[-period:], 1 / FS) > 0
+
+
+def test_spencer_with_a_thin_z_loop_dissipates_and_stays_bounded():
+    # shape beta/gamma = 24 (sigma = gamma / A = 0.04 < 1/2), as fitted to the UTFSM records
+    thin = dataclasses.replace(_models()[2], gamma=200.0, beta=4800.0)
+    for amp, freq in CASES:
+        x, v = _sine(amp, freq)
+        period = int(FS / freq)
+        f = periodic_response(thin, x, v, 1 / FS, period)
+        assert dissipated_energy(f[-period:], v[-period:], 1 / FS) > 0
+        zs = [spencer_response(thin, x[:k], v[:k], 1 / FS)[1][0] for k in range(50, x.size, 37)]
+        assert max(abs(z) for z in zs) <= 1.0
 
 
 @pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
