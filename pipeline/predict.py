@@ -9,10 +9,10 @@ identified level itself — and reports the NRMSE and the error of the peak
 force of each record. A level outside the identified range is held at the
 nearest end of it, with a warning per record: nothing is extrapolated in
 silence. Where MODEL_STORE still holds the records the model was fitted to,
-each test record at an identified level is also compared with them where every
-model class gives the same force (:func:`~vscreen.identification.agreement.
-record_agreement`): its agreement floor, the NRMSE that a difference there adds
-alone, with a warning above 5 %. Results and the predicted forces go to
+each test record at an identified level is compared with those of its level
+where every model class gives the same force (:func:`~vscreen.identification.
+agreement.record_agreement`): its agreement floor, the NRMSE that a difference
+there adds alone, with a warning above 5 %. Results and the predicted forces go to
 ``prediction/damper`` of TEST_STORE (rewritten atomically).
 """
 
@@ -68,9 +68,9 @@ class PredictedRecord(JsonRecord):
     """Predicted minus measured peak force, each half its 0.5-99.5 percentile range [N]."""
     n_samples: int
     agreement_floor: float | None = None
-    """NRMSE that the record's difference from the model store's records at its level
-    adds alone, where every class gives the same force [-]; None when its level was not
-    identified or those records are not in the model store."""
+    """NRMSE that the record's difference from the records the model was fitted to at its
+    level adds alone, where every class gives the same force [-]; None when its level
+    was not identified or those records are not in the model store."""
 
 
 @dataclass(frozen=True)
@@ -122,14 +122,15 @@ def _floor(
     train: dict[float, list[DamperRecordData]],
     fit: DamperFit | None,
 ) -> tuple[float | None, str | None]:
-    """The record's agreement floor against the training records at its level, and a
-    warning when it exceeds the identify stage's threshold."""
+    """The record's agreement floor against the records ``fit`` was fitted to (not its
+    ``--holdout`` ones), and a warning when it exceeds the identify stage's threshold."""
     same = [k for k in train if abs(k - level) < LEVEL_MATCH]
     if not same or fit is None:
         return None, None
+    fitted = [r for r in train[same[0]] if r.name in fit.record_nrmse]
     test = dc.replace(rec, name=f"{rec.name} (predicted)")
     travel = SATURATED_TRAVEL * fit.parameters["yield_displacement"].value
-    a = record_agreement([*train[same[0]], test], travel).get(test.name)
+    a = record_agreement([*fitted, test], travel).get(test.name)
     if a is None:
         return None, None
     return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a})
