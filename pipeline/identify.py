@@ -212,6 +212,8 @@ def _write_damper(
                 lg.attrs[f"{k}"] = p.value
                 lg.attrs[f"{k}_stderr"] = p.stderr
                 lg.attrs[f"{k}_unit"] = p.unit
+            for name, a in result.agreement.get(f.current_a, {}).items():
+                lg.attrs[f"{h5_key(name)}_agreement_floor"] = a.floor_nrmse
             for rec in recs[f.current_a]:
                 write_dataset(
                     lg,

@@ -134,6 +134,8 @@ def test_real_campaign(tmp_path):
     assert all(1.4 < a < 1.8 for a in res.reversal_acceleration.values())
     assert any(w.startswith("the damper cases reverse at about one") for w in res.warnings)
     assert rec["agreement"]["0.0"]["2mm_5Hz"]["floor_nrmse"] == floor[0.0]["2mm_5Hz"]
+    with h5py.File(store) as h5:
+        assert h5["identification/damper/0A"].attrs["2mm_5Hz_agreement_floor"] > 0.08
 
 
 def test_empty_store_is_an_error(tmp_path):
