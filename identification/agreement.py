@@ -86,13 +86,18 @@ class RecordAgreement(JsonRecord):
     """Samples in the record [-]."""
 
 
+def _sign_changes(v: np.ndarray) -> np.ndarray:
+    """Indices k where the velocity's sign differs between samples k and k + 1."""
+    s = np.sign(v)
+    return np.flatnonzero(s[1:] != s[:-1])
+
+
 def saturated_mask(x: np.ndarray, v: np.ndarray, travel: float) -> np.ndarray:
     """Samples that moved more than ``travel`` [m] since the piston last reversed,
     at a speed above a tenth of the record's peak (bool array)."""
     x = np.asarray(x, float)
     v = np.asarray(v, float)
-    s = np.sign(v)
-    turn = np.flatnonzero(s[1:] != s[:-1]) + 1
+    turn = _sign_changes(v) + 1
     start = np.zeros(len(x), dtype=int)
     start[turn] = turn
     start = np.maximum.accumulate(start)
@@ -108,7 +113,7 @@ def reversal_accelerations(v: np.ndarray, dt: float) -> np.ndarray:
     v = np.asarray(v, float)
     if v.size < 3:
         return np.empty(0)
-    k = np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))
+    k = _sign_changes(v)
     a = np.abs(np.gradient(v, dt))
     return 0.5 * (a[k] + a[k + 1])
 

@@ -68,6 +68,7 @@ __all__ = [
     "leave_one_out",
     "read_damper_records",
     "read_screen_runs",
+    "saturated_travel",
 ]
 
 
@@ -270,14 +271,19 @@ def _fit_level(args) -> dict[str, DamperFit]:
 def _agreement(
     groups: dict[float, list[DamperRecordData]], candidates: dict[float, dict[str, DamperFit]]
 ) -> dict[float, dict[str, RecordAgreement]]:
-    """Per level, :func:`record_agreement` past :data:`SATURATED_TRAVEL` times the longest
-    yield displacement any class fitted there."""
+    """Per level, :func:`record_agreement` past :func:`saturated_travel`."""
     out = {}
     for level, fits in candidates.items():
-        xy = max(f.parameters["yield_displacement"].value for f in fits.values())
-        if a := record_agreement(groups[level], SATURATED_TRAVEL * xy):
+        if a := record_agreement(groups[level], saturated_travel(fits.values())):
             out[level] = a
     return out
+
+
+def saturated_travel(fits) -> float:
+    """Travel after a reversal past which the hysteretic state counts as saturated [m]:
+    :data:`SATURATED_TRAVEL` times the longest yield displacement of ``fits`` (the classes
+    fitted at one level), as identify and predict both compare records."""
+    return SATURATED_TRAVEL * max(f.parameters["yield_displacement"].value for f in fits)
 
 
 def _reversal_rates(jobs) -> tuple[dict[str, float], str | None]:

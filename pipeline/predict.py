@@ -41,10 +41,10 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.identify import (
-    SATURATED_TRAVEL,
     DamperIdentification,
     disagreement_warning,
     read_damper_records,
+    saturated_travel,
 )
 
 __all__ = ["DamperPrediction", "PredictedRecord", "predict_damper"]
@@ -120,17 +120,19 @@ def _floor(
     level: float,
     unit: str,
     train: dict[float, list[DamperRecordData]],
-    fit: DamperFit | None,
+    ident: DamperIdentification,
 ) -> tuple[float | None, str | None]:
-    """The record's agreement floor against the records ``fit`` was fitted to (not its
-    ``--holdout`` ones), and a warning when it exceeds the identify stage's threshold."""
+    """The record's agreement floor against the records the model was fitted to at its
+    level (not its ``--holdout`` ones), compared as identify compares them, and a warning
+    when it exceeds the identify stage's threshold."""
     same = [k for k in train if abs(k - level) < LEVEL_MATCH]
+    fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
     if not same or fit is None:
         return None, None
     fitted = [r for r in train[same[0]] if r.name in fit.record_nrmse]
     test = dc.replace(rec, name=f"{rec.name} (predicted)")
-    travel = SATURATED_TRAVEL * fit.parameters["yield_displacement"].value
-    a = record_agreement([*fitted, test], travel).get(test.name)
+    tried = ident.candidates.get(fit.current_a) or {fit.model_class: fit}
+    a = record_agreement([*fitted, test], saturated_travel(tried.values())).get(test.name)
     if a is None:
         return None, None
     return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a})
@@ -172,7 +174,6 @@ def predict_damper(
     for level, recs in groups.items():
         used = min(max(level, lo), hi)
         model, offset = model_for_level(ident, used)
-        fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
         for rec in recs:
             if used != level:
                 warnings.append(
@@ -182,7 +183,7 @@ def predict_damper(
                 )
             pred = model_force(model, rec) + offset
             forces[(rec.name, level)] = pred
-            floor, w = _floor(rec, level, unit, train, fit)
+            floor, w = _floor(rec, level, unit, train, ident)
             if w:
                 warnings.append(w)
             records.append(
