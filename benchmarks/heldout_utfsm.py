@@ -2,8 +2,9 @@
 
 The UTFSM authors' repository (DanielMaurelE/vRTHS_AMBC_MRdamper, MIT) also has a
 10 mm / 1 Hz test of the same damper, as five preprocessed files (one per
-current: time [s], displacement [mm], velocity [mm/s], force [N]). This script
-writes them as a one-file-per-level campaign (plain CSV, tied by ``case``),
+current, no header: time [s], displacement [mm], velocity [mm/s], force [N]).
+This script makes them a one-file-per-level campaign (``columns`` names their
+columns, ``case`` ties them),
 identifies every class on ``sample_data/mts_utfsm`` and applies each with
 ``vscreen predict``: the NRMSE per current of a stroke and frequency no fit saw.
 
@@ -19,8 +20,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.pipeline.identify import identify_damper
 from vscreen.pipeline.ingest import run_ingest
@@ -31,20 +30,20 @@ TAGS = {"0A": 0.0, "0x25A": 0.25, "0x5A": 0.5, "0x75A": 0.75, "1A": 1.0}
 
 
 def write_campaign(src: Path, case: str, dst: Path) -> None:
-    """The authors' files of ``case`` (e.g. ``10mm1Hz``) as a vscreen campaign in ``dst``."""
+    """The authors' files of ``case`` (e.g. ``10mm1Hz``), copied as they are, and a
+    manifest that names their columns (they have no header line)."""
     m = re.fullmatch(r"(\d+)mm(\d+)Hz", case)
     if not m:
         raise SystemExit(f"--case {case!r}: expected e.g. 10mm1Hz")
     amp, freq = m.groups()
     text = [f'[campaign]\nname = "utfsm-{case}"\n']
     for tag, level in TAGS.items():
-        d = np.loadtxt(src / f"{case}{tag}.txt")
-        name = f"{case}{tag}.csv"
-        rows = "".join(f"{t:.6f},{x:.6f},{f:.4f}\n" for t, x, f in d[:, [0, 1, 3]])
-        (dst / name).write_text("time [s],displacement (mm),force (N)\n" + rows)
+        name = f"{case}{tag}.txt"
+        shutil.copy(src / name, dst / name)
         text.append(
             f'[[damper_test]]\nname = "{case}_{tag}"\ncase = "{case}"\nfile = "{name}"\n'
-            'format = "csv"\nforce_channel = "force"\ndisplacement_channel = "displacement"\n'
+            'columns = ["time (s)", "displacement (mm)", "velocity (mm/s)", "force (N)"]\n'
+            'force_channel = "force"\ndisplacement_channel = "displacement"\n'
             "force_sign = -1\n"  # as the logger files: the load cell reads the resistance
             f'amplitude_mm = {amp}\nfrequency_hz = {freq}\nsegmentation = "file"\n'
             f"currents_a = [{level}]\n"

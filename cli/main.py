@@ -386,7 +386,8 @@ def ingest(
         )
     for rec in res.damper_records:
         t = rec.test
-        typer.echo(f"damper test {t.name}: {len(rec.segments)} segments, {t.excitation}")
+        n = len(rec.segments)
+        typer.echo(f"damper test {t.name}: {n} segment{'s' * (n != 1)}, {t.excitation}")
         for s in rec.segments:
             lo, hi = s.frequency_range_hz
             freq = f"{s.frequency_hz:6.3f} Hz" if lo == hi else f"{lo:.3g}-{hi:.3g} Hz"

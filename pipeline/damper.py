@@ -208,6 +208,9 @@ def _steady_window(x: np.ndarray, period: int) -> tuple[int, int] | None:
     return (a, b) if b - a >= 2 * period else None
 
 
+ONE_WAY = 0.2
+"""A sweep or random record whose mean sign of velocity exceeds this (60 % of the time
+one way) biases its automatic force offset, with a warning [-]."""
 MOTION_WINDOW_S = 0.2
 """Window of the moving velocity RMS that finds a sweep's or random test's motion [s]."""
 
@@ -367,6 +370,14 @@ def _segment(
     f_amp = savgol_filter(f, window, 3)
     f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))
     name = f"{raw.path.name}: {level:g} {test.level_unit} segment"
+    one_way = float(np.mean(np.sign(v)))
+    if not sine and test.force_offset is None and abs(one_way) > ONE_WAY:
+        # an MR force is about F_y sign(v): its mean over the window is F_y times this
+        warnings.append(
+            f"{name} moves toward {'positive' if one_way > 0 else 'negative'} displacement "
+            f"{50 * (1 + abs(one_way)):.0f} % of the time: the force offset, the window's mean force, carries that share of "
+            "the damper's force; give force_offset (file units) if the file's is known"
+        )
     if test.frequency_hz is not None and not (
         band[0] - 0.1 * test.frequency_hz <= test.frequency_hz <= band[1] + 0.1 * test.frequency_hz
     ):
@@ -400,7 +411,7 @@ def _segment(
 
 def process_damper_test(test: DamperTest) -> DamperRecord:
     """Read, check, scale and segment one damper record of the manifest."""
-    raw = read_raw(test.file, test.format)
+    raw = read_raw(test.file, test.format, test.columns)
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:

@@ -87,6 +87,9 @@ class DamperTest:
     """Declared range of the force channel [file unit]: samples at it are saturated."""
     displacement_limits: tuple[float, float] | None = None
     """Declared range of the displacement channel [file unit]."""
+    columns: tuple[str, ...] = ()
+    """Names, with units, of the file's columns when it has no line of names (e.g.
+    MATLAB's ``save -ascii``): ``("time (s)", "displacement (mm)", "force (N)")``."""
     case: str = ""
     """The excitation case the records belong to (``name`` if not given): files of
     one case at other levels are one case to the fit, to ``--holdout`` and to
@@ -317,6 +320,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "current_scale",
         "schedule_s",
         "case",
+        "columns",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -354,6 +358,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         case=case,
         file=_campaign_file(t, where, root),
         format=fmt,
+        columns=_columns(t, where, fmt),
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
         excitation=excitation,
@@ -373,6 +378,21 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         schedule_s=tuple(schedule) if seg == "schedule" else (),
         **nominal,
     )
+
+
+def _columns(t: dict, where: str, fmt: str) -> tuple[str, ...]:
+    """``columns``: names (with units) of a file's columns when it has no line of names."""
+    if "columns" not in t:
+        return ()
+    cols = t["columns"]
+    what = 'a list of column names with units, e.g. ["time (s)", "force (N)"]'
+    if not isinstance(cols, list) or not cols or not all(isinstance(c, str) for c in cols):
+        raise ManifestError(f"{where}columns: expected {what}")
+    if fmt == "logger_csv":
+        raise ManifestError(f"{where}columns: a logger export names its own columns")
+    if any(not c.strip() for c in cols):
+        raise ManifestError(f"{where}columns: an empty name; expected {what}")
+    return tuple(c.strip() for c in cols)
 
 
 def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:

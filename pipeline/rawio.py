@@ -14,6 +14,10 @@ Three formats, each also read from ``.gz`` transparently (``docs/formats.md``):
     semicolon-separated columns with unit-annotated names (``Time (s)``,
     ``Displacement (mm)``, ``Force (kN)``).
 
+A ``csv`` or ``mts_text`` file without a line of column names (MATLAB's
+``save -ascii``, ``dlmwrite``: numbers only, also space-separated) is read
+when the caller names its columns (``columns``, from the manifest).
+
 Units in column names are parsed and converted to SI here, at the edge:
 every :class:`RawTable` column is in SI (or volts), and ``units`` records what
 the file said. Raw files are opened read-only and never modified.
@@ -374,44 +378,74 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     )
 
 
-def _read_table(path: Path, fmt: str, where: str) -> RawTable:
-    """Plain CSV and MTS-style text: find the names line, then numbers."""
+def _split(line: str, sep: str) -> list[str]:
+    """The fields of one line (quotes and surrounding blanks removed)."""
+    parts = re.split(sep, line.strip()) if sep == r"\s+" else line.rstrip("\r\n").split(sep)
+    return [c.strip().strip('"') for c in parts]
+
+
+def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ()) -> RawTable:
+    """Plain CSV and MTS-style text: find the names line (or take ``columns`` for a file
+    without one), then numbers."""
     with _open_text(path) as fh:
         head = [fh.readline() for _ in range(64)]
-    names_line = None
+    names_line = data_line = None
     for i, line in enumerate(head):
         if not line.strip():
             continue
-        cells = [c.strip().strip('"') for c in re.split(r"[\t;,]", line.strip())]
+        cells = [c.strip().strip('"') for c in re.split(r"[\t;,\s]+", line.strip())]
         if all(_is_number(c) for c in cells if c):
+            data_line = i
             break
         names_line = i
-    if names_line is None:
+    if columns:
+        if data_line is None:
+            raise RawFormatError(f"{where}no line of numbers in the first {len(head)} lines")
+        if names_line is not None and names_line == data_line - 1:
+            # a line of names right above the numbers: the file names its own columns
+            raise RawFormatError(
+                f"{where}line {names_line + 1} names the columns "
+                f"({quote(head[names_line].strip(), 60)}); remove `columns` from the "
+                "manifest, it is for files without such a line"
+            )
+        sep = _sniff_delimiter(head[data_line])
+        fields = len(_split(head[data_line], sep))
+        if fields != len(columns):
+            raise RawFormatError(
+                f"{where}line {data_line + 1} has {fields} fields, the manifest's columns "
+                f"name {len(columns)}"
+            )
+        names_line, raw_names = data_line - 1, list(columns)
+    elif names_line is None and data_line is None:
         raise RawFormatError(f"{where}no line of column names before the data")
-    sep = _sniff_delimiter(head[names_line])
-    raw_names = [
-        c.strip().strip('"')
-        for c in (
-            re.split(sep, head[names_line].strip())
-            if sep == r"\s+"
-            else head[names_line].rstrip("\r\n").split(sep)
+    elif names_line is None:
+        raise RawFormatError(
+            f"{where}line {data_line + 1} holds numbers, not column names (an "
+            "export without a header, such as MATLAB's save -ascii): name its columns in "
+            'the manifest, e.g. columns = ["time (s)", "displacement (mm)", "force (N)"]'
         )
-    ]
+    else:
+        sep = _sniff_delimiter(head[names_line])
+        raw_names = _split(head[names_line], sep)
     names, units = [], {}
     for rn in raw_names:
         name, unit = split_unit(rn)
         if name in names:
-            raise RawFormatError(f"{where}line {names_line + 1}: column name {quote(name)} twice")
+            at = "the manifest's columns name" if columns else f"line {names_line + 1}: column"
+            raise RawFormatError(f"{where}{at} {quote(name)} twice")
         names.append(name)
         units[name] = unit
-    preamble = {f"line {i + 1}": head[i].strip() for i in range(names_line) if head[i].strip()}
+    preamble = {
+        f"line {i + 1}": head[i].strip() for i in range(max(names_line, 0)) if head[i].strip()
+    }
     if fmt == "auto":  # a preamble or tabs: a test machine's export; else plain CSV
         fmt = "mts_text" if preamble or sep == "\t" else "csv"
     cols, _ = _read_numeric(path, names_line + 1, names, sep, names, where)
     first = names_line + 2
     tcol = next((n for n in names if n.lower() in ("time", "t")), None)
     if tcol is None:
-        raise RawFormatError(f"{where}no time column (expected 'Time (s)' or 'time [s]')")
+        named = "the manifest's columns name" if columns else "the file names"
+        raise RawFormatError(f"{where}{named} no time column (expected 'Time (s)' or 'time [s]')")
     warnings = []
     if not units[tcol]:
         # many rigs write a bare "time"; seconds is what they mean, and a wrong
@@ -444,8 +478,11 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
+def read_raw(path: str | Path, fmt: str = "auto", columns: tuple[str, ...] = ()) -> RawTable:
     """Read one raw file; see the module docstring for the formats.
+
+    ``columns`` names the columns (with units, ``"force (N)"``) of a ``csv`` or
+    ``mts_text`` file that has no line of names.
 
     Raises
     ------
@@ -464,9 +501,13 @@ def read_raw(path: str | Path, fmt: str = "auto") -> RawTable:
                 first = fh.readline()
             fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
         if fmt == "logger_csv":
+            if columns:
+                raise RawFormatError(
+                    f"{where}a logger export names its own columns; remove `columns`"
+                )
             table = _read_logger_csv(path, where)
         elif fmt in ("csv", "mts_text", "auto"):
-            table = _read_table(path, fmt, where)
+            table = _read_table(path, fmt, where, tuple(columns))
         else:
             raise RawFormatError(f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text)")
     except (EOFError, gzip.BadGzipFile, zlib.error) as exc:

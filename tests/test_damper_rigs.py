@@ -140,6 +140,23 @@ def test_sweep_and_random_keep_their_moving_window(tmp_path, kind, motion):
     # the Savitzky-Golay velocity follows the motion
     v = np.gradient(motion, 1 / FS)[seg.index[0] : seg.index[1]]
     assert np.sqrt(np.mean((seg.velocity - v) ** 2)) < 0.05 * np.sqrt(np.mean(v**2))
+    assert not [w for w in res.warnings if "of the time" in w]  # balanced motion
+
+
+def test_a_one_way_random_record_warns_that_its_force_offset_is_biased(tmp_path):
+    # one long stroke down, a short one back: an MR force's mean is not its offset
+    t = np.arange(int(4 * FS)) / FS
+    down, back = 0.01 * (np.cos(np.pi * t[:300] / 3) - 1), 0.0025 * (1 - np.cos(np.pi * t[:100]))
+    x = np.concatenate([down, down[-1] + back])
+    motion = np.concatenate([np.zeros(150), x, np.full(150, x[-1])])
+    root = _rig(tmp_path, {"oneway": (motion, 0.0)}, 'excitation = "random"\n')
+    res = run_ingest(root, tmp_path / "c.h5")
+    (w,) = [w for w in res.warnings if "of the time" in w]
+    assert "toward negative displacement" in w and "give force_offset" in w
+    text = root.joinpath("campaign.toml").read_text() + "force_offset = 0\n"
+    root.joinpath("campaign.toml").write_text(text)
+    res = run_ingest(root, tmp_path / "c2.h5")
+    assert not [w for w in res.warnings if "of the time" in w]
 
 
 def test_every_refusal_is_reported_and_skip_bad_ingests_the_rest(tmp_path):
@@ -263,3 +280,111 @@ def test_one_case_may_not_record_a_level_twice(tmp_path):
     m.write_text(m.read_text().replace('case = "fast"', 'case = "slow"', 1))
     with pytest.raises(ManifestError, match=r"both record case 'slow' at 0 V"):
         run_ingest(root, tmp_path / "c.h5")
+
+
+# -- files without a line of column names (MATLAB's save -ascii) ---------------------------
+
+COLUMNS = 'columns = ["time (s)", "displacement (mm)", "velocity (mm/s)", "force (N)"]\n'
+
+
+def _matlab_ascii(path: Path, t, x_m, f_n) -> None:
+    """``save -ascii`` of [t, x_mm, v_mm_s, f_N]: ``%15.7e`` fields, three blanks apart,
+    no header (the UTFSM authors' preprocessed files)."""
+    v = np.gradient(x_m, t)
+    rows = np.column_stack([t, 1e3 * x_m, 1e3 * v, f_n])
+    path.write_text("".join("".join(f"{c:15.7e}" for c in r) + "\n" for r in rows))
+
+
+def _headerless(tmp_path: Path, columns: str = COLUMNS) -> Path:
+    root = tmp_path / "pp"
+    root.mkdir()
+    t = np.arange(int(6 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2.0 * t)
+    _matlab_ascii(root / "5mm2Hz0A.txt", t, x, _force(x, FS, 0.0))
+    (root / "campaign.toml").write_text(
+        '[campaign]\nname = "pp"\n\n[[damper_test]]\nname = "5mm2Hz0A"\nfile = "5mm2Hz0A.txt"\n'
+        'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+        'amplitude_mm = 5\nfrequency_hz = 2\nsegmentation = "file"\ncurrents_a = [0]\n' + columns
+    )
+    return root
+
+
+def test_a_file_without_column_names_reads_with_the_manifests_columns(tmp_path):
+    res = run_ingest(_headerless(tmp_path), tmp_path / "c.h5")
+    (seg,) = res.damper_records[0].segments
+    assert seg.amplitude_m == pytest.approx(0.005, rel=5e-3)
+    assert seg.frequency_hz == pytest.approx(2.0, rel=1e-3)
+    raw = res.damper_records[0].raw
+    assert raw.units == {"displacement": "mm", "velocity": "mm/s", "force": "N"}
+    assert raw.first_data_line == 1
+
+
+@pytest.mark.parametrize(
+    "columns, message",
+    [
+        ("", r"line 1 holds numbers, not column names .*columns = \["),
+        ('columns = ["time (s)", "displacement (mm)", "force (N)"]\n', "4 fields, the manifest"),
+        (
+            'columns = ["time (s)", "force (mm)", "velocity (mm/s)", "force (N)"]\n',
+            "the manifest's columns name 'force' twice",
+        ),
+        (
+            'columns = ["t_s", "displacement (mm)", "velocity (mm/s)", "force (N)"]\n',
+            "the manifest's columns name no time column",
+        ),
+    ],
+)
+def test_headerless_file_errors_say_how_to_name_its_columns(tmp_path, columns, message):
+    with pytest.raises(RawFormatError, match=message):
+        run_ingest(_headerless(tmp_path, columns), tmp_path / "c.h5")
+
+
+def test_columns_on_a_file_that_names_its_own_is_refused(tmp_path):
+    root = _rig(tmp_path, {"a": (0.003 * np.sin(2 * np.pi * np.arange(400) / FS), 0.0)})
+    text = root.joinpath("campaign.toml").read_text().replace('format = "csv"\n', "")
+    root.joinpath("campaign.toml").write_text(
+        text + 'columns = ["time (s)", "displacement (mm)", "force (N)"]\nexcitation = "random"\n'
+    )
+    with pytest.raises(RawFormatError, match="line 1 names the columns .*remove `columns`"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+@pytest.mark.parametrize("bad", [[], "time (s)", ["time (s)", ""], ["time (s)", 3]])
+def test_manifest_columns_must_be_a_list_of_names(tmp_path, bad):
+    root = _headerless(tmp_path, "")
+    text = root.joinpath("campaign.toml").read_text()
+    root.joinpath("campaign.toml").write_text(text + f"columns = {json.dumps(bad)}\n")
+    with pytest.raises(ManifestError, match="columns: "):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    sep=st.sampled_from([" ", "   ", "\t", ",", ";"]),
+    fmt=st.sampled_from(["{:15.7e}", "{:.6f}", "{:g}", "{:.10g}"]),
+    lead=st.booleans(),
+    values=st.lists(
+        st.tuples(st.floats(-1e4, 1e4, allow_nan=False), st.floats(-1e4, 1e4, allow_nan=False)),
+        min_size=2,
+        max_size=30,
+    ),
+)
+def test_headerless_numbers_read_back_whatever_the_separator(
+    tmp_path_factory, sep, fmt, lead, values
+):
+    from vscreen.pipeline.rawio import read_raw
+
+    path = tmp_path_factory.mktemp("h") / "a.txt"
+    pad = "  " if lead else ""
+    rows = [(0.01 * k, a, b) for k, (a, b) in enumerate(values)]
+    path.write_text("".join(pad + sep.join(fmt.format(c) for c in r) + "\n" for r in rows))
+    raw = read_raw(path, "auto", ("time (s)", "displacement (mm)", "force (kN)"))
+    want = np.array([[float(fmt.format(c)) for c in r] for r in rows])
+    np.testing.assert_allclose(raw.time, want[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(raw.columns["displacement"], 1e-3 * want[:, 1], rtol=1e-12)
+    np.testing.assert_allclose(raw.columns["force"], 1e3 * want[:, 2], rtol=1e-12)
