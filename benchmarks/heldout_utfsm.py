@@ -8,8 +8,13 @@ columns, ``case`` ties them),
 identifies every class on ``sample_data/mts_utfsm`` and applies each with
 ``vscreen predict``: the NRMSE per current of a stroke and frequency no fit saw.
 
+It also predicts the shipped ``sample_data/mts_utfsm_heldout`` (excerpts of the
+authors' 9-12 Hz validation logs and of a 25 mm / 0.25 Hz test), which needs
+no download.
+
 Usage: python benchmarks/heldout_utfsm.py [--preprocessed DIR] [--case 10mm1Hz]
-(default DIR: ../shared/data/mts_utfsm/preprocessed beside the repository)
+(default DIR: ../shared/data/mts_utfsm/preprocessed beside the repository; the
+10 mm / 1 Hz part is skipped when its files are not there)
 """
 
 from __future__ import annotations
@@ -62,19 +67,29 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        (tmp / "test").mkdir()
-        write_campaign(args.preprocessed, args.case, tmp / "test")
-        run_ingest(tmp / "test", tmp / "test.h5")
+        tests = {"sample_data/mts_utfsm_heldout": ROOT / "sample_data" / "mts_utfsm_heldout"}
+        if (args.preprocessed / f"{args.case}0A.txt").is_file():
+            (tmp / args.case).mkdir()
+            write_campaign(args.preprocessed, args.case, tmp / args.case)
+            tests[f"{args.case} ({args.preprocessed})"] = tmp / args.case
+        for k, root in enumerate(tests.values()):
+            run_ingest(root, tmp / f"test{k}.h5")
         run_ingest(ROOT / "sample_data" / "mts_utfsm", tmp / "train.h5")
-        print(f"{args.case}, predicted from sample_data/mts_utfsm (NRMSE per current)")
         for kind in MODEL_CLASSES:
-            train, test = tmp / f"train_{kind}.h5", tmp / f"test_{kind}.h5"
+            train = tmp / f"train_{kind}.h5"
             shutil.copy(tmp / "train.h5", train)
-            shutil.copy(tmp / "test.h5", test)
             identify_damper(train, model=kind)
-            res = predict_damper(train, test)
-            cells = "  ".join(f"{r.current_a:g} A {100 * r.nrmse:5.1f} %" for r in res.records)
-            print(f"  {kind:<9} {cells}   worst {100 * res.worst_nrmse:.1f} %", flush=True)
+            print(f"{kind}, fitted to sample_data/mts_utfsm: NRMSE (agreement floor)")
+            for k, label in enumerate(tests):
+                test = tmp / f"test{k}_{kind}.h5"
+                shutil.copy(tmp / f"test{k}.h5", test)
+                res = predict_damper(train, test)
+                cells = "  ".join(
+                    f"{r.name} {r.level:g} {r.level_unit} {100 * r.nrmse:.1f} % "
+                    f"({100 * (r.agreement_floor or float('nan')):.1f})"
+                    for r in res.records
+                )
+                print(f"  {label}: {cells}", flush=True)
 
 
 if __name__ == "__main__":

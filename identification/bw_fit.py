@@ -166,13 +166,15 @@ moved exactly (:func:`vscreen.model.dampers.spencer_advance`) and the bound only
 the search (the UTFSM records' Spencer fits at 0 A and 1 A yield over 44 and 153 um)."""
 
 
-_SPENCER_MAX_SHAPE = 100.0
-"""Spencer's shape beta/gamma upper bound [-]. In Ikhouane & Rodellar's normalised form
-sigma = gamma / A = 1 / (1 + shape): shape < 1 is sigma > 1/2, a z loop that unloads
-steeper than A; shape > 1 (0 < sigma < 1/2) a thinner loop, still dissipative and
-bounded by 1, reversible (z = tanh(A w)) as shape -> inf. Spencer's element sits in
-series with c1, so a thin z loop leaves the hysteresis to the dashpots: rate-dependent.
-The UTFSM fits choose 25-63 there (bounded at 0.99, they sat on the bound)."""
+_SPENCER_MAX_SHAPE = 1.0
+"""Spencer's shape beta/gamma upper bound [-]: Spencer et al.'s own beta = gamma. In
+Ikhouane & Rodellar's normalised form sigma = gamma / A = 1 / (1 + shape), shape <= 1
+keeps sigma >= 1/2: a z loop that yields, so the force at a slow reversal still swings
+by twice the hysteretic force within a few yield displacements (a yield stress, as an
+MR fluid has). A thinner loop (shape > 1, 0 < sigma < 1/2; reversible, z = tanh(A w),
+as shape -> inf) leaves the hysteresis to the series dashpot c1: free, the UTFSM fits
+chose 25-63 and then predicted the authors' 0.29 Hz stroke at 1 A at 23 % NRMSE (10 %
+bounded), its force building over 10 mm of travel instead of 1 mm (docs/identification.md)."""
 
 
 def _bounds(kind: str, name: str) -> tuple[float, float]:

@@ -375,8 +375,9 @@ def _segment(
         # an MR force is about F_y sign(v): its mean over the window is F_y times this
         warnings.append(
             f"{name} moves toward {'positive' if one_way > 0 else 'negative'} displacement "
-            f"{50 * (1 + abs(one_way)):.0f} % of the time: the force offset, the window's mean force, carries that share of "
-            "the damper's force; give force_offset (file units) if the file's is known"
+            f"{50 * (1 + abs(one_way)):.0f} % of the time: the force offset, the window's "
+            "mean force, carries that share of the damper's force; give force_offset (file "
+            "units) if the file's is known"
         )
     if test.frequency_hz is not None and not (
         band[0] - 0.1 * test.frequency_hz <= test.frequency_hz <= band[1] + 0.1 * test.frequency_hz

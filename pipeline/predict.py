@@ -12,7 +12,9 @@ silence. Where MODEL_STORE still holds the records the model was fitted to,
 each test record at an identified level is compared with those of its level
 where every model class gives the same force (:func:`~vscreen.identification.
 agreement.record_agreement`): its agreement floor, the NRMSE that a difference
-there adds alone, with a warning above 5 %. Results and the predicted forces go to
+there adds alone, with a warning above 5 %. A record that reverses much faster or
+slower than the cases the model was fitted to, or moves faster than they did, is
+predicted with a warning that says so. Results and the predicted forces go to
 ``prediction/damper`` of TEST_STORE (rewritten atomically).
 """
 
@@ -26,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vscreen.identification.agreement import record_agreement
+from vscreen.identification.agreement import record_agreement, reversal_accelerations
 from vscreen.identification.bw_fit import DamperFit, DamperRecordData, model_at_level, model_force
 from vscreen.identification.fitrecord import nrmse
 from vscreen.model.dampers import DamperModel
@@ -41,6 +43,7 @@ from vscreen.pipeline.h5store import (
     write_dataset,
 )
 from vscreen.pipeline.identify import (
+    RATE_SPREAD,
     DamperIdentification,
     disagreement_warning,
     read_damper_records,
@@ -71,6 +74,11 @@ class PredictedRecord(JsonRecord):
     """NRMSE that the record's difference from the records the model was fitted to at its
     level adds alone, where every class gives the same force [-]; None when its level
     was not identified or those records are not in the model store."""
+    reversal_acceleration: float | None = None
+    """Median piston acceleration at the record's reversals [m/s^2] (omega^2 times the
+    amplitude for a sine); None without a reversal."""
+    peak_speed: float = math.nan
+    """Largest piston speed of the record [m/s]."""
 
 
 @dataclass(frozen=True)
@@ -138,6 +146,59 @@ def _floor(
     return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a})
 
 
+FASTER = 1.1
+"""A test record faster than this times the fastest record the model was fitted to at
+its level is predicted beyond the velocities it was identified on [-]."""
+
+
+def _rate_warnings(rates: dict[str, list[tuple[float, float]]], unit: str, fitted) -> list[str]:
+    """One warning per test case whose reversals (median acceleration per level, ``rates``)
+    lie beyond :data:`RATE_SPREAD` of the training cases' (``fitted``, per case): the
+    force at a reversal is then predicted at a rate the model was not identified on."""
+    known = [a for a in fitted.values() if a > 0]
+    if not known:
+        return []
+    lo, hi = min(known), max(known)
+    out = []
+    for name, per in rates.items():
+        far = [(lv, a) for lv, a in per if a > RATE_SPREAD * hi or a < lo / RATE_SPREAD]
+        if not far:
+            continue
+        accs = " / ".join(f"{a:.2g}" for _, a in far)
+        levels = " / ".join(f"{lv:g}" for lv, _ in far)
+        out.append(
+            f"{name} reverses at {accs} m/s^2 ({levels} {unit}), the cases the model was "
+            f"fitted to at {lo:.2g}-{hi:.2g} m/s^2: its force at the reversals is predicted "
+            "at a rate it was not identified on"
+        )
+    return out
+
+
+def _speed_warning(
+    rec: DamperRecordData,
+    level: float,
+    unit: str,
+    train: dict[float, list[DamperRecordData]],
+    ident: DamperIdentification,
+) -> str | None:
+    """A warning when the record moves faster than :data:`FASTER` times the records the
+    model was fitted to at its level, else None."""
+    same = [k for k in train if abs(k - level) < LEVEL_MATCH]
+    fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
+    fitted = [r for r in train[same[0]] if fit and r.name in fit.record_nrmse] if same else []
+    if not fitted:
+        return None
+    fastest = max(float(np.max(np.abs(r.v))) for r in fitted)
+    speed = float(np.max(np.abs(rec.v)))
+    if speed <= FASTER * fastest:
+        return None
+    return (
+        f"{rec.name} at {level:g} {unit} moves at up to {1e3 * speed:.0f} mm/s, the records "
+        f"the model was fitted to at up to {1e3 * fastest:.0f} mm/s: predicted beyond the "
+        "velocities it was identified on"
+    )
+
+
 def predict_damper(
     model_store: str | Path, store: str | Path, command: str = ""
 ) -> DamperPrediction:
@@ -170,7 +231,7 @@ def predict_damper(
     levels = [f.current_a for f in ident.fits]
     lo, hi = min(levels), max(levels)
     train = _training_records(model_store)
-    records, warnings, forces = [], [], {}
+    records, warnings, forces, rates = [], [], {}, {}
     for level, recs in groups.items():
         used = min(max(level, lo), hi)
         model, offset = model_for_level(ident, used)
@@ -186,6 +247,12 @@ def predict_damper(
             floor, w = _floor(rec, level, unit, train, ident)
             if w:
                 warnings.append(w)
+            acc = reversal_accelerations(rec.v, rec.dt)
+            rate = float(np.median(acc)) if acc.size else None
+            if rate:
+                rates.setdefault(rec.name, []).append((level, rate))
+            if w := _speed_warning(rec, level, unit, train, ident):
+                warnings.append(w)
             records.append(
                 PredictedRecord(
                     name=rec.name,
@@ -196,8 +263,11 @@ def predict_damper(
                     peak_force_error_n=_peak(pred) - _peak(rec.force),
                     n_samples=int(rec.force.size),
                     agreement_floor=floor,
+                    reversal_acceleration=rate,
+                    peak_speed=float(np.max(np.abs(rec.v))),
                 )
             )
+    warnings += _rate_warnings(rates, unit, ident.reversal_acceleration)
     result = DamperPrediction(
         store=store,
         model={"class": ident.model_class, "store": str(model_store)},

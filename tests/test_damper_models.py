@@ -256,13 +256,13 @@ def _vscreen(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def _one_campaign(tmp_path, name, levels, model_at):
+def _one_campaign(tmp_path, name, levels, model_at, cases=CASES):
     """A current-driven rig writing plain CSV (time, mm, N): one file per case, its levels
     one after the other, segmented by a schedule."""
     root = tmp_path / name
     root.mkdir()
     text = [f'[campaign]\nname = "{name}"\n']
-    for amp, freq in CASES:
+    for amp, freq in cases:
         rows, sched, t0 = [], [], 0.0
         for level in levels:
             x, v = _sine(amp, freq, cycles=6)
@@ -362,6 +362,23 @@ def test_predict_gives_each_record_its_agreement_with_the_training_records(train
             assert max(floors) < 0.03 and not disagree
         else:
             assert min(floors) > 0.05 and len(disagree) == 3 and "% less force" in disagree[0]
+
+
+def test_predict_warns_where_a_record_leaves_the_rates_and_speeds_fitted(trained):
+    tmp, model_store, _ = trained  # fitted to 2 mm / 5 Hz and 5 mm / 3 Hz: 1.8-2.0 m/s^2
+    cases = ((0.010, 0.5), (0.001, 15.0), (0.004, 3.0), (0.008, 3.0))
+    store = tmp / "rates.h5"
+    run_ingest(_one_campaign(tmp, "rates", [0.5], _eq11_at, cases), store)
+    res = predict_damper(model_store, store)
+    by_name = {r.name: r for r in res.records}
+    for amp, freq in cases:
+        r = by_name[f"{amp * 1e3:g}mm_{freq:g}Hz"]
+        assert r.reversal_acceleration == pytest.approx((2 * np.pi * freq) ** 2 * amp, rel=0.05)
+        assert r.peak_speed == pytest.approx(2 * np.pi * freq * amp, rel=0.02)
+    rate = [w for w in res.warnings if "its force at the reversals is predicted at a rate" in w]
+    assert sorted(w.split()[0] for w in rate) == ["10mm_0.5Hz", "1mm_15Hz"]
+    faster = [w for w in res.warnings if "beyond the velocities it was identified on" in w]
+    assert [w.split()[0] for w in faster] == ["8mm_3Hz"]  # 151 mm/s; fitted up to 94
 
 
 def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):

@@ -16,6 +16,7 @@ from vscreen.model.params import ModelParams
 from vscreen.pipeline.h5store import StoreError
 from vscreen.pipeline.identify import identify_damper
 from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.predict import predict_damper
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
 FIT_PARAMETER_FIELDS = {
@@ -136,6 +137,31 @@ def test_real_campaign(tmp_path):
     assert rec["agreement"]["0.0"]["2mm_5Hz"]["floor_nrmse"] == floor[0.0]["2mm_5Hz"]
     with h5py.File(store) as h5:
         assert h5["identification/damper/0A"].attrs["2mm_5Hz_agreement_floor"] > 0.08
+    # records of this damper no fit saw (another day, other rates): predicted, and told
+    held = tmp_path / "heldout.h5"
+    run_ingest(SAMPLE / "mts_utfsm_heldout", held)
+    pred = predict_damper(store, held)
+    got = {(r.name, r.level): r for r in pred.records}
+    assert set(got) == {
+        ("15Hz", 0.0),
+        ("15Hz", 0.5),
+        ("15Hz", 1.0),
+        ("25mm0x25Hz", 0.0),
+        ("25mm0x25Hz", 1.0),
+    }
+    for r in got.values():
+        assert r.agreement_floor is not None and r.nrmse >= r.agreement_floor
+    # 9-12 Hz, 25 May 2022: 11-16 % more force at 0.5-1 A than the three cases at the
+    # same velocity; the 0.29 Hz stroke at 0 A about 50 % more
+    for level in (0.5, 1.0):
+        (w,) = [w for w in pred.warnings if w.startswith(f"{level:g} A: the records disagree")]
+        assert "15Hz 1" in w and "% more force" in w
+    assert got[("25mm0x25Hz", 0.0)].agreement_floor > 0.2
+    assert got[("25mm0x25Hz", 1.0)].agreement_floor < 0.03  # at 1 A the stroke agrees
+    rate = [w for w in pred.warnings if "predicted at a rate it was not identified on" in w]
+    assert sorted(w.split()[0] for w in rate) == ["15Hz", "25mm0x25Hz"]
+    assert 3 < got[("15Hz", 1.0)].reversal_acceleration < 6
+    assert got[("25mm0x25Hz", 0.0)].reversal_acceleration < 0.1
 
 
 def test_empty_store_is_an_error(tmp_path):
