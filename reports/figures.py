@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
+import h5py
 import matplotlib
 
 matplotlib.use("Agg")
@@ -21,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
-from vscreen.pipeline.h5store import h5_name, read_record  # noqa: E402
+from vscreen.pipeline.h5store import h5_key, h5_name, read_record  # noqa: E402
 from vscreen.pipeline.screenrun import RunSummary  # noqa: E402
 from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
 
@@ -214,20 +215,29 @@ def _level(attrs) -> float:
     return float(attrs["level"] if "level" in attrs else attrs["current_a"])
 
 
-def _loops(tests, pick, lo_hi, unit: str):
-    """Force-velocity and force-displacement loops, measured and modelled, per test.
+def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:
+    """Each excitation case's segments by level, over the tests that record it (one file
+    per level tied by ``case``, or one file with its levels), in the store's order."""
+    out: dict[str, dict[float, h5py.Group]] = {}
+    for name, tg in h5["damper_tests"].items():
+        case = str(tg.attrs.get("case", name))
+        for seg in tg["segments"].values():
+            out.setdefault(case, {})[_level(seg.attrs)] = seg
+    return list(out.items())
 
-    ``pick(name, level)`` gives the model force of test ``name`` at ``level`` (None: none).
+
+def _loops(cases, pick, lo_hi, unit: str):
+    """Force-velocity and force-displacement loops, measured and modelled, per case.
+
+    ``pick(case, level)`` gives the model force of ``case`` at ``level`` (None: none).
     """
     fig, axs = plt.subplots(
-        len(tests), 2, figsize=(10, 3 * len(tests)), squeeze=False, layout="constrained"
+        len(cases), 2, figsize=(10, 3 * len(cases)), squeeze=False, layout="constrained"
     )
-    for row, (name, tg) in enumerate(tests):
+    for row, (case, segs) in enumerate(cases):
         for level in lo_hi:
-            seg = next(
-                (s for s in tg["segments"].values() if abs(_level(s.attrs) - level) < 1e-6), None
-            )
-            fm = pick(name, level)
+            seg = next((s for lv, s in segs.items() if abs(lv - level) < 1e-6), None)
+            fm = pick(case, level)
             if seg is None or fm is None:
                 continue
             x, v, f = seg["displacement"][...], seg["velocity"][...], seg["force"][...]
@@ -237,9 +247,10 @@ def _loops(tests, pick, lo_hi, unit: str):
             ):
                 ax.plot(1e3 * u, f, ".", ms=1, alpha=0.4, label=f"measured {level:g} {unit}")
                 ax.plot(1e3 * u, fm, lw=0.8, label=f"model {level:g} {unit}")
-                ax.set(xlabel=lab, ylabel="force [N]", title=h5_name(name))
+                ax.set(xlabel=lab, ylabel="force [N]", title=h5_name(case))
                 ax.grid(alpha=0.3)
-    axs[0, 0].legend(fontsize=7, markerscale=8)
+    if axs[0, 0].get_legend_handles_labels()[0]:
+        axs[0, 0].legend(fontsize=7, markerscale=8)
     return fig
 
 
@@ -254,11 +265,11 @@ def damper_overlays(h5):
     unit = str(ident.attrs.get("level_unit", "A"))
     kind = str(ident.attrs.get("model_class", "eq11"))
 
-    def pick(name, level):
-        key = f"{name}_model_force"
+    def pick(case, level):
+        key = f"{h5_key(case)}_model_force"
         return groups[level][key][...] if key in groups[level] else None
 
-    fig = _loops(list(h5["damper_tests"].items()), pick, sorted({levels[0], levels[-1]}), unit)
+    fig = _loops(_cases(h5), pick, sorted({levels[0], levels[-1]}), unit)
     return Figure(
         "fig14_16",
         "MR damper: measured and fitted force",
@@ -274,15 +285,15 @@ def damper_prediction(h5):
     g = h5.get("prediction/damper")
     if g is None or "damper_tests" not in h5:
         return None
-    tests = list(h5["damper_tests"].items())
-    levels = sorted({_level(s.attrs) for _, tg in tests for s in tg["segments"].values()})
-    unit = str(tests[0][1].attrs.get("level_unit", "A"))
+    cases = _cases(h5)
+    levels = sorted({lv for _, segs in cases for lv in segs})
+    unit = str(next(iter(h5["damper_tests"].values())).attrs.get("level_unit", "A"))
 
-    def pick(name, level):
-        key = f"{name}_{level:g}{unit}_predicted_force"
+    def pick(case, level):
+        key = f"{h5_key(case)}_{level:g}{unit}_predicted_force"
         return g[key][...] if key in g else None
 
-    fig = _loops(tests, pick, sorted({levels[0], levels[-1]}), unit)
+    fig = _loops(cases, pick, sorted({levels[0], levels[-1]}), unit)
     return Figure(
         "damper_prediction",
         "MR damper: records not used for fitting, predicted",

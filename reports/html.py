@@ -200,12 +200,16 @@ def write_report(
 
     The store's validation must be current: made with the model the store now
     identifies (and ``base``, Table 1 by default, for the rest); otherwise a
-    :class:`StoreError` says how to make one.
+    :class:`StoreError` says how to make one. A store without screen runs and without
+    a validation (a damper bench campaign, a ``vscreen predict`` test store) is
+    reported without one: its damper records, fits and predictions.
     """
     store, output = Path(store), Path(output)
     if truth is not None and not isinstance(truth, ModelParams):
         truth = load_truth(truth)
-    if not validation_is_current(store, base):
+    with open_campaign(store) as h5:
+        bench = "validation" not in h5 and not len(h5.get("screen_runs", {}))
+    if not bench and not validation_is_current(store, base):
         with open_campaign(store) as h5:
             why = "has no validation" if "validation" not in h5 else "has a stale validation"
         raise StoreError(
@@ -286,12 +290,12 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             "jft": [r[d] for d in DAMPER_NAMES],
             "j_tl": val.j_tl[min(val.j_tl, key=lambda d, r=r: abs(d - r["dalpha_rad"]))],
         }
-        for r in val.table2
+        for r in (val.table2 if val else ())
     ]
     passive = [
         {"label": {"none": "no dampers"}.get(k, f"dampers at constant {k}"), **v}
-        for k, v in val.passive.items()
-    ] + [{"label": f"active, Δα = {_pi(k)}", **v} for k, v in val.active.items()]
+        for k, v in (val.passive if val else {}).items()
+    ] + [{"label": f"active, Δα = {_pi(k)}", **v} for k, v in (val.active if val else {}).items()]
     damper_fit = [
         {
             "current": f"{fit.current_a:g}",
@@ -352,9 +356,11 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "warnings": warnings,
         "table1": _table1(screen, damper, truth, machine),
         "table2": table2,
-        "table2_json": val.table2,
-        "j_tl": val.j_tl,
-        "mse_ft_max": val.mse_ft_max,
+        "validated": val is not None,
+        "identified": damper is not None or screen is not None,
+        "table2_json": val.table2 if val else [],
+        "j_tl": val.j_tl if val else {},
+        "mse_ft_max": val.mse_ft_max if val else None,
         "dampers": DAMPER_NAMES,
         "passive": passive,
         "damper_fit": damper_fit,

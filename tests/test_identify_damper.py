@@ -162,6 +162,19 @@ def test_real_campaign(tmp_path):
     assert sorted(w.split()[0] for w in rate) == ["15Hz", "25mm0x25Hz"]
     assert 3 < got[("15Hz", 1.0)].reversal_acceleration < 6
     assert got[("25mm0x25Hz", 0.0)].reversal_acceleration < 0.1
+    # its report needs no validation (no screen): the prediction, overlaid per case
+    from vscreen.reports.figures import _cases
+    from vscreen.reports.html import write_report
+
+    rep = write_report(held, tmp_path / "heldout.html")
+    page = rep.html.read_text()
+    assert "Prediction of records not used for fitting" in page and "holds no validation" in page
+    assert "Table 1 equivalent" not in page and rep.figures == ("damper_prediction",)
+    with h5py.File(held) as h5:
+        cases = _cases(h5)
+        assert [c for c, _ in cases] == ["15Hz", "25mm0x25Hz"]  # one row per case
+        keys = set(h5["prediction/damper"])
+        assert all(f"{c}_{lv:g}A_predicted_force" in keys for c, segs in cases for lv in segs)
 
 
 def test_empty_store_is_an_error(tmp_path):
