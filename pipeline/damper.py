@@ -412,7 +412,7 @@ def _segment(
 
 def process_damper_test(test: DamperTest) -> DamperRecord:
     """Read, check, scale and segment one damper record of the manifest."""
-    raw = read_raw(test.file, test.format, test.columns)
+    raw = read_raw(test.file, test.format, test.columns, test.matrix, test.sample_rate_hz)
     warnings = list(raw.warnings)
     fs = 1.0 / float(np.median(np.diff(raw.time)))
     if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:

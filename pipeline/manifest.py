@@ -40,7 +40,7 @@ __all__ = [
     "load_manifest",
 ]
 
-FORMATS = ("auto", "logger_csv", "csv", "mts_text")
+FORMATS = ("auto", "logger_csv", "csv", "mts_text", "mat")
 SEGMENTATIONS = ("events", "current_channel", "schedule", "file")
 EXCITATIONS = ("sine", "sweep", "random")
 CONTROLS = {"current_a": "A", "voltage_v": "V"}
@@ -89,7 +89,10 @@ class DamperTest:
     """Declared range of the displacement channel [file unit]."""
     columns: tuple[str, ...] = ()
     """Names, with units, of the file's columns when it has no line of names (e.g.
-    MATLAB's ``save -ascii``): ``("time (s)", "displacement (mm)", "force (N)")``."""
+    MATLAB's ``save -ascii``), or of a MAT-file's matrix:
+    ``("time (s)", "displacement (mm)", "force (N)")``."""
+    matrix: str | None = None
+    """The MAT-file variable whose columns ``columns`` names, when it holds several."""
     case: str = ""
     """The excitation case the records belong to (``name`` if not given): files of
     one case at other levels are one case to the fit, to ``--holdout`` and to
@@ -321,6 +324,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "schedule_s",
         "case",
         "columns",
+        "matrix",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -359,6 +363,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         file=_campaign_file(t, where, root),
         format=fmt,
         columns=_columns(t, where, fmt),
+        matrix=_matrix(t, where),
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
         excitation=excitation,
@@ -393,6 +398,16 @@ def _columns(t: dict, where: str, fmt: str) -> tuple[str, ...]:
     if any(not c.strip() for c in cols):
         raise ManifestError(f"{where}columns: an empty name; expected {what}")
     return tuple(c.strip() for c in cols)
+
+
+def _matrix(t: dict, where: str) -> str | None:
+    """``matrix``: which matrix of a MAT-file ``columns`` names (when it has several)."""
+    name = _get(t, "matrix", where, str, False)
+    if name is not None and "columns" not in t:
+        raise ManifestError(f"{where}matrix: names the matrix whose `columns` you give; add them")
+    if name is not None and not name.strip():
+        raise ManifestError(f"{where}matrix: must not be empty")
+    return name
 
 
 def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:

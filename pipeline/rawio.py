@@ -17,6 +17,13 @@ Three formats, each also read from ``.gz`` transparently (``docs/formats.md``):
 A ``csv`` or ``mts_text`` file without a line of column names (MATLAB's
 ``save -ascii``, ``dlmwrite``: numbers only, also space-separated) is read
 when the caller names its columns (``columns``, from the manifest).
+``mat``
+    A MATLAB MAT-file (v4-v7 through scipy, v7.3 through h5py): its numeric
+    vectors of one length are the columns, named by their variables (a struct's
+    fields as ``s.field``), time from a vector ``t`` or ``time`` [s] or the
+    manifest's sample rate; or one matrix whose columns the caller names
+    (``columns``, and ``matrix`` when the file holds several). Messages give the
+    1-based sample number as the line.
 
 Units in column names are parsed and converted to SI here, at the edge:
 every :class:`RawTable` column is in SI (or volts), and ``units`` records what
@@ -34,10 +41,11 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pandas as pd
 
-from vscreen.model.errors import VscreenError, quote
+from vscreen.model.errors import VscreenError, quote, quote_list
 
 __all__ = [
     "RawFormatError",
@@ -478,11 +486,167 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def read_raw(path: str | Path, fmt: str = "auto", columns: tuple[str, ...] = ()) -> RawTable:
+MAT_TIME_NAMES = ("t", "time")
+"""Names of a MAT-file's time vector (any case; a struct's field ``s.time`` too)."""
+MAT_MIN_SAMPLES = 10
+"""Samples a MAT-file matrix needs to be taken for a record (a 3x3 parameter matrix is not)."""
+
+
+def _is_time(name: str) -> bool:
+    return name.lower().rsplit(".", 1)[-1] in MAT_TIME_NAMES
+
+
+def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
+    """Every numeric array of a MAT-file by name (struct fields as ``s.field``), in
+    MATLAB's orientation (rows x columns)."""
+    from scipy.io import loadmat
+    from scipy.io.matlab import MatReadError
+
+    def flat(prefix: str, value, out: dict) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                flat(f"{prefix}.{k}" if prefix else k, v, out)
+            return
+        a = np.asarray(value)
+        if a.dtype.kind in "iuf" and a.size:
+            out[prefix] = a.astype(np.float64)
+
+    out: dict[str, np.ndarray] = {}
+    try:
+        data = loadmat(path, squeeze_me=True, simplify_cells=True)
+        for k, v in data.items():
+            if not k.startswith("__"):
+                flat(k, v, out)
+    except NotImplementedError:  # v7.3: an HDF5 file, arrays stored transposed
+        try:
+            with h5py.File(path, "r") as h5:
+
+                def visit(name, obj):
+                    if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "iuf":
+                        a = np.asarray(obj[()], np.float64).T
+                        # a MATLAB vector is 1 x N or N x 1; scipy squeezes v5 ones too
+                        out[name.replace("/", ".")] = a.ravel() if 1 in a.shape else a
+
+                h5.visititems(visit)
+        except OSError as exc:
+            raise RawFormatError(f"{where}not a readable MAT-file v7.3 ({exc})") from None
+    except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, zlib.error) as exc:
+        raise RawFormatError(f"{where}not a readable MAT-file ({exc})") from None
+    return out
+
+
+def _shape(a: np.ndarray) -> str:
+    return "x".join(str(n) for n in a.shape) if a.ndim else "1x1"
+
+
+def _read_mat(
+    path: Path, where: str, columns: tuple[str, ...], matrix: str | None, rate: float | None
+) -> RawTable:
+    """A MAT-file as a table (see the module docstring)."""
+    found = _mat_variables(path, where)
+    if not found:
+        raise RawFormatError(f"{where}no numeric variable in the MAT-file")
+    header = {f"variable {k}": _shape(v) for k, v in found.items()}
+    warnings: list[str] = []
+    if columns:
+        fits = {
+            k: v
+            for k, v in found.items()
+            if v.ndim == 2 and len(columns) in v.shape and max(v.shape) >= MAT_MIN_SAMPLES
+        }
+        if matrix is not None:
+            if matrix not in found:
+                raise RawFormatError(
+                    f"{where}no variable {quote(matrix)} (it has {quote_list(found)})"
+                )
+            fits = {matrix: found[matrix]} if matrix in fits else {}
+            if not fits:
+                raise RawFormatError(
+                    f"{where}matrix {quote(matrix)} is {_shape(found[matrix])}: not a record "
+                    f"of {len(columns)} columns as `columns` names"
+                )
+        if len(fits) != 1:
+            which = ", ".join(f"{k} ({_shape(v)})" for k, v in (fits or found).items())
+            raise RawFormatError(
+                f"{where}`columns` names {len(columns)} columns; "
+                + (
+                    f'several matrices have them: {which}; say which with matrix = "name"'
+                    if fits
+                    else f"no matrix has that many: {which}"
+                )
+            )
+        ((name, m),) = fits.items()
+        m = m if m.shape[1] == len(columns) else m.T
+        names, units = [], {}
+        for rn in columns:
+            n, u = split_unit(rn)
+            if n in names:
+                raise RawFormatError(f"{where}the manifest's columns name {quote(n)} twice")
+            names.append(n)
+            units[n] = u
+        cols = {n: np.array(m[:, k]) for k, n in enumerate(names)}
+        header["matrix"] = name
+    else:
+        vectors = {k: v for k, v in found.items() if v.ndim == 1 and v.size > 1}
+        if not vectors:
+            mats = ", ".join(f"{k} ({_shape(v)})" for k, v in found.items() if v.ndim == 2)
+            raise RawFormatError(
+                f"{where}no vector variables"
+                + (
+                    f", only matrices {mats}: name a matrix's columns in the manifest, e.g. "
+                    'columns = ["time (s)", "displacement (mm)", "force (N)"]'
+                    if mats
+                    else ""
+                )
+            )
+        tname = next((k for k in vectors if _is_time(k)), None)
+        lengths = [v.size for v in vectors.values()]
+        n = vectors[tname].size if tname else max(set(lengths), key=lambda L: (lengths.count(L), L))
+        cols = {k: v for k, v in vectors.items() if v.size == n}
+        units = dict.fromkeys(cols, "")
+        other = sorted(set(vectors) - set(cols))
+        if other:
+            warnings.append(
+                f"{path.name}: variables of another length than the record's {n} samples "
+                f"left out: {', '.join(f'{k} ({vectors[k].size})' for k in other)}"
+            )
+    tcol = next((k for k in cols if _is_time(k)), None)
+    n = len(next(iter(cols.values())))
+    if tcol is not None:
+        if not units.get(tcol):
+            warnings.append(f"{path.name}: time variable {tcol!r} has no unit: read as seconds")
+        _, factor = si_factor(units.get(tcol) or "s", where=f"{where}column {tcol!r}: ")
+        time = factor * cols.pop(tcol)
+        units.pop(tcol, None)
+    elif rate:
+        time = np.arange(n) / rate
+    else:
+        raise RawFormatError(
+            f"{where}no time variable ({' or '.join(MAT_TIME_NAMES)}) and no sample_rate_hz "
+            "in the manifest: give one"
+        )
+    return _finish(path, "mat", cols, units, header, [], time, 1, where, warnings, False)
+
+
+def _is_mat(path: Path) -> bool:
+    """MAT-files of every version begin with a text header 'MATLAB ...'."""
+    with open(path, "rb") as fh:
+        return fh.read(6) == b"MATLAB"
+
+
+def read_raw(
+    path: str | Path,
+    fmt: str = "auto",
+    columns: tuple[str, ...] = (),
+    matrix: str | None = None,
+    sample_rate_hz: float | None = None,
+) -> RawTable:
     """Read one raw file; see the module docstring for the formats.
 
     ``columns`` names the columns (with units, ``"force (N)"``) of a ``csv`` or
-    ``mts_text`` file that has no line of names.
+    ``mts_text`` file that has no line of names, or of a MAT-file's matrix
+    (``matrix``, when it has several); ``sample_rate_hz`` times a MAT-file
+    without a time vector.
 
     Raises
     ------
@@ -496,11 +660,15 @@ def read_raw(path: str | Path, fmt: str = "auto", columns: tuple[str, ...] = ())
     if not path.is_file():
         raise FileNotFoundError(2, "raw file not found", str(path))
     try:
+        if fmt == "auto" and _is_mat(path):
+            fmt = "mat"
         if fmt == "auto":
             with _open_text(path) as fh:
                 first = fh.readline()
             fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
-        if fmt == "logger_csv":
+        if fmt == "mat":
+            table = _read_mat(path, where, tuple(columns), matrix, sample_rate_hz)
+        elif fmt == "logger_csv":
             if columns:
                 raise RawFormatError(
                     f"{where}a logger export names its own columns; remove `columns`"
@@ -509,7 +677,9 @@ def read_raw(path: str | Path, fmt: str = "auto", columns: tuple[str, ...] = ())
         elif fmt in ("csv", "mts_text", "auto"):
             table = _read_table(path, fmt, where, tuple(columns))
         else:
-            raise RawFormatError(f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text)")
+            raise RawFormatError(
+                f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text, mat)"
+            )
     except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
         # EOFError: a .gz cut short; BadGzipFile: CRC or length check failed
         raise RawFormatError(

@@ -388,3 +388,117 @@ def test_headerless_numbers_read_back_whatever_the_separator(
     np.testing.assert_allclose(raw.time, want[:, 0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(raw.columns["displacement"], 1e-3 * want[:, 1], rtol=1e-12)
     np.testing.assert_allclose(raw.columns["force"], 1e3 * want[:, 2], rtol=1e-12)
+
+
+# -- MATLAB MAT-files ---------------------------------------------------------------------
+
+
+def _mat73(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """A MAT-file v7.3 as MATLAB writes one: HDF5 behind a 512-byte MATLAB header,
+    every array stored transposed (column-major)."""
+    with h5py.File(path, "w", userblock_size=512) as h5:
+        for k, a in arrays.items():
+            h5[k] = np.atleast_2d(a).T if a.ndim == 1 else a.T
+    head = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Thu Dec 17 2026 HDF5 schema 1.00 ."
+    head = head.ljust(116, b" ") + b"\0" * 8 + b"\x00\x02" + b"IM"
+    with open(path, "r+b") as fh:
+        fh.write(head.ljust(512, b"\0"))
+
+
+def _mat_rig(tmp_path: Path, kind: str, extra: str = "") -> tuple[Path, np.ndarray]:
+    """One 2 Hz, 5 mm record at 0 A as a MAT-file of ``kind``."""
+    from scipy.io import savemat
+
+    root = tmp_path / "mat"
+    root.mkdir()
+    t = np.arange(int(6 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2.0 * t)
+    f = _force(x, FS, 0.0)
+    path = root / "rec.mat"
+    if kind == "vectors":  # savemat writes 1-D arrays as 1xN rows
+        savemat(path, {"t": t, "x_mm": 1e3 * x, "F": f, "gain": 2.5, "note": "bench 3"})
+    elif kind == "struct":
+        savemat(path, {"test": {"time": t, "disp": 1e3 * x, "force": f}, "other": np.ones(7)})
+    elif kind == "matrix":  # a [time x force] matrix, N x 3, and a parameter matrix
+        savemat(path, {"data": np.column_stack([t, 1e3 * x, f]), "P": np.eye(3)})
+    elif kind == "v73":
+        _mat73(path, {"x_mm": 1e3 * x, "F": f})
+    names = {
+        "vectors": ("x_mm", "F"),
+        "struct": ("test.disp", "test.force"),
+        "matrix": ("displacement", "force"),
+        "v73": ("x_mm", "F"),
+    }[kind]
+    (root / "campaign.toml").write_text(
+        '[campaign]\nname = "mat"\n\n[[damper_test]]\nname = "rec"\nfile = "rec.mat"\n'
+        f'displacement_channel = "{names[0]}"\nforce_channel = "{names[1]}"\n'
+        "displacement_scale = 0.001\namplitude_mm = 5\nfrequency_hz = 2\n"
+        'segmentation = "file"\ncurrents_a = [0]\n' + extra
+    )
+    return root, x
+
+
+@pytest.mark.parametrize(
+    ("kind", "extra"),
+    [
+        ("vectors", ""),
+        ("struct", ""),
+        ("matrix", 'columns = ["time (s)", "displacement", "force (N)"]\n'),
+        ("v73", "sample_rate_hz = 100\n"),
+    ],
+)
+def test_mat_files_of_every_kind_read_as_their_records(tmp_path, kind, extra):
+    root, x = _mat_rig(tmp_path, kind, extra)
+    res = run_ingest(root, tmp_path / "c.h5")
+    rec = res.damper_records[0]
+    assert rec.raw.format == "mat" and rec.fs == pytest.approx(FS)
+    (seg,) = rec.segments
+    assert seg.amplitude_m == pytest.approx(0.005, rel=5e-3)
+    assert seg.frequency_hz == pytest.approx(2.0, rel=1e-3)
+    if kind == "struct":  # a vector of another length is named, not silently dropped
+        assert any("other (7)" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize(
+    ("kind", "extra", "message"),
+    [
+        ("matrix", "", r"no vector variables, only matrices .*data \(600x3\).*columns = \["),
+        ("matrix", 'columns = ["time (s)", "force (N)"]\n', "no matrix has that many"),
+        ("matrix", 'columns = ["t (s)", "displacement", "force (N)"]\nmatrix = "P"\n', "is 3x3"),
+        ("matrix", 'columns = ["t (s)", "d", "f"]\nmatrix = "Q"\n', "no variable 'Q'"),
+        ("v73", "", r"no time variable \(t or time\) and no sample_rate_hz"),
+    ],
+)
+def test_mat_file_errors_say_what_to_write(tmp_path, kind, extra, message):
+    root, _ = _mat_rig(tmp_path, kind, extra)
+    with pytest.raises(RawFormatError, match=message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_a_file_that_is_not_a_mat_file_is_one_line(tmp_path):
+    root, _ = _mat_rig(tmp_path, "vectors")
+    (root / "rec.mat").write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 10)
+    with pytest.raises(RawFormatError, match="not a readable MAT-file"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    kind=st.sampled_from(["vectors", "v73"]),
+    cut=st.floats(0.0, 1.0),
+    flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(1, 255)), max_size=6),
+)
+def test_damaged_mat_files_fail_in_one_line_or_read(tmp_path_factory, kind, cut, flips):
+    from vscreen.model.errors import VscreenError
+
+    tmp = tmp_path_factory.mktemp("m")
+    root, _ = _mat_rig(tmp, kind, "sample_rate_hz = 100\n" if kind == "v73" else "")
+    path = root / "rec.mat"
+    data = bytearray(path.read_bytes())
+    for pos, bits in flips:
+        data[int(pos * (len(data) - 1))] ^= bits
+    path.write_bytes(bytes(data[: max(1, int(cut * len(data)))]) if cut < 0.98 else bytes(data))
+    try:
+        run_ingest(root, tmp / "c.h5")
+    except (VscreenError, OSError) as exc:
+        assert "\n" not in str(exc).strip() and "Traceback" not in str(exc)
