@@ -123,6 +123,19 @@ def _training_records(model_store: Path) -> dict[float, list[DamperRecordData]]:
         return {}
 
 
+def _fitted_at(
+    level: float, train: dict[float, list[DamperRecordData]], ident: DamperIdentification
+) -> tuple[DamperFit | None, list[DamperRecordData]]:
+    """The fit at ``level`` and the model store's records it was fitted to (not its
+    ``--holdout`` ones); (None, []) where the level was not identified or its records
+    are not in the store."""
+    same = [k for k in train if abs(k - level) < LEVEL_MATCH]
+    fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
+    if not same or fit is None:
+        return None, []
+    return fit, [r for r in train[same[0]] if r.name in fit.record_nrmse]
+
+
 def _floor(
     rec: DamperRecordData,
     level: float,
@@ -131,13 +144,11 @@ def _floor(
     ident: DamperIdentification,
 ) -> tuple[float | None, str | None]:
     """The record's agreement floor against the records the model was fitted to at its
-    level (not its ``--holdout`` ones), compared as identify compares them, and a warning
-    when it exceeds the identify stage's threshold."""
-    same = [k for k in train if abs(k - level) < LEVEL_MATCH]
-    fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
-    if not same or fit is None:
+    level, compared as identify compares them, and a warning when it exceeds the identify
+    stage's threshold."""
+    fit, fitted = _fitted_at(level, train, ident)
+    if fit is None:
         return None, None
-    fitted = [r for r in train[same[0]] if r.name in fit.record_nrmse]
     test = dc.replace(rec, name=f"{rec.name} (predicted)")
     tried = ident.candidates.get(fit.current_a) or {fit.model_class: fit}
     a = record_agreement([*fitted, test], saturated_travel(tried.values())).get(test.name)
@@ -183,9 +194,7 @@ def _speed_warning(
 ) -> str | None:
     """A warning when the record moves faster than :data:`FASTER` times the records the
     model was fitted to at its level, else None."""
-    same = [k for k in train if abs(k - level) < LEVEL_MATCH]
-    fit = next((f for f in ident.fits if abs(f.current_a - level) < LEVEL_MATCH), None)
-    fitted = [r for r in train[same[0]] if fit and r.name in fit.record_nrmse] if same else []
+    _, fitted = _fitted_at(level, train, ident)
     if not fitted:
         return None
     fastest = max(float(np.max(np.abs(r.v))) for r in fitted)
