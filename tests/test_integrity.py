@@ -804,3 +804,25 @@ def test_killed_runs_leave_the_store_intact_and_are_cleaned_up(tmp_path, stage):
     assert not list(tmp_path.glob(".c.h5.*tmp")), leftovers
     with open_campaign(store) as h5:
         assert stage == "ingest" or "identification/damper" in h5
+
+
+@pytest.fixture(scope="module")
+def heldout_base(tmp_path_factory):
+    root = tmp_path_factory.mktemp("heldout") / "heldout"
+    shutil.copytree(ROOT / "sample_data" / "mts_utfsm_heldout", root)
+    return _good_store(root)
+
+
+@_fuzz(30)
+@given(
+    target=st.sampled_from(["raw/25mm0x25Hz1A.txt", "raw/15Hz0A.csv", "campaign.toml"]),
+    **_MUTATION,
+)
+def test_fuzzed_headerless_and_plain_csv_fail_cleanly_or_ingest(
+    heldout_base, tmp_path_factory, target, op, pos, junk
+):
+    def mutate(root):
+        f = root / target
+        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+
+    _ingest_mutated(heldout_base, tmp_path_factory.mktemp("case"), mutate)
