@@ -656,6 +656,16 @@ def _mutate(data: bytes, op: str, pos: float, junk: bytes) -> bytes:
     return b"\n".join(out)
 
 
+def _mutating(target: str, op: str, pos: float, junk: bytes):
+    """A ``mutate(root)`` that applies :func:`_mutate` to the campaign's file ``target``."""
+
+    def mutate(root: Path) -> None:
+        f = root / target
+        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
+
+    return mutate
+
+
 def _good_store(root: Path) -> tuple[Path, Path]:
     """A campaign folder and the store of its clean ingest, beside it."""
     store = root.parent / "good.h5"
@@ -712,11 +722,7 @@ def fuzz_base(tmp_path_factory):
 def test_fuzzed_campaigns_fail_cleanly_or_ingest(
     fuzz_base, tmp_path_factory, target, op, pos, junk
 ):
-    def mutate(root):
-        f = root / target
-        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
-
-    _ingest_mutated(fuzz_base, tmp_path_factory.mktemp("case"), mutate)
+    _ingest_mutated(fuzz_base, tmp_path_factory.mktemp("case"), _mutating(target, op, pos, junk))
 
 
 @pytest.fixture(scope="module")
@@ -821,8 +827,4 @@ def heldout_base(tmp_path_factory):
 def test_fuzzed_headerless_and_plain_csv_fail_cleanly_or_ingest(
     heldout_base, tmp_path_factory, target, op, pos, junk
 ):
-    def mutate(root):
-        f = root / target
-        f.write_bytes(_mutate(f.read_bytes(), op, pos, junk))
-
-    _ingest_mutated(heldout_base, tmp_path_factory.mktemp("case"), mutate)
+    _ingest_mutated(heldout_base, tmp_path_factory.mktemp("case"), _mutating(target, op, pos, junk))
