@@ -381,6 +381,30 @@ def test_predict_warns_where_a_record_leaves_the_rates_and_speeds_fitted(trained
     assert [w.split()[0] for w in faster] == ["8mm_3Hz"]  # 151 mm/s; fitted up to 94
 
 
+def test_leave_one_out_over_cases_at_other_rates_tells_a_rate_dependent_damper(tmp_path):
+    """Spencer's truth (its hysteresis partly in the dashpots): auto finds it from three
+    cases that reverse at one acceleration too, but cases at other rates (0.4, 2 and
+    9 m/s^2) show how badly the rate-free classes extrapolate, as the identify warning
+    says."""
+    truth = _models()[2]
+    scores = {}
+    for name, cases in (
+        ("one_rate", CASES),  # 2.0 / 1.8 / 1.6 m/s^2, the UTFSM cases
+        ("rates", ((0.002, 5.0), (0.010, 1.0), (0.001, 15.0))),
+    ):
+        store = tmp_path / f"{name}.h5"
+        run_ingest(_one_campaign(tmp_path, name, [0.5], lambda level: truth, cases), store)
+        res = identify_damper(store, model="auto", workers=1)
+        assert res.model_class == "spencer"
+        rate_warned = any(
+            w.startswith("the damper cases reverse at about one") for w in res.warnings
+        )
+        assert rate_warned == (name == "one_rate")
+        scores[name] = res.scores
+    ratio = {k: v["eq11tanh"] / v["spencer"] for k, v in scores.items()}
+    assert ratio["rates"] > 2 * ratio["one_rate"]
+
+
 def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     _, store, _ = trained
     res = identify_damper(store, model="auto")
