@@ -220,7 +220,7 @@ def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:
     per level tied by ``case``, or one file with its levels), in the store's order."""
     out: dict[str, dict[float, h5py.Group]] = {}
     for name, tg in h5["damper_tests"].items():
-        case = str(tg.attrs.get("case", name))
+        case = str(tg.attrs.get("case", h5_name(name)))  # stores before cases: the test
         for seg in tg["segments"].values():
             out.setdefault(case, {})[_level(seg.attrs)] = seg
     return list(out.items())
@@ -247,7 +247,7 @@ def _loops(cases, pick, lo_hi, unit: str):
             ):
                 ax.plot(1e3 * u, f, ".", ms=1, alpha=0.4, label=f"measured {level:g} {unit}")
                 ax.plot(1e3 * u, fm, lw=0.8, label=f"model {level:g} {unit}")
-                ax.set(xlabel=lab, ylabel="force [N]", title=h5_name(case))
+                ax.set(xlabel=lab, ylabel="force [N]", title=case)
                 ax.grid(alpha=0.3)
     if axs[0, 0].get_legend_handles_labels()[0]:
         axs[0, 0].legend(fontsize=7, markerscale=8)
