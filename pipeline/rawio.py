@@ -1,6 +1,7 @@
 """Readers for raw logger and test-machine files, with the checks a raw file needs.
 
-Three formats, each also read from ``.gz`` transparently (``docs/formats.md``):
+Four formats (``docs/formats.md``); the three text ones are also read from ``.gz``
+transparently:
 
 ``logger_csv``
     A data logger's CSV export: ``Key: value`` header lines (``Header Size``,
@@ -13,10 +14,6 @@ Three formats, each also read from ``.gz`` transparently (``docs/formats.md``):
     A test machine's text export: optional preamble lines, tab-, comma- or
     semicolon-separated columns with unit-annotated names (``Time (s)``,
     ``Displacement (mm)``, ``Force (kN)``).
-
-A ``csv`` or ``mts_text`` file without a line of column names (MATLAB's
-``save -ascii``, ``dlmwrite``: numbers only, also space-separated) is read
-when the caller names its columns (``columns``, from the manifest).
 ``mat``
     A MATLAB MAT-file (v4-v7 through scipy, v7.3 through h5py): its numeric
     vectors of one length are the columns, named by their variables (a struct's
@@ -25,6 +22,10 @@ when the caller names its columns (``columns``, from the manifest).
     (``columns``, and ``matrix`` when the file holds several). Messages give the
     1-based sample number as the line.
 
+A ``csv`` or ``mts_text`` file without a line of column names (MATLAB's
+``save -ascii``, ``dlmwrite``: numbers only, also space-separated) is read
+when the caller names its columns (``columns``, from the manifest).
+
 Units in column names are parsed and converted to SI here, at the edge:
 every :class:`RawTable` column is in SI (or volts), and ``units`` records what
 the file said. Raw files are opened read-only and never modified.
@@ -32,6 +33,7 @@ the file said. Raw files are opened read-only and never modified.
 
 from __future__ import annotations
 
+import dataclasses as dc
 import gzip
 import io
 import math
@@ -279,6 +281,39 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
     )
 
 
+TIME_NAMES = ("t", "time")
+"""Names of a table's time column or a MAT-file's time vector (any case)."""
+
+
+def _names_units(raw: list[str], where: str, line: int | None) -> tuple[list[str], dict]:
+    """Column names without their units, and the units (``'Force (kN)'`` -> ``Force``,
+    ``kN``); a name twice is an error (``line`` of the names, None: the manifest's)."""
+    names, units = [], {}
+    for rn in raw:
+        name, unit = split_unit(rn)
+        if name in names:
+            at = "the manifest's columns name" if line is None else f"line {line}: column"
+            raise RawFormatError(f"{where}{at} {quote(name)} twice")
+        names.append(name)
+        units[name] = unit
+    return names, units
+
+
+def _bare_time(path: Path, tcol: str, units: dict, what: str, warnings: list[str]) -> None:
+    # many rigs write a bare "time"; seconds is what they mean, and a wrong guess
+    # shows against the manifest's sample_rate_hz
+    if not units.get(tcol):
+        warnings.append(f"{path.name}: time {what} {tcol!r} has no unit: read as seconds")
+
+
+def _time_from(table: RawTable, tcol: str) -> RawTable:
+    """``table`` with its column ``tcol`` (converted to seconds) as its time base."""
+    cols = dict(table.columns)
+    time = cols.pop(tcol)
+    units = {k: v for k, v in table.units.items() if k != tcol}
+    return dc.replace(table, columns=cols, units=units, time=time)
+
+
 LOGGER_TIME_FORMATS = ("%m/%d/%Y %I:%M:%S.%f %p", "%m/%d/%Y %I:%M:%S %p", "%Y-%m-%d %H:%M:%S.%f")
 """How loggers write ``Date/Time`` (the UTFSM export: ``05/13/2022 05:00:29.714 PM``)."""
 
@@ -435,14 +470,7 @@ def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ())
     else:
         sep = _sniff_delimiter(head[names_line])
         raw_names = _split(head[names_line], sep)
-    names, units = [], {}
-    for rn in raw_names:
-        name, unit = split_unit(rn)
-        if name in names:
-            at = "the manifest's columns name" if columns else f"line {names_line + 1}: column"
-            raise RawFormatError(f"{where}{at} {quote(name)} twice")
-        names.append(name)
-        units[name] = unit
+    names, units = _names_units(raw_names, where, None if columns else names_line + 1)
     preamble = {
         f"line {i + 1}": head[i].strip() for i in range(max(names_line, 0)) if head[i].strip()
     }
@@ -450,32 +478,18 @@ def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ())
         fmt = "mts_text" if preamble or sep == "\t" else "csv"
     cols, _ = _read_numeric(path, names_line + 1, names, sep, names, where)
     first = names_line + 2
-    tcol = next((n for n in names if n.lower() in ("time", "t")), None)
+    tcol = next((n for n in names if n.lower() in TIME_NAMES), None)
     if tcol is None:
         named = "the manifest's columns name" if columns else "the file names"
         raise RawFormatError(f"{where}{named} no time column (expected 'Time (s)' or 'time [s]')")
-    warnings = []
-    if not units[tcol]:
-        # many rigs write a bare "time"; seconds is what they mean, and a wrong
-        # guess shows against the manifest's sample_rate_hz
-        warnings.append(f"{path.name}: time column {tcol!r} has no unit: read as seconds")
+    warnings: list[str] = []
+    _bare_time(path, tcol, units, "column", warnings)
     truncated = _last_line_truncated(path)
     n = len(next(iter(cols.values())))
     table = _finish(
         path, fmt, cols, units, preamble, [], np.zeros(n), first, where, warnings, truncated
     )
-    t = table.columns.pop(tcol)
-    return RawTable(
-        path=table.path,
-        format=fmt,
-        columns=table.columns,
-        units={k: v for k, v in units.items() if k != tcol},
-        header=preamble,
-        events=[],
-        time=t,
-        first_data_line=first,
-        warnings=table.warnings,
-    )
+    return _time_from(table, tcol)
 
 
 def _is_number(text: str) -> bool:
@@ -486,14 +500,13 @@ def _is_number(text: str) -> bool:
     return True
 
 
-MAT_TIME_NAMES = ("t", "time")
-"""Names of a MAT-file's time vector (any case; a struct's field ``s.time`` too)."""
 MAT_MIN_SAMPLES = 10
 """Samples a MAT-file matrix needs to be taken for a record (a 3x3 parameter matrix is not)."""
 
 
 def _is_time(name: str) -> bool:
-    return name.lower().rsplit(".", 1)[-1] in MAT_TIME_NAMES
+    """A MAT-file time vector: :data:`TIME_NAMES`, a struct's field ``s.time`` too."""
+    return name.lower().rsplit(".", 1)[-1] in TIME_NAMES
 
 
 def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
@@ -577,13 +590,7 @@ def _read_mat(
             )
         ((name, m),) = fits.items()
         m = m if m.shape[1] == len(columns) else m.T
-        names, units = [], {}
-        for rn in columns:
-            n, u = split_unit(rn)
-            if n in names:
-                raise RawFormatError(f"{where}the manifest's columns name {quote(n)} twice")
-            names.append(n)
-            units[n] = u
+        names, units = _names_units(list(columns), where, None)
         cols = {n: np.array(m[:, k]) for k, n in enumerate(names)}
         header["matrix"] = name
     else:
@@ -612,20 +619,18 @@ def _read_mat(
             )
     tcol = next((k for k in cols if _is_time(k)), None)
     n = len(next(iter(cols.values())))
-    if tcol is not None:
-        if not units.get(tcol):
-            warnings.append(f"{path.name}: time variable {tcol!r} has no unit: read as seconds")
-        _, factor = si_factor(units.get(tcol) or "s", where=f"{where}column {tcol!r}: ")
-        time = factor * cols.pop(tcol)
-        units.pop(tcol, None)
-    elif rate:
-        time = np.arange(n) / rate
-    else:
+    if tcol is None and not rate:
         raise RawFormatError(
-            f"{where}no time variable ({' or '.join(MAT_TIME_NAMES)}) and no sample_rate_hz "
+            f"{where}no time variable ({' or '.join(TIME_NAMES)}) and no sample_rate_hz "
             "in the manifest: give one"
         )
-    return _finish(path, "mat", cols, units, header, [], time, 1, where, warnings, False)
+    if tcol is None:
+        return _finish(
+            path, "mat", cols, units, header, [], np.arange(n) / rate, 1, where, warnings, False
+        )
+    _bare_time(path, tcol, units, "variable", warnings)
+    table = _finish(path, "mat", cols, units, header, [], np.zeros(n), 1, where, warnings, False)
+    return _time_from(table, tcol)
 
 
 def _is_mat(path: Path) -> bool:
