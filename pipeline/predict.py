@@ -186,23 +186,23 @@ def _rate_warnings(rates: dict[str, list[tuple[float, float]]], unit: str, fitte
 
 
 def _speed_warning(
-    rec: DamperRecordData,
+    name: str,
+    speed: float,
     level: float,
     unit: str,
     train: dict[float, list[DamperRecordData]],
     ident: DamperIdentification,
 ) -> str | None:
-    """A warning when the record moves faster than :data:`FASTER` times the records the
-    model was fitted to at its level, else None."""
+    """A warning when record ``name`` (peak ``speed`` [m/s]) moves faster than
+    :data:`FASTER` times the records the model was fitted to at its level, else None."""
     _, fitted = _fitted_at(level, train, ident)
     if not fitted:
         return None
     fastest = max(float(np.max(np.abs(r.v))) for r in fitted)
-    speed = float(np.max(np.abs(rec.v)))
     if speed <= FASTER * fastest:
         return None
     return (
-        f"{rec.name} at {level:g} {unit} moves at up to {1e3 * speed:.0f} mm/s, the records "
+        f"{name} at {level:g} {unit} moves at up to {1e3 * speed:.0f} mm/s, the records "
         f"the model was fitted to at up to {1e3 * fastest:.0f} mm/s: predicted beyond the "
         "velocities it was identified on"
     )
@@ -260,7 +260,8 @@ def predict_damper(
             rate = float(np.median(acc)) if acc.size else None
             if rate:
                 rates.setdefault(rec.name, []).append((level, rate))
-            if w := _speed_warning(rec, level, unit, train, ident):
+            speed = float(np.max(np.abs(rec.v)))
+            if w := _speed_warning(rec.name, speed, level, unit, train, ident):
                 warnings.append(w)
             records.append(
                 PredictedRecord(
@@ -273,7 +274,7 @@ def predict_damper(
                     n_samples=int(rec.force.size),
                     agreement_floor=floor,
                     reversal_acceleration=rate,
-                    peak_speed=float(np.max(np.abs(rec.v))),
+                    peak_speed=speed,
                 )
             )
     warnings += _rate_warnings(rates, unit, ident.reversal_acceleration)

@@ -208,10 +208,9 @@ def write_report(
     if truth is not None and not isinstance(truth, ModelParams):
         truth = load_truth(truth)
     with open_campaign(store) as h5:
-        bench = "validation" not in h5 and not len(h5.get("screen_runs", {}))
-    if not bench and not validation_is_current(store, base):
-        with open_campaign(store) as h5:
-            why = "has no validation" if "validation" not in h5 else "has a stale validation"
+        validated, runs = "validation" in h5, len(h5.get("screen_runs", {}))
+    if (validated or runs) and not validation_is_current(store, base):
+        why = "has a stale validation" if validated else "has no validation"
         raise StoreError(
             f"{store}: the store {why} (made before the latest identification, or with "
             f"other parameters); run vscreen validate --store {store}"
