@@ -71,6 +71,7 @@ from vscreen.identification.fitrecord import (
 from vscreen.model.boucwen import from_invariants
 from vscreen.model.dampers import (
     MODEL_CLASSES,
+    BoucWenPlayParams,
     BoucWenTanhParams,
     DamperModel,
     SpencerParams,
@@ -142,6 +143,7 @@ INVARIANT_NAMES = ("hysteretic_force", "yield_displacement", "shape", "viscous")
 CLASS_PARAMETERS = {
     "eq11": INVARIANT_NAMES,
     "eq11tanh": (*INVARIANT_NAMES, "tanh_force", "tanh_velocity"),
+    "eq11play": (*INVARIANT_NAMES, "tanh_force", "tanh_velocity", "play_share", "play_gap"),
     "spencer": ("hysteretic_force", "yield_displacement", "shape", "c0", "c1", "k0", "k1"),
 }
 """The identified parameters of each class (a force offset may be added to any)."""
@@ -155,6 +157,8 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "force_offset": ("N", -500.0, 500.0, False),
     "tanh_force": ("N", 0.0, 2e4, False),
     "tanh_velocity": ("m/s", 1e-4, 1.0, True),
+    "play_share": ("1", 0.0, 0.95, False),
+    "play_gap": ("m", 1e-6, 5e-3, True),
     "c0": ("N s/m", 1.0, 2e5, True),
     "c1": ("N s/m", 10.0, 1e7, True),
     "k0": ("N/m", 0.0, 1e6, False),
@@ -206,8 +210,11 @@ def _build(kind: str, level: float, d: dict[str, float]) -> DamperModel:
             n=2.0,
         )
     bw = from_invariants(level, *(d[k] for k in INVARIANT_NAMES), d.get("n", 2.0))
-    if kind == "eq11tanh":
-        return BoucWenTanhParams(bw=bw, f_v=d["tanh_force"], v_v=d["tanh_velocity"])
+    if kind in ("eq11tanh", "eq11play"):
+        tanh = BoucWenTanhParams(bw=bw, f_v=d["tanh_force"], v_v=d["tanh_velocity"])
+        if kind == "eq11play":
+            return BoucWenPlayParams(base=tanh, share=d["play_share"], gap=d["play_gap"])
+        return tanh
     return bw
 
 
@@ -442,7 +449,7 @@ def fit_damper(
     ----------
     records : the excitation cases measured at this level
     current : the control level [A or V]
-    kind : ``eq11``, ``eq11tanh`` or ``spencer``
+    kind : ``eq11``, ``eq11tanh``, ``eq11play`` or ``spencer``
     offset : fit a constant force offset (real dampers: gas pre-load, load-cell zero)
     free_n : Eq. (11) only: fit the exponent n too
     seed : seed of Eq. (11)'s differential-evolution start
@@ -471,7 +478,15 @@ def fit_damper(
     }
     common["force_offset"] = b.get("force_offset", 0.0)
     starts = []
-    if kind == "eq11tanh":
+    if kind == "eq11play":
+        # from eq11tanh's optimum (the play's limit): the share and the gap on a grid
+        # spanning the plateaus of the UTFSM records (20-35 %, 0.3 mm)
+        tanh = fit_damper(records, current, "eq11tanh", offset=offset, start=base, unit=unit)
+        for share in (0.15, 0.35):
+            for gap in (1e-4, 4e-4):
+                d = {**tanh.values, "play_share": share, "play_gap": gap}
+                starts.append(prob.to_u([d[k] for k in names]))
+    elif kind == "eq11tanh":
         for share in (0.2, 0.5):
             for knee in (0.05, 0.3):
                 d = {
@@ -492,7 +507,7 @@ def fit_damper(
     return _refine(prob, starts, base.nfev, max_nfev=100 * len(names))
 
 
-_LOG_IN_LEVEL = {"yield_displacement", "tanh_velocity", "c1"}
+_LOG_IN_LEVEL = {"yield_displacement", "tanh_velocity", "c1", "play_gap"}
 """Parameters interpolated in level as their logarithm (they span decades)."""
 MONOTONE_IN_LEVEL = {"hysteretic_force", "viscous", "tanh_force", "c0"}
 """Parameters the field can only raise (MR fluid's yield stress and plastic viscosity

@@ -39,6 +39,7 @@ __all__ = [
     "from_invariants",
     "invariants",
     "model_at_current",
+    "turning_point",
 ]
 
 DISSIPATIVE_FREQUENCY_HZ = 18.85
@@ -162,6 +163,33 @@ def bw_advance(p: float, du: float, alpha: float, beta: float, A: float, n: floa
 
 
 @njit
+def turning_point(u0: float, u1: float, v0: float, v1: float, dt: float) -> float:
+    """Displacement at the turning point of a step from (u0, v0) to (u1, v1) over dt
+    seconds, on the cubic Hermite interpolant of (u, v); NaN when v keeps its sign."""
+    if not (v0 * v1 < 0.0 and dt > 0.0):
+        return math.nan
+    a = 6.0 * (u0 - u1) + 3.0 * dt * (v0 + v1)
+    b = -6.0 * (u0 - u1) - dt * (4.0 * v0 + 2.0 * v1)
+    c = dt * v0
+    if abs(a) < 1e-300:
+        tau = -c / b
+    else:
+        disc = math.sqrt(max(b * b - 4.0 * a * c, 0.0))
+        tau = (-b + disc) / (2.0 * a)
+        if not 0.0 < tau < 1.0:
+            tau = (-b - disc) / (2.0 * a)
+    tau = min(max(tau, 0.0), 1.0)
+    t2 = tau * tau
+    t3 = t2 * tau
+    return (
+        (2 * t3 - 3 * t2 + 1) * u0
+        + (t3 - 2 * t2 + tau) * dt * v0
+        + (-2 * t3 + 3 * t2) * u1
+        + (t3 - t2) * dt * v1
+    )
+
+
+@njit
 def bw_path(
     p: float,
     u0: float,
@@ -176,30 +204,12 @@ def bw_path(
 ) -> float:
     """Advance p along the piston path from (u0, v0) to (u1, v1) over dt seconds.
 
-    When the velocity changes sign the path has a turning point; it is located
-    on the cubic Hermite interpolant of (u, v) and the displacement is split
-    there, since p depends on the path of x and not only on its end points.
+    When the velocity changes sign the path has a turning point
+    (:func:`turning_point`); the displacement is split there, since p depends
+    on the path of x and not only on its end points.
     """
-    if v0 * v1 < 0.0 and dt > 0.0:
-        a = 6.0 * (u0 - u1) + 3.0 * dt * (v0 + v1)
-        b = -6.0 * (u0 - u1) - dt * (4.0 * v0 + 2.0 * v1)
-        c = dt * v0
-        if abs(a) < 1e-300:
-            tau = -c / b
-        else:
-            disc = math.sqrt(max(b * b - 4.0 * a * c, 0.0))
-            tau = (-b + disc) / (2.0 * a)
-            if not 0.0 < tau < 1.0:
-                tau = (-b - disc) / (2.0 * a)
-        tau = min(max(tau, 0.0), 1.0)
-        t2 = tau * tau
-        t3 = t2 * tau
-        ut = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + tau) * dt * v0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * dt * v1
-        )
+    ut = turning_point(u0, u1, v0, v1, dt)
+    if not math.isnan(ut):
         p = bw_advance(p, ut - u0, alpha, beta, A, n)
         return bw_advance(p, u1 - ut, alpha, beta, A, n)
     return bw_advance(p, u1 - u0, alpha, beta, A, n)

@@ -1,4 +1,5 @@
-"""The MR-damper model family: Eq. (11), Eq. (11) with a tanh viscous term, Spencer et al. (1997).
+"""The MR-damper model family: Eq. (11), Eq. (11) with a tanh viscous term and with a
+delayed share behind a play, Spencer et al. (1997).
 
 Every model gives the force on the riddle along the damper axis (opposing the
 piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
@@ -10,6 +11,23 @@ piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
   mm/s) rises faster than a linear dashpot allows, then continues at the
   slope ``c``. ``f_v -> 0`` is Eq. (11) exactly; ``v_v -> inf`` with
   ``f_v / v_v`` fixed is Eq. (11) with ``c + f_v / v_v``.
+- ``eq11play`` — ``eq11tanh`` with a share ``s`` of its hysteretic force
+  moved through a play (backlash) operator of width ``g`` (Krasnosel'skii &
+  Pokrovskii 1989, "Systems with Hysteresis", the play operator):
+
+      F = -gamma ((1 - s) p + s q) - c v - f_v tanh(v / v_v)
+
+  ``p`` is Eq. (11)'s state along ``x``; ``q`` follows Eq. (11)'s law along
+  the play's output ``u``, which stays within ``g / 2`` of ``x`` and moves
+  only when dragged (``u = clip(u, x - g/2, x + g/2)``). After a reversal the
+  share ``s`` keeps its old sign for ``g`` of travel, then yields: the force
+  rises, stalls on a plateau, rises again. That is what every UTFSM record at
+  0.25 to 1 A shows after each reversal (a plateau at ~40 % of the peak force
+  over ~0.3 mm; identified gap 0.30 to 0.35 mm at every current, in every
+  leave-one-out fold), and no other class of the family has: its force at the
+  reversals is most of the error of the others on the 2 mm / 5 Hz record,
+  where reversals are the largest part of the cycle. ``s = 0`` or ``g = 0`` is
+  ``eq11tanh`` exactly.
 - ``spencer`` — the modified Bouc-Wen model of Spencer, Dyke, Sain & Carlson
   (1997), "Phenomenological model for magnetorheological dampers", J. Eng.
   Mech. 123(3), Eqs. (9)-(11) there:
@@ -42,14 +60,23 @@ Eq. (11) with ``gamma_bw = alpha`` and ``c_bw = c0``; with ``alpha = 0``,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vscreen.model._jit import njit
-from vscreen.model.boucwen import bw_path, bw_response
-from vscreen.model.params import BoucWenParams, BoucWenTanhParams, DamperModel, SpencerParams
+from vscreen.model.boucwen import bw_advance, bw_path, bw_response, turning_point
+from vscreen.model.params import (
+    BoucWenParams,
+    BoucWenPlayParams,
+    BoucWenTanhParams,
+    DamperModel,
+    SpencerParams,
+)
 
 __all__ = [
     "MODEL_CLASSES",
+    "BoucWenPlayParams",
     "BoucWenTanhParams",
     "DamperModel",
     "SpencerParams",
@@ -59,6 +86,9 @@ __all__ = [
     "spencer_force",
     "dissipated_energy",
     "periodic_response",
+    "play_advance",
+    "play_force",
+    "play_response",
     "spencer_limit_eq11",
     "spencer_response",
 ]
@@ -68,8 +98,9 @@ MODEL_CLASSES = {
     "eq11": "Bouc-Wen, Eq. (11) in the paper",
     "eq11tanh": "Eq. (11) with a saturating viscous term f_v tanh(v/v_v)",
     "spencer": "Spencer, Dyke, Sain & Carlson (1997) modified Bouc-Wen",
+    "eq11play": "Eq. (11) with the tanh term and a share of its hysteresis behind a play",
 }
-"""The classes, simplest first (the order ties are broken in)."""
+"""The classes, fewest parameters first (the order ties are broken in)."""
 
 
 @njit
@@ -209,12 +240,64 @@ def spencer_response(
     return f, (float(state[0]), float(state[1]))
 
 
+@njit
+def play_advance(q, u, u0, u1, v0, v1, dt, half, alpha, beta, A, n):
+    """Move the play's output ``u`` and the delayed state ``q`` as the piston goes from
+    (u0, v0) to (u1, v1) over dt; ``half`` is half the play's width [m].
+
+    Returns (q, u). The output is dragged to the step's turning point
+    (:func:`~vscreen.model.boucwen.turning_point`), if any, then toward its
+    end, ``q`` moved exactly along each piece; with ``half = 0`` these are
+    Eq. (11)'s own steps (:func:`~vscreen.model.boucwen.bw_path`).
+    """
+    ut = turning_point(u0, u1, v0, v1, dt)
+    if not math.isnan(ut):
+        um = min(max(u, ut - half), ut + half)
+        q = bw_advance(q, um - u, alpha, beta, A, n)
+        u = um
+    un = min(max(u, u1 - half), u1 + half)
+    return bw_advance(q, un - u, alpha, beta, A, n), un
+
+
+@njit
+def play_force(p, q, v, share, gamma, c, f_v, v_v):
+    """Force on the riddle of ``eq11play`` at states (p, q), piston velocity v [N]."""
+    return -gamma * ((1.0 - share) * p + share * q) - c * v - f_v * math.tanh(v / v_v)
+
+
+@njit
+def _play(x, v, dt, prm, f_out):
+    alpha, beta, A, n, gamma, c, f_v, v_v, share, half = (
+        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8], prm[9]
+    )  # fmt: skip
+    p, q, u = 0.0, 0.0, x[0]
+    f_out[0] = play_force(p, q, v[0], share, gamma, c, f_v, v_v)
+    for i in range(1, x.size):
+        p = bw_path(p, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, beta, A, n)
+        q, u = play_advance(q, u, x[i - 1], x[i], v[i - 1], v[i], dt, half, alpha, beta, A, n)
+        f_out[i] = play_force(p, q, v[i], share, gamma, c, f_v, v_v)
+
+
+def play_response(m: BoucWenPlayParams, x: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+    """Force on the riddle [N] of ``eq11play`` along a sampled piston motion, from rest
+    (p = q = 0, the play's output at ``x[0]``)."""
+    bw = m.base.bw
+    prm = np.array(
+        [bw.alpha, bw.beta, bw.A, bw.n, bw.gamma, bw.c, m.base.f_v, m.base.v_v, m.share, m.gap / 2]
+    )
+    f = np.empty(len(x))
+    _play(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(v, dtype=float), dt, prm, f)
+    return f
+
+
 def damper_response(model: DamperModel, x: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
     """Force on the riddle [N] of any model of the family, started from rest (p = z = 0)."""
     if isinstance(model, BoucWenParams):
         return bw_response(model, x, v, dt)[0]
     if isinstance(model, BoucWenTanhParams):
         return bw_response(model.bw, x, v, dt)[0] - model.f_v * np.tanh(v / model.v_v)
+    if isinstance(model, BoucWenPlayParams):
+        return play_response(model, x, v, float(dt))
     if isinstance(model, SpencerParams):
         return spencer_response(model, x, v, dt)[0]
     raise TypeError(f"not a damper model: {type(model).__name__}")

@@ -18,6 +18,7 @@ from vscreen.model.errors import VscreenError
 __all__ = [
     "MACHINE_KEYS",
     "BoucWenParams",
+    "BoucWenPlayParams",
     "BoucWenTanhParams",
     "DamperModel",
     "SpencerParams",
@@ -157,6 +158,25 @@ class BoucWenTanhParams:
 
 
 @dataclass(frozen=True)
+class BoucWenPlayParams:
+    """Eq. (11) with the tanh viscous term, a share of its hysteretic force moved through
+    a play (backlash) operator of width ``gap``, at one control level
+    (:mod:`vscreen.model.dampers`)."""
+
+    base: BoucWenTanhParams = field(default_factory=BoucWenTanhParams)
+    """Eq. (11) with the tanh term; its ``bw.gamma`` is the whole hysteretic force."""
+    share: float = _p(0.0, "1", "identified", "nonnegative")
+    """Share of the hysteretic force behind the play, in [0, 1) [-]."""
+    gap: float = _p(0.0, "m", "identified", "nonnegative")
+    """Width of the play: piston travel after a reversal before that share moves [m]."""
+
+    @property
+    def current(self) -> float:
+        """Control level of this model [A or V]."""
+        return self.base.current
+
+
+@dataclass(frozen=True)
 class SpencerParams:
     """Spencer et al. (1997) modified Bouc-Wen model at one control level, z saturating at 1
     (:mod:`vscreen.model.dampers`)."""
@@ -183,7 +203,7 @@ class SpencerParams:
     """Exponent n [-]."""
 
 
-DamperModel = BoucWenParams | BoucWenTanhParams | SpencerParams
+DamperModel = BoucWenParams | BoucWenTanhParams | BoucWenPlayParams | SpencerParams
 """Any model of the damper family at one control level."""
 
 

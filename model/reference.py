@@ -17,7 +17,7 @@ from vscreen.model._jit import njit
 from vscreen.model.boucwen import bw_rate
 from vscreen.model.motor import MOTOR_AUTO, MOTOR_OFF
 from vscreen.model.params import ModelParams
-from vscreen.model.simulator import CONTROL_MODES, Scenario, _damper_forces
+from vscreen.model.simulator import CONTROL_MODES, N_DAMPER_STATES, Scenario, _damper_forces
 
 __all__ = ["ode_rhs", "solve_reference"]
 
@@ -33,9 +33,9 @@ def ode_rhs(P, y, on, mode, dalpha, dy):
     fub = np.empty(4)
     X = y[:8]
     if mode != 0:
-        # the simulator's 16 hysteretic states: Eq. (11)'s p, then Spencer's
-        # internal displacements, which Eq. (11) models do not read
-        ps = np.zeros(16)
+        # the simulator's damper states: Eq. (11)'s p, then the others' (Spencer's
+        # internal displacements, the play's), which Eq. (11) models do not read
+        ps = np.zeros(N_DAMPER_STATES)
         ps[:8] = y[8:16]
         _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub)
     S.eom(P, X, fmr, MOTOR_AUTO if on else MOTOR_OFF, False, M, qdd)

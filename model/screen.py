@@ -35,7 +35,13 @@ from vscreen.model.motor import (
     kloss_branch_torque,
     smooth_sign,
 )
-from vscreen.model.params import BoucWenParams, BoucWenTanhParams, ModelParams, SpencerParams
+from vscreen.model.params import (
+    BoucWenParams,
+    BoucWenPlayParams,
+    BoucWenTanhParams,
+    ModelParams,
+    SpencerParams,
+)
 
 __all__ = [
     "DAMPER_NAMES",
@@ -58,12 +64,19 @@ BW_ALPHA, BW_BETA, BW_A, BW_GAMMA, BW_C, BW_N = range(6)  # offsets within a Bou
 N_MRX, N_MRZ, EPS_PHI, EPS_MOTOR = range(41, 45)
 DM_LB = 45  # damper class and its extra parameters, 0 A (lower-bound) model
 DM_UB = 57  # same for the 1 A model
-# offsets within a class block: class (0 Eq. 11, 1 Eq. 11 + tanh, 2 Spencer), the tanh
-# term's f_v and v_v, then Spencer's alpha, c0, k0, c1, k1, gamma, beta, A, n
+# offsets within a class block: class (0 Eq. 11, 1 Eq. 11 + tanh, 2 Spencer, 3 Eq. 11 +
+# tanh + play), the tanh term's f_v and v_v, then Spencer's alpha, c0, k0, c1, k1, gamma,
+# beta, A, n, or the play's share and half-width in the same slots
 DM_KIND, DM_FV, DM_VV = range(3)
 SP_ALPHA, SP_C0, SP_K0, SP_C1, SP_K1, SP_GAMMA, SP_BETA, SP_A, SP_N = range(3, 12)
+PL_SHARE, PL_HALF = range(3, 5)
 NP = 69
-DAMPER_KINDS = {"BoucWenParams": 0, "BoucWenTanhParams": 1, "SpencerParams": 2}
+DAMPER_KINDS = {
+    "BoucWenParams": 0,
+    "BoucWenTanhParams": 1,
+    "SpencerParams": 2,
+    "BoucWenPlayParams": 3,
+}
 
 DAMPER_NAMES = ("front_horizontal", "front_vertical", "rear_horizontal", "rear_vertical")
 """Damper order used in every array: index j, axis j % 2 (0: x, 1: z), front if j < 2."""
@@ -107,6 +120,9 @@ def pack(params: ModelParams) -> np.ndarray:
     for base, dm, model in ((BW_LB, DM_LB, d.lb), (BW_UB, DM_UB, d.ub)):
         P[dm : dm + 12] = 0.0
         P[dm + DM_KIND] = DAMPER_KINDS[type(model).__name__]
+        if isinstance(model, BoucWenPlayParams):
+            P[dm + PL_SHARE], P[dm + PL_HALF] = model.share, model.gap / 2
+            model = model.base
         bw = model.bw if isinstance(model, BoucWenTanhParams) else model
         if isinstance(model, SpencerParams):
             sp = model

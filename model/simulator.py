@@ -27,7 +27,7 @@ from vscreen.model.controller import (
     semi_active_force,
     virtual_exciter_force,
 )
-from vscreen.model.dampers import spencer_force, spencer_stage
+from vscreen.model.dampers import play_advance, play_force, spencer_force, spencer_stage
 from vscreen.model.errors import ResourceError, SimulationError, available_memory
 from vscreen.model.kinematics import point_acceleration, point_position
 from vscreen.model.metrics import half_peak_to_peak, j_tl, semi_major_axis
@@ -51,6 +51,12 @@ __all__ = [
 ]
 
 
+N_DAMPER_STATES = 24
+"""Damper states of a run: the hysteretic states (Eq. 11's p or Spencer's z) of the 0 A
+then the 1 A models in [0:8], Spencer's internal displacements y or the play's outputs u
+[m] likewise in [8:16], the play's delayed hysteretic states q in [16:24]."""
+
+
 @njit
 def _copy(src, dst):
     for k in range(src.size):
@@ -58,9 +64,20 @@ def _copy(src, dst):
 
 
 @njit(inline=True)
-def _model_force(P, base, dm, p, y, u, v):
-    """Force of one damper model (class per P[dm + DM_KIND]) at state (p or z, y) [N]."""
+def _model_force(P, base, dm, p, y, q, u, v):
+    """Force of one damper model (class per P[dm + DM_KIND]) at state (p or z, y, q) [N]."""
     kind = P[dm + S.DM_KIND]
+    if kind == 3.0:
+        return play_force(
+            p,
+            q,
+            v,
+            P[dm + S.PL_SHARE],
+            P[base + S.BW_GAMMA],
+            P[base + S.BW_C],
+            P[dm + S.DM_FV],
+            P[dm + S.DM_VV],
+        )
     if kind == 2.0:
         return spencer_force(
             p,
@@ -81,8 +98,7 @@ def _model_force(P, base, dm, p, y, u, v):
 
 @njit
 def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
-    """Forces of the four dampers for state X and damper states ps (hysteretic 0 A then
-    1 A in ps[:8], Spencer's internal displacements likewise in ps[8:])."""
+    """Forces of the four dampers for state X and damper states ps (:data:`N_DAMPER_STATES`)."""
     fe = exciter_force(P[S.M_E], P[S.R_E], X[6] + X[7])
     fax, faz = virtual_exciter_force(X[3], X[2], fe, dalpha, P[S.N_MRX], P[S.N_MRZ])
     for j in range(4):
@@ -93,8 +109,8 @@ def _damper_forces(P, X, ps, mode, dalpha, fmr, falg, flb, fub):
             fub[j] = math.nan
             continue
         u, v = S.damper_kinematics(P, X, j)
-        flb[j] = _model_force(P, S.BW_LB, S.DM_LB, ps[j], ps[8 + j], u, v)
-        fub[j] = _model_force(P, S.BW_UB, S.DM_UB, ps[4 + j], ps[12 + j], u, v)
+        flb[j] = _model_force(P, S.BW_LB, S.DM_LB, ps[j], ps[8 + j], ps[16 + j], u, v)
+        fub[j] = _model_force(P, S.BW_UB, S.DM_UB, ps[4 + j], ps[12 + j], ps[20 + j], u, v)
         if mode == 1:
             fmr[j] = flb[j]
         elif mode == 2:
@@ -122,6 +138,7 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
             if not final and not (mode == 4 or mode == (1 if k == 0 else 2)):
                 ps[k + j] = p_n[k + j]
                 ps[8 + k + j] = p_n[8 + k + j]
+                ps[16 + k + j] = p_n[16 + k + j]
                 continue
             if P[dm + S.DM_KIND] == 2.0:
                 ps[k + j], ps[8 + k + j] = spencer_stage(
@@ -155,7 +172,24 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
                 P[base + S.BW_A],
                 P[base + S.BW_N],
             )
-            ps[8 + k + j] = p_n[8 + k + j]
+            if P[dm + S.DM_KIND] == 3.0:
+                ps[16 + k + j], ps[8 + k + j] = play_advance(
+                    p_n[16 + k + j],
+                    p_n[8 + k + j],
+                    u_n[j],
+                    u,
+                    v_n[j],
+                    v,
+                    tau,
+                    P[dm + S.PL_HALF],
+                    P[base + S.BW_ALPHA],
+                    P[base + S.BW_BETA],
+                    P[base + S.BW_A],
+                    P[base + S.BW_N],
+                )
+            else:
+                ps[8 + k + j] = p_n[8 + k + j]
+                ps[16 + k + j] = p_n[16 + k + j]
 
 
 @njit(inline=True)
@@ -182,7 +216,7 @@ def _work():
     return (
         np.zeros(8),
         np.zeros((4, 8)),
-        np.zeros(16),
+        np.zeros(N_DAMPER_STATES),
         np.zeros(4),
         np.zeros(4),
         np.zeros(4),
@@ -330,7 +364,8 @@ def _run(
     h = dt_out / n_sub
     fmr, falg, flb, fub = W[5], W[6], W[7], W[8]
     if i_base == 0:
-        # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load
+        # Spencer's internal displacement y starts at the piston's: no k0 (x - y) pre-load;
+        # so does the play's output
         for j in range(4):
             u0, _ = S.damper_kinematics(P, X, j)
             p[8 + j] = u0
@@ -343,7 +378,7 @@ def _run(
         on = i_on <= gi < i_off
         for k in range(8):
             o_x[i, k] = X[k]
-        for k in range(16):
+        for k in range(N_DAMPER_STATES):
             o_p[i, k] = p[k]
         if mode != 0:  # without dampers the force arrays stay NaN
             _damper_forces(P, X, p, mode, dalpha, fmr, falg, flb, fub)
@@ -481,7 +516,7 @@ class RunState:
     X: np.ndarray
     """States (x_s, z_s, phi_s, alpha_e, rates) [m, rad, m/s, rad/s], shape (8,)."""
     p: np.ndarray
-    """Hysteretic states and Spencer's internal displacements, shape (16,)."""
+    """Damper states (:data:`N_DAMPER_STATES`), shape (24,)."""
     rest: np.ndarray | None = None
     """The static equilibrium of the model the state comes from, shape (8,), for
     a caller that carries the state over to other parameters (or None)."""
@@ -503,9 +538,8 @@ class SimulationResult:
     p_bw : hysteretic states (Eq. 11 p or Spencer z), 0 A then 1 A models, shape (n, 8)
     t_on, t_off : motor switch-on and switch-off times [s] (None when not in the run)
     t_stop : exciter standstill time [s] or None
-    damper_states : every hysteretic state, p_bw's then Spencer's internal
-        displacements y [m] (0 A then 1 A models), shape (n, 16): what
-        :meth:`state_at` needs to resume the run
+    damper_states : every damper state (:data:`N_DAMPER_STATES`), shape (n, 24):
+        what :meth:`state_at` needs to resume the run
     """
 
     t: np.ndarray
@@ -562,7 +596,7 @@ class SimulationResult:
         return slice(max(i0, 0), min(max(i1, 0), self.t.size))
 
 
-_DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + 16  # the arrays of _allocate, per sample
+_DOUBLES_PER_SAMPLE = 8 + 4 + 2 + 16 + 8 + N_DAMPER_STATES  # the arrays of _allocate, per sample
 
 
 def _allocate(n):
@@ -580,7 +614,7 @@ def _allocate(n):
         np.empty((n, 2)),
         np.full((n, 4, 4), np.nan),
         np.full((n, 4, 2), np.nan),
-        np.empty((n, 16)),
+        np.empty((n, N_DAMPER_STATES)),
     )
 
 
@@ -595,10 +629,10 @@ def _chunks(
     the next: copy what you keep.
     """
     n_hold = max(int(round(sc.t_hold / dt)), 1)
-    X, p, i_base = X0.copy(), np.zeros(16), 0
+    X, p, i_base = X0.copy(), np.zeros(N_DAMPER_STATES), 0
     if start is not None:
         X, p, i_base = start.X.copy(), start.p.copy(), start.i
-    work = (_work(), np.empty((4, 4)), np.empty(8), np.empty(16), np.empty(8))
+    work = (_work(), np.empty((4, 4)), np.empty(8), np.empty(N_DAMPER_STATES), np.empty(8))
     st = np.array([-1, 0], dtype=np.int64)  # exciter stop index, samples at rest so far
     out = _allocate(min(chunk, max(n - i_base, 1)))
     while i_base < n:

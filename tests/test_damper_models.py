@@ -20,6 +20,7 @@ from vscreen.identification.agreement import (
 from vscreen.identification.bw_fit import DamperRecordData, fit_damper
 from vscreen.model.boucwen import bw_response, from_invariants
 from vscreen.model.dampers import (
+    BoucWenPlayParams,
     BoucWenTanhParams,
     SpencerParams,
     damper_response,
@@ -59,10 +60,14 @@ def _models():
             gamma=3e3,
             beta=2e3,
         ),
+        BoucWenPlayParams(base=BoucWenTanhParams(bw=bw, f_v=150.0, v_v=0.02), share=0.3, gap=3e-4),
     ]
 
 
-@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+CLASS_IDS = ["eq11", "eq11tanh", "spencer", "eq11play"]
+
+
+@pytest.mark.parametrize("model", _models(), ids=CLASS_IDS)
 @pytest.mark.parametrize(("amp", "freq"), CASES)
 def test_every_class_dissipates_over_a_cycle(model, amp, freq):
     x, v = _sine(amp, freq)
@@ -84,7 +89,7 @@ def test_spencer_with_a_thin_z_loop_dissipates_and_stays_bounded():
         assert max(abs(z) for z in zs) <= 1.0
 
 
-@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+@pytest.mark.parametrize("model", _models(), ids=CLASS_IDS)
 def test_periodic_response_starts_on_the_loop_of_a_drifting_record(model):
     # 3 Hz at 1 kHz (no whole number of samples per period), a piston drifting
     # 0.3 mm per cycle, the record cut just after a reversal: what the model
@@ -107,6 +112,35 @@ def test_eq11tanh_with_no_tanh_force_is_eq11_exactly():
     x, v = _sine(0.005, 3.0)
     a = damper_response(BoucWenTanhParams(bw=bw, f_v=0.0, v_v=0.05), x, v, 1 / FS)
     np.testing.assert_array_equal(a, bw_response(bw, x, v, 1 / FS)[0])
+
+
+def test_eq11play_without_a_gap_or_a_share_is_eq11tanh():
+    tanh = _models()[1]
+    x, v = _sine(0.005, 3.0)
+    ref = damper_response(tanh, x, v, 1 / FS)
+    for share, gap in ((0.3, 0.0), (0.0, 3e-4)):
+        f = damper_response(BoucWenPlayParams(base=tanh, share=share, gap=gap), x, v, 1 / FS)
+        np.testing.assert_allclose(f, ref, rtol=1e-12, atol=1e-9)
+
+
+def test_eq11play_holds_its_share_for_the_gap_after_each_reversal():
+    play = _models()[3]
+    bw, s = play.base.bw, play.share
+    x, v = _sine(0.002, 5.0, cycles=3)
+    p = bw_response(bw, x, v, 1 / FS)[1]
+    # F_play - F_tanh = -gamma s (q - p): the delayed state q, recovered from the forces
+    q = p - (damper_response(play, x, v, 1 / FS) - damper_response(play.base, x, v, 1 / FS)) / (
+        bw.gamma * s
+    )
+    turns = np.flatnonzero(np.diff(np.sign(v)) != 0)[1:]
+    assert len(turns) >= 4
+    for k in turns:
+        travel = np.abs(x[k + 1 : k + 1 + int(FS / 10)] - x[k])  # half a cycle on
+        inside = k + 1 + np.flatnonzero(travel < 0.95 * play.gap)
+        past = k + 1 + np.flatnonzero(travel > 1.2 * play.gap)
+        assert inside.size >= 3 and past.size
+        assert np.ptp(q[inside]) < 1e-12  # the share keeps its state through the play
+        assert np.sign(q[past[-1]]) == -np.sign(q[k])  # then yields the other way
 
 
 def test_spencer_limits_are_eq11_and_a_dashpot():
@@ -187,6 +221,17 @@ def test_warm_leave_one_out_scores_as_refits_from_scratch(kind):
     assert all(cold[r] >= full.record_nrmse[r] - 1e-4 for r in cold)
 
 
+def test_eq11play_recovery():
+    truth = _models()[3]
+    fit = fit_damper(_records(truth), 0.5, "eq11play", offset=True)
+    v = fit.values
+    assert fit.model_class == "eq11play"
+    assert v["play_share"] == pytest.approx(0.3, abs=0.03)
+    assert v["play_gap"] == pytest.approx(3e-4, rel=0.1)
+    assert v["hysteretic_force"] == pytest.approx(400.0, rel=0.1)
+    assert max(fit.record_nrmse.values()) < 0.02
+
+
 def test_spencer_fits_its_own_records():
     truth = _models()[2]
     fit = fit_damper(_records(truth), 0.5, "spencer", offset=True)
@@ -195,7 +240,7 @@ def test_spencer_fits_its_own_records():
     assert max(fit.record_nrmse.values()) < 0.03
 
 
-@pytest.mark.parametrize("model", _models(), ids=["eq11", "eq11tanh", "spencer"])
+@pytest.mark.parametrize("model", _models(), ids=CLASS_IDS)
 def test_records_of_one_damper_agree_past_the_reversals(model):
     if isinstance(model, SpencerParams):  # k0, k1 make its force depend on more than v
         model = dataclasses.replace(model, k0=0.0, k1=0.0)
@@ -408,7 +453,7 @@ def test_leave_one_out_over_cases_at_other_rates_tells_a_rate_dependent_damper(t
 def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     _, store, _ = trained
     res = identify_damper(store, model="auto")
-    assert set(res.scores) == {"eq11", "eq11tanh", "spencer"}
+    assert set(res.scores) == set(CLASS_IDS)
     assert res.model_class == "eq11"  # the richer classes tie: the simpler is kept
     assert all(set(c) == set(res.scores) for c in res.candidates.values())
 
@@ -431,7 +476,10 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--model", "kwok"], "--model 'kwok': expected auto or one of eq11, eq11tanh, spencer"),
+        (
+            ["--model", "kwok"],
+            "--model 'kwok': expected auto or one of eq11, eq11tanh, spencer, eq11play",
+        ),
         (["--holdout", "nope"], "--holdout nope: no such damper case"),
     ],
 )
@@ -482,6 +530,25 @@ def test_simulator_runs_every_class(control):
     limit = dc.replace(base, damper=dc.replace(d, lb=_spencer_of(d.lb), ub=_spencer_of(d.ub)))
     f = simulate(limit, sc).damper_force[:, :, 0]
     assert np.max(np.abs(f - ref)) < 0.01 * np.max(np.abs(ref))
+
+    def play(share, gap):
+        lb, ub = (BoucWenPlayParams(base=BoucWenTanhParams(bw=m, f_v=0.0), share=share, gap=gap)
+                  for m in (d.lb, d.ub))  # fmt: skip
+        return simulate(dc.replace(base, damper=dc.replace(d, lb=lb, ub=ub)), sc)
+
+    np.testing.assert_allclose(play(0.3, 0.0).damper_force[:, :, 0], ref, rtol=1e-9, atol=1e-6)
+    # a play of half the piston's 1.8 mm stroke holds 30 % of the force after each reversal;
+    # the simulator's force is the offline model's along the same piston motion
+    r = play(0.3, 1.8e-3)
+    f = r.damper_force[:, :, 0]
+    assert np.all(np.isfinite(f)) and np.max(np.abs(f - ref)) > 0.05 * np.max(np.abs(ref))
+    k = 2 if control == "1A" else 0
+    x, v = r.piston[:, k, 0], r.piston[:, k, 1]
+    model = r.params.damper.ub if control == "1A" else r.params.damper.lb
+    off = damper_response(model, x, v, 1 / r.params.fs)
+    bound = r.damper_force[:, k, 3 if control == "1A" else 2]
+    tail = slice(x.size // 2, None)  # past the offline model's start from rest
+    assert np.max(np.abs(off[tail] - bound[tail])) < 1e-3 * np.max(np.abs(bound))
     # a saturating viscous term adds force where the piston moves slowly, none at rest
     more = dc.replace(
         base,
