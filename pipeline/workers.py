@@ -6,6 +6,11 @@ terminal): measured, two workers of a killed ``vscreen identify`` were still
 there half an hour later. Workers made here exit with their parent: on Linux
 the kernel sends them SIGKILL when it dies (``PR_SET_PDEATHSIG``); elsewhere a
 daemon thread notices the parent is gone within a second.
+
+Each worker's BLAS runs one thread: the pool already fills the cores, and two
+workers' least-squares fits (their Jacobians' QR and SVD) with two OpenBLAS
+threads each on two cores took 2.7x as long as with one (measured: 180 s
+against 67 s for ``vscreen identify --model auto`` on the UTFSM campaign).
 """
 
 from __future__ import annotations
@@ -31,6 +36,13 @@ def _watch(parent: int) -> None:
         time.sleep(1.0)
 
 
+def _init_worker(parent: int) -> None:
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+    _die_with_parent(parent)
+
+
 def _die_with_parent(parent: int) -> None:
     if sys.platform.startswith("linux"):
         try:
@@ -48,6 +60,6 @@ def process_pool(max_workers: int | None = None) -> cf.ProcessPoolExecutor:
     """A process pool whose workers exit when this process does (killed or not)."""
     return cf.ProcessPoolExecutor(
         max_workers=max_workers or os.cpu_count() or 1,
-        initializer=_die_with_parent,
+        initializer=_init_worker,
         initargs=(os.getpid(),),
     )
