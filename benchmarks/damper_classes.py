@@ -1,7 +1,7 @@
 """Simulator speed and accuracy with each damper model class, identified on real records.
 
-The 0 A and 1 A models of every class (Eq. 11, Eq. 11 + tanh, Spencer) are
-fitted to the shipped UTFSM campaign (``sample_data/mts_utfsm``), put in the
+The 0 A and 1 A models of every class (Eq. 11, Eq. 11 + tanh, Spencer, Eq. 11 +
+tanh + play) are fitted to the shipped UTFSM campaign (``sample_data/mts_utfsm``), put in the
 screen as Eq. (13)'s bounds, and the screen is simulated with them: the paper's
 28-s scenario with constant 1 A dampers and the 6-s semi-active one at
 Delta alpha = -3/4 pi. Reported per class: the median wall time of repeated

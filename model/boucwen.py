@@ -208,8 +208,8 @@ def bw_path(
     (:func:`turning_point`); the displacement is split there, since p depends
     on the path of x and not only on its end points.
     """
-    ut = turning_point(u0, u1, v0, v1, dt)
-    if not math.isnan(ut):
+    if v0 * v1 < 0.0 and dt > 0.0:
+        ut = turning_point(u0, u1, v0, v1, dt)
         p = bw_advance(p, ut - u0, alpha, beta, A, n)
         return bw_advance(p, u1 - ut, alpha, beta, A, n)
     return bw_advance(p, u1 - u0, alpha, beta, A, n)

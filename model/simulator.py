@@ -138,7 +138,6 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
             if not final and not (mode == 4 or mode == (1 if k == 0 else 2)):
                 ps[k + j] = p_n[k + j]
                 ps[8 + k + j] = p_n[8 + k + j]
-                ps[16 + k + j] = p_n[16 + k + j]
                 continue
             if P[dm + S.DM_KIND] == 2.0:
                 ps[k + j], ps[8 + k + j] = spencer_stage(
@@ -188,8 +187,8 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
                     P[base + S.BW_N],
                 )
             else:
+                # the play's q, unused by the other classes, is left as it is
                 ps[8 + k + j] = p_n[8 + k + j]
-                ps[16 + k + j] = p_n[16 + k + j]
 
 
 @njit(inline=True)

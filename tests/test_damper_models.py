@@ -465,8 +465,14 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
     proc = _vscreen("run", str(raw), "--out", str(out), "--model", "auto", "--json")
     assert proc.returncode == 0, proc.stderr
     ident = json.loads(proc.stdout)["stages"]["identify_damper"]
-    assert ident["requested"] == "auto" and ident["model_class"] in {"eq11tanh", "spencer"}
+    assert ident["requested"] == "auto" and ident["model_class"] == "eq11play"
     assert ident["scores"][ident["model_class"]] < ident["scores"]["eq11"]
+    # the bar where the cases agree (0.25-1 A): train <= 6 %, each case <= 8 %
+    # predicted from the other two (at 0 A they disagree, warned below)
+    for fit in ident["fits"]:
+        if fit["current_a"] >= 0.25:
+            assert max(fit["record_nrmse"].values()) <= 0.06
+            assert max(fit["holdout_nrmse"].values()) <= 0.08
     assert any(w.startswith("0 A: the records disagree") for w in ident["warnings"])
     page = (out / "report.html").read_text()
     assert "agreement floor" in page and "Damper model classes tried" in page
