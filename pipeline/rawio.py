@@ -541,8 +541,10 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
                         out[name.replace("/", ".")] = a.ravel() if 1 in a.shape else a
 
                 h5.visititems(visit)
-        except OSError as exc:
-            raise RawFormatError(f"{where}not a readable MAT-file v7.3 ({exc})") from None
+        # a damaged HDF5 file fails in h5py's object visits too (RuntimeError, KeyError)
+        except (OSError, RuntimeError, ValueError, TypeError, KeyError, IndexError) as exc:
+            why = " ".join(str(exc).split())
+            raise RawFormatError(f"{where}not a readable MAT-file v7.3 ({why})") from None
     except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, zlib.error) as exc:
         raise RawFormatError(f"{where}not a readable MAT-file ({exc})") from None
     return out
