@@ -404,8 +404,9 @@ ModelOpt = Annotated[
     str,
     typer.Option(
         "--model",
-        help="Damper model class: eq11 (the paper's), eq11tanh, spencer, or auto "
-        "(every class; the best at predicting records it did not see).",
+        help="Damper model class: eq11 (the paper's), eq11tanh, spencer, eq11play, or "
+        "auto (every class; the best at predicting records it did not see; eq11play only "
+        "when the cases reverse at different rates).",
     ),
 ]
 

@@ -81,6 +81,14 @@ RATE_SPREAD = 2.0
 """Ratio of the fastest to the slowest reversal acceleration of the training records
 (90th over 10th percentile) below which identify warns that the force's rate dependence
 at the reversals is not identifiable from them [-]."""
+AUTO_NEEDS_RATES = ("eq11play",)
+"""Classes ``auto`` tries only when the training cases reverse at different rates (the
+rate warning silent). eq11play's play holds a share of the force for a fixed travel
+after each reversal; cases reversing at one acceleration pass a fixed travel in one
+time, so their leave-one-out cannot tell it from a time- or rate-locked effect. On the
+UTFSM campaign (1.5-1.7 m/s^2) it won leave-one-out (mean 7.2 % against eq11tanh's
+8.0 %) and predicted ten records at other rates worse (mean 15.9 % against 15.4 %):
+the records at 0.4 and 4-5 m/s^2 show no such plateau (docs/identification.md)."""
 SATURATED_TRAVEL = 3.0
 """Travel after a reversal, in yield displacements, beyond which the hysteretic state
 counts as saturated (Eq. 11, n = 2: p = tanh of the travel over x_y past its zero) [-]."""
@@ -365,8 +373,10 @@ def identify_damper(
     store : campaign store from ``vscreen ingest``
     free_n : fit Eq. (11)'s exponent n too (and carry it into the level-dependent model)
     offset : fit a constant force offset per level
-    model : ``eq11`` (the paper's), ``eq11tanh``, ``spencer``, or ``auto``: every class,
-        the one with the lowest leave-one-record-out NRMSE chosen (ties to the simpler)
+    model : ``eq11`` (the paper's), ``eq11tanh``, ``spencer``, ``eq11play``, or ``auto``:
+        every class (:data:`AUTO_NEEDS_RATES` only when the cases reverse at different
+        rates), the one with the lowest leave-one-record-out NRMSE chosen (ties to the
+        simpler)
     holdout : damper cases (a test's ``case``, by default its name) left out of every
         fit and predicted (NRMSE)
     workers : processes for the levels (default: the machine's cores, at most the levels)
@@ -401,6 +411,14 @@ def identify_damper(
     rates, w = _reversal_rates(jobs)
     if w:
         warnings.append(w)
+        if model == "auto":
+            kinds = tuple(k for k in kinds if k not in AUTO_NEEDS_RATES)
+            jobs = [(*job[:3], kinds, job[4]) for job in jobs]
+            warnings.append(
+                f"auto left out {', '.join(AUTO_NEEDS_RATES)}: at one reversal rate "
+                "leave-one-out cannot test its play (a fixed travel is then a fixed time); "
+                "fit it by name (--model eq11play) and test it on a case at another rate"
+            )
     if progress:
         progress(0, len(jobs))
     candidates = {}

@@ -77,7 +77,7 @@ def run_campaign(
     what was not identified. A twin's ``truth/truth.toml`` beside the raw files,
     if present, is shown in the report's Table 1 (ingest never reads it).
     ``free_n`` fits the Bouc-Wen exponent too; ``model`` is the damper class
-    (``identify --model``: eq11, eq11tanh, spencer or auto).
+    (``identify --model``: eq11, eq11tanh, spencer, eq11play or auto).
     """
     t0 = time.perf_counter()
     raw_dir, out_dir = Path(raw_dir), Path(out_dir)

@@ -441,6 +441,7 @@ def test_leave_one_out_over_cases_at_other_rates_tells_a_rate_dependent_damper(t
         run_ingest(_one_campaign(tmp_path, name, [0.5], lambda level: truth, cases), store)
         res = identify_damper(store, model="auto", workers=1)
         assert res.model_class == "spencer"
+        assert ("eq11play" in res.scores) == (name == "rates")
         rate_warned = any(
             w.startswith("the damper cases reverse at about one") for w in res.warnings
         )
@@ -453,7 +454,8 @@ def test_leave_one_out_over_cases_at_other_rates_tells_a_rate_dependent_damper(t
 def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
     _, store, _ = trained
     res = identify_damper(store, model="auto")
-    assert set(res.scores) == set(CLASS_IDS)
+    # its cases reverse at one rate (the UTFSM strokes and frequencies): no play tried
+    assert set(res.scores) == set(CLASS_IDS) - {"eq11play"}
     assert res.model_class == "eq11"  # the richer classes tie: the simpler is kept
     assert all(set(c) == set(res.scores) for c in res.candidates.values())
 
@@ -465,18 +467,30 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
     proc = _vscreen("run", str(raw), "--out", str(out), "--model", "auto", "--json")
     assert proc.returncode == 0, proc.stderr
     ident = json.loads(proc.stdout)["stages"]["identify_damper"]
-    assert ident["requested"] == "auto" and ident["model_class"] == "eq11play"
+    assert ident["requested"] == "auto" and ident["model_class"] in {"eq11tanh", "spencer"}
     assert ident["scores"][ident["model_class"]] < ident["scores"]["eq11"]
-    # the issue's bar where the cases agree (0.25-1 A): train <= 6 %, each case <= 8 %
-    # predicted from the other two (at 0 A they disagree, warned below)
-    for fit in ident["fits"]:
-        if fit["current_a"] >= 0.25:
-            assert max(fit["record_nrmse"].values()) <= 0.06
-            assert max(fit["holdout_nrmse"].values()) <= 0.08
+    # three cases reversing at one rate: the play is left out, and said so
+    assert "eq11play" not in ident["scores"]
+    assert any(w.startswith("auto left out eq11play") for w in ident["warnings"])
     assert any(w.startswith("0 A: the records disagree") for w in ident["warnings"])
     page = (out / "report.html").read_text()
     assert "agreement floor" in page and "Damper model classes tried" in page
     assert _vscreen("run", str(raw), "--model", "kwok").stderr.startswith("error: --model 'kwok'")
+
+
+@pytest.mark.slow
+def test_eq11play_on_the_real_campaign_fits_the_plateau_after_the_reversals(tmp_path):
+    """The UTFSM cases at 0.25-1 A: one play width at every level, and the issue's bar
+    (train <= 6 %, each case <= 8 % from the other two), which the other classes miss on
+    the 2 mm / 5 Hz case (8.1-10.8 %)."""
+    store = tmp_path / "c.h5"
+    run_ingest(Path(__file__).resolve().parents[1] / "sample_data" / "mts_utfsm", store)
+    res = identify_damper(store, model="eq11play")
+    for fit in res.fits:
+        if fit.current_a >= 0.25:
+            assert 2.5e-4 < fit.values["play_gap"] < 4e-4
+            assert max(fit.record_nrmse.values()) <= 0.06
+            assert max(fit.holdout_nrmse.values()) <= 0.08
 
 
 @pytest.mark.parametrize(
