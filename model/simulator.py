@@ -159,33 +159,14 @@ def _bw_stage(P, X, p_n, u_n, v_n, tau, ps, mode, final):
                     final,
                 )
                 continue
-            ps[k + j] = bw_path(
-                p_n[k + j],
-                u_n[j],
-                u,
-                v_n[j],
-                v,
-                tau,
-                P[base + S.BW_ALPHA],
-                P[base + S.BW_BETA],
-                P[base + S.BW_A],
-                P[base + S.BW_N],
-            )
+            a, b = P[base + S.BW_ALPHA], P[base + S.BW_BETA]
+            A, n = P[base + S.BW_A], P[base + S.BW_N]
+            ps[k + j] = bw_path(p_n[k + j], u_n[j], u, v_n[j], v, tau, a, b, A, n)
             if P[dm + S.DM_KIND] == 3.0:
                 ps[16 + k + j], ps[8 + k + j] = play_advance(
-                    p_n[16 + k + j],
-                    p_n[8 + k + j],
-                    u_n[j],
-                    u,
-                    v_n[j],
-                    v,
-                    tau,
-                    P[dm + S.PL_HALF],
-                    P[base + S.BW_ALPHA],
-                    P[base + S.BW_BETA],
-                    P[base + S.BW_A],
-                    P[base + S.BW_N],
-                )
+                    p_n[16 + k + j], p_n[8 + k + j], u_n[j], u, v_n[j], v, tau,
+                    P[dm + S.PL_HALF], a, b, A, n,
+                )  # fmt: skip
             else:
                 # the play's q, unused by the other classes, is left as it is
                 ps[8 + k + j] = p_n[8 + k + j]

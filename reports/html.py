@@ -46,12 +46,14 @@ from vscreen.reports.figures import all_figures
 
 __all__ = ["ReportResult", "load_truth", "write_report"]
 
-INVARIANTS = (
-    ("hysteretic_force", "hysteretic_force_n", "N"),
-    ("yield_displacement", "yield_displacement_m", "m"),
-    ("shape", "shape", "1"),
-    ("viscous", "viscous_ns_per_m", "N s/m"),
-)
+INVARIANTS = {
+    "hysteretic_force": "hysteretic_force_n",
+    "yield_displacement": "yield_displacement_m",
+    "shape": "shape",
+    "viscous": "viscous_ns_per_m",
+}
+"""Eq. (11)'s identified invariants and their keys in :func:`~vscreen.model.boucwen.invariants`
+(Table 1's damper rows)."""
 
 
 @dataclass(frozen=True)
@@ -153,14 +155,16 @@ def _table1(
         bound = "lb" if k == 0 else "ub" if k == len(fits) - 1 and len(fits) > 1 else None
         ref = invariants(getattr(paper.damper, bound)) if bound else {}
         tru = invariants(getattr(truth.damper, bound)) if bound and truth else {}
-        for name, inv_key, unit in INVARIANTS:
-            p = fit.parameters.get(name)
-            if p is None:
-                continue
+        # Eq. (11)'s invariants first (Table 1 has them), then the class's own parameters
+        order = [n for n in INVARIANTS if n in fit.parameters]
+        order += [n for n in fit.parameters if n not in INVARIANTS]
+        for name in order:
+            p = fit.parameters[name]
+            inv_key = INVARIANTS.get(name)
             rows.append(
                 {
                     "name": f"damper {fit.current_a:g} {damper.level_unit}: {name}",
-                    "unit": unit,
+                    "unit": p.unit,
                     "value": _fmt(p.value),
                     "stderr": _fmt(p.stderr, 2),
                     "paper": _fmt(ref.get(inv_key)),
