@@ -26,8 +26,11 @@ piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
   over ~0.3 mm; identified gap 0.30 to 0.35 mm at every current, in every
   leave-one-out fold), and no other class of the family has: its force at the
   reversals is most of the error of the others on the 2 mm / 5 Hz record,
-  where reversals are the largest part of the cycle. ``s = 0`` or ``g = 0`` is
-  ``eq11tanh`` exactly.
+  where reversals are the largest part of the cycle. Those records all reverse
+  at one acceleration (1.5-1.7 m/s^2); the same damper's records at 0.39 and
+  4-5 m/s^2 show no plateau, so ``auto`` tries the class only on cases that
+  reverse at different rates (``pipeline.identify.AUTO_NEEDS_RATES``).
+  ``s = 0`` or ``g = 0`` is ``eq11tanh`` exactly.
 - ``spencer`` — the modified Bouc-Wen model of Spencer, Dyke, Sain & Carlson
   (1997), "Phenomenological model for magnetorheological dampers", J. Eng.
   Mech. 123(3), Eqs. (9)-(11) there:
