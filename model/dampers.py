@@ -23,8 +23,8 @@ piston velocity ``v``) for a sampled piston motion ``x(t)``, ``v(t)``:
   share ``s`` keeps its old sign for ``g`` of travel, then yields: the force
   rises, stalls on a plateau, rises again. That is what every UTFSM record at
   0.25 to 1 A shows after each reversal (a plateau at ~40 % of the peak force
-  over ~0.3 mm; identified gap 0.30 to 0.35 mm at every current, in every
-  leave-one-out fold), and no other class of the family has: its force at the
+  over ~0.3 mm; identified gap 0.30 to 0.35 mm at every current), and no
+  other class of the family has: its force at the
   reversals is most of the error of the others on the 2 mm / 5 Hz record,
   where reversals are the largest part of the cycle. Those records all reverse
   at one acceleration (1.5-1.7 m/s^2); the same damper's records at 0.39 and
