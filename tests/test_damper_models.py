@@ -479,6 +479,31 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
 
 
 @pytest.mark.slow
+def test_auto_finds_a_play_from_cases_at_several_rates_and_predicts_other_currents(tmp_path):
+    """A play truth (share 0.3, 0.3 mm) tested at 0.4 / 2 / 9 m/s^2 reversals: auto tries
+    eq11play, chooses it, and its level-dependent form predicts 0.25 and 0.75 A. The
+    yield is 40 um, as in the UTFSM fits, so the plateau stands apart from it (with a
+    yield of 0.2 mm, near the play, eq11tanh follows within auto's 0.5 % tie)."""
+
+    def truth(level):
+        bw = from_invariants(level, f_h=150 + 900 * level, x_y=4e-5, r=0.3, c=900 + 600 * level)
+        base = BoucWenTanhParams(bw=bw, f_v=100.0 + 100.0 * level, v_v=0.02)
+        return BoucWenPlayParams(base=base, share=0.3, gap=3e-4)
+
+    rates = ((0.002, 5.0), (0.010, 1.0), (0.001, 15.0))
+    store = tmp_path / "train.h5"
+    run_ingest(_one_campaign(tmp_path, "train", [0.0, 0.5, 1.0], truth, rates), store)
+    res = identify_damper(store, model="auto")
+    assert res.model_class == "eq11play" and "eq11play" in res.scores
+    for fit in res.fits:
+        assert fit.values["play_gap"] == pytest.approx(3e-4, rel=0.15)
+    test = tmp_path / "test.h5"
+    run_ingest(_one_campaign(tmp_path, "test", [0.25, 0.75], truth, rates), test)
+    pred = predict_damper(store, test)
+    assert pred.worst_nrmse < 0.05
+
+
+@pytest.mark.slow
 def test_eq11play_on_the_real_campaign_fits_the_plateau_after_the_reversals(tmp_path):
     """The UTFSM cases at 0.25-1 A: one play width at every level, and the issue's bar
     (train <= 6 %, each case <= 8 % from the other two), which the other classes miss on
