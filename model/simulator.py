@@ -68,16 +68,8 @@ def _model_force(P, base, dm, p, y, q, u, v):
     """Force of one damper model (class per P[dm + DM_KIND]) at state (p or z, y, q) [N]."""
     kind = P[dm + S.DM_KIND]
     if kind == 3.0:
-        return play_force(
-            p,
-            q,
-            v,
-            P[dm + S.PL_SHARE],
-            P[base + S.BW_GAMMA],
-            P[base + S.BW_C],
-            P[dm + S.DM_FV],
-            P[dm + S.DM_VV],
-        )
+        share, gamma, c = P[dm + S.PL_SHARE], P[base + S.BW_GAMMA], P[base + S.BW_C]
+        return play_force(p, q, v, share, gamma, c, P[dm + S.DM_FV], P[dm + S.DM_VV])
     if kind == 2.0:
         return spencer_force(
             p,
