@@ -582,8 +582,8 @@ def test_simulator_runs_every_class(control):
         return simulate(dc.replace(base, damper=dc.replace(d, lb=lb, ub=ub)), sc)
 
     np.testing.assert_allclose(play(0.3, 0.0).damper_force[:, :, 0], ref, rtol=1e-9, atol=1e-6)
-    # a play of half the piston's 1.8 mm stroke holds 30 % of the force after each reversal;
-    # the simulator's force is the offline model's along the same piston motion
+    # a play of 1.8 mm, about half the piston's stroke, holds 30 % of the force after each
+    # reversal; the simulator's force is the offline model's along the same piston motion
     r = play(0.3, 1.8e-3)
     f = r.damper_force[:, :, 0]
     assert np.all(np.isfinite(f)) and np.max(np.abs(f - ref)) > 0.05 * np.max(np.abs(ref))
