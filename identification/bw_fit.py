@@ -442,6 +442,7 @@ def fit_damper(
     start: DamperFit | None = None,
     unit: str = "A",
     warm: DamperFit | None = None,
+    tanh: DamperFit | None = None,
 ) -> DamperFit:
     """Fit one class of the family jointly to the records of one control level.
 
@@ -459,6 +460,8 @@ def fit_damper(
         all of them) whose optimum starts a local refinement too: for Eq. (11)
         instead of the global search, for the others beside the standard
         starts from ``start`` (the lowest objective kept)
+    tanh : eq11play only: the eq11tanh fit of the same records that its starts come from
+        (fitted from ``start`` when None)
     """
     if kind not in MODEL_CLASSES:
         raise ValueError(f"unknown damper model class {kind!r} ({', '.join(MODEL_CLASSES)})")
@@ -481,7 +484,8 @@ def fit_damper(
     if kind == "eq11play":
         # from eq11tanh's optimum (the play's limit): the share and the gap on a grid
         # spanning the plateaus of the UTFSM records (20-35 %, 0.3 mm)
-        tanh = fit_damper(records, current, "eq11tanh", offset=offset, start=base, unit=unit)
+        if tanh is None:
+            tanh = fit_damper(records, current, "eq11tanh", offset=offset, start=base, unit=unit)
         for share in (0.15, 0.35):
             for gap in (1e-4, 4e-4):
                 d = {**tanh.values, "play_share": share, "play_gap": gap}

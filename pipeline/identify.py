@@ -267,7 +267,9 @@ def _fit_level(args) -> dict[str, DamperFit]:
     out = {}
     for kind in kinds:
         opts = {k: v for k, v in options.items() if kind == "eq11" or k != "free_n"}
-        fit = base if kind == "eq11" else fit_damper(train, level, kind, start=base, **opts)
+        # eq11play starts from eq11tanh's optimum: the one fitted just before, if any
+        tanh = {"tanh": out["eq11tanh"]} if kind == "eq11play" and "eq11tanh" in out else {}
+        fit = base if kind == "eq11" else fit_damper(train, level, kind, start=base, **opts, **tanh)
         loo = {}
         if len(train) >= 2:
             loo = leave_one_out(train, level, kind, warm=fit, base=base, **opts)
