@@ -546,7 +546,8 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
             why = " ".join(str(exc).split())
             raise RawFormatError(f"{where}not a readable MAT-file v7.3 ({why})") from None
     except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, zlib.error) as exc:
-        raise RawFormatError(f"{where}not a readable MAT-file ({exc})") from None
+        why = " ".join(str(exc).split())
+        raise RawFormatError(f"{where}not a readable MAT-file ({why})") from None
     return out
 
 
