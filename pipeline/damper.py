@@ -39,6 +39,7 @@ from vscreen.pipeline.rawio import (
     RawFormatError,
     RawTable,
     check_clipping,
+    column_key,
     read_raw,
     repair_bad_samples,
 )
@@ -141,12 +142,13 @@ class DamperRecord:
 
 
 def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
-    if name not in raw.columns:
+    key = column_key(raw, name)
+    if key is None:
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: channel {name!r} not in "
             f"the file (it has {quote_list(raw.columns)})"
         )
-    return raw.columns[name]
+    return raw.columns[key]
 
 
 def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
@@ -412,9 +414,15 @@ def _segment(
 
 def process_damper_test(test: DamperTest) -> DamperRecord:
     """Read, check, scale and segment one damper record of the manifest."""
-    raw = read_raw(test.file, test.format, test.columns, test.matrix, test.sample_rate_hz)
+    raw = read_raw(
+        test.file, test.format, test.columns, test.matrix, test.sample_rate_hz, test.time_column
+    )
     warnings = list(raw.warnings)
-    fs = 1.0 / float(np.median(np.diff(raw.time)))
+    dt = np.diff(raw.time)
+    # time stamps rounded to a clock tick (3333 and 3334 us at 300 Hz): without gaps
+    # the mean step is the rate, the median one tick off
+    gaps = dt.max() > 1.5 * np.median(dt)
+    fs = 1.0 / float(np.median(dt) if gaps else (raw.time[-1] - raw.time[0]) / dt.size)
     if test.sample_rate_hz is not None and abs(fs - test.sample_rate_hz) > 1e-3 * fs:
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: the file samples at "

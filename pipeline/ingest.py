@@ -100,13 +100,10 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
     for name, col in rec.raw.columns.items():
         unit = "V" if rec.raw.format == "logger_csv" and name.upper().startswith("CH") else ""
-        write_dataset(
-            raw,
-            h5_key(name),
-            col,
-            unit or "SI",
-            f"column {name!r} as read (converted to SI when the file gave a unit)",
-        )
+        what = "converted to SI when the file gave a unit"
+        if name in rec.raw.unknown_units:
+            unit, what = rec.raw.units[name], "in the file's unit, which vscreen does not convert"
+        write_dataset(raw, h5_key(name), col, unit or "SI", f"column {name!r} as read ({what})")
     raw.attrs["events_json"] = json.dumps(rec.raw.events)
     for k, s in enumerate(rec.segments):
         sg = g.create_group(f"segments/{k:02d}")

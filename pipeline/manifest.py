@@ -93,6 +93,10 @@ class DamperTest:
     ``("time (s)", "displacement (mm)", "force (N)")``."""
     matrix: str | None = None
     """The MAT-file variable whose columns ``columns`` names, when it holds several."""
+    time_column: str | None = None
+    """The file's time column (seconds, another time unit, or time stamps) where it is
+    not called ``time``, ``Timestamp``, ``Date/Time``, ...; without one, the file
+    needs ``sample_rate_hz``."""
     case: str = ""
     """The excitation case the records belong to (``name`` if not given): files of
     one case at other levels are one case to the fit, to ``--holdout`` and to
@@ -325,6 +329,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "case",
         "columns",
         "matrix",
+        "time_column",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -364,6 +369,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         format=fmt,
         columns=_columns(t, where, fmt),
         matrix=_matrix(t, where),
+        time_column=_time_column(t, where, fmt),
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
         excitation=excitation,
@@ -398,6 +404,16 @@ def _columns(t: dict, where: str, fmt: str) -> tuple[str, ...]:
     if any(not c.strip() for c in cols):
         raise ManifestError(f"{where}columns: an empty name; expected {what}")
     return tuple(c.strip() for c in cols)
+
+
+def _time_column(t: dict, where: str, fmt: str) -> str | None:
+    """``time_column``: the time column of a table or MAT-file that calls it otherwise."""
+    name = _get(t, "time_column", where, str, False)
+    if name is not None and not name.strip():
+        raise ManifestError(f"{where}time_column: must not be empty")
+    if name is not None and fmt == "logger_csv":
+        raise ManifestError(f"{where}time_column: a logger export is timed by its header")
+    return name
 
 
 def _matrix(t: dict, where: str) -> str | None:

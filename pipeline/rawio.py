@@ -53,6 +53,7 @@ __all__ = [
     "RawFormatError",
     "RawTable",
     "check_clipping",
+    "column_key",
     "read_raw",
     "repair_bad_samples",
     "si_factor",
@@ -126,8 +127,8 @@ class RawTable:
     units : name -> unit as written in the file ('' when none)
     header : header key -> value (logger_csv) or preamble lines
     events : (row index, text) of logger events such as 'DAQ Pause'
-    time : sample times [s] (from a time column or the sample interval)
-    line_of_row : file line number (1-based) of each row, for messages
+    time : sample times [s] (from a time column, time stamps or the sample interval)
+    first_data_line : file line number (1-based) of the first row, for messages
     warnings : what was repaired or is suspicious, for the store
     """
 
@@ -140,6 +141,9 @@ class RawTable:
     time: np.ndarray
     first_data_line: int
     warnings: list[str] = field(default_factory=list)
+    unknown_units: dict[str, str] = field(default_factory=dict)
+    """Columns left in file units since vscreen does not know their unit (a
+    temperature in °C, a pressure): name -> the error that using one raises."""
 
     def line(self, row: int) -> int:
         """1-based line number in the file of data row ``row``."""
@@ -177,14 +181,22 @@ def _sniff_delimiter(line: str) -> str:
 
 
 def _read_numeric(
-    path: Path, skip: int, names: list[str], sep: str, numeric: list[str], where: str
-) -> tuple[dict[str, np.ndarray], list[tuple[int, str]]]:
+    path: Path,
+    skip: int,
+    names: list[str],
+    sep: str,
+    numeric: list[str],
+    where: str,
+    decimal: str = ".",
+    stamps: tuple[str, ...] = (),
+) -> tuple[dict[str, np.ndarray], list[tuple[int, str]], dict[str, np.ndarray]]:
     """Read the data rows with pandas' C parser in chunks; on a bad value, find its line.
 
-    Returns the numeric columns as float64 arrays and the non-empty ``Events``
-    cells as (row, text). Chunks keep the peak memory near one copy of the data.
+    Returns the numeric columns as float64 arrays, the non-empty ``Events``
+    cells as (row, text) and the ``stamps`` columns (time stamps) as strings.
+    Chunks keep the peak memory near one copy of the data.
     """
-    parts: dict[str, list[np.ndarray]] = {n: [] for n in numeric}
+    parts: dict[str, list[np.ndarray]] = {n: [] for n in (*numeric, *stamps)}
     events: list[tuple[int, str]] = []
     row0 = 0
     try:
@@ -201,12 +213,15 @@ def _read_numeric(
                 dtype={n: np.float64 if n in numeric else str for n in names},
                 na_values=["nan", "NaN", ""],
                 keep_default_na=False,
+                decimal=decimal,
                 on_bad_lines="error",
                 chunksize=1 << 19,
             )
             for chunk in reader:
                 for n in numeric:
                     parts[n].append(chunk[n].to_numpy(dtype=np.float64))
+                for n in stamps:
+                    parts[n].append(chunk[n].to_numpy(dtype=str))
                 if "Events" in chunk:
                     ev = chunk["Events"]
                     for r in np.flatnonzero(ev.notna().to_numpy()):
@@ -216,16 +231,17 @@ def _read_numeric(
                 row0 += len(chunk)
     except (ValueError, pd.errors.ParserError) as exc:
         raise RawFormatError(
-            f"{where}{_locate_bad_value(path, skip, names, sep, numeric)}"
+            f"{where}{_locate_bad_value(path, skip, names, sep, numeric, decimal)}"
             f" ({exc.__class__.__name__})"
         ) from None
-    cols = {}
-    for n in numeric:
-        cols[n] = np.concatenate(parts.pop(n)) if row0 else np.empty(0)
-    return cols, events
+    cols = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0) for n in numeric}
+    texts = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0, str) for n in stamps}
+    return cols, events, texts
 
 
-def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric: list[str]) -> str:
+def _locate_bad_value(
+    path: Path, skip: int, names: list[str], sep: str, numeric: list[str], decimal: str
+) -> str:
     idx = [names.index(n) for n in numeric]
     splitter = re.compile(sep) if sep == r"\s+" else None
     with _open_text(path) as fh:
@@ -242,7 +258,7 @@ def _locate_bad_value(path: Path, skip: int, names: list[str], sep: str, numeric
                 if text in ("", "nan", "NaN"):
                     continue
                 try:
-                    float(text)
+                    float(text.replace(",", ".") if decimal == "," else text)
                 except ValueError:
                     return f"line {lineno}: {names[i]!r} is not a number: {quote(text, 16)}"
     return "unreadable data rows"
@@ -263,10 +279,17 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
         n -= 1
     if n < 2:
         raise RawFormatError(f"{where}fewer than two data rows")
+    unknown = {}
     for name, col in cols.items():
         unit = units.get(name, "")
         if unit:
-            _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
+            try:
+                _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
+            except RawFormatError as exc:
+                # a rig logs more than force and displacement (a temperature in C,
+                # a pressure): refuse the unit only where a channel uses it
+                unknown[name] = str(exc)
+                continue
             col *= factor
     return RawTable(
         path=path,
@@ -278,25 +301,82 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
         time=np.asarray(time, dtype=np.float64),
         first_data_line=first_line,
         warnings=warnings,
+        unknown_units=unknown,
     )
 
 
 TIME_NAMES = ("t", "time")
-"""Names of a table's time column or a MAT-file's time vector (any case)."""
+"""Names of a MAT-file's time vector (any case)."""
+
+TABLE_TIME_NAMES = TIME_NAMES + (
+    "timestamp",
+    "time stamp",
+    "date/time",
+    "datetime",
+    "date time",
+    "elapsed time",
+    "time_s",
+    "tiempo",
+    "zeit",
+    "temps",
+)
+"""Names a text table's time column goes by (any case; `time_column` names any other)."""
 
 
 def _names_units(raw: list[str], where: str, line: int | None) -> tuple[list[str], dict]:
     """Column names without their units, and the units (``'Force (kN)'`` -> ``Force``,
-    ``kN``); a name twice is an error (``line`` of the names, None: the manifest's)."""
+    ``kN``). A file's name given in several units (a rig's ``Force (V)`` beside its
+    ``Force (N)``) keeps each unit in its name; a name twice otherwise is an error
+    (``line`` of the names, None: the manifest's)."""
+    split = [split_unit(rn) for rn in raw]
+    bases = [b for b, _ in split]
     names, units = [], {}
-    for rn in raw:
-        name, unit = split_unit(rn)
+    for base, unit in split:
+        name = base
+        if bases.count(base) > 1 and unit and line is not None:
+            name = f"{base} ({unit})"  # the manifest's own columns can be named apart
         if name in names:
             at = "the manifest's columns name" if line is None else f"line {line}: column"
             raise RawFormatError(f"{where}{at} {quote(name)} twice")
         names.append(name)
         units[name] = unit
     return names, units
+
+
+def column_key(table: RawTable, name: str) -> str | None:
+    """The key in ``table.columns`` of the channel a manifest calls ``name``.
+
+    ``name`` as the file writes it with or without its unit (``Force`` or ``Force
+    (N)``); None when there is none.
+
+    Raises
+    ------
+    RawFormatError
+        Where ``name`` matches several columns (``Force`` of a file with ``Force (V)``
+        and ``Force (N)``), or its column has a unit vscreen does not know.
+    """
+    key = name if name in table.columns else None
+    base, unit = split_unit(name)
+    if key is None and unit:
+        key = next(
+            (
+                k
+                for k in table.columns
+                if split_unit(k)[0] == base and table.units.get(k, "").lower() == unit.lower()
+            ),
+            None,
+        )
+    if key is None:
+        several = [k for k in table.columns if split_unit(k)[0] == name]
+        if len(several) > 1:
+            raise RawFormatError(
+                f"{table.path}: channel {quote(name)} is in the file in several units "
+                f"({quote_list(several)}): name one of them"
+            )
+        key = several[0] if several else None
+    if key in table.unknown_units:
+        raise RawFormatError(table.unknown_units[key])
+    return key
 
 
 def _bare_time(path: Path, tcol: str, units: dict, what: str, warnings: list[str]) -> None:
@@ -308,6 +388,8 @@ def _bare_time(path: Path, tcol: str, units: dict, what: str, warnings: list[str
 
 def _time_from(table: RawTable, tcol: str) -> RawTable:
     """``table`` with its column ``tcol`` (converted to seconds) as its time base."""
+    if tcol in table.unknown_units:
+        raise RawFormatError(table.unknown_units[tcol])
     cols = dict(table.columns)
     time = cols.pop(tcol)
     units = {k: v for k, v in table.units.items() if k != tcol}
@@ -375,7 +457,7 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"'Sample Number, ...', got {quote(lines[size - 1].strip())}"
         )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
-    cols, events = _read_numeric(path, size, names, ",", numeric, where)
+    cols, events, _ = _read_numeric(path, size, names, ",", numeric, where)
     try:
         interval = float(header["Sampling Interval"])
     except (KeyError, ValueError):
@@ -427,9 +509,87 @@ def _split(line: str, sep: str) -> list[str]:
     return [c.strip().strip('"') for c in parts]
 
 
-def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ()) -> RawTable:
+_DATE_CELL = re.compile(r"^\d{1,4}[-/.]\d{1,2}[-/.]\d{1,4}(T[\d:.,]+(Z|[+-]\d{2}:?\d{2})?)?$")
+_CLOCK_CELL = re.compile(r"^\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?$")
+_STAMP = re.compile(
+    r"^(\d{1,4}[-/.]\d{1,2}[-/.]\d{1,4}([ T]\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)?"
+    r"|\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)(\s*[AaPp][Mm])?(Z|[+-]\d{2}:?\d{2})?$"
+)
+"""A time stamp cell: a date, a date and time of day, or a time of day."""
+
+STAMP_FORMATS = (
+    "%m/%d/%Y %I:%M:%S.%f %p",
+    "%m/%d/%Y %I:%M:%S %p",
+    "%m/%d/%Y %H:%M:%S.%f",
+    "%m/%d/%Y %H:%M:%S",
+    "%d/%m/%Y %H:%M:%S.%f",
+    "%d/%m/%Y %H:%M:%S",
+    "%d.%m.%Y %H:%M:%S.%f",
+    "%d.%m.%Y %H:%M:%S",
+    "%Y/%m/%d %H:%M:%S.%f",
+    "%Y/%m/%d %H:%M:%S",
+    "%H:%M:%S.%f",
+    "%H:%M:%S",
+)
+"""Time stamps other than ISO 8601 (``2025-11-14 19:15:18.706515``, read as such)
+that a time column may hold; the first that reads the first and last stamp wins."""
+
+
+def _data_cell(text: str) -> bool:
+    """A cell of a data line, as the head scan splits it: a number, date or clock time."""
+    return _is_number(text) or bool(
+        _DATE_CELL.match(text) or _CLOCK_CELL.match(text) or text.lower() in ("am", "pm")
+    )
+
+
+def _stamp_seconds(stamps: np.ndarray, name: str, where: str, first: int) -> tuple[np.ndarray, str]:
+    """Seconds since the first stamp of a column of time stamps, and that stamp in ISO."""
+    values = pd.Series(stamps).str.strip().str.replace(",", ".", regex=False)
+    iso = bool(re.match(r"^\d{4}-\d{2}-\d{2}", values.iloc[0]))
+    fmt = "ISO8601" if iso else None
+    for f in () if iso else STAMP_FORMATS:
+        try:
+            datetime.strptime(values.iloc[0], f)
+            datetime.strptime(values.iloc[-1], f)
+        except ValueError:
+            continue
+        fmt = f
+        break
+    if fmt is None:
+        raise RawFormatError(
+            f"{where}line {first}: time stamp {quote(str(stamps[0]), 32)} of column {quote(name)} "
+            "in a form vscreen does not read (ISO 8601 or e.g. '05/13/2022 05:00:29.714 PM');"
+            " give sample_rate_hz and time_column another column, or convert it to seconds"
+        )
+    ts = pd.to_datetime(values, format=fmt, errors="coerce")
+    bad = ts.isna().to_numpy()
+    if bad.any():
+        r = int(np.argmax(bad))
+        like = f"like the first one ({quote(str(stamps[0]), 32)})" if r else "as a date and time"
+        raise RawFormatError(
+            f"{where}line {first + r}: time stamp {quote(str(stamps[r]), 32)} of column "
+            f"{quote(name)} does not read {like}"
+        )
+    ns = ts.to_numpy(dtype="datetime64[ns]") if ts.dt.tz is None else ts.dt.tz_convert(None)
+    ns = np.asarray(ns, dtype="datetime64[ns]").astype(np.int64)
+    sec = (ns - ns[0]) * 1e-9
+    if fmt.startswith("%H"):  # a time of day alone: past midnight the clock starts again
+        sec += 86400.0 * np.cumsum(np.diff(sec, prepend=sec[0]) < -43200.0)
+        return sec, ""
+    return sec, ts.iloc[0].isoformat(timespec="seconds")
+
+
+def _read_table(
+    path: Path,
+    fmt: str,
+    where: str,
+    columns: tuple[str, ...] = (),
+    time_column: str | None = None,
+    rate: float | None = None,
+) -> RawTable:
     """Plain CSV and MTS-style text: find the names line (or take ``columns`` for a file
-    without one), then numbers."""
+    without one), then numbers; time from a time column, a column of time stamps
+    or ``rate``."""
     with _open_text(path) as fh:
         head = [fh.readline() for _ in range(64)]
     names_line = data_line = None
@@ -437,7 +597,7 @@ def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ())
         if not line.strip():
             continue
         cells = [c.strip().strip('"') for c in re.split(r"[\t;,\s]+", line.strip())]
-        if all(_is_number(c) for c in cells if c):
+        if all(_data_cell(c) for c in cells if c):
             data_line = i
             break
         names_line = i
@@ -476,20 +636,79 @@ def _read_table(path: Path, fmt: str, where: str, columns: tuple[str, ...] = ())
     }
     if fmt == "auto":  # a preamble or tabs: a test machine's export; else plain CSV
         fmt = "mts_text" if preamble or sep == "\t" else "csv"
-    cols, _ = _read_numeric(path, names_line + 1, names, sep, names, where)
+    first_cells = _split(head[data_line], sep) if data_line is not None else []
+    # a European export writes 0,25 where the columns are split by ; or tabs
+    decimal = "," if sep != "," and any(re.match(r"^[-+]?\d*,\d+", c) for c in first_cells) else "."
+    stamps = tuple(
+        n
+        for n, c in zip(names, first_cells, strict=False)
+        if c and not _is_number(c.replace(",", ".")) and _STAMP.match(c)
+    )
+    numeric = [n for n in names if n not in stamps]
+    cols, _, texts = _read_numeric(
+        path, names_line + 1, names, sep, numeric, where, decimal, stamps
+    )
     first = names_line + 2
-    tcol = next((n for n in names if n.lower() in TIME_NAMES), None)
-    if tcol is None:
-        named = "the manifest's columns name" if columns else "the file names"
-        raise RawFormatError(f"{where}{named} no time column (expected 'Time (s)' or 'time [s]')")
+    tcol = _table_time(names, units, stamps, time_column, where)
     warnings: list[str] = []
-    _bare_time(path, tcol, units, "column", warnings)
     truncated = _last_line_truncated(path)
-    n = len(next(iter(cols.values())))
+    n = len(next(iter(cols.values()))) if cols else len(next(iter(texts.values())))
+    if tcol in stamps:
+        # an interrupted write's partial last stamp is dropped by _finish, unread
+        sec, started = _stamp_seconds(texts[tcol][: n - truncated], tcol, where, first)
+        sec = np.append(sec, sec[-1:]) if truncated else sec
+        if started:
+            preamble["Started"] = started
+        return _finish(path, fmt, cols, units, preamble, [], sec, first, where, warnings, truncated)
+    if tcol is None:
+        if not rate:
+            named = "the manifest's columns name" if columns else "the file names"
+            raise RawFormatError(
+                f"{where}{named} no time column (expected 'Time (s)' or 'time [s]'): name "
+                'it in the manifest (time_column = "...") or give sample_rate_hz'
+            )
+        return _finish(
+            path,
+            fmt,
+            cols,
+            units,
+            preamble,
+            [],
+            np.arange(n) / rate,
+            first,
+            where,
+            warnings,
+            truncated,
+        )
+    _bare_time(path, tcol, units, "column", warnings)
     table = _finish(
         path, fmt, cols, units, preamble, [], np.zeros(n), first, where, warnings, truncated
     )
     return _time_from(table, tcol)
+
+
+def _table_time(
+    names: list[str], units: dict, stamps: tuple[str, ...], wanted: str | None, where: str
+) -> str | None:
+    """The time column: ``wanted`` (the manifest's `time_column`), else one named as
+    :data:`TABLE_TIME_NAMES` (numbers before stamps), else the only column of stamps."""
+    if wanted is not None:
+        base, unit = split_unit(wanted)
+        for n in names:
+            b, u = split_unit(n)
+            if n == wanted or (
+                b == base and (not unit or units.get(n, "").lower() == unit.lower())
+            ):
+                return n
+        raise RawFormatError(
+            f"{where}time_column {quote(wanted)} is not a column of the file (it has "
+            f"{quote_list(names)})"
+        )
+    timed = [n for n in names if split_unit(n)[0].lower() in TABLE_TIME_NAMES]
+    timed.sort(key=lambda n: n in stamps)
+    if timed:
+        return timed[0]
+    return stamps[0] if len(stamps) == 1 else None
 
 
 def _is_number(text: str) -> bool:
@@ -556,7 +775,12 @@ def _shape(a: np.ndarray) -> str:
 
 
 def _read_mat(
-    path: Path, where: str, columns: tuple[str, ...], matrix: str | None, rate: float | None
+    path: Path,
+    where: str,
+    columns: tuple[str, ...],
+    matrix: str | None,
+    rate: float | None,
+    time_column: str | None = None,
 ) -> RawTable:
     """A MAT-file as a table (see the module docstring)."""
     found = _mat_variables(path, where)
@@ -609,7 +833,8 @@ def _read_mat(
                     else ""
                 )
             )
-        tname = next((k for k in vectors if _is_time(k)), None)
+        tname = time_column if time_column in vectors else None
+        tname = tname or next((k for k in vectors if _is_time(k)), None)
         lengths = [v.size for v in vectors.values()]
         n = vectors[tname].size if tname else max(set(lengths), key=lambda L: (lengths.count(L), L))
         cols = {k: v for k, v in vectors.items() if v.size == n}
@@ -620,7 +845,12 @@ def _read_mat(
                 f"{path.name}: variables of another length than the record's {n} samples "
                 f"left out: {', '.join(f'{k} ({vectors[k].size})' for k in other)}"
             )
-    tcol = next((k for k in cols if _is_time(k)), None)
+    if time_column is not None and time_column not in cols:
+        raise RawFormatError(
+            f"{where}time_column {quote(time_column)} is not a vector of the record (it has "
+            f"{quote_list(cols)})"
+        )
+    tcol = time_column or next((k for k in cols if _is_time(k)), None)
     n = len(next(iter(cols.values())))
     if tcol is None and not rate:
         raise RawFormatError(
@@ -648,13 +878,16 @@ def read_raw(
     columns: tuple[str, ...] = (),
     matrix: str | None = None,
     sample_rate_hz: float | None = None,
+    time_column: str | None = None,
 ) -> RawTable:
     """Read one raw file; see the module docstring for the formats.
 
     ``columns`` names the columns (with units, ``"force (N)"``) of a ``csv`` or
     ``mts_text`` file that has no line of names, or of a MAT-file's matrix
-    (``matrix``, when it has several); ``sample_rate_hz`` times a MAT-file
-    without a time vector.
+    (``matrix``, when it has several); ``sample_rate_hz`` times a file without a
+    time column or vector; ``time_column`` names the time column or vector where
+    it is not called ``time`` (or, in a text table, another name of
+    :data:`TABLE_TIME_NAMES`).
 
     Raises
     ------
@@ -675,7 +908,7 @@ def read_raw(
                 first = fh.readline()
             fmt = "logger_csv" if first.lower().startswith("header size") else "auto"
         if fmt == "mat":
-            table = _read_mat(path, where, tuple(columns), matrix, sample_rate_hz)
+            table = _read_mat(path, where, tuple(columns), matrix, sample_rate_hz, time_column)
         elif fmt == "logger_csv":
             if columns:
                 raise RawFormatError(
@@ -683,7 +916,7 @@ def read_raw(
                 )
             table = _read_logger_csv(path, where)
         elif fmt in ("csv", "mts_text", "auto"):
-            table = _read_table(path, fmt, where, tuple(columns))
+            table = _read_table(path, fmt, where, tuple(columns), time_column, sample_rate_hz)
         else:
             raise RawFormatError(
                 f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text, mat)"
@@ -810,7 +1043,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _unit_of(raw: RawTable, name: str) -> str:
-    unit = raw.units.get(name, "")
+    unit = raw.units.get(column_key(raw, name) or name, "")
     if not unit and raw.format == "logger_csv" and name.upper().startswith("CH"):
         unit = "V"
     return f" {unit}" if unit else ""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import h5py
@@ -209,6 +210,8 @@ def test_cli_skip_bad(tmp_path):
         ('control = "current_a"', "control = 'current_a'; name them currents_a"),
         ('excitation = "step"', "excitation: expected one of sine, sweep, random"),
         ("displacement_limits = [5, -5]", "low < high"),
+        ('time_column = " "', "time_column: must not be empty"),
+        ('format = "logger_csv"\ntime_column = "t"', "a logger export is timed by its header"),
     ],
 )
 def test_manifest_levels_and_excitation_errors(tmp_path, edit, message):
@@ -219,6 +222,8 @@ def test_manifest_levels_and_excitation_errors(tmp_path, edit, message):
     text = m.read_text()
     if edit.startswith("control"):
         text = text.replace('control = "voltage_v"', edit)
+    elif edit.startswith("format"):
+        text = text.replace('format = "csv"', edit)
     else:
         text += edit + "\n"
     m.write_text(text)
@@ -358,6 +363,175 @@ def test_manifest_columns_must_be_a_list_of_names(tmp_path, bad):
         run_ingest(root, tmp_path / "c.h5")
 
 
+# -- a rig's own CSV export: time stamps, one quantity in two units, other languages ------
+
+
+def _dyno_export(path: Path, fs: float = 300.0) -> tuple[np.ndarray, np.ndarray]:
+    """A damper dyno's Python logger as written (a real one's header): ISO time stamps
+    rounded to the microsecond, each quantity in volts and in its unit, a temperature in
+    C; the piston rests 1 s at mid-stroke before and after 6 cycles of 25 mm at 1.5 Hz."""
+    t = np.arange(int(6 * fs)) / fs
+    x = 0.025 * np.sin(2 * np.pi * 1.5 * t)
+    x = np.concatenate([np.zeros(int(fs)), x, np.zeros(int(fs))]) + 0.0129
+    f = _force(x - 0.0129, fs, 0.0) + 14.5
+    t0 = datetime(2025, 11, 14, 19, 15, 18, 706515)
+    stamps = [
+        (t0 + timedelta(microseconds=round(1e6 * k / fs))).isoformat(" ") for k in range(x.size)
+    ]
+    rows = "".join(
+        f"{s},{a / 198.4:.6f},{a:.4f},{b * 1e3 / 9.64:.6f},{b * 1e3:.4f},0.99,24.7\n"
+        for s, a, b in zip(stamps, f, x, strict=True)
+    )
+    path.write_text(
+        "Timestamp,Force (V),Force (N),Displacement (V),Displacement (mm),"
+        "Temperature (V),Temperature (C)\n" + rows
+    )
+    return x, f
+
+
+def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
+    root = tmp_path / "dyno"
+    root.mkdir()
+    x, _ = _dyno_export(root / "t1_s5_50psi.csv")
+    manifest = (
+        '[campaign]\nname = "dyno"\n\n[[damper_test]]\nname = "t1"\nfile = "t1_s5_50psi.csv"\n'
+        'force_channel = "Force"\ndisplacement_channel = "Displacement (mm)"\n'
+        'amplitude_mm = 25\nfrequency_hz = 1.5\nsegmentation = "file"\ncurrents_a = [0]\n'
+    )
+    (root / "campaign.toml").write_text(manifest)
+    with pytest.raises(RawFormatError, match=r"'Force' is in the file in several units "):
+        run_ingest(root, tmp_path / "c.h5")
+    (root / "campaign.toml").write_text(manifest.replace('"Force"', '"Force (N)"'))
+    res = run_ingest(root, tmp_path / "c.h5")
+    (rec,) = res.damper_records
+    (seg,) = rec.segments
+    assert rec.fs == pytest.approx(300.0, rel=1e-6)  # not the median of 3333 / 3334 us
+    assert seg.frequency_hz == pytest.approx(1.5, rel=1e-4)
+    assert seg.amplitude_m == pytest.approx(0.025, rel=2e-3)
+    assert rec.raw.header["Started"] == "2025-11-14T19:15:18"
+    assert "Temperature (C)" in rec.raw.unknown_units  # kept, unused, not converted
+    with h5py.File(tmp_path / "c.h5") as h5:
+        g = h5["damper_tests/t1"]
+        assert g.attrs["started_at"] == "2025-11-14T19:15:18"
+        assert g["raw/Temperature (C)"].attrs["unit"] == "C"
+        # the rest before and after (1 s each, 300 samples) is not in the window
+        s = g["segments/00"].attrs
+        assert 300 <= s["row_start"] < 300 + 300 // 1.5
+        assert 2100 - 300 // 1.5 < s["row_stop"] <= 2100
+
+
+_T = np.arange(40) / 100.0
+"""A 100 Hz time base for the header variants below."""
+
+
+@pytest.mark.parametrize(
+    ("text", "kwargs", "time", "column", "value"),
+    [
+        (  # a European export: ; between columns, decimal commas, German names
+            "Zeit [s];Weg [mm];Kraft [kN];Temperatur [°C]\n"
+            + "".join(
+                f"{a:.2f};{k:.1f};{0.5:.3f};21.5\n".replace(".", ",") for k, a in enumerate(_T)
+            ),
+            {},
+            _T,
+            "Kraft",
+            500.0,
+        ),
+        (  # Spanish names, comma-separated
+            "Tiempo (s),Desplazamiento (mm),Fuerza (N)\n"
+            + "".join(f"{a:.2f},{k},7\n" for k, a in enumerate(_T)),
+            {},
+            _T,
+            "Fuerza",
+            7.0,
+        ),
+        (  # a US logger's quoted Date/Time, afternoon, inches and pounds-force
+            '"Date/Time","Position (in)","Load (lbf)"\n'
+            + "".join(f'"05/13/2022 05:00:00.{10 * k:03d} PM",1,1\n' for k in range(40)),
+            {},
+            _T,
+            "Load",
+            4.4482216152605,
+        ),
+        (  # ISO 8601 stamps in UTC
+            "timestamp,x (mm),F (N)\n"
+            + "".join(f"2024-03-01T10:00:00.{k:02d}0Z,1,2\n" for k in range(40)),
+            {},
+            _T,
+            "F",
+            2.0,
+        ),
+        (  # a time of day alone, across midnight
+            "Time,x (mm),F (N)\n"
+            + "".join(f"23:59:59.{800 + 10 * k:03d},1,2\n" for k in range(20))
+            + "".join(f"00:00:00.{10 * k:03d},1,2\n" for k in range(20)),
+            {},
+            _T,
+            "F",
+            2.0,
+        ),
+        (  # no time column: the manifest's rate
+            "x (mm),F (N)\n" + "".join("1,3\n" for _ in range(40)),
+            {"sample_rate_hz": 100.0},
+            _T,
+            "F",
+            3.0,
+        ),
+        (  # a time column of another name, in milliseconds
+            "Running (ms),x (mm),F (N)\n" + "".join(f"{10 * k},1,3\n" for k in range(40)),
+            {"time_column": "Running"},
+            _T,
+            "F",
+            3.0,
+        ),
+    ],
+    ids=["decimal-comma", "spanish", "us-date-time", "iso-utc", "clock-midnight", "rate", "named"],
+)
+def test_rig_csv_variants_read_their_time_and_units(tmp_path, text, kwargs, time, column, value):
+    from vscreen.pipeline.rawio import read_raw
+
+    path = tmp_path / "rig.csv"
+    path.write_text(text, encoding="utf-8")
+    raw = read_raw(path, **kwargs)
+    np.testing.assert_allclose(raw.time, time, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(raw.columns[column], value, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("text", "kwargs", "message"),
+    [
+        (
+            "Timestamp,x (mm),F (N)\n2024-03-01 10:00:00.00,1,2\n2024-03-01 10:00:00.01,1,2\n"
+            "2024-03-01 10:0x:00.02,1,2\n",
+            {},
+            r"line 4: time stamp '2024-03-01 10:0x:00.02' of column 'Timestamp' does not read",
+        ),
+        (
+            "Timestamp,x (mm),F (N)\n2024-14-01 10:00,1,2\n2024-14-01 10:01,1,2\n",
+            {},
+            r"line 2: time stamp '2024-14-01 10:00' of column 'Timestamp' does not read",
+        ),
+        (
+            "x (mm),F (N)\n1,2\n1,2\n",
+            {},
+            r"no time column .*time_column = .* or give sample_rate_hz",
+        ),
+        (
+            "Running (ms),x (mm),F (N)\n0,1,2\n10,1,2\n",
+            {"time_column": "Clock"},
+            r"time_column 'Clock' is not a column of the file \(it has 'Running', 'x', 'F'\)",
+        ),
+    ],
+)
+def test_rig_csv_time_errors_name_the_line_or_the_fix(tmp_path, text, kwargs, message):
+    from vscreen.pipeline.rawio import read_raw
+
+    path = tmp_path / "rig.csv"
+    path.write_text(text)
+    with pytest.raises(RawFormatError, match=message):
+        read_raw(path, **kwargs)
+
+
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
@@ -388,6 +562,37 @@ def test_headerless_numbers_read_back_whatever_the_separator(
     np.testing.assert_allclose(raw.time, want[:, 0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(raw.columns["displacement"], 1e-3 * want[:, 1], rtol=1e-12)
     np.testing.assert_allclose(raw.columns["force"], 1e3 * want[:, 2], rtol=1e-12)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    fmt=st.sampled_from(
+        [
+            "%Y-%m-%d %H:%M:%S.%f",
+            "%Y-%m-%dT%H:%M:%S.%f",
+            "%m/%d/%Y %I:%M:%S.%f %p",
+            "%d.%m.%Y %H:%M:%S.%f",
+            "%H:%M:%S.%f",
+        ]
+    ),
+    start=st.datetimes(min_value=datetime(2000, 1, 1), max_value=datetime(2030, 12, 31)),
+    fs=st.sampled_from([100.0, 300.0, 1000.0, 1024.0]),
+    n=st.integers(2, 200),
+    sep=st.sampled_from([",", ";", "\t"]),
+)
+def test_time_stamps_read_back_as_seconds_whatever_their_form(
+    tmp_path_factory, fmt, start, fs, n, sep
+):
+    from vscreen.pipeline.rawio import read_raw
+
+    path = tmp_path_factory.mktemp("ts") / "a.csv"
+    stamps = [start + timedelta(microseconds=round(1e6 * k / fs)) for k in range(n)]
+    rows = "".join(f"{s.strftime(fmt)}{sep}{k}{sep}1\n" for k, s in enumerate(stamps))
+    path.write_text(f"Timestamp{sep}x (mm){sep}F (N)\n" + rows)
+    raw = read_raw(path)
+    want = np.array([(s - stamps[0]).total_seconds() for s in stamps])
+    np.testing.assert_allclose(raw.time, want, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(raw.columns["x"], 1e-3 * np.arange(n), rtol=1e-12)
 
 
 # -- MATLAB MAT-files ---------------------------------------------------------------------

@@ -275,10 +275,17 @@ def test_gz_and_units(tmp_path):
     assert raw.time[1] == pytest.approx(0.002)
 
 
-def test_unknown_unit_is_refused(tmp_path):
+def test_unknown_unit_is_refused_where_a_channel_or_the_time_uses_it(tmp_path):
+    from vscreen.pipeline.rawio import column_key
+
     p = tmp_path / "bad.csv"
-    p.write_text("time [s],force [furlong]\n0,1\n0.1,2\n0.2,3\n")
-    with pytest.raises(RawFormatError, match="unknown unit 'furlong'"):
+    p.write_text("time [s],force [furlong],temperature [C]\n0,1,20\n0.1,2,20\n0.2,3,20\n")
+    raw = read_raw(p)  # a column nobody uses may carry any unit
+    assert raw.columns["temperature"].tolist() == [20, 20, 20]
+    with pytest.raises(RawFormatError, match="column 'force': unknown unit 'furlong'"):
+        column_key(raw, "force")
+    p.write_text("time [fortnight],force [N]\n0,1\n0.1,2\n0.2,3\n")
+    with pytest.raises(RawFormatError, match="unknown unit 'fortnight'"):
         read_raw(p)
 
 
