@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import median_filter
 from scipy.signal import periodogram, savgol_filter
 
 from vscreen.model.errors import quote_list
@@ -172,15 +173,39 @@ def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]
     return bounds
 
 
-def _segments_by_current(i: np.ndarray, fs: float) -> list[tuple[int, int, float]]:
-    """Runs of constant commanded current (steps > 0.02 A), shorter than 1 s ignored."""
-    level = np.round(i / 0.05) * 0.05
-    edges = np.flatnonzero(np.abs(np.diff(level)) > 0.02) + 1
-    cuts = np.concatenate([[0], edges, [i.size]])
-    out = []
+LEVEL_STEP = 0.05
+"""Smallest step between control levels a level channel is cut at [A or V]."""
+
+
+def _segments_by_level(i: np.ndarray, fs: float) -> list[tuple[int, int, float]]:
+    """Runs of constant control level in a commanded or measured level channel.
+
+    The channel is smoothed by a 0.1 s moving median, so a measured current's noise
+    and ripple do not split a level; a run ends where the smoothed channel leaves the
+    level it started at by more than half a step, the step being :data:`LEVEL_STEP`
+    or six times the channel's noise (robust, about the median), whichever is larger.
+    Runs shorter than 1 s (transitions, a coil's rise) are ignored; each run's level
+    is the median of the channel over it.
+    """
+    w = max(3, int(0.1 * fs) | 1)
+    smooth = median_filter(i, size=w, mode="nearest")
+    noise = 1.4826 * float(np.median(np.abs(i - smooth)))
+    half = 0.5 * max(LEVEL_STEP, 6.0 * noise)
+    cuts, ref, values = [0], float(np.median(smooth[:w])), smooth.tolist()
+    for k, value in enumerate(values):
+        if abs(value - ref) > half:
+            cuts.append(k)
+            ref = float(np.median(smooth[k : k + w]))  # settled, not the edge's value
+    cuts.append(i.size)
+    out: list[tuple[int, int, float]] = []
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        if b - a >= fs:
-            out.append((int(a), int(b), float(np.median(i[a:b]))))
+        if b - a < fs:
+            continue
+        level = float(np.median(i[a:b]))
+        if out and out[-1][1] == a and abs(out[-1][2] - level) < half:
+            a = out.pop()[0]  # one level cut by a passing excursion: one run again
+            level = float(np.median(i[a:b]))
+        out.append((a, b, level))
     return out
 
 
@@ -266,21 +291,26 @@ def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int
 
 def _spans_from_current(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
     cur = test.current_scale * _column(raw, test.current_channel, test)
-    spans = _segments_by_current(cur, fs)
+    spans = _segments_by_level(cur, fs)
+    unit = test.level_unit
     if not test.levels:
         return spans
     if len(spans) != len(test.levels):
+        found = ", ".join(f"{round(c, 2) + 0.0:g}" for _, _, c in spans)
         raise ManifestError(
-            f"{test.file}: damper_test {test.name!r}: current channel shows "
-            f"{len(spans)} levels, the manifest lists {len(test.levels)}"
+            f"{test.file}: damper_test {test.name!r}: level channel "
+            f"{test.current_channel!r} shows {len(spans)} levels of at least 1 s "
+            f"({found or 'none'} {unit}), the manifest lists {len(test.levels)}"
         )
-    # the manifest names the set-points; the channel must agree
+    # the manifest names the set-points; the channel must agree (a measured
+    # channel within 5 % of the largest level: a sensor's offset and gain)
+    tol = max(LEVEL_STEP, 0.05 * max(abs(v) for v in test.levels))
     for (a, b, measured), listed in zip(spans, test.levels, strict=True):
-        if abs(measured - listed) > 0.05:
+        if abs(measured - listed) > tol:
             raise ManifestError(
                 f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
-                f"{raw.line(b - 1)}: current channel reads {measured:.3f} A, the "
-                f"manifest lists {listed:g} A"
+                f"{raw.line(b - 1)}: level channel reads {measured:.3f} {unit}, the "
+                f"manifest lists {listed:g} {unit}"
             )
     return [(a, b, c) for (a, b, _), c in zip(spans, test.levels, strict=True)]
 

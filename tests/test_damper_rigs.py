@@ -363,6 +363,69 @@ def test_manifest_columns_must_be_a_list_of_names(tmp_path, bad):
         run_ingest(root, tmp_path / "c.h5")
 
 
+def _level_channel_file(tmp_path: Path, control: str, levels, noise: float, rise_s: float):
+    """One file, 4 s of a 5 mm, 2 Hz sine per level, and a level channel as logged:
+    commanded (exact) or measured (noise, and a coil's first-order rise)."""
+    from scipy.signal import lfilter
+
+    root = tmp_path / "lv"
+    root.mkdir()
+    n = int(4 * FS)
+    t = np.arange(n * len(levels)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2.0 * t)
+    lev = np.repeat(levels, n).astype(float)
+    f = np.concatenate([_force(x[k * n : (k + 1) * n], FS, L) for k, L in enumerate(levels)])
+    if rise_s:
+        a = np.exp(-1 / (rise_s * FS))
+        lev = lfilter([1 - a], [1, -a], lev)
+    lev += np.random.default_rng(3).normal(0, noise, lev.size)
+    unit = "A" if control == "current_a" else "V"
+    rows = "".join(
+        f"{a:.3f},{1e3 * b:.4f},{c:.2f},{d:.4f}\n" for a, b, c, d in zip(t, x, f, lev, strict=True)
+    )
+    (root / "rec.csv").write_text(f"time (s),displacement (mm),force (N),Level ({unit})\n" + rows)
+    key = "currents_a" if control == "current_a" else "voltages_v"
+    (root / "campaign.toml").write_text(
+        '[campaign]\nname = "lv"\n\n[[damper_test]]\nname = "rec"\nfile = "rec.csv"\n'
+        'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+        f'amplitude_mm = 5\nfrequency_hz = 2\nsegmentation = "current_channel"\n'
+        f'current_channel = "Level"\ncontrol = "{control}"\n{key} = {list(levels)}\n'
+    )
+    return root
+
+
+@pytest.mark.parametrize(
+    ("control", "levels", "noise", "rise_s"),
+    [
+        ("current_a", (0.0, 0.25, 0.5, 0.75, 1.0), 0.0, 0.0),  # a commanded channel
+        ("current_a", (0.0, 0.25, 0.5, 0.75, 1.0), 0.015, 0.05),  # measured: 1.5 % noise
+        ("voltage_v", (0.0, 1.25, 2.5, 3.75, 5.0), 0.05, 0.02),
+    ],
+    ids=["commanded", "measured-current", "measured-voltage"],
+)
+def test_a_level_channel_cuts_one_file_into_its_levels(tmp_path, control, levels, noise, rise_s):
+    # before: levels rounded to 0.05 flickered with a measured channel's noise, so
+    # a 10 mA noise left no run of 1 s, and the file was refused
+    root = _level_channel_file(tmp_path, control, levels, noise, rise_s)
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert [s.level for s in rec.segments] == list(levels)
+    for k, s in enumerate(rec.segments):
+        assert s.frequency_hz == pytest.approx(2.0, rel=2e-3)
+        # each level's window lies inside its 4 s, the coil's rise left out
+        assert k * 4 * FS <= s.index[0] and s.index[1] <= (k + 1) * 4 * FS
+
+
+def test_a_level_channel_that_disagrees_with_the_manifest_says_what_it_shows(tmp_path):
+    root = _level_channel_file(tmp_path, "voltage_v", (0.0, 2.5, 5.0), 0.05, 0.02)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace("[0.0, 2.5, 5.0]", "[0.0, 5.0]"))
+    with pytest.raises(ManifestError, match=r"shows 3 levels of at least 1 s \(0, 2.5, 5 V\)"):
+        run_ingest(root, tmp_path / "c.h5")
+    m.write_text(m.read_text().replace("[0.0, 5.0]", "[0.0, 2.0, 5.0]"))
+    with pytest.raises(ManifestError, match=r"level channel reads 2.50. V, the manifest lists 2 V"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
 # -- a rig's own CSV export: time stamps, one quantity in two units, other languages ------
 
 
