@@ -944,8 +944,48 @@ def _check_increasing(x: np.ndarray, what: str, where: str, first_line: int) -> 
         )
 
 
+STAMP_TICKS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
+"""Clock ticks [s] a time column may be rounded to (10 ms ... 1 us), coarsest first."""
+
+
+def _rounded_regular(t: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """The regular sample times that times rounded to a clock tick stand for.
+
+    Millisecond stamps of a 300 Hz record step 3 or 4 ms, of a 1024 Hz one 0 or 1 ms:
+    neither a jitter of the samples nor a time order problem. When every time is a
+    whole number of ticks and lies within 0.6 tick of the least-squares line through
+    them (a regular rate, nothing missing), returns that line's times, the tick [s]
+    and the largest deviation [s]; else None.
+    """
+    rel = t - t[0]
+    tick = next(
+        (q for q in STAMP_TICKS if np.all(np.abs(rel / q - np.round(rel / q)) < 1e-3)), None
+    )
+    if tick is None or t.size < 3:
+        return None
+    k = np.arange(t.size, dtype=np.float64)
+    slope, icpt = np.polyfit(k, t, 1)
+    # fewer than 5 samples per tick: a gap of a sample would be invisible
+    if slope < 0.2 * tick:
+        return None
+    dev = float(np.max(np.abs(t - (icpt + slope * k))))
+    return (icpt + slope * k, tick, dev) if dev <= 0.6 * tick else None
+
+
 def _check_time(table: RawTable, where: str) -> None:
     t = table.time
+    dt = np.diff(t)
+    med = float(np.median(dt)) if dt.size else 0.0
+    if dt.size and ((dt <= 0).any() or (np.abs(dt - med) > 0.05 * med).any()):
+        regular = _rounded_regular(t) if np.isfinite(t).all() else None
+        if regular is not None:
+            grid, tick, dev = regular
+            table.time[:] = grid
+            table.warnings.append(
+                f"{table.path.name}: times rounded to {1e3 * tick:g} ms; read as the regular "
+                f"{1 / (grid[1] - grid[0]):.6g} Hz samples they round (within "
+                f"{1e3 * dev:.2g} ms)"
+            )
     _check_increasing(t, "time [s]", where, table.first_data_line)
     dt = np.diff(t)
     med = float(np.median(dt))

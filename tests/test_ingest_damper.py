@@ -355,6 +355,21 @@ def test_jittery_time_is_an_error(tmp_path):
         run_ingest(_plain_damper(tmp_path, t), tmp_path / "c.h5")
 
 
+@pytest.mark.parametrize(
+    ("fs", "rounding"), [(300.0, "nearest"), (1024.0, "nearest"), (300.0, "down")]
+)
+def test_times_rounded_to_a_millisecond_are_the_regular_samples_they_round(tmp_path, fs, rounding):
+    # 300 Hz in ms steps 3 or 4 ms (33 % "jitter"), 1024 Hz 0 or 1 ms (not increasing)
+    ms = np.arange(int(12 * fs)) * 1e3 / fs
+    t = (np.round(ms) if rounding == "nearest" else np.floor(ms + 1e-9)) / 1e3
+    res = run_ingest(_plain_damper(tmp_path, t), tmp_path / "c.h5")
+    (rec,) = res.damper_records
+    np.testing.assert_allclose(rec.raw.time - rec.raw.time[0], np.arange(t.size) / fs, atol=2e-5)
+    assert any("times rounded to 1 ms; read as the regular" in w for w in rec.warnings)
+    amps = [s.force_amplitude_n for s in rec.segments]
+    assert amps == pytest.approx([300, 900], rel=2e-3)
+
+
 def test_cli_twin_json(tmp_path):
     proc = subprocess.run(
         [
