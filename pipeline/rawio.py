@@ -33,6 +33,7 @@ the file said. Raw files are opened read-only and never modified.
 
 from __future__ import annotations
 
+import codecs
 import dataclasses as dc
 import gzip
 import io
@@ -150,27 +151,51 @@ class RawTable:
         return self.first_data_line + row
 
 
+def _raw_bytes(path: Path):
+    return gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")
+
+
+def _encoding(path: Path) -> str:
+    """How a text file is encoded: UTF-8 (with or without Excel's byte-order mark),
+    UTF-16 (Windows' "Unicode" text, with its mark), else Windows-1252 (a rig's
+    `µm` or `°C` written by an older Windows program)."""
+    with _raw_bytes(path) as fh:
+        head = fh.read(1 << 16)
+    if head.startswith(codecs.BOM_UTF8):
+        return "utf-8-sig"
+    if head.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        return "utf-16"
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4:  # not just a character cut at the 64 KiB mark
+            return "cp1252"
+    return "utf-8"
+
+
 def _open_text(path: Path):
-    raw = open(path, "rb")  # read-only, never modified
-    if path.suffix == ".gz":
-        return io.TextIOWrapper(gzip.GzipFile(fileobj=raw), encoding="utf-8", errors="replace")
-    return io.TextIOWrapper(raw, encoding="utf-8", errors="replace")
+    # read-only, never modified; undecodable bytes become U+FFFD, never an exception
+    return io.TextIOWrapper(_raw_bytes(path), encoding=_encoding(path), errors="replace")
 
 
 def _last_line_truncated(path: Path) -> bool:
     """True when the file does not end with a newline (an interrupted write)."""
-    if path.suffix == ".gz":
-        with gzip.open(path, "rb") as fh:
+    utf16 = _encoding(path) == "utf-16"
+    with _raw_bytes(path) as fh:
+        if path.suffix == ".gz":
             tail = b""
             for chunk in iter(lambda: fh.read(1 << 20), b""):
-                tail = chunk[-1:] or tail
-        return tail not in (b"\n", b"")
-    with open(path, "rb") as fh:
-        fh.seek(0, 2)
-        if fh.tell() == 0:
-            return False
-        fh.seek(-1, 2)
-        return fh.read(1) != b"\n"
+                tail = (tail + chunk)[-2:]
+        else:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(size - 2, 0))
+            tail = fh.read()
+    if not tail:
+        return False
+    if utf16:
+        return tail not in (b"\n\x00", b"\x00\n")
+    return tail[-1:] != b"\n"
 
 
 def _sniff_delimiter(line: str) -> str:
@@ -316,11 +341,13 @@ TABLE_TIME_NAMES = TIME_NAMES + (
     "date time",
     "elapsed time",
     "time_s",
+    "x_value",
     "tiempo",
     "zeit",
     "temps",
 )
-"""Names a text table's time column goes by (any case; `time_column` names any other)."""
+"""Names a text table's time column goes by (any case; `time_column` names any other);
+``X_Value`` is LabVIEW's, in its ``.lvm`` text files."""
 
 
 def _names_units(raw: list[str], where: str, line: int | None) -> tuple[list[str], dict]:

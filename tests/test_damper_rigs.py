@@ -8,6 +8,7 @@ records in one campaign.
 
 from __future__ import annotations
 
+import codecs
 import json
 import subprocess
 import sys
@@ -22,7 +23,7 @@ from vscreen.model.boucwen import bw_response
 from vscreen.model.params import BoucWenParams
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.manifest import ManifestError
-from vscreen.pipeline.rawio import RawFormatError
+from vscreen.pipeline.rawio import RawFormatError, read_raw
 
 FS = 100.0
 MODEL = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=120 / 1.0, c=900.0)
@@ -551,13 +552,50 @@ _T = np.arange(40) / 100.0
     ids=["decimal-comma", "spanish", "us-date-time", "iso-utc", "clock-midnight", "rate", "named"],
 )
 def test_rig_csv_variants_read_their_time_and_units(tmp_path, text, kwargs, time, column, value):
-    from vscreen.pipeline.rawio import read_raw
 
     path = tmp_path / "rig.csv"
     path.write_text(text, encoding="utf-8")
     raw = read_raw(path, **kwargs)
     np.testing.assert_allclose(raw.time, time, rtol=0, atol=1e-9)
     np.testing.assert_allclose(raw.columns[column], value, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("encoding", "newline"),
+    [("utf-8-sig", "\n"), ("cp1252", "\r\n"), ("utf-16", "\r\n"), ("utf-16-be", "\n")],
+    ids=["excel-bom", "windows-1252", "utf-16", "utf-16-be"],
+)
+def test_text_files_read_in_the_encodings_windows_programs_write(tmp_path, encoding, newline):
+    text = "Zeit (s);Weg (µm);Kraft (N);Temperatur (°C)\n" + "".join(
+        f"{a:.2f};{k};3;21\n" for k, a in enumerate(_T)
+    )
+    data = text.replace("\n", newline).encode(encoding)
+    if encoding == "utf-16-be":
+        data = codecs.BOM_UTF16_BE + data
+    path = tmp_path / "rig.csv"
+    path.write_bytes(data)
+    raw = read_raw(path)
+    assert raw.units == {"Weg": "µm", "Kraft": "N", "Temperatur": "°C"}
+    np.testing.assert_allclose(raw.time, _T, atol=1e-12)
+    np.testing.assert_allclose(raw.columns["Weg"], 1e-6 * np.arange(_T.size), rtol=1e-12)
+    assert raw.warnings == []  # in particular, the last line is not taken as truncated
+
+
+def test_a_labview_lvm_file_reads_with_its_x_value_time(tmp_path):
+    header = (
+        "LabVIEW Measurement\t\nWriter_Version\t2\nSeparator\tTab\nDecimal_Separator\t.\n"
+        "X_Columns\tOne\nDate\t2024/03/01\nTime\t10:00:00.000\n***End_of_Header***\t\n\t\n"
+        "Channels\t2\t\nSamples\t40\t40\t\nX_Dimension\tTime\tTime\t\n"
+        "X0\t0.0000000000000000E+0\t0.0000000000000000E+0\t\nDelta_X\t0.010000\t0.010000\t\n"
+        "***End_of_Header***\t\t\t\nX_Value\tForce\tDisplacement\tComment\n"
+    )
+    rows = "".join(f"{a:.6f}\t{2 * k:.6E}\t{k:.6E}\n" for k, a in enumerate(_T))
+    path = tmp_path / "a.lvm"
+    path.write_text(header + rows)
+    raw = read_raw(path)
+    np.testing.assert_allclose(raw.time, _T, atol=1e-12)
+    np.testing.assert_allclose(raw.columns["Force"], 2 * np.arange(_T.size))
+    assert raw.format == "mts_text"
 
 
 @pytest.mark.parametrize(
@@ -587,7 +625,6 @@ def test_rig_csv_variants_read_their_time_and_units(tmp_path, text, kwargs, time
     ],
 )
 def test_rig_csv_time_errors_name_the_line_or_the_fix(tmp_path, text, kwargs, message):
-    from vscreen.pipeline.rawio import read_raw
 
     path = tmp_path / "rig.csv"
     path.write_text(text)
@@ -614,7 +651,6 @@ from hypothesis import strategies as st  # noqa: E402
 def test_headerless_numbers_read_back_whatever_the_separator(
     tmp_path_factory, sep, fmt, lead, values
 ):
-    from vscreen.pipeline.rawio import read_raw
 
     path = tmp_path_factory.mktemp("h") / "a.txt"
     pad = "  " if lead else ""
@@ -646,7 +682,6 @@ def test_headerless_numbers_read_back_whatever_the_separator(
 def test_time_stamps_read_back_as_seconds_whatever_their_form(
     tmp_path_factory, fmt, start, fs, n, sep
 ):
-    from vscreen.pipeline.rawio import read_raw
 
     path = tmp_path_factory.mktemp("ts") / "a.csv"
     stamps = [start + timedelta(microseconds=round(1e6 * k / fs)) for k in range(n)]
