@@ -181,9 +181,54 @@ chose 25-63 and then predicted the authors' 0.29 Hz stroke at 1 A at 23 % NRMSE 
 bounded), its force building over 10 mm of travel instead of 1 mm (docs/identification.md)."""
 
 
-def _bounds(kind: str, name: str) -> tuple[float, float]:
-    """Search bounds of parameter ``name`` in class ``kind`` [its unit]."""
+_SCALED = {
+    "hysteretic_force": "force",
+    "tanh_force": "force",
+    "force_offset": "force",
+    "viscous": "damping",
+    "c0": "damping",
+    "c1": "damping",
+    "k0": "stiffness",
+    "k1": "stiffness",
+    "yield_displacement": "length",
+    "play_gap": "length",
+}
+"""Parameters whose upper search bound grows with the damper's size (:func:`data_scales`)."""
+
+DESIGN_SCALES = {"force": 1e4, "damping": 2e4, "stiffness": 1e6, "length": 0.02}
+"""The size of damper the bounds of ``_SPEC`` are made for: peak force [N], peak force
+over peak piston speed [N s/m], over stroke amplitude [N/m], and stroke amplitude [m]
+(a lab damper of up to ~10 kN, as the paper's and the UTFSM one)."""
+
+
+def data_scales(records: list[DamperRecordData]) -> dict[str, float]:
+    """How many times larger than :data:`DESIGN_SCALES` the records' damper is (>= 1).
+
+    A 200 kN structural damper tested at 30 mm/s has a viscous coefficient of 10^6
+    N s/m, 50 times the bound made for a 10 kN lab damper: its upper bounds (and the
+    force offset's range) grow by these factors. The force over the fastest record's
+    speed bounds the viscous coefficient from above (c v cannot exceed the force at the
+    peak speed), so a damping bound of twice it never cuts a fit.
+    """
+    f = max(float(np.max(np.abs(r.force))) for r in records)
+    v = max(float(np.max(np.abs(r.v))) for r in records)
+    x = max(float(np.max(np.abs(r.x - np.mean(r.x)))) for r in records)
+    size = {
+        "force": f,
+        "damping": f / max(v, 1e-12),
+        "stiffness": f / max(x, 1e-12),
+        "length": x,
+    }
+    return {k: max(1.0, size[k] / DESIGN_SCALES[k]) for k in DESIGN_SCALES}
+
+
+def _bounds(kind: str, name: str, scales: dict[str, float] | None = None) -> tuple[float, float]:
+    """Search bounds of parameter ``name`` in class ``kind`` [its unit], grown by
+    ``scales`` (:func:`data_scales`) for a damper larger than the defaults are made for."""
     lo, hi = _SPEC[name][1], _SPEC[name][2]
+    if scales and name in _SCALED:
+        k = scales[_SCALED[name]]
+        lo, hi = (k * lo if name == "force_offset" else lo), k * hi
     if kind == "spencer" and name == "yield_displacement":
         lo = _SPENCER_MIN_YIELD
     if kind == "spencer" and name == "shape":
@@ -248,11 +293,15 @@ class _Problem:
     def physical(self, u) -> np.ndarray:
         return np.array([math.exp(a) if lg else a for a, lg in zip(u, self.logs, strict=True)])
 
+    @cached_property
+    def scales(self) -> dict[str, float]:
+        return data_scales(self.records)
+
     def lower(self) -> list[float]:
-        return [_bounds(self.kind, k)[0] for k in self.names]
+        return [_bounds(self.kind, k, self.scales)[0] for k in self.names]
 
     def upper(self) -> list[float]:
-        return [_bounds(self.kind, k)[1] for k in self.names]
+        return [_bounds(self.kind, k, self.scales)[1] for k in self.names]
 
     def bounds_u(self) -> tuple[np.ndarray, np.ndarray]:
         return self.to_u(self.lower()), self.to_u(self.upper())
@@ -556,12 +605,15 @@ def model_at_level(kind: str, coeffs: dict[str, list[float]], level: float) -> D
     """The level-dependent model of class ``kind`` at any level (:func:`current_model`).
 
     Each parameter is its polynomial at ``level``, kept within the fit's
-    bounds (forces, dampings and stiffnesses nonnegative).
+    bounds (forces, dampings and stiffnesses nonnegative); those that grow with the
+    damper's size (:func:`data_scales`) only from below.
     """
     d = {}
     for name, c in coeffs.items():
         value = float(np.polyval(c, level))
         value = math.exp(value) if name in _LOG_IN_LEVEL else value
         lo, hi = _bounds(kind, name)
+        if name in _SCALED:
+            lo, hi = (-math.inf if name == "force_offset" else lo), math.inf
         d[name] = min(max(value, lo), hi)
     return _build(kind, level, d)

@@ -193,6 +193,40 @@ def _records(model, level=0.5, noise=5.0, seed=1):
     return out
 
 
+def test_a_structural_damper_fifty_times_larger_is_recovered():
+    """A 250 kN damper tested slowly (5-20 mm at 0.25-1 Hz), c = 3e6 N s/m: 150 times
+    the viscous bound made for a lab damper, which the search bounds grow to fit."""
+    from vscreen.identification.bw_fit import data_scales, model_at_level
+
+    truth = from_invariants(1.0, f_h=1.5e5, x_y=1e-3, r=0.4, c=3e6)
+    rng = np.random.default_rng(7)
+    recs = []
+    for amp, freq in ((0.005, 1.0), (0.010, 0.5), (0.020, 0.25)):
+        fs = 500.0
+        t = np.arange(int(3 * fs / freq)) / fs
+        w = 2 * np.pi * freq
+        x, v = amp * np.sin(w * t), amp * w * np.cos(w * t)
+        f = periodic_response(truth, x, v, 1 / fs, int(fs / freq)) + 300.0
+        f += 500.0 * rng.standard_normal(f.size)
+        recs.append(DamperRecordData(f"{amp * 1e3:g}mm", x, v, f, 1 / fs, int(fs / freq)))
+    scales = data_scales(recs)
+    assert scales["damping"] > 100 and scales["force"] > 20
+    assert set(data_scales(_records(_models()[0])).values()) == {1.0}  # lab size: as before
+    fit = fit_damper(recs, 1.0, "eq11", offset=True)
+    v = fit.values
+    assert v["hysteretic_force"] == pytest.approx(1.5e5, rel=0.02)
+    assert v["viscous"] == pytest.approx(3e6, rel=0.02)
+    assert v["yield_displacement"] == pytest.approx(1e-3, rel=0.05)
+    assert v["force_offset"] == pytest.approx(300.0, abs=100.0)
+    assert max(fit.record_nrmse.values()) < 0.01
+    assert not any(p.at_bound for p in fit.parameters.values())
+    # the level-dependent form keeps the large values (no clamp at the lab bounds)
+    coeffs = {k: [val] for k, val in v.items() if k != "force_offset"}
+    coeffs["yield_displacement"] = [np.log(v["yield_displacement"])]  # log in level
+    big = model_at_level("eq11", coeffs, 1.0)
+    assert big.c == pytest.approx(v["viscous"], rel=1e-12)
+
+
 def test_eq11tanh_recovery():
     truth = _models()[1]
     fit = fit_damper(_records(truth), 0.5, "eq11tanh", offset=True)
