@@ -348,6 +348,35 @@ def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
     return force, disp
 
 
+DISSIPATION_MIN = 0.1
+"""A damper's record dissipates: -integral(F v) / integral(|F v|) over its window is
+0.96-1 on every shipped record. Below this (a spring's force, force and displacement
+channels swapped) a warning; below minus twice this (a force pushing the piston along
+its motion) the force sign is the other way round: an error [-]."""
+
+
+def _check_dissipation(f, v, test: DamperTest, where: str, name: str, warnings: list[str]):
+    """Refuse a force sign that makes the damper put energy in; warn where it does no work.
+
+    vscreen's force is the damper's force on the piston, against its motion: F v < 0.
+    """
+    work = float(np.sum(np.abs(f * v)))
+    d = -float(np.sum(f * v)) / work if work > 0 else 1.0
+    if d < -2 * DISSIPATION_MIN:
+        raise ManifestError(
+            f"{where}: the force pushes the piston along its motion ({-d:.0%} of its work "
+            "puts energy in, which a damper cannot): the file's force is signed the other "
+            f"way round (set force_sign = {-test.force_sign:g} for damper_test "
+            f"{test.name!r}), or its force and displacement channels are swapped"
+        )
+    if d < DISSIPATION_MIN:
+        warnings.append(
+            f"{name} dissipates {round(100 * d) + 0:d} % of its force's work (a damper's "
+            "records here 96-100 %): a spring's force, or force and displacement channels "
+            "swapped?"
+        )
+
+
 def _segment(
     raw: RawTable,
     test: DamperTest,
@@ -402,6 +431,7 @@ def _segment(
     f_amp = savgol_filter(f, window, 3)
     f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))
     name = f"{raw.path.name}: {level:g} {test.level_unit} segment"
+    _check_dissipation(f, v, test, where, name, warnings)
     one_way = float(np.mean(np.sign(v)))
     if not sine and test.force_offset is None and abs(one_way) > ONE_WAY:
         # an MR force is about F_y sign(v): its mean over the window is F_y times this

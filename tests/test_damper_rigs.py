@@ -232,6 +232,33 @@ def test_manifest_levels_and_excitation_errors(tmp_path, edit, message):
         run_ingest(root, tmp_path / "c.h5")
 
 
+def test_a_force_signed_the_other_way_round_is_refused_with_the_fix(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    sine = "amplitude_mm = 5\nfrequency_hz = 2\n"
+    root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, sine)
+    run_ingest(root, tmp_path / "ok.h5")
+    m = root / "campaign.toml"
+    m.write_text(m.read_text() + "force_sign = -1\n")
+    with pytest.raises(ManifestError, match=r"pushes the piston along .*set force_sign = 1 "):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+def test_a_force_that_does_no_work_is_a_recorded_warning(tmp_path):
+    t = np.arange(int(8 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2 * t)
+    root = tmp_path / "spring"
+    root.mkdir()
+    _write_csv(root / "s.csv", t, x, -2e5 * x)  # a spring: F in phase with x
+    (root / "campaign.toml").write_text(
+        '[[damper_test]]\nname = "s"\nfile = "s.csv"\nformat = "csv"\n'
+        'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+        "displacement_scale = 0.001\namplitude_mm = 5\nfrequency_hz = 2\n"
+        'segmentation = "file"\ncurrents_a = [0]\n'
+    )
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert any("dissipates 0 % of its force's work" in w for w in rec.warnings)
+
+
 def test_sine_needs_its_frequency(tmp_path):
     t = np.arange(int(8 * FS)) / FS
     root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, "amplitude_mm = 5\n")

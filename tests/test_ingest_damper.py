@@ -328,7 +328,7 @@ def _plain_damper(tmp_path, t):
     root = tmp_path / "plain"
     root.mkdir()
     x = 0.004 * np.sin(2 * np.pi * 2.0 * t) * ((t > 1) & (t < 5) | (t > 7) & (t < 11))
-    f = 300 * np.cos(2 * np.pi * 2.0 * t) * (1 + 2 * (t > 6)) * (x != 0)
+    f = -300 * np.cos(2 * np.pi * 2.0 * t) * (1 + 2 * (t > 6)) * (x != 0)  # against v
     rows = "".join(f"{a:.6f},{b * 1e3:.5f},{c:.3f}\n" for a, b, c in zip(t, x, f, strict=True))
     (root / "rec.csv").write_text("time [s],disp [mm],force [N]\n" + rows)
     (root / "campaign.toml").write_text(
