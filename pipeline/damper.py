@@ -475,7 +475,13 @@ def _segment(
 def process_damper_test(test: DamperTest) -> DamperRecord:
     """Read, check, scale and segment one damper record of the manifest."""
     raw = read_raw(
-        test.file, test.format, test.columns, test.matrix, test.sample_rate_hz, test.time_column
+        test.file,
+        test.format,
+        test.columns,
+        test.matrix,
+        test.sample_rate_hz,
+        test.time_column,
+        test.sheet,
     )
     warnings = list(raw.warnings)
     dt = np.diff(raw.time)

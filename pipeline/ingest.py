@@ -31,7 +31,7 @@ from vscreen.pipeline.h5store import (
 )
 from vscreen.pipeline.manifest import Manifest, ManifestError, load_manifest
 from vscreen.pipeline.paramfile import dumps
-from vscreen.pipeline.rawio import RawFormatError
+from vscreen.pipeline.rawio import RawFormatError, known_unit
 from vscreen.pipeline.screenrun import (
     TIME_DOMAIN,
     TRAJECTORY,
@@ -101,8 +101,12 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     for name, col in rec.raw.columns.items():
         unit = "V" if rec.raw.format == "logger_csv" and name.upper().startswith("CH") else ""
         what = "converted to SI when the file gave a unit"
-        if name in rec.raw.unknown_units:
-            unit, what = rec.raw.units[name], "in the file's unit, which vscreen does not convert"
+        if name in rec.raw.unusable:
+            what = "no channel may use it: " + rec.raw.unusable[name].removeprefix(
+                f"{rec.raw.path}: "
+            )
+            if not known_unit(rec.raw.units.get(name, "")):
+                unit = rec.raw.units[name]  # not converted
         write_dataset(raw, h5_key(name), col, unit or "SI", f"column {name!r} as read ({what})")
     raw.attrs["events_json"] = json.dumps(rec.raw.events)
     for k, s in enumerate(rec.segments):

@@ -40,7 +40,7 @@ __all__ = [
     "load_manifest",
 ]
 
-FORMATS = ("auto", "logger_csv", "csv", "mts_text", "mat")
+FORMATS = ("auto", "logger_csv", "csv", "mts_text", "mat", "xlsx")
 SEGMENTATIONS = ("events", "current_channel", "schedule", "file")
 EXCITATIONS = ("sine", "sweep", "random")
 CONTROLS = {"current_a": "A", "voltage_v": "V"}
@@ -93,6 +93,8 @@ class DamperTest:
     ``("time (s)", "displacement (mm)", "force (N)")``."""
     matrix: str | None = None
     """The MAT-file variable whose columns ``columns`` names, when it holds several."""
+    sheet: str | None = None
+    """The sheet of an Excel workbook that holds the record (default: its first)."""
     time_column: str | None = None
     """The file's time column (seconds, another time unit, or time stamps) where it is
     not called ``time``, ``Timestamp``, ``Date/Time``, ...; without one, the file
@@ -330,6 +332,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "columns",
         "matrix",
         "time_column",
+        "sheet",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -370,6 +373,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         columns=_columns(t, where, fmt),
         matrix=_matrix(t, where),
         time_column=_time_column(t, where, fmt),
+        sheet=_sheet(t, where, fmt),
         force_channel=_get(t, "force_channel", where, str),
         displacement_channel=_get(t, "displacement_channel", where, str),
         excitation=excitation,
@@ -413,6 +417,14 @@ def _time_column(t: dict, where: str, fmt: str) -> str | None:
         raise ManifestError(f"{where}time_column: must not be empty")
     if name is not None and fmt == "logger_csv":
         raise ManifestError(f"{where}time_column: a logger export is timed by its header")
+    return name
+
+
+def _sheet(t: dict, where: str, fmt: str) -> str | None:
+    """``sheet``: which sheet of an Excel workbook holds the record."""
+    name = _get(t, "sheet", where, str, False)
+    if name is not None and fmt not in ("auto", "xlsx"):
+        raise ManifestError(f"{where}sheet: only an Excel workbook (format = 'xlsx') has sheets")
     return name
 
 

@@ -1,6 +1,6 @@
 """Readers for raw logger and test-machine files, with the checks a raw file needs.
 
-Four formats (``docs/formats.md``); the three text ones are also read from ``.gz``
+Five formats (``docs/formats.md``); the three text ones are also read from ``.gz``
 transparently:
 
 ``logger_csv``
@@ -14,6 +14,9 @@ transparently:
     A test machine's text export: optional preamble lines, tab-, comma- or
     semicolon-separated columns with unit-annotated names (``Time (s)``,
     ``Displacement (mm)``, ``Force (kN)``).
+``xlsx``
+    An Excel workbook's sheet (the first, or the manifest's ``sheet``), read as a
+    ``csv`` table whose lines are its rows; date and time cells as time stamps.
 ``mat``
     A MATLAB MAT-file (v4-v7 through scipy, v7.3 through h5py): its numeric
     vectors of one length are the columns, named by their variables (a struct's
@@ -39,9 +42,11 @@ import gzip
 import io
 import math
 import re
+import tempfile
+import zipfile
 import zlib
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import h5py
@@ -55,6 +60,7 @@ __all__ = [
     "RawTable",
     "check_clipping",
     "column_key",
+    "known_unit",
     "read_raw",
     "repair_bad_samples",
     "si_factor",
@@ -111,6 +117,11 @@ def si_factor(unit: str, where: str = "") -> tuple[str, float]:
     return _UNITS[key]
 
 
+def known_unit(unit: str) -> bool:
+    """True for no unit or one :func:`si_factor` converts."""
+    return not unit or unit.strip().lower().replace(" ", "").replace("²", "^2") in _UNITS
+
+
 def split_unit(name: str) -> tuple[str, str]:
     """``'Force (kN)'`` -> ``('Force', 'kN')``; no unit -> ``(name, '')``."""
     m = _UNIT_IN_NAME.match(name)
@@ -142,9 +153,10 @@ class RawTable:
     time: np.ndarray
     first_data_line: int
     warnings: list[str] = field(default_factory=list)
-    unknown_units: dict[str, str] = field(default_factory=dict)
-    """Columns left in file units since vscreen does not know their unit (a
-    temperature in °C, a pressure): name -> the error that using one raises."""
+    unusable: dict[str, str] = field(default_factory=dict)
+    """Columns no channel may use, kept as read: a unit vscreen does not know (a
+    temperature in °C, a pressure; left in file units) or text cells (a notes
+    column; NaN there): name -> the error that using one raises."""
 
     def line(self, row: int) -> int:
         """1-based line number in the file of data row ``row``."""
@@ -214,12 +226,14 @@ def _read_numeric(
     where: str,
     decimal: str = ".",
     stamps: tuple[str, ...] = (),
-) -> tuple[dict[str, np.ndarray], list[tuple[int, str]], dict[str, np.ndarray]]:
+    text_ok: bool = False,
+) -> tuple[dict, list[tuple[int, str]], dict, dict]:
     """Read the data rows with pandas' C parser in chunks; on a bad value, find its line.
 
     Returns the numeric columns as float64 arrays, the non-empty ``Events``
-    cells as (row, text) and the ``stamps`` columns (time stamps) as strings.
-    Chunks keep the peak memory near one copy of the data.
+    cells as (row, text), the ``stamps`` columns (time stamps) as strings and,
+    with ``text_ok``, the columns holding text (:func:`_read_with_text`) instead
+    of an error. Chunks keep the peak memory near one copy of the data.
     """
     parts: dict[str, list[np.ndarray]] = {n: [] for n in (*numeric, *stamps)}
     events: list[tuple[int, str]] = []
@@ -254,14 +268,54 @@ def _read_numeric(
                         if text:
                             events.append((row0 + int(r), text))
                 row0 += len(chunk)
+    except ValueError as exc:
+        if not text_ok or isinstance(exc, pd.errors.ParserError):
+            raise RawFormatError(
+                f"{where}{_locate_bad_value(path, skip, names, sep, numeric, decimal)}"
+                f" ({exc.__class__.__name__})"
+            ) from None
+        return _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where)
+    cols = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0) for n in numeric}
+    texts = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0, str) for n in stamps}
+    return cols, events, texts, {}
+
+
+def _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where):
+    """:func:`_read_numeric` for a table with text in some column (a notes column):
+    every cell read as text, then as a number where it is one. Returns also, per
+    column holding text, the row and text of its first such cell."""
+    try:
+        with _open_text(path) as fh:
+            table = pd.read_csv(
+                fh,
+                sep=sep,
+                skiprows=skip,
+                header=None,
+                names=names,
+                skipinitialspace=True,
+                engine="c",
+                dtype=str,
+                keep_default_na=False,
+                on_bad_lines="error",
+            )
     except (ValueError, pd.errors.ParserError) as exc:
         raise RawFormatError(
             f"{where}{_locate_bad_value(path, skip, names, sep, numeric, decimal)}"
             f" ({exc.__class__.__name__})"
         ) from None
-    cols = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0) for n in numeric}
-    texts = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0, str) for n in stamps}
-    return cols, events, texts
+    cols, texty = {}, {}
+    for n in numeric:
+        cells = table[n].fillna("").str.strip()
+        if decimal == ",":
+            cells = cells.str.replace(",", ".", regex=False)
+        values = pd.to_numeric(cells, errors="coerce")
+        text = (values.isna() & ~cells.isin(["", "nan", "NaN"])).to_numpy()
+        if text.any():
+            r = int(np.argmax(text))
+            texty[n] = (r, str(table[n].iloc[r]))
+        cols[n] = np.array(values, dtype=np.float64)  # a writable copy
+    texts = {n: table[n].fillna("").to_numpy(dtype=str) for n in stamps}
+    return cols, [], texts, texty
 
 
 def _locate_bad_value(
@@ -289,7 +343,9 @@ def _locate_bad_value(
     return "unreadable data rows"
 
 
-def _finish(path, fmt, cols, units, header, events, time, first_line, where, warnings, truncated):
+def _finish(
+    path, fmt, cols, units, header, events, time, first_line, where, warnings, truncated, texty=None
+):
     n = len(time)
     if truncated and n:
         # An interrupted write leaves a partial last line that parses as a
@@ -304,7 +360,7 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
         n -= 1
     if n < 2:
         raise RawFormatError(f"{where}fewer than two data rows")
-    unknown = {}
+    unusable = dict(texty or {})
     for name, col in cols.items():
         unit = units.get(name, "")
         if unit:
@@ -313,7 +369,7 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
             except RawFormatError as exc:
                 # a rig logs more than force and displacement (a temperature in C,
                 # a pressure): refuse the unit only where a channel uses it
-                unknown[name] = str(exc)
+                unusable.setdefault(name, str(exc))
                 continue
             col *= factor
     return RawTable(
@@ -326,7 +382,7 @@ def _finish(path, fmt, cols, units, header, events, time, first_line, where, war
         time=np.asarray(time, dtype=np.float64),
         first_data_line=first_line,
         warnings=warnings,
-        unknown_units=unknown,
+        unusable=unusable,
     )
 
 
@@ -401,8 +457,8 @@ def column_key(table: RawTable, name: str) -> str | None:
                 f"({quote_list(several)}): name one of them"
             )
         key = several[0] if several else None
-    if key in table.unknown_units:
-        raise RawFormatError(table.unknown_units[key])
+    if key in table.unusable:
+        raise RawFormatError(table.unusable[key])
     return key
 
 
@@ -415,8 +471,8 @@ def _bare_time(path: Path, tcol: str, units: dict, what: str, warnings: list[str
 
 def _time_from(table: RawTable, tcol: str) -> RawTable:
     """``table`` with its column ``tcol`` (converted to seconds) as its time base."""
-    if tcol in table.unknown_units:
-        raise RawFormatError(table.unknown_units[tcol])
+    if tcol in table.unusable:
+        raise RawFormatError(table.unusable[tcol])
     cols = dict(table.columns)
     time = cols.pop(tcol)
     units = {k: v for k, v in table.units.items() if k != tcol}
@@ -484,7 +540,7 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"'Sample Number, ...', got {quote(lines[size - 1].strip())}"
         )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
-    cols, events, _ = _read_numeric(path, size, names, ",", numeric, where)
+    cols, events, _, _ = _read_numeric(path, size, names, ",", numeric, where)
     try:
         interval = float(header["Sampling Interval"])
     except (KeyError, ValueError):
@@ -672,46 +728,43 @@ def _read_table(
         if c and not _is_number(c.replace(",", ".")) and _STAMP.match(c)
     )
     numeric = [n for n in names if n not in stamps]
-    cols, _, texts = _read_numeric(
-        path, names_line + 1, names, sep, numeric, where, decimal, stamps
+    cols, _, texts, texty = _read_numeric(
+        path, names_line + 1, names, sep, numeric, where, decimal, stamps, text_ok=True
     )
     first = names_line + 2
     tcol = _table_time(names, units, stamps, time_column, where)
     warnings: list[str] = []
+    unusable = {}
+    for name, (r, text) in texty.items():
+        # a notes or status column: refused only where a channel or the time uses it
+        unusable[name] = f"{where}line {first + r}: {name!r} is not a number: {quote(text, 16)}"
+        warnings.append(
+            f"{path.name}: column {name!r} holds text (line {first + r}: "
+            f"{quote(text, 16)}), not numbers; no channel may use it"
+        )
     truncated = _last_line_truncated(path)
     n = len(next(iter(cols.values()))) if cols else len(next(iter(texts.values())))
     if tcol in stamps:
         # an interrupted write's partial last stamp is dropped by _finish, unread
-        sec, started = _stamp_seconds(texts[tcol][: n - truncated], tcol, where, first)
-        sec = np.append(sec, sec[-1:]) if truncated else sec
+        time, started = _stamp_seconds(texts[tcol][: n - truncated], tcol, where, first)
+        time = np.append(time, time[-1:]) if truncated else time
         if started:
             preamble["Started"] = started
-        return _finish(path, fmt, cols, units, preamble, [], sec, first, where, warnings, truncated)
-    if tcol is None:
+    elif tcol is None:
         if not rate:
             named = "the manifest's columns name" if columns else "the file names"
             raise RawFormatError(
                 f"{where}{named} no time column (expected 'Time (s)' or 'time [s]'): name "
                 'it in the manifest (time_column = "...") or give sample_rate_hz'
             )
-        return _finish(
-            path,
-            fmt,
-            cols,
-            units,
-            preamble,
-            [],
-            np.arange(n) / rate,
-            first,
-            where,
-            warnings,
-            truncated,
-        )
-    _bare_time(path, tcol, units, "column", warnings)
+        time = np.arange(n) / rate
+    else:
+        _bare_time(path, tcol, units, "column", warnings)
+        time = np.zeros(n)
     table = _finish(
-        path, fmt, cols, units, preamble, [], np.zeros(n), first, where, warnings, truncated
+        path, fmt, cols, units, preamble, [], time, first, where, warnings, truncated, unusable
     )
-    return _time_from(table, tcol)
+    return table if tcol is None or tcol in stamps else _time_from(table, tcol)
 
 
 def _table_time(
@@ -893,6 +946,85 @@ def _read_mat(
     return _time_from(table, tcol)
 
 
+def _workbook_kind(path: Path) -> str:
+    """'xlsx' for an Office Open XML workbook, 'xls' for Excel 97-2003's, else ''."""
+    with open(path, "rb") as fh:
+        magic = fh.read(8)
+    if magic.startswith(b"PK\x03\x04") and path.suffix.lower() in (".xlsx", ".xlsm"):
+        return "xlsx"
+    if magic == b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" and path.suffix.lower() == ".xls":
+        return "xls"
+    return ""
+
+
+def _cell_text(value) -> str:
+    """A workbook cell as the text reader reads it (dates and times as ISO stamps)."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(int(value))
+    if isinstance(value, int | float):
+        return repr(float(value))
+    if isinstance(value, datetime):
+        return value.isoformat(" ")
+    if isinstance(value, timedelta):  # a duration cell: seconds
+        return repr(value.total_seconds())
+    if hasattr(value, "isoformat"):  # a date or a time of day
+        return value.isoformat()
+    return re.sub(r"[\t\r\n]+", " ", str(value))
+
+
+def _read_xlsx(
+    path: Path,
+    where: str,
+    columns: tuple[str, ...],
+    time_column: str | None,
+    rate: float | None,
+    sheet: str | None,
+) -> RawTable:
+    """An Excel workbook's sheet, read as a text table whose lines are the sheet's rows
+    (messages give the row as the line): the first sheet, or ``sheet``."""
+    import openpyxl
+
+    try:
+        book = openpyxl.load_workbook(path, read_only=True, data_only=True)
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
+        raise RawFormatError(f"{where}not a readable .xlsx workbook ({exc})") from None
+    try:
+        if sheet is not None and sheet not in book.sheetnames:
+            raise RawFormatError(
+                f"{where}no sheet {quote(sheet)} (it has {quote_list(book.sheetnames)})"
+            )
+        ws = book[sheet] if sheet is not None else book.worksheets[0]
+        ws.reset_dimensions()  # some programs write a wrong used range (A1:A1)
+        with tempfile.TemporaryDirectory() as tmpdir:
+            tmp = Path(tmpdir) / f"{path.stem}.txt"
+            with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+                for row in ws.iter_rows(min_row=1, values_only=True):
+                    cells = [_cell_text(v) for v in row]
+                    while cells and not cells[-1]:
+                        cells.pop()
+                    fh.write("\t".join(cells) + "\n")
+            try:
+                table = _read_table(tmp, "csv", where, columns, time_column, rate)
+            except RawFormatError as exc:
+                if sheet is not None or len(book.sheetnames) < 2:
+                    raise
+                raise RawFormatError(
+                    f"{exc} (in its first sheet, {quote(ws.title)}; the workbook has "
+                    f'{quote_list(book.sheetnames)}: name the record\'s with sheet = "...")'
+                ) from None
+    finally:
+        book.close()
+    return dc.replace(
+        table,
+        path=path,
+        format="xlsx",
+        header={**table.header, "sheet": ws.title},
+        warnings=[w.replace(tmp.name, path.name) for w in table.warnings],
+    )
+
+
 def _is_mat(path: Path) -> bool:
     """MAT-files of every version begin with a text header 'MATLAB ...'."""
     with open(path, "rb") as fh:
@@ -906,6 +1038,7 @@ def read_raw(
     matrix: str | None = None,
     sample_rate_hz: float | None = None,
     time_column: str | None = None,
+    sheet: str | None = None,
 ) -> RawTable:
     """Read one raw file; see the module docstring for the formats.
 
@@ -914,7 +1047,7 @@ def read_raw(
     (``matrix``, when it has several); ``sample_rate_hz`` times a file without a
     time column or vector; ``time_column`` names the time column or vector where
     it is not called ``time`` (or, in a text table, another name of
-    :data:`TABLE_TIME_NAMES`).
+    :data:`TABLE_TIME_NAMES`); ``sheet`` picks a workbook's sheet (default the first).
 
     Raises
     ------
@@ -930,6 +1063,13 @@ def read_raw(
     try:
         if fmt == "auto" and _is_mat(path):
             fmt = "mat"
+        if fmt in ("auto", "xlsx") and _workbook_kind(path) == "xls":
+            raise RawFormatError(
+                f"{where}an Excel 97-2003 workbook (.xls), which vscreen does not read: "
+                "save it as .xlsx or CSV"
+            )
+        if fmt == "auto" and _workbook_kind(path) == "xlsx":
+            fmt = "xlsx"
         if fmt == "auto":
             with _open_text(path) as fh:
                 first = fh.readline()
@@ -944,9 +1084,11 @@ def read_raw(
             table = _read_logger_csv(path, where)
         elif fmt in ("csv", "mts_text", "auto"):
             table = _read_table(path, fmt, where, tuple(columns), time_column, sample_rate_hz)
+        elif fmt == "xlsx":
+            table = _read_xlsx(path, where, tuple(columns), time_column, sample_rate_hz, sheet)
         else:
             raise RawFormatError(
-                f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text, mat)"
+                f"{where}unknown format {quote(fmt)} (logger_csv, csv, mts_text, mat, xlsx)"
             )
     except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
         # EOFError: a .gz cut short; BadGzipFile: CRC or length check failed

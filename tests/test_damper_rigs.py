@@ -500,7 +500,7 @@ def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
     assert seg.frequency_hz == pytest.approx(1.5, rel=1e-4)
     assert seg.amplitude_m == pytest.approx(0.025, rel=2e-3)
     assert rec.raw.header["Started"] == "2025-11-14T19:15:18"
-    assert "Temperature (C)" in rec.raw.unknown_units  # kept, unused, not converted
+    assert "Temperature (C)" in rec.raw.unusable  # kept, unused, not converted
     with h5py.File(tmp_path / "c.h5") as h5:
         g = h5["damper_tests/t1"]
         assert g.attrs["started_at"] == "2025-11-14T19:15:18"
@@ -606,6 +606,70 @@ def test_text_files_read_in_the_encodings_windows_programs_write(tmp_path, encod
     np.testing.assert_allclose(raw.time, _T, atol=1e-12)
     np.testing.assert_allclose(raw.columns["Weg"], 1e-6 * np.arange(_T.size), rtol=1e-12)
     assert raw.warnings == []  # in particular, the last line is not taken as truncated
+
+
+def _workbook(path: Path, stamped: bool) -> np.ndarray:
+    """A test machine's Excel export: a title and a blank row above the names, the
+    record on its second sheet (time as seconds, or as date-time cells at 100 Hz)."""
+    import openpyxl
+
+    book = openpyxl.Workbook()
+    book.active.title = "Summary"
+    book.active.append(["Specimen", "MR damper 2"])
+    ws = book.create_sheet("Test 1")
+    ws.append(["Bluehill export, test 1"])
+    ws.append([])
+    ws.append(["Time" if stamped else "Time (s)", "Extension (mm)", "Load (kN)", "Note"])
+    t0 = datetime(2026, 3, 1, 9, 30)
+    x = np.round(5.0 * np.sin(2 * np.pi * 2.0 * _T), 6)
+    for k, a in enumerate(_T):
+        ws.append([t0 + timedelta(seconds=float(a)) if stamped else float(a), x[k], 0.5, None])
+    ws["D5"] = "start"
+    book.save(path)
+    return x
+
+
+@pytest.mark.parametrize("stamped", [False, True], ids=["seconds", "date-time cells"])
+def test_an_excel_workbook_reads_its_sheet_as_a_table(tmp_path, stamped):
+    path = tmp_path / "run.xlsx"
+    x = _workbook(path, stamped)
+    with pytest.raises(RawFormatError, match=r"no sheet 'Test 2' \(it has 'Summary', 'Test 1'\)"):
+        read_raw(path, sheet="Test 2")
+    with pytest.raises(RawFormatError, match=r"first sheet, 'Summary'.*sheet = "):
+        read_raw(path)  # the first sheet holds no record
+    raw = read_raw(path, sheet="Test 1")
+    assert raw.format == "xlsx" and raw.header["sheet"] == "Test 1"
+    assert raw.first_data_line == 4  # the sheet's row, for messages
+    np.testing.assert_allclose(raw.time, _T, atol=2e-6)
+    np.testing.assert_allclose(raw.columns["Extension"], 1e-3 * x, rtol=1e-12)
+    np.testing.assert_allclose(raw.columns["Load"], 500.0)
+    if stamped:
+        assert raw.header["Started"] == "2026-03-01T09:30:00"
+
+
+def test_a_notes_column_is_kept_and_refused_only_as_a_channel(tmp_path):
+    from vscreen.pipeline.rawio import column_key
+
+    path = tmp_path / "rig.csv"
+    notes = {3: "start", 20: "cycle 5 ok"}
+    path.write_text(
+        "Time (s),x (mm),F (N),Note\n"
+        + "".join(f"{a:.2f},{k},3,{notes.get(k, '')}\n" for k, a in enumerate(_T))
+    )
+    raw = read_raw(path)
+    np.testing.assert_allclose(raw.columns["x"], 1e-3 * np.arange(_T.size))
+    assert raw.warnings == [
+        "rig.csv: column 'Note' holds text (line 5: 'start'), not numbers; no channel may use it"
+    ]
+    with pytest.raises(RawFormatError, match=r"line 5: 'Note' is not a number: 'start'"):
+        column_key(raw, "Note")
+
+
+def test_an_old_xls_workbook_is_refused_with_what_to_do(tmp_path):
+    path = tmp_path / "run.xls"
+    path.write_bytes(b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(504))
+    with pytest.raises(RawFormatError, match=r"Excel 97-2003 workbook .*save it as .xlsx or CSV"):
+        read_raw(path)
 
 
 def test_a_labview_lvm_file_reads_with_its_x_value_time(tmp_path):
