@@ -247,7 +247,8 @@ def fit_parameters(
             determined = False
             warnings.append(f"{label}{unresolved[name]}")
         elif at_bound:
-            warnings.append(f"{label}{name} stuck at its bound ({v:.4g} {units[k]})")
+            unit = "" if units[k] in ("", "1") else f" {units[k]}"
+            warnings.append(f"{label}{name} stuck at its bound ({v:.4g}{unit})")
         elif not determined:
             warnings.append(
                 f"{label}{name} is poorly determined: {v:.4g} +- {se:.2g} {units[k]}"

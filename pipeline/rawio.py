@@ -1021,7 +1021,7 @@ def _read_xlsx(
         path=path,
         format="xlsx",
         header={**table.header, "sheet": ws.title},
-        warnings=[w.replace(tmp.name, path.name) for w in table.warnings],
+        warnings=[w.replace(tmp.name, f"{path.name} (sheet {ws.title!r})") for w in table.warnings],
     )
 
 

@@ -342,6 +342,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             ("identify damper", "identification/damper"),
             ("identify screen", "identification/screen"),
             ("validate", "validation"),
+            ("predict damper", "prediction/damper"),
         )
         if g in h5
     ]
