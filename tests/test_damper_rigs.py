@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from vscreen.model.boucwen import bw_response
-from vscreen.model.params import BoucWenParams
+from vscreen.model.dampers import damper_response
+from vscreen.model.params import BoucWenParams, SpencerParams
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.manifest import ManifestError
 from vscreen.pipeline.rawio import RawFormatError, read_raw
@@ -896,3 +897,147 @@ def test_damaged_mat_files_fail_in_one_line_or_read(tmp_path_factory, kind, cut,
         run_ingest(root, tmp / "c.h5")
     except (VscreenError, OSError) as exc:
         assert "\n" not in str(exc).strip() and "Traceback" not in str(exc)
+
+
+# -- a second rig, end to end ---------------------------------------------------------------
+
+
+def _spencer_at(volts: float) -> SpencerParams:
+    """A voltage-driven damper unlike the UTFSM one (rate-dependent, Spencer's class)."""
+    a = 1 / 2e-4
+    return SpencerParams(
+        current=volts,
+        alpha=300 + 500 * volts,
+        c0=1500 + 2500 * volts,
+        k0=400.0,
+        c1=2e4 + 8e4 * volts,
+        k1=0.0,
+        A=a,
+        gamma=a / 2,
+        beta=a / 2,
+    )
+
+
+def _rig_force(volts, x, fs, rng):
+    f = damper_response(_spencer_at(volts), x, np.gradient(x, 1 / fs), 1 / fs)
+    return f + 0.01 * np.max(np.abs(f)) * rng.standard_normal(f.size)
+
+
+def _second_rig(root: Path) -> tuple[Path, Path]:
+    """Training campaign and held-out records of a rig unlike the UTFSM one, each
+    file as another program writes it: sines at 1-12 Hz one level per dyno CSV (ms
+    stamps at 512 Hz, two units per quantity, an oil temperature in C); a chirp at
+    every level in one cp1252 German export with a measured voltage channel; random
+    histories at 2.25 V (between levels) and 3 V on two sheets of a workbook."""
+    import openpyxl
+    from scipy.signal import butter, lfilter, sosfiltfilt
+
+    rng = np.random.default_rng(2026)
+    camp, held = root / "camp", root / "held"
+    camp.mkdir(parents=True)
+    held.mkdir()
+    levels = (0.0, 1.5, 3.0)
+    man = ['[campaign]\nname = "rig2"\n']
+    t0 = datetime(2026, 12, 1, 10, 0, 0)
+    for amp, freq in ((0.010, 1.0), (0.003, 4.0), (0.001, 12.0)):
+        fs = 512.0
+        n = int(8 * fs / freq) if freq < 4 else int(3 * fs)
+        t = np.arange(int(1.6 * fs) + n) / fs
+        on = (t > 0.8) & (t < 0.8 + n / fs)
+        x = np.where(on, amp * np.sin(2 * np.pi * freq * (t - 0.8)), 0.0)
+        for v in levels:
+            f = _rig_force(v, x, fs, rng)
+            name = f"s{amp * 1e3:g}mm{freq:g}Hz_{v:g}V"
+            rows = "".join(
+                f"{(t0 + timedelta(seconds=float(a))).isoformat(' ', 'milliseconds')},"
+                f"{b / 500:.5f},{b:.2f},{(c * 1e3 + 20) / 5:.5f},{c * 1e3 + 20:.4f},23.1\n"
+                for a, b, c in zip(t, f, x, strict=True)
+            )
+            (camp / f"{name}.csv").write_text(
+                "Timestamp,Force (V),Force (N),Position (V),Position (mm),Oil temp (C)\n" + rows
+            )
+            man.append(
+                f'[[damper_test]]\nname = "{name}"\ncase = "{amp * 1e3:g}mm_{freq:g}Hz"\n'
+                f'file = "{name}.csv"\nforce_channel = "Force (N)"\n'
+                f'displacement_channel = "Position (mm)"\namplitude_mm = {amp * 1e3:g}\n'
+                f'frequency_hz = {freq:g}\nsegmentation = "file"\ncontrol = "voltage_v"\n'
+                f"voltages_v = [{v:g}]\n"
+            )
+            t0 += timedelta(minutes=3)
+    fs = 1000.0
+    tt = np.arange(int(10 * fs)) / fs
+    chirp = np.sin(2 * np.pi * (0.5 * tt + 0.375 * tt**2))
+    chirp *= 0.004 * np.clip(tt / 0.5, 0, 1) * np.clip((10 - tt) / 0.5, 0, 1)
+    rest = np.zeros(int(1.5 * fs))
+    xs = [np.concatenate([rest, chirp, rest]) for _ in levels]
+    f = np.concatenate([_rig_force(v, x, fs, rng) for v, x in zip(levels, xs, strict=True)])
+    x = np.concatenate(xs)
+    u = np.repeat(levels, xs[0].size)
+    a = np.exp(-1 / (0.02 * fs))
+    u = lfilter([1 - a], [1, -a], u) + rng.normal(0, 0.03, u.size)
+    rows = "".join(
+        f"{k / fs:.3f};{b * 1e3:.4f};{c / 1e3:.5f};{d:.3f}\n".replace(".", ",")
+        for k, (b, c, d) in enumerate(zip(x, f, u, strict=True))
+    )
+    (camp / "chirp.txt").write_text(
+        "Prüfstand 2 Export\nZeit [s];Weg [mm];Kraft [kN];Spannung [V]\n" + rows,
+        encoding="cp1252",
+    )
+    man.append(
+        '[[damper_test]]\nname = "chirp"\nfile = "chirp.txt"\nforce_channel = "Kraft"\n'
+        'displacement_channel = "Weg"\nexcitation = "sweep"\nsegmentation = "current_channel"\n'
+        'current_channel = "Spannung"\ncontrol = "voltage_v"\nvoltages_v = [0, 1.5, 3]\n'
+    )
+    (camp / "campaign.toml").write_text("\n".join(man))
+    book = openpyxl.Workbook()
+    book.active.title = "Summary"
+    book.active.append(["Operator", "A. N. Other"])
+    hm = ['[campaign]\nname = "rig2-held"\n']
+    for v in (2.25, 3.0):
+        fs = 500.0
+        sos = butter(4, [0.2, 6.0], "bandpass", fs=fs, output="sos")
+        xr = sosfiltfilt(sos, rng.standard_normal(int(20 * fs)))
+        xr = 0.006 * xr / np.max(np.abs(xr[int(fs) :])) * np.clip(np.arange(xr.size) / fs, 0, 1)
+        xr = np.concatenate([np.zeros(int(fs)), xr, np.zeros(int(fs))])
+        fr = _rig_force(v, xr, fs, rng)
+        ws = book.create_sheet(f"random {v:g} V")
+        ws.append(["Random test", f"{v:g} V"])
+        ws.append([])
+        ws.append(["Time (s)", "Disp (mm)", "Load (kN)", "Comment"])
+        for k in range(xr.size):
+            ws.append(
+                [k / fs, float(xr[k] * 1e3), float(fr[k] / 1e3), "start" if k == 10 else None]
+            )
+        hm.append(
+            f'[[damper_test]]\nname = "random_{v:g}V"\ncase = "random"\nfile = "held.xlsx"\n'
+            f'sheet = "random {v:g} V"\nforce_channel = "Load"\ndisplacement_channel = "Disp"\n'
+            'excitation = "random"\nsegmentation = "file"\ncontrol = "voltage_v"\n'
+            f"voltages_v = [{v:g}]\n"
+        )
+    book.save(held / "held.xlsx")
+    (held / "campaign.toml").write_text("\n".join(hm))
+    return camp, held
+
+
+@pytest.mark.slow
+def test_a_second_rig_from_its_own_files_to_a_prediction_of_records_it_never_saw(tmp_path):
+    """Made for the purpose, not tuned on: every file of another rig reads; `auto` finds
+    its (Spencer) class from cases at three rates; the fit predicts random histories at
+    a level between the identified ones and at the top one within 4 %."""
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.predict import predict_damper
+
+    camp, held = _second_rig(tmp_path)
+    res = run_ingest(camp, tmp_path / "camp.h5")
+    assert len(res.damper_records) == 10 and not res.skipped
+    chirp = next(r for r in res.damper_records if r.test.name == "chirp")
+    assert [s.level for s in chirp.segments] == [0.0, 1.5, 3.0]
+    fit = identify_damper(tmp_path / "camp.h5", model="auto")
+    assert fit.model_class == "spencer"
+    assert fit.level_unit == "V"
+    alpha = [f.parameters["hysteretic_force"].value for f in fit.fits]
+    assert alpha == pytest.approx([300.0, 1050.0, 1800.0], rel=0.03)
+    run_ingest(held, tmp_path / "held.h5")
+    pred = predict_damper(tmp_path / "camp.h5", tmp_path / "held.h5")
+    assert [r.level for r in pred.records] == [2.25, 3.0]
+    assert max(r.nrmse for r in pred.records) < 0.04
