@@ -710,12 +710,22 @@ def _read_table(
             "export without a header, such as MATLAB's save -ascii): name its columns in "
             'the manifest, e.g. columns = ["time (s)", "displacement (mm)", "force (N)"]'
         )
-    else:
+    names_at = names_line
+    if not columns:
         sep = _sniff_delimiter(head[names_line])
         raw_names = _split(head[names_line], sep)
-    names, units = _names_units(raw_names, where, None if columns else names_line + 1)
+        above = next((i for i in range(names_line - 1, -1, -1) if head[i].strip()), None)
+        if above is not None and _is_unit_row(raw_names):
+            # a test machine's export (MTS TestSuite, 793): names, then a line of units
+            upper = _split(head[above], _sniff_delimiter(head[above]))
+            if len(upper) == len(raw_names):
+                raw_names = [
+                    f"{n} ({u})" if u else n for n, u in zip(upper, raw_names, strict=True)
+                ]
+                names_at = above
+    names, units = _names_units(raw_names, where, None if columns else names_at + 1)
     preamble = {
-        f"line {i + 1}": head[i].strip() for i in range(max(names_line, 0)) if head[i].strip()
+        f"line {i + 1}": head[i].strip() for i in range(max(names_at, 0)) if head[i].strip()
     }
     if fmt == "auto":  # a preamble or tabs: a test machine's export; else plain CSV
         fmt = "mts_text" if preamble or sep == "\t" else "csv"
@@ -765,6 +775,16 @@ def _read_table(
         path, fmt, cols, units, preamble, [], time, first, where, warnings, truncated, unusable
     )
     return table if tcol is None or tcol in stamps else _time_from(table, tcol)
+
+
+def _is_unit_row(cells: list[str]) -> bool:
+    """A line of units under the names (``sec, mm, kN``): no numbers, and at least half
+    its cells, and one, units vscreen knows (``(mm)`` or ``[mm]`` too)."""
+    bare = [c.strip().strip("()[]") for c in cells]
+    if any(_is_number(c) for c in bare if c):
+        return False
+    known = sum(bool(c) and known_unit(c) for c in bare)
+    return known >= 1 and 2 * known >= len(bare)
 
 
 def _table_time(

@@ -576,8 +576,35 @@ _T = np.arange(40) / 100.0
             "F",
             3.0,
         ),
+        (  # MTS TestSuite: quoted, a title, the units on a line of their own
+            '"Data Acquisition 1"\n"Time","Axial Displacement","Axial Force","Count"\n'
+            '"sec","mm","kN","segments"\n'
+            + "".join(f'"{a:.3f}","{k}","0.5","{k}"\n' for k, a in enumerate(_T)),
+            {},
+            _T,
+            "Axial Force",
+            500.0,
+        ),
+        (  # MTS 793 specimen.dat: a preamble, tabs, the units under the names
+            "Data Acquisition: rig 2\nTime: 10:00\n\nTime\tAxial Force\tAxial Displacement\n"
+            "Sec\tlbf\tin\n" + "".join(f"{a:.4f}\t1\t{k}\n" for k, a in enumerate(_T)),
+            {},
+            _T,
+            "Axial Force",
+            4.4482216152605,
+        ),
     ],
-    ids=["decimal-comma", "spanish", "us-date-time", "iso-utc", "clock-midnight", "rate", "named"],
+    ids=[
+        "decimal-comma",
+        "spanish",
+        "us-date-time",
+        "iso-utc",
+        "clock-midnight",
+        "rate",
+        "named",
+        "mts-testsuite",
+        "mts-793",
+    ],
 )
 def test_rig_csv_variants_read_their_time_and_units(tmp_path, text, kwargs, time, column, value):
 
