@@ -662,6 +662,11 @@ def _stamp_seconds(stamps: np.ndarray, name: str, where: str, first: int) -> tup
     return sec, ts.iloc[0].isoformat(timespec="seconds")
 
 
+HEAD_LINES = 256
+"""Lines a text table's preamble, names and units may take before its first row of
+numbers (a catman or DEWESoft export describes each channel in a few lines)."""
+
+
 def _read_table(
     path: Path,
     fmt: str,
@@ -674,7 +679,7 @@ def _read_table(
     without one), then numbers; time from a time column, a column of time stamps
     or ``rate``."""
     with _open_text(path) as fh:
-        head = [fh.readline() for _ in range(64)]
+        head = [fh.readline() for _ in range(HEAD_LINES)]
     names_line = data_line = None
     for i, line in enumerate(head):
         if not line.strip():
