@@ -689,6 +689,16 @@ def _read_table(
             data_line = i
             break
         names_line = i
+    # the first rows may carry a note ("0.01,5.2,3,start"): rows of mostly numbers with
+    # the data's field count are data, and the names lie above them
+    while not columns and names_line is not None and data_line is not None:
+        sep = _sniff_delimiter(head[data_line])
+        row = _split(head[names_line], sep)
+        numbers = sum(_is_number(c.replace(",", ".") if sep != "," else c) for c in row)
+        if len(row) != len(_split(head[data_line], sep)) or 2 * numbers <= len(row):
+            break
+        data_line = names_line
+        names_line = next((i for i in range(names_line - 1, -1, -1) if head[i].strip()), None)
     if columns:
         if data_line is None:
             raise RawFormatError(f"{where}no line of numbers in the first {len(head)} lines")

@@ -679,7 +679,7 @@ def test_a_notes_column_is_kept_and_refused_only_as_a_channel(tmp_path):
     from vscreen.pipeline.rawio import column_key
 
     path = tmp_path / "rig.csv"
-    notes = {3: "start", 20: "cycle 5 ok"}
+    notes = {0: "start", 20: "cycle 5 ok"}  # a note on the first row too
     path.write_text(
         "Time (s),x (mm),F (N),Note\n"
         + "".join(f"{a:.2f},{k},3,{notes.get(k, '')}\n" for k, a in enumerate(_T))
@@ -687,9 +687,9 @@ def test_a_notes_column_is_kept_and_refused_only_as_a_channel(tmp_path):
     raw = read_raw(path)
     np.testing.assert_allclose(raw.columns["x"], 1e-3 * np.arange(_T.size))
     assert raw.warnings == [
-        "rig.csv: column 'Note' holds text (line 5: 'start'), not numbers; no channel may use it"
+        "rig.csv: column 'Note' holds text (line 2: 'start'), not numbers; no channel may use it"
     ]
-    with pytest.raises(RawFormatError, match=r"line 5: 'Note' is not a number: 'start'"):
+    with pytest.raises(RawFormatError, match=r"line 2: 'Note' is not a number: 'start'"):
         column_key(raw, "Note")
 
 
