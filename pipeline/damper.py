@@ -482,6 +482,7 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         test.sample_rate_hz,
         test.time_column,
         test.sheet,
+        test.resample_hz,
     )
     warnings = list(raw.warnings)
     dt = np.diff(raw.time)

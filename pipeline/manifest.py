@@ -77,6 +77,10 @@ class DamperTest:
     """m per file unit."""
     displacement_offset: float | None = None
     sample_rate_hz: float | None = None
+    resample_hz: float | None = None
+    """Interpolate the record onto this uniform rate [Hz]: for a rig whose samples are
+    taken at irregular times (a software-timed logger); None: a jittery time base is
+    refused."""
     segmentation: str = "events"
     levels: tuple[float, ...] = ()
     """Control level of each segment, in the unit of ``control``."""
@@ -321,6 +325,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "displacement_offset",
         "displacement_limits",
         "sample_rate_hz",
+        "resample_hz",
         "segmentation",
         "levels",
         "currents_a",
@@ -386,6 +391,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         displacement_offset=_offset(t, "displacement_offset", where),
         displacement_limits=_limits(t, "displacement_limits", where),
         sample_rate_hz=_positive(t, "sample_rate_hz", where, "Hz", None),
+        resample_hz=_positive(t, "resample_hz", where, "Hz", None),
         segmentation=seg,
         levels=levels,
         current_channel=t.get("current_channel"),

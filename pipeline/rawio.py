@@ -1074,6 +1074,7 @@ def read_raw(
     sample_rate_hz: float | None = None,
     time_column: str | None = None,
     sheet: str | None = None,
+    resample_hz: float | None = None,
 ) -> RawTable:
     """Read one raw file; see the module docstring for the formats.
 
@@ -1082,7 +1083,8 @@ def read_raw(
     (``matrix``, when it has several); ``sample_rate_hz`` times a file without a
     time column or vector; ``time_column`` names the time column or vector where
     it is not called ``time`` (or, in a text table, another name of
-    :data:`TABLE_TIME_NAMES`); ``sheet`` picks a workbook's sheet (default the first).
+    :data:`TABLE_TIME_NAMES`); ``sheet`` picks a workbook's sheet (default the first);
+    ``resample_hz`` interpolates a record sampled at irregular times onto that rate.
 
     Raises
     ------
@@ -1130,8 +1132,51 @@ def read_raw(
         raise RawFormatError(
             f"{where}damaged gzip file ({exc}); copy it again from the logger"
         ) from None
+    if resample_hz is not None:
+        table = _resampled(table, resample_hz, where)
     _check_time(table, where)
     return table
+
+
+RESAMPLE_GAP = 3.0
+"""A step longer than this many mean steps is a gap that resampling would fill with
+invented samples: refused [-]."""
+
+
+def _resampled(table: RawTable, rate: float, where: str) -> RawTable:
+    """``table`` linearly interpolated onto a uniform ``rate`` [Hz] over its span.
+
+    For samples taken at irregular times (a software-timed logger), as the manifest's
+    ``resample_hz`` asks; within half to twice the file's mean rate (no aliasing, no
+    invented detail), and across no gap.
+    """
+    t = table.time
+    _check_increasing(t, "time [s]", where, table.first_data_line)
+    dt = np.diff(t)
+    mean = float(t[-1] - t[0]) / dt.size
+    if not 0.5 <= rate * mean <= 2.0:
+        raise RawFormatError(
+            f"{where}resample_hz = {rate:g} Hz is not within half to twice the file's mean "
+            f"rate, {1 / mean:.6g} Hz"
+        )
+    if dt.max() > RESAMPLE_GAP * mean:
+        r = int(np.argmax(dt)) + 1
+        raise RawFormatError(
+            f"{where}line {table.line(r)}: a gap of {dt[r - 1]:.6g} s ({dt[r - 1] / mean:.1f} "
+            "mean steps); resampling would invent its samples: split the file there"
+        )
+    grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate + 1e-9)) + 1) / rate
+    cols = {k: np.interp(grid, t, v) for k, v in table.columns.items()}
+    warnings = [
+        *table.warnings,
+        f"{table.path.name}: sample times irregular (steps {1e3 * dt.min():.3g}-"
+        f"{1e3 * dt.max():.3g} ms, mean {1e3 * mean:.3g} ms); resampled to {rate:g} Hz by "
+        "linear interpolation (resample_hz); later messages' line numbers are approximate",
+    ]
+    # events keep their place in time
+    rows = np.searchsorted(grid, t[[r for r, _ in table.events]]) if table.events else []
+    events = [(int(min(r, grid.size - 1)), e) for r, (_, e) in zip(rows, table.events, strict=True)]
+    return dc.replace(table, columns=cols, time=grid, warnings=warnings, events=events)
 
 
 def _check_increasing(x: np.ndarray, what: str, where: str, first_line: int) -> None:
@@ -1206,7 +1251,8 @@ def _check_time(table: RawTable, where: str) -> None:
         else:
             raise RawFormatError(
                 f"{where}line {table.line(r)}: sampling interval {dt[r - 1]:.6g} s differs from "
-                f"the median {med:.6g} s by more than 5 % (jittery time base); resample first"
+                f"the median {med:.6g} s by more than 5 % (jittery time base); resample first "
+                "(a damper record: resample_hz = ... in the manifest)"
             )
     if not math.isfinite(med) or med <= 0:
         raise RawFormatError(f"{where}no valid sampling interval")

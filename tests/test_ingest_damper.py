@@ -355,6 +355,33 @@ def test_jittery_time_is_an_error(tmp_path):
         run_ingest(_plain_damper(tmp_path, t), tmp_path / "c.h5")
 
 
+def test_irregular_sample_times_resample_when_the_manifest_asks(tmp_path):
+    # a software-timed logger: every step 1 ms +- 0.3 ms, at random
+    rng = np.random.default_rng(5)
+    t = np.cumsum(np.r_[0.0, 1e-3 + 3e-4 * rng.uniform(-1, 1, 11999)])
+    root = _plain_damper(tmp_path, t)
+    with pytest.raises(RawFormatError, match=r"jittery time base.*resample_hz"):
+        run_ingest(root, tmp_path / "a.h5")
+    m = root / "campaign.toml"
+    m.write_text(m.read_text() + "resample_hz = 1000\n")
+    (rec,) = run_ingest(root, tmp_path / "b.h5").damper_records
+    assert rec.fs == pytest.approx(1000.0, rel=1e-9)
+    assert any("resampled to 1000 Hz by linear interpolation" in w for w in rec.warnings)
+    amps = [s.force_amplitude_n for s in rec.segments]
+    assert amps == pytest.approx([300, 900], rel=5e-3)
+    assert rec.segments[0].amplitude_m == pytest.approx(0.004, rel=5e-3)
+    m.write_text(m.read_text().replace("resample_hz = 1000", "resample_hz = 200"))
+    with pytest.raises(RawFormatError, match="not within half to twice the file's mean rate"):
+        run_ingest(root, tmp_path / "c.h5")
+    t[6000:] += 0.01  # 10 ms without samples: not to be filled in
+    (tmp_path / "gap").mkdir()
+    root = _plain_damper(tmp_path / "gap", t)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text() + "resample_hz = 1000\n")
+    with pytest.raises(RawFormatError, match=r"line 6002: a gap of 0.01.* split the file there"):
+        run_ingest(root, tmp_path / "d.h5")
+
+
 @pytest.mark.parametrize(
     ("fs", "rounding"), [(300.0, "nearest"), (1024.0, "nearest"), (300.0, "down")]
 )
