@@ -776,11 +776,18 @@ def _read_table(
         if started:
             preamble["Started"] = started
     elif tcol is None:
-        if not rate:
+        said = None if rate else _header_rate(preamble)
+        if not rate and said is None:
             named = "the manifest's columns name" if columns else "the file names"
             raise RawFormatError(
                 f"{where}{named} no time column (expected 'Time (s)' or 'time [s]'): name "
                 'it in the manifest (time_column = "...") or give sample_rate_hz'
+            )
+        if said is not None:
+            rate, line = said
+            warnings.append(
+                f"{path.name}: no time column; timed by its header's {quote(line, 40)} "
+                f"({rate:g} Hz)"
             )
         time = np.arange(n) / rate
     else:
@@ -790,6 +797,30 @@ def _read_table(
         path, fmt, cols, units, preamble, [], time, first, where, warnings, truncated, unusable
     )
     return table if tcol is None or tcol in stamps else _time_from(table, tcol)
+
+
+_HEADER_RATE = re.compile(
+    r"(sampl\w*|scan|acquisition)[ _-]*(rate|frequency|freq)\b\W*([0-9][0-9.eE+-]*)\s*(k?hz)?",
+    re.IGNORECASE,
+)
+_HEADER_STEP = re.compile(
+    r"(sampl\w*[ _-]*interval|delta[ _]?[xt]|time[ _-]*step)\b\W*([0-9][0-9.eE+-]*)\s*(ms|s)?\b",
+    re.IGNORECASE,
+)
+
+
+def _header_rate(preamble: dict[str, str]) -> tuple[float, str] | None:
+    """The sample rate [Hz] a table's preamble states (``Sample rate: 1 kHz``,
+    ``Sampling Interval, 0.001``, LabVIEW's ``Delta_X``) and the line that says it."""
+    for line in preamble.values():
+        m = _HEADER_RATE.search(line)
+        if m and _is_number(m.group(3)) and float(m.group(3)) > 0:
+            return float(m.group(3)) * (1e3 if (m.group(4) or "").lower() == "khz" else 1), line
+        m = _HEADER_STEP.search(line)
+        if m and _is_number(m.group(2)) and float(m.group(2)) > 0:
+            step = float(m.group(2)) * (1e-3 if (m.group(3) or "").lower() == "ms" else 1)
+            return 1.0 / step, line
+    return None
 
 
 def _is_unit_row(cells: list[str]) -> bool:

@@ -569,6 +569,14 @@ _T = np.arange(40) / 100.0
             "F",
             3.0,
         ),
+        (  # no time column: the rate its header states
+            "DAQ export\nSampling Interval: 10 ms\nx (mm),F (N)\n"
+            + "".join("1,3\n" for _ in range(40)),
+            {},
+            _T,
+            "F",
+            3.0,
+        ),
         (  # a time column of another name, in milliseconds
             "Running (ms),x (mm),F (N)\n" + "".join(f"{10 * k},1,3\n" for k in range(40)),
             {"time_column": "Running"},
@@ -601,6 +609,7 @@ _T = np.arange(40) / 100.0
         "iso-utc",
         "clock-midnight",
         "rate",
+        "header-rate",
         "named",
         "mts-testsuite",
         "mts-793",
