@@ -340,10 +340,25 @@ def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreeme
     )
 
 
+def _comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
+    """BIC of each class at one level over one effective sample count, the least of
+    theirs: n_eff (from each fit's residual autocorrelation) describes the data, and
+    a BIC over each fit's own n_eff differs between classes by n_eff ln(chi2 / n)
+    terms far larger than the fits' differences (a 1 % change of n_eff moved it by
+    hundreds on one 2700-sample record)."""
+    n_eff = max(min(f.n_eff for f in fits.values()), 1.0)
+    return {
+        k: n_eff * math.log(f.chi2 / f.n) + len(f.parameters) * math.log(n_eff)
+        for k, f in fits.items()
+    }
+
+
 def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict]:
     """The class with the lowest mean leave-one-out NRMSE; within :data:`TIE_NRMSE`
-    of it, the simplest. Without leave-one-out (one training record): lowest BIC."""
+    of it, the simplest. Without leave-one-out (one training record): the lowest mean
+    BIC over levels (:func:`_comparable_bic`), within 2 of it the simplest."""
     loo = all(c[k].holdout_nrmse for c in candidates.values() for k in kinds)
+    bics = [_comparable_bic({k: c[k] for k in kinds}) for c in candidates.values()]
     scores = {}
     for k in kinds:
         if loo:
@@ -351,7 +366,7 @@ def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, 
                 np.mean([v for c in candidates.values() for v in c[k].holdout_nrmse.values()])
             )
         else:
-            scores[k] = float(np.mean([c[k].bic for c in candidates.values()]))
+            scores[k] = float(np.mean([b[k] for b in bics]))
     best = min(scores.values())
     tie = TIE_NRMSE if loo else 2.0  # BIC: a difference under 2 is no evidence
     return next(k for k in kinds if scores[k] <= best + tie), scores

@@ -495,6 +495,35 @@ def test_auto_on_eq11_truth_keeps_eq11_or_what_reduces_to_it(trained):
 
 
 @pytest.mark.slow
+def test_auto_on_one_record_compares_classes_by_bic_over_one_effective_count():
+    """One training record: no leave-one-out, so BIC, over one n_eff for all classes.
+    As measured on a passive dyno record (eq11tanh truth, 2684 samples): eq11play's
+    RMS 0.09 % lower with two more parameters, its residuals' n_eff 1.5 % higher. Over
+    each fit's own n_eff its BIC came out 135 lower, and it won."""
+    from types import SimpleNamespace
+
+    from vscreen.pipeline.identify import _choose
+
+    def fit(chi2, n_eff, k):
+        return SimpleNamespace(
+            chi2=chi2, n=2684, n_eff=n_eff, parameters=dict.fromkeys(range(k)), holdout_nrmse={}
+        )
+
+    fits = {"eq11tanh": fit(1.3449e-5, 2600.0, 7), "eq11play": fit(1.3426e-5, 2640.0, 9)}
+    own = {
+        k: f.n_eff * np.log(f.chi2 / f.n) + len(f.parameters) * np.log(f.n_eff)
+        for k, f in fits.items()
+    }
+    assert own["eq11play"] < own["eq11tanh"] - 100  # the artefact
+    for k, f in fits.items():
+        f.bic = own[k]
+    chosen, scores = _choose({0.0: fits}, ("eq11tanh", "eq11play"))
+    assert chosen == "eq11tanh"
+    assert scores["eq11play"] - scores["eq11tanh"] == pytest.approx(
+        2600 * np.log(1.3426 / 1.3449) + 2 * np.log(2600), rel=1e-9
+    )
+
+
 def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_path):
     raw = Path(__file__).resolve().parents[1] / "sample_data" / "mts_utfsm"
     out = tmp_path / "out"
