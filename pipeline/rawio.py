@@ -240,20 +240,14 @@ def _read_numeric(
     row0 = 0
     try:
         with _open_text(path) as fh:
-            reader = pd.read_csv(
+            reader = _csv(
                 fh,
-                sep=sep,
-                skiprows=skip,
-                header=None,
-                # no usecols: with it pandas drops a row's extra fields silently
-                names=names,
-                skipinitialspace=True,
-                engine="c",
+                sep,
+                skip,
+                names,
                 dtype={n: np.float64 if n in numeric else str for n in names},
                 na_values=["nan", "NaN", ""],
-                keep_default_na=False,
                 decimal=decimal,
-                on_bad_lines="error",
                 chunksize=1 << 19,
             )
             for chunk in reader:
@@ -270,14 +264,34 @@ def _read_numeric(
                 row0 += len(chunk)
     except ValueError as exc:
         if not text_ok or isinstance(exc, pd.errors.ParserError):
-            raise RawFormatError(
-                f"{where}{_locate_bad_value(path, skip, names, sep, numeric, decimal)}"
-                f" ({exc.__class__.__name__})"
-            ) from None
+            raise _bad_value(path, skip, names, sep, numeric, decimal, where, exc) from None
         return _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where)
     cols = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0) for n in numeric}
     texts = {n: np.concatenate(parts.pop(n)) if row0 else np.empty(0, str) for n in stamps}
     return cols, events, texts, {}
+
+
+def _csv(fh, sep: str, skip: int, names: list[str], **kw):
+    """pandas' C parser on the data rows of a text table, every field named."""
+    # no usecols: with it pandas drops a row's extra fields silently
+    return pd.read_csv(
+        fh,
+        sep=sep,
+        skiprows=skip,
+        header=None,
+        names=names,
+        skipinitialspace=True,
+        engine="c",
+        keep_default_na=False,
+        on_bad_lines="error",
+        **kw,
+    )
+
+
+def _bad_value(path, skip, names, sep, numeric, decimal, where, exc) -> RawFormatError:
+    """The error for rows pandas could not read, naming the first bad line and column."""
+    found = _locate_bad_value(path, skip, names, sep, numeric, decimal)
+    return RawFormatError(f"{where}{found} ({exc.__class__.__name__})")
 
 
 def _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where):
@@ -286,23 +300,9 @@ def _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where):
     column holding text, the row and text of its first such cell."""
     try:
         with _open_text(path) as fh:
-            table = pd.read_csv(
-                fh,
-                sep=sep,
-                skiprows=skip,
-                header=None,
-                names=names,
-                skipinitialspace=True,
-                engine="c",
-                dtype=str,
-                keep_default_na=False,
-                on_bad_lines="error",
-            )
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise RawFormatError(
-            f"{where}{_locate_bad_value(path, skip, names, sep, numeric, decimal)}"
-            f" ({exc.__class__.__name__})"
-        ) from None
+            table = _csv(fh, sep, skip, names, dtype=str)
+    except ValueError as exc:  # pandas' ParserError is a ValueError
+        raise _bad_value(path, skip, names, sep, numeric, decimal, where, exc) from None
     cols, texty = {}, {}
     for n in numeric:
         cells = table[n].fillna("").str.strip()
