@@ -340,7 +340,7 @@ def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreeme
     )
 
 
-def _comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
+def comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
     """BIC of each class at one level over one effective sample count, the least of
     theirs: n_eff (from each fit's residual autocorrelation) describes the data, and
     a BIC over each fit's own n_eff differs between classes by n_eff ln(chi2 / n)
@@ -356,9 +356,9 @@ def _comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
 def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict]:
     """The class with the lowest mean leave-one-out NRMSE; within :data:`TIE_NRMSE`
     of it, the simplest. Without leave-one-out (one training record): the lowest mean
-    BIC over levels (:func:`_comparable_bic`), within 2 of it the simplest."""
+    BIC over levels (:func:`comparable_bic`), within 2 of it the simplest."""
     loo = all(c[k].holdout_nrmse for c in candidates.values() for k in kinds)
-    bics = [_comparable_bic({k: c[k] for k in kinds}) for c in candidates.values()]
+    bics = [comparable_bic({k: c[k] for k in kinds}) for c in candidates.values()]
     scores = {}
     for k in kinds:
         if loo:

@@ -38,7 +38,11 @@ from vscreen.pipeline.h5store import (
     read_record,
     vscreen_version,
 )
-from vscreen.pipeline.identify import DamperIdentification, ScreenIdentification
+from vscreen.pipeline.identify import (
+    DamperIdentification,
+    ScreenIdentification,
+    comparable_bic,
+)
 from vscreen.pipeline.paramfile import load_params, params_from_dict
 from vscreen.pipeline.predict import DamperPrediction
 from vscreen.pipeline.validate import ValidationResult, validation_is_current
@@ -250,6 +254,7 @@ def _pct(v: float | None) -> str:
 def _candidates(damper: DamperIdentification) -> list[dict]:
     """One row per class tried: its score and its mean train / leave-one-out / held-out NRMSE."""
     kinds = dict.fromkeys(k for c in damper.candidates.values() for k in c)
+    bics = [comparable_bic(c) for c in damper.candidates.values()]
     rows = []
     for kind in kinds:
         fits = [c[kind] for c in damper.candidates.values() if kind in c]
@@ -269,7 +274,7 @@ def _candidates(damper: DamperIdentification) -> list[dict]:
                 "loo": _pct(mean("holdout_nrmse")),
                 "heldout": _pct(mean("heldout_nrmse")),
                 "worst": _pct(max(unseen, default=None)),
-                "bic": _fmt(sum(f.bic for f in fits) / len(fits), 5),
+                "bic": _fmt(sum(b[kind] for b in bics if kind in b) / len(fits), 5),
                 "k": len(fits[0].parameters),
             }
         )
