@@ -400,6 +400,48 @@ def ingest(
     typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
 
 
+@app.command()
+@user_errors
+def inspect(
+    file: Annotated[Path, typer.Argument(help="One raw file.", dir_okay=False)],
+    sheet: Annotated[
+        str | None, typer.Option("--sheet", help="The sheet of an Excel workbook.")
+    ] = None,
+    time_column: Annotated[
+        str | None, typer.Option("--time-column", help="The time column, where not 'time'.")
+    ] = None,
+    sample_rate_hz: Annotated[
+        float | None,
+        typer.Option("--sample-rate-hz", help="Rate of a file without a time column [Hz]."),
+    ] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Show what ingest reads in one raw file, and a manifest entry to start from."""
+    from vscreen.pipeline.inspection import inspect_file
+
+    res = inspect_file(file, sheet=sheet, time_column=time_column, sample_rate_hz=sample_rate_hz)
+    if as_json:
+        _emit_json(res.to_json())
+        return
+    started = f", from {res.started}" if res.started else ""
+    typer.echo(
+        f"{res.file}: {res.format}, {res.samples} samples at {res.sample_rate_hz:.6g} Hz "
+        f"({res.duration_s:.6g} s{started}), {res.events} events"
+    )
+    for k, v in res.header.items():
+        typer.echo(f"  {k}: {v}")
+    typer.echo(f"  {'column':<28} {'unit':<8} {'read as':<12} {'min':>12} {'max':>12} missing")
+    for c in res.columns:
+        note = f"  not usable: {c.usable}" if c.usable else ""
+        typer.echo(
+            f"  {c.name:<28} {c.unit:<8} {c.si_unit:<12} {c.minimum:12.6g} {c.maximum:12.6g} "
+            f"{c.missing:7d}{note}"
+        )
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo("\n# a manifest entry to start from (campaign.toml):\n" + res.manifest)
+
+
 ModelOpt = Annotated[
     str,
     typer.Option(

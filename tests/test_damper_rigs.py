@@ -512,6 +512,48 @@ def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
         assert 2100 - 300 // 1.5 < s["row_stop"] <= 2100
 
 
+def test_inspect_shows_a_new_rigs_file_and_a_manifest_entry_that_ingests(tmp_path):
+    root = tmp_path / "dyno"
+    root.mkdir()
+    _dyno_export(root / "t1_s5_50psi.csv")
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vscreen.cli.main",
+            "inspect",
+            str(root / "t1_s5_50psi.csv"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert got["format"] == "csv" and got["samples"] == 2400
+    assert got["sample_rate_hz"] == pytest.approx(300.0, rel=1e-6)
+    assert got["started"] == "2025-11-14T19:15:18"
+    assert (got["force_channel"], got["displacement_channel"]) == ("Force (N)", "Displacement (mm)")
+    cols = {c["name"]: c for c in got["columns"]}
+    assert cols["Displacement (mm)"]["si_unit"] == "m"
+    assert cols["Displacement (mm)"]["maximum"] == pytest.approx(0.0379, abs=1e-4)
+    assert cols["Temperature (C)"]["usable"] == "column 'Temperature (C)': unknown unit 'C'"
+    # the entry it proposes is a manifest that ingests as it stands
+    (root / "campaign.toml").write_text('[campaign]\nname = "dyno"\n\n' + got["manifest"])
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    (seg,) = rec.segments
+    assert seg.frequency_hz == pytest.approx(1.5, rel=1e-3)
+    assert seg.amplitude_m == pytest.approx(0.025, rel=2e-3)
+    proc = subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", "inspect", str(tmp_path / "none.csv")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
 _T = np.arange(40) / 100.0
 """A 100 Hz time base for the header variants below."""
 

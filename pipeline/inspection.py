@@ -1,0 +1,206 @@
+"""``vscreen inspect FILE``: what ingest reads in one raw file, before a manifest exists.
+
+For the first file of a new rig: the format found, the time base, every column with
+its unit (as written, and whether vscreen converts it), its range and missing
+values, the reader's warnings, and a ``[[damper_test]]`` manifest entry to start
+from, its channels guessed from the column names and units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vscreen.model.records import JsonRecord
+from vscreen.model.signals import dominant_frequency
+from vscreen.pipeline.rawio import known_unit, read_raw, si_factor
+
+__all__ = ["ColumnSummary", "FileInspection", "inspect_file"]
+
+FORCE_WORDS = ("force", "load", "kraft", "fuerza", "carga", "effort", "last")
+"""Words (any case, any language the rigs use) of a force column's name."""
+
+DISPLACEMENT_WORDS = (
+    "displacement",
+    "disp",
+    "position",
+    "stroke",
+    "extension",
+    "weg",
+    "desplazamiento",
+    "posicion",
+    "déplacement",
+    "deplacement",
+    "lvdt",
+)
+"""Words of a displacement column's name."""
+
+
+@dataclass(frozen=True)
+class ColumnSummary(JsonRecord):
+    """One column of a raw file as ingest reads it."""
+
+    name: str
+    """The name a manifest gives it (``Force (N)`` where the file has Force in two units)."""
+    unit: str
+    """The unit as written ('' when none)."""
+    si_unit: str
+    """What the values below are in: the SI unit, the file's unit (not converted), or
+    'file units' (no unit given)."""
+    minimum: float
+    maximum: float
+    missing: int
+    """Samples that are not numbers (NaN, empty, text)."""
+    usable: str
+    """'' when a channel may use it, else why not."""
+
+
+@dataclass(frozen=True)
+class FileInspection(JsonRecord):
+    """What :func:`inspect_file` found (``vscreen inspect --json``)."""
+
+    file: str
+    format: str
+    samples: int
+    sample_rate_hz: float
+    duration_s: float
+    started: str
+    """The first time stamp's date and time (ISO), '' when the file has none."""
+    header: dict[str, str]
+    events: int
+    columns: tuple[ColumnSummary, ...]
+    force_channel: str
+    """The column guessed to be the force ('' when none)."""
+    displacement_channel: str
+    """The column guessed to be the displacement ('' when none)."""
+    warnings: tuple[str, ...]
+    manifest: str
+    """A ``[[damper_test]]`` entry to start from."""
+
+
+def _guess(columns: tuple[ColumnSummary, ...], words: tuple[str, ...], si: str) -> str:
+    """The column whose name holds one of ``words``, one in unit ``si`` first."""
+    named = [c for c in columns if not c.usable and any(w in c.name.lower() for w in words)]
+    named.sort(key=lambda c: c.si_unit != si)
+    return named[0].name if named else ""
+
+
+def _summary(raw, name: str) -> ColumnSummary:
+    col = raw.columns[name]
+    unit = raw.units.get(name, "")
+    if not unit:
+        si = "V" if raw.format == "logger_csv" and name.upper().startswith("CH") else "file units"
+    elif known_unit(unit):
+        si = si_factor(unit)[0]
+    else:
+        si = unit
+    finite = col[np.isfinite(col)]
+    why = raw.unusable.get(name, "").removeprefix(f"{raw.path}: ").split(" (known:")[0]
+    return ColumnSummary(
+        name=name,
+        unit=unit,
+        si_unit=si,
+        minimum=float(finite.min()) if finite.size else math.nan,
+        maximum=float(finite.max()) if finite.size else math.nan,
+        missing=int(col.size - finite.size),
+        usable=why,
+    )
+
+
+def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) -> str:
+    """A damper_test entry for the file, its nominal stroke and frequency estimated."""
+    lines = [
+        "[[damper_test]]",
+        f'name = "{path.stem}"',
+        f'file = "{path.name}"',
+        f'force_channel = "{force or "?"}"',
+        f'displacement_channel = "{disp or "?"}"',
+    ]
+    lines += [
+        f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v:g}" for k, v in given.items() if v
+    ]
+    units = {c: raw.units.get(c, "") for c in (force, disp) if c}
+    if force and not units.get(force):
+        lines.append(
+            "force_scale = 1.0               # N per file unit (per volt of a logger channel)"
+        )
+    if disp and not units.get(disp):
+        lines.append("displacement_scale = 0.001      # m per file unit (0.001 for mm)")
+    if disp:
+        x = raw.columns[disp]
+        x = x[np.isfinite(x)]
+        scale = 1e3 if units.get(disp) else 1.0  # SI m -> mm; file units left as they are
+        lines.append(
+            f"amplitude_mm = {0.5 * scale * float(np.ptp(x)):.3g}"
+            "          # half the peak-to-peak (check: with rest and ramps it is less)"
+        )
+        lines.append(
+            f"frequency_hz = {dominant_frequency(x, fs):.3g}"
+            '          # or excitation = "sweep" / "random" without these two'
+        )
+    if not (force and disp):
+        lines.append(f"# name the force and displacement among: {', '.join(raw.columns)}")
+        if raw.format == "logger_csv":
+            lines.append("# logger channels are volts: force_scale [N/V], displacement_scale [m/V]")
+    stops = sum(any(w in e.lower() for w in ("pause", "stop")) for _, e in raw.events)
+    if stops > 1:
+        lines += [
+            'segmentation = "events"          # a level from each DAQ Resume to its Pause',
+            f"currents_a = [{', '.join(['0.0'] * stops)}]  # one per segment ({stops}): set them",
+        ]
+    else:
+        lines += [
+            'segmentation = "file"            # one level in this file; "events", "schedule",',
+            '                                 # "current_channel" for several',
+            'currents_a = [0.0]               # its level; or control = "voltage_v", voltages_v',
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def inspect_file(
+    path: str | Path,
+    fmt: str = "auto",
+    columns: tuple[str, ...] = (),
+    sheet: str | None = None,
+    time_column: str | None = None,
+    sample_rate_hz: float | None = None,
+) -> FileInspection:
+    """Read one raw file as ingest does and describe it (see the module docstring).
+
+    Raises
+    ------
+    RawFormatError
+        Where ingest would refuse the file, with the same one-line message.
+    """
+    path = Path(path)
+    raw = read_raw(path, fmt, columns, None, sample_rate_hz, time_column, sheet)
+    t = raw.time
+    fs = (t.size - 1) / float(t[-1] - t[0])
+    cols = tuple(_summary(raw, n) for n in raw.columns)
+    force = _guess(cols, FORCE_WORDS, "N")
+    disp = _guess(cols, DISPLACEMENT_WORDS, "m")
+    return FileInspection(
+        file=str(path),
+        format=raw.format,
+        samples=int(t.size),
+        sample_rate_hz=float(fs),
+        duration_s=float(t[-1] - t[0]),
+        started=raw.header.get("Started", ""),
+        header={k: v for k, v in raw.header.items() if k != "Started"},
+        events=len(raw.events),
+        columns=cols,
+        force_channel=force,
+        displacement_channel=disp,
+        warnings=tuple(raw.warnings),
+        manifest=_manifest(
+            path,
+            raw,
+            force,
+            disp,
+            fs,
+            {"sheet": sheet, "time_column": time_column, "sample_rate_hz": sample_rate_hz},
+        ),
+    )
