@@ -78,6 +78,8 @@ class DamperSegment:
     """Samples per period of a steady sine (0 for a sweep or random test)."""
     savgol_window: int
     """Window of the Savitzky-Golay velocity [samples]."""
+    case: str = ""
+    """The excitation case this segment belongs to (the test's, or its ``cases`` entry)."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,7 @@ class SegmentSummary(JsonRecord):
     frequency_range_hz: tuple[float, float]
     force_amplitude_n: float
     samples: int
+    case: str = ""
 
 
 @dataclass(frozen=True)
@@ -136,6 +139,7 @@ class DamperRecord:
                     frequency_range_hz=s.frequency_range_hz,
                     force_amplitude_n=s.force_amplitude_n,
                     samples=s.index[1] - s.index[0],
+                    case=s.case,
                 )
                 for s in self.segments
             ),
@@ -385,14 +389,17 @@ def _segment(
     disp: np.ndarray,
     fs: float,
     warnings: list[str],
+    k: int = 0,
 ) -> DamperSegment:
-    """One control level: window of motion, offsets, piston velocity, amplitudes."""
+    """Segment ``k``, at one control level: window of motion, offsets, piston velocity,
+    amplitudes."""
     a, b, level = span
+    case, frequency_hz, amplitude_mm = test.nominal(k)
     lines = f"lines {raw.line(a)}-{raw.line(b - 1)}"
     where = f"{raw.path}: {lines}: {level:g} {test.level_unit} segment"
     sine = test.excitation == "sine"
     if sine:
-        period = max(int(round(fs / test.frequency_hz)), 4)
+        period = max(int(round(fs / frequency_hz)), 4)
         w = _steady_window(disp[a:b], period)
         if w is None:
             raise RawFormatError(f"{where}: no steady excitation of at least two periods")
@@ -441,18 +448,16 @@ def _segment(
             "mean force, carries that share of the damper's force; give force_offset (file "
             "units) if the file's is known"
         )
-    if test.frequency_hz is not None and not (
-        band[0] - 0.1 * test.frequency_hz <= test.frequency_hz <= band[1] + 0.1 * test.frequency_hz
+    if frequency_hz is not None and not (
+        band[0] - 0.1 * frequency_hz <= frequency_hz <= band[1] + 0.1 * frequency_hz
     ):
         warnings.append(
-            f"{name} oscillates at {freq:.3g} Hz, the manifest says {test.frequency_hz:g} Hz"
+            f"{name} oscillates at {freq:.3g} Hz, the manifest says {frequency_hz:g} Hz"
         )
-    if test.amplitude_mm is not None and abs(amp - 1e-3 * test.amplitude_mm) > 2e-4 * (
-        test.amplitude_mm
-    ):
+    if amplitude_mm is not None and abs(amp - 1e-3 * amplitude_mm) > 2e-4 * amplitude_mm:
         warnings.append(
             f"{name} has amplitude {1e3 * amp:.3g} mm, the manifest says "
-            f"{test.amplitude_mm:g} mm (check displacement_scale)"
+            f"{amplitude_mm:g} mm (check displacement_scale)"
         )
     return DamperSegment(
         level=float(level),
@@ -469,6 +474,7 @@ def _segment(
         frequency_range_hz=band,
         period_samples=period,
         savgol_window=window,
+        case=case,
     )
 
 
@@ -498,6 +504,7 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         )
     force, disp = _scaled_channels(raw, test, warnings)
     segments = tuple(
-        _segment(raw, test, span, force, disp, fs, warnings) for span in _spans(raw, test, fs)
+        _segment(raw, test, span, force, disp, fs, warnings, k)
+        for k, span in enumerate(_spans(raw, test, fs))
     )
     return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

@@ -158,7 +158,7 @@ def read_damper_records(
                 period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
                 out.setdefault(level, []).append(
                     DamperRecordData(
-                        name=case,
+                        name=str(a.get("case", case)),  # a file of several cases: its own
                         x=seg["displacement"][...],
                         v=seg["velocity"][...],
                         force=seg["force"][...],
@@ -182,8 +182,9 @@ def record_days(store: Path) -> dict[str, str]:
     with open_campaign(store) as h5:
         for name, g in h5.get("damper_tests", {}).items():
             started = str(g.attrs.get("started_at", ""))
-            if started:
-                out[str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)] = started[:10]
+            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
+            for seg in g["segments"].values() if started else ():
+                out[str(seg.attrs.get("case", case))] = started[:10]
     return out
 
 

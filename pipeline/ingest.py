@@ -125,6 +125,7 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
             frequency_range_hz=s.frequency_range_hz,
             period_samples=s.period_samples,
             savgol_window=s.savgol_window,
+            case=s.case,
         )
         write_dataset(sg, "time", s.time, "s", "from the start of the steady window")
         write_dataset(sg, "displacement", s.displacement, "m", "piston, offset removed")

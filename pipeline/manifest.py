@@ -107,6 +107,21 @@ class DamperTest:
     """The excitation case the records belong to (``name`` if not given): files of
     one case at other levels are one case to the fit, to ``--holdout`` and to
     leave-one-out, as the segments of one multi-level file are."""
+    cases: tuple[str, ...] = ()
+    """Per segment, its case, where one file holds several (a stepped sine: strokes
+    and frequencies one after the other, at one level or several); () : ``case``."""
+    frequencies_hz: tuple[float, ...] = ()
+    """Per segment, its nominal frequency [Hz] (with ``cases``); () : ``frequency_hz``."""
+    amplitudes_mm: tuple[float, ...] = ()
+    """Per segment, its nominal stroke amplitude [mm]; () : ``amplitude_mm``."""
+
+    def nominal(self, k: int) -> tuple[str, float | None, float | None]:
+        """Case, nominal frequency [Hz] and amplitude [mm] of segment ``k``."""
+        return (
+            self.cases[k] if self.cases else self.case,
+            self.frequencies_hz[k] if self.frequencies_hz else self.frequency_hz,
+            self.amplitudes_mm[k] if self.amplitudes_mm else self.amplitude_mm,
+        )
 
     @property
     def level_unit(self) -> str:
@@ -338,6 +353,9 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "matrix",
         "time_column",
         "sheet",
+        "cases",
+        "frequencies_hz",
+        "amplitudes_mm",
     }
     _known(t, known, where)
     fmt = _choice(t, "format", where, FORMATS, "auto")
@@ -360,10 +378,15 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
     sign = _get(t, "force_sign", where, float, False, 1.0)
     if sign not in (1.0, -1.0):
         raise ManifestError(f"{where}force_sign: must be 1 or -1")
+    per_segment = _per_segment(t, where, levels)
     nominal = {}
     for key in ("amplitude_mm", "frequency_hz"):
         # a steady sine is checked against its nominal stroke and frequency
-        nominal[key] = _get(t, key, where, float, excitation == "sine")
+        listed = {"amplitude_mm": "amplitudes_mm", "frequency_hz": "frequencies_hz"}[key]
+        if key in t and per_segment[listed]:
+            raise ManifestError(f"{where}{listed}: give {key} or {listed}, not both")
+        needed = excitation == "sine" and not per_segment[listed]
+        nominal[key] = _get(t, key, where, float, needed)
         if nominal[key] is not None and nominal[key] <= 0:
             raise ManifestError(f"{where}{key}: must be > 0")
     name = _name(t, where)
@@ -398,6 +421,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         current_scale=_positive(t, "current_scale", where, "A per file unit"),
         schedule_s=tuple(schedule) if seg == "schedule" else (),
         **nominal,
+        **per_segment,
     )
 
 
@@ -444,18 +468,51 @@ def _matrix(t: dict, where: str) -> str | None:
     return name
 
 
+def _per_segment(t: dict, where: str, levels: tuple[float, ...]) -> dict[str, tuple]:
+    """``cases``, ``frequencies_hz``, ``amplitudes_mm``: one per segment (per level listed)."""
+    out: dict[str, tuple] = {}
+    for key, kind in (("cases", str), ("frequencies_hz", float), ("amplitudes_mm", float)):
+        v = t.get(key, [])
+        what = f"one per segment, as {len(levels)} levels are listed"
+        if key in t and (not isinstance(v, list) or len(v) != len(levels) or not v):
+            raise ManifestError(f"{where}{key}: expected {what}")
+        if kind is str and not all(isinstance(c, str) and c.strip() for c in v):
+            raise ManifestError(f"{where}{key}: expected names, {what}")
+        if kind is float and not all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and c > 0 for c in v
+        ):
+            raise ManifestError(f"{where}{key}: expected numbers > 0, {what}")
+        out[key] = tuple(kind(c) for c in v)
+    if (out["frequencies_hz"] or out["amplitudes_mm"]) and not out["cases"]:
+        raise ManifestError(
+            f"{where}cases: name each segment's case with its own stroke or frequency"
+        )
+    return out
+
+
 def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:
     """Tests of one case must not record the same level twice, nor mix controls."""
     seen: dict[tuple[str, float], str] = {}
-    for t in tests:
-        for level in t.levels:
-            other = seen.setdefault((t.case, round(level, 6)), t.name)
-            if other != t.name:
-                raise ManifestError(
-                    f"{where}damper_test {other!r} and {t.name!r}: both record case "
-                    f"{t.case!r} at {level:g} {t.level_unit}; give one of them another case"
-                )
     controls: dict[str, str] = {}
+    for t in tests:
+        for k, level in enumerate(t.levels):
+            case = t.nominal(k)[0]
+            other = seen.setdefault((case, round(level, 6)), f"{t.name}#{k}")
+            if other != f"{t.name}#{k}":
+                first = other.rsplit("#", 1)[0]
+                both = (
+                    f"damper_test {t.name!r}"
+                    if first == t.name
+                    else (f"damper_test {first!r} and {t.name!r}")
+                )
+                raise ManifestError(
+                    f"{where}{both}: both record case {case!r} at {level:g} {t.level_unit}; "
+                    "give one of them another case"
+                )
+            if controls.setdefault(case, t.control) != t.control:
+                raise ManifestError(
+                    f"{where}damper_test {t.name!r}: case {case!r} mixes current and voltage levels"
+                )
     for t in tests:
         if controls.setdefault(t.case, t.control) != t.control:
             raise ManifestError(

@@ -455,6 +455,84 @@ def test_a_level_channel_that_disagrees_with_the_manifest_says_what_it_shows(tmp
         run_ingest(root, tmp_path / "c.h5")
 
 
+def _stepped_sines(tmp_path: Path, levels=(0.5, 1.0)) -> Path:
+    """One file per level holding three sines one after the other (a stepped-sine
+    characterisation), rest between them; the manifest names each segment's case."""
+    root = tmp_path / "steps"
+    root.mkdir()
+    steps = ((0.010, 1.0), (0.005, 2.0), (0.002, 5.0))
+    text = ['[campaign]\nname = "steps"\n']
+    for level in levels:
+        parts, sched, t0 = [], [], 0.0
+        for amp, freq in steps:
+            n = int(6 * FS / freq)
+            x = np.concatenate(
+                [np.zeros(int(FS)), amp * np.sin(2 * np.pi * freq * np.arange(n) / FS)]
+            )
+            parts.append(x)
+            sched.append([t0 + 0.5, t0 + x.size / FS])
+            t0 += x.size / FS
+        x = np.concatenate(parts)
+        name = f"steps_{level:g}A"
+        _write_csv(root / f"{name}.csv", np.arange(x.size) / FS, x, _force(x, FS, level))
+        text.append(
+            f'[[damper_test]]\nname = "{name}"\nfile = "{name}.csv"\nformat = "csv"\n'
+            'force_channel = "force"\ndisplacement_channel = "displacement"\n'
+            f'displacement_scale = 0.001\nsegmentation = "schedule"\nschedule_s = {sched}\n'
+            f"currents_a = [{level}, {level}, {level}]\n"
+            'cases = ["10mm_1Hz", "5mm_2Hz", "2mm_5Hz"]\n'
+            "frequencies_hz = [1, 2, 5]\namplitudes_mm = [10, 5, 2]\n"
+        )
+    (root / "campaign.toml").write_text("\n".join(text))
+    return root
+
+
+def test_a_file_of_several_cases_at_one_level_gives_each_segment_its_case(tmp_path):
+    from vscreen.pipeline.identify import read_damper_records
+
+    root = _stepped_sines(tmp_path)
+    res = run_ingest(root, tmp_path / "c.h5")
+    for rec in res.damper_records:
+        assert [s.case for s in rec.segments] == ["10mm_1Hz", "5mm_2Hz", "2mm_5Hz"]
+        assert [round(s.frequency_hz, 2) for s in rec.segments] == [1.0, 2.0, 5.0]
+        assert [s.amplitude_m for s in rec.segments] == pytest.approx(
+            [0.01, 0.005, 0.002], rel=5e-3
+        )
+        assert not [w for w in rec.warnings if "the manifest says" in w]
+    groups = read_damper_records(tmp_path / "c.h5")
+    assert {lv: sorted(r.name for r in recs) for lv, recs in groups.items()} == {
+        0.5: ["10mm_1Hz", "2mm_5Hz", "5mm_2Hz"],
+        1.0: ["10mm_1Hz", "2mm_5Hz", "5mm_2Hz"],
+    }
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda t: t.replace('cases = ["10mm_1Hz", "5mm_2Hz", "2mm_5Hz"]\n', ""),
+            "cases: name each",
+        ),
+        (
+            lambda t: t.replace("amplitudes_mm = [10, 5, 2]", "amplitudes_mm = [10, 5]"),
+            "one per segment",
+        ),
+        (
+            lambda t: t.replace('"5mm_2Hz", "2mm_5Hz"]', '"5mm_2Hz", "5mm_2Hz"]'),
+            "both record case '5mm_2Hz'",
+        ),
+        (lambda t: t + "frequency_hz = 2\n", "give frequency_hz or frequencies_hz, not both"),
+    ],
+    ids=["no-cases", "short-list", "case-twice", "both-frequencies"],
+)
+def test_per_segment_cases_errors(tmp_path, edit, message):
+    root = _stepped_sines(tmp_path, levels=(0.5,))
+    m = root / "campaign.toml"
+    m.write_text(edit(m.read_text()))
+    with pytest.raises(ManifestError, match=message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
 # -- a rig's own CSV export: time stamps, one quantity in two units, other languages ------
 
 
