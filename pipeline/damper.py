@@ -352,6 +352,12 @@ def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
     return force, disp
 
 
+FEW_SAMPLES = 16
+"""Below this many samples per period (a sweep or random test: of its band's top),
+the velocity is a quintic Savitzky-Golay derivative over 7 samples instead of a cubic
+one over an eighth of a period (at least 5) [-]."""
+
+
 DISSIPATION_MIN = 0.1
 """A damper's record dissipates: -integral(F v) / integral(|F v|) over its window is
 0.96-1 on every shipped record. Below this (a spring's force, force and displacement
@@ -433,7 +439,11 @@ def _segment(
     f0 = float(np.mean(f[:whole])) if test.force_offset is None else 0.0
     x = x - x0
     f = f - f0
-    v = savgol_filter(disp[a:b], window, 3, deriv=1, delta=1.0 / fs)[w[0] : w[1]]
+    # a cubic over 5 samples of a 5-sample period gives 7 % too little speed (a 100 Hz
+    # rig at 20 Hz); a quintic over 7 gives 2 %, 0.4 % at 7 samples a period
+    few = (period or fs / band[1]) < FEW_SAMPLES
+    v = savgol_filter(disp[a:b], *((7, 5) if few else (window, 3)), deriv=1, delta=1.0 / fs)
+    v = v[w[0] : w[1]]
     amp = amplitude(x, period) if sine else 0.5 * float(np.ptp(x))
     f_amp = savgol_filter(f, window, 3)
     f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))

@@ -93,7 +93,10 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         force_sign=t.force_sign,
         displacement_scale=t.displacement_scale,
         segmentation=t.segmentation,
-        velocity_method="Savitzky-Golay derivative, cubic (window per segment)",
+        velocity_method=(
+            "Savitzky-Golay derivative, cubic (window per segment); quintic over 7 samples "
+            "where a period has fewer than 16"
+        ),
         warnings_json=json.dumps(list(rec.warnings)),
     )
     raw = g.create_group("raw")

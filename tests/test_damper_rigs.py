@@ -260,6 +260,22 @@ def test_a_force_that_does_no_work_is_a_recorded_warning(tmp_path):
     assert any("dissipates 0 % of its force's work" in w for w in rec.warnings)
 
 
+@pytest.mark.parametrize(("freq", "tol"), [(10.0, 0.002), (15.0, 0.006), (20.0, 0.025)])
+def test_a_100_hz_rig_near_the_screens_frequency_keeps_its_piston_speed(tmp_path, freq, tol):
+    # 5-10 samples a period: the cubic over 5 samples gave 0.5 / 2.4 / 6.9 % too little
+    t = np.arange(int(6 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * freq * t)
+    sine = f"amplitude_mm = 5\nfrequency_hz = {freq:g}\n"
+    root = _rig(tmp_path, {"a": (x, 0.0)}, sine)
+    (seg,) = run_ingest(root, tmp_path / "c.h5").damper_records[0].segments
+    # the speed's amplitude: a sinusoid fitted to the samples (none need sit on a peak)
+    w = 2 * np.pi * freq
+    tk = t[seg.index[0] : seg.index[1]]
+    basis = np.column_stack([np.cos(w * tk), np.sin(w * tk)])
+    coef, *_ = np.linalg.lstsq(basis, seg.velocity, rcond=None)
+    assert float(np.hypot(*coef)) == pytest.approx(w * 0.005, rel=tol)
+
+
 def test_sine_needs_its_frequency(tmp_path):
     t = np.arange(int(8 * FS)) / FS
     root = _rig(tmp_path, {"a": (0.005 * np.sin(2 * np.pi * 2 * t), 0.0)}, "amplitude_mm = 5\n")
