@@ -497,8 +497,10 @@ def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:
     for t in tests:
         for k, level in enumerate(t.levels):
             case = t.nominal(k)[0]
-            other = seen.setdefault((case, round(level, 6)), f"{t.name}#{k}")
-            if other != f"{t.name}#{k}":
+            # a file may repeat a level of its one case (a drift check), not of its `cases`
+            me = f"{t.name}#{k}" if t.cases else t.name
+            other = seen.setdefault((case, round(level, 6)), me)
+            if other != me:
                 first = other.rsplit("#", 1)[0]
                 both = (
                     f"damper_test {t.name!r}"
