@@ -206,9 +206,9 @@ def data_scales(records: list[DamperRecordData]) -> dict[str, float]:
 
     A 200 kN structural damper tested at 30 mm/s has a viscous coefficient of 10^6
     N s/m, 50 times the bound made for a 10 kN lab damper: its upper bounds (and the
-    force offset's range) grow by these factors. The force over the fastest record's
-    speed bounds the viscous coefficient from above (c v cannot exceed the force at the
-    peak speed), so a damping bound of twice it never cuts a fit.
+    force offset's range) grow by these factors: the force bounds to twice the peak
+    force, the damping bound to the peak force over the fastest record's peak speed
+    (c v cannot exceed the force at the peak speed, so it never cuts a fit).
     """
     f = max(float(np.max(np.abs(r.force))) for r in records)
     v = max(float(np.max(np.abs(r.v))) for r in records)
