@@ -414,12 +414,26 @@ def inspect(
         float | None,
         typer.Option("--sample-rate-hz", help="Rate of a file without a time column [Hz]."),
     ] = None,
+    columns: Annotated[
+        str | None,
+        typer.Option(
+            "--columns",
+            help='Names of a file without a line of names, e.g. "time (s),x (mm),force (N)".',
+        ),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Show what ingest reads in one raw file, and a manifest entry to start from."""
     from vscreen.pipeline.inspection import inspect_file
 
-    res = inspect_file(file, sheet=sheet, time_column=time_column, sample_rate_hz=sample_rate_hz)
+    named = tuple(c.strip() for c in columns.split(",")) if columns else ()
+    res = inspect_file(
+        file,
+        columns=named,
+        sheet=sheet,
+        time_column=time_column,
+        sample_rate_hz=sample_rate_hz,
+    )
     if as_json:
         _emit_json(res.to_json())
         return

@@ -8,6 +8,7 @@ from, its channels guessed from the column names and units.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,9 +120,10 @@ def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) ->
         f'force_channel = "{force or "?"}"',
         f'displacement_channel = "{disp or "?"}"',
     ]
-    lines += [
-        f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v:g}" for k, v in given.items() if v
-    ]
+    for k, v in given.items():
+        if v:
+            text = json.dumps(list(v)) if isinstance(v, tuple) else json.dumps(v)
+            lines.append(f"{k} = {text}")
     units = {c: raw.units.get(c, "") for c in (force, disp) if c}
     if force and not units.get(force):
         lines.append(
@@ -129,18 +131,22 @@ def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) ->
         )
     if disp and not units.get(disp):
         lines.append("displacement_scale = 0.001      # m per file unit (0.001 for mm)")
-    if disp:
-        x = raw.columns[disp]
-        x = x[np.isfinite(x)]
+    x = raw.columns[disp][np.isfinite(raw.columns[disp])] if disp else np.empty(0)
+    if x.size > 2 and np.ptp(x) > 0:
         scale = 1e3 if units.get(disp) else 1.0  # SI m -> mm; file units left as they are
+        with np.errstate(all="ignore"):
+            freq = dominant_frequency(x, fs)
         lines.append(
             f"amplitude_mm = {0.5 * scale * float(np.ptp(x)):.3g}"
             "          # half the peak-to-peak (check: with rest and ramps it is less)"
         )
-        lines.append(
-            f"frequency_hz = {dominant_frequency(x, fs):.3g}"
-            '          # or excitation = "sweep" / "random" without these two'
-        )
+        if math.isfinite(freq) and freq > 0:
+            lines.append(
+                f"frequency_hz = {freq:.3g}"
+                '          # or excitation = "sweep" / "random" without these two'
+            )
+    elif disp:
+        lines.append(f"# {disp} does not move: is it the displacement?")
     if not (force and disp):
         lines.append(f"# name the force and displacement among: {', '.join(raw.columns)}")
         if raw.format == "logger_csv":
@@ -201,6 +207,11 @@ def inspect_file(
             force,
             disp,
             fs,
-            {"sheet": sheet, "time_column": time_column, "sample_rate_hz": sample_rate_hz},
+            {
+                "columns": columns,
+                "sheet": sheet,
+                "time_column": time_column,
+                "sample_rate_hz": sample_rate_hz,
+            },
         ),
     )

@@ -648,6 +648,25 @@ def test_inspect_shows_a_new_rigs_file_and_a_manifest_entry_that_ingests(tmp_pat
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
+def test_inspect_reads_a_file_without_names_with_its_columns_and_proposes_them(tmp_path):
+    from vscreen.pipeline.inspection import inspect_file
+
+    root = _headerless(tmp_path, "")
+    path = root / "5mm2Hz0A.txt"
+    with pytest.raises(RawFormatError, match="holds numbers, not column names"):
+        inspect_file(path)
+    names = ("time (s)", "displacement (mm)", "velocity (mm/s)", "force (N)")
+    got = inspect_file(path, columns=names)
+    assert (got.force_channel, got.displacement_channel) == ("force", "displacement")
+    assert (
+        'columns = ["time (s)", "displacement (mm)", "velocity (mm/s)", "force (N)"]'
+        in got.manifest
+    )
+    (root / "campaign.toml").write_text('[campaign]\nname = "pp"\n\n' + got.manifest)
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert rec.segments[0].frequency_hz == pytest.approx(2.0, rel=1e-3)
+
+
 _T = np.arange(40) / 100.0
 """A 100 Hz time base for the header variants below."""
 
