@@ -102,12 +102,10 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     raw = g.create_group("raw")
     write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
     for name, col in rec.raw.columns.items():
-        unit = "V" if rec.raw.format == "logger_csv" and name.upper().startswith("CH") else ""
+        unit = "V" if rec.raw.in_volts(name) else ""
         what = "converted to SI when the file gave a unit"
         if name in rec.raw.unusable:
-            what = "no channel may use it: " + rec.raw.unusable[name].removeprefix(
-                f"{rec.raw.path}: "
-            )
+            what = f"no channel may use it: {rec.raw.why_unusable(name)}"
             if not known_unit(rec.raw.units.get(name, "")):
                 unit = rec.raw.units[name]  # not converted
         write_dataset(raw, h5_key(name), col, unit or "SI", f"column {name!r} as read ({what})")

@@ -93,13 +93,13 @@ def _summary(raw, name: str) -> ColumnSummary:
     col = raw.columns[name]
     unit = raw.units.get(name, "")
     if not unit:
-        si = "V" if raw.format == "logger_csv" and name.upper().startswith("CH") else "file units"
+        si = "V" if raw.in_volts(name) else "file units"
     elif known_unit(unit):
         si = si_factor(unit)[0]
     else:
         si = unit
     finite = col[np.isfinite(col)]
-    why = raw.unusable.get(name, "").removeprefix(f"{raw.path}: ").split(" (known:")[0]
+    why = raw.why_unusable(name).split(" (known:")[0]
     return ColumnSummary(
         name=name,
         unit=unit,

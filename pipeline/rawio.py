@@ -162,6 +162,14 @@ class RawTable:
         """1-based line number in the file of data row ``row``."""
         return self.first_data_line + row
 
+    def in_volts(self, name: str) -> bool:
+        """A logger export's channel (``CHANNELk``): volts, though no unit is written."""
+        return self.format == "logger_csv" and name.upper().startswith("CH")
+
+    def why_unusable(self, name: str) -> str:
+        """Why no channel may use column ``name`` (the error, less the file), else ''."""
+        return self.unusable.get(name, "").removeprefix(f"{self.path}: ")
+
 
 def _raw_bytes(path: Path):
     return gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")
@@ -426,6 +434,19 @@ def _names_units(raw: list[str], where: str, line: int | None) -> tuple[list[str
     return names, units
 
 
+def _matches(keys, units: dict, name: str) -> list[str]:
+    """The columns a manifest's ``name`` may mean: that key; else, ``name`` with a
+    unit, the first column of its name in that unit; else, without one, every column
+    of that name whatever its unit (``Force (V)`` and ``Force (N)``)."""
+    if name in keys:
+        return [name]
+    base, unit = split_unit(name)
+    if unit:
+        same = (k for k in keys if split_unit(k)[0] == base)
+        return [k for k in same if units.get(k, "").lower() == unit.lower()][:1]
+    return [k for k in keys if split_unit(k)[0] == name]
+
+
 def column_key(table: RawTable, name: str) -> str | None:
     """The key in ``table.columns`` of the channel a manifest calls ``name``.
 
@@ -438,25 +459,13 @@ def column_key(table: RawTable, name: str) -> str | None:
         Where ``name`` matches several columns (``Force`` of a file with ``Force (V)``
         and ``Force (N)``), or its column has a unit vscreen does not know.
     """
-    key = name if name in table.columns else None
-    base, unit = split_unit(name)
-    if key is None and unit:
-        key = next(
-            (
-                k
-                for k in table.columns
-                if split_unit(k)[0] == base and table.units.get(k, "").lower() == unit.lower()
-            ),
-            None,
+    found = _matches(table.columns, table.units, name)
+    if len(found) > 1:
+        raise RawFormatError(
+            f"{table.path}: channel {quote(name)} is in the file in several units "
+            f"({quote_list(found)}): name one of them"
         )
-    if key is None:
-        several = [k for k in table.columns if split_unit(k)[0] == name]
-        if len(several) > 1:
-            raise RawFormatError(
-                f"{table.path}: channel {quote(name)} is in the file in several units "
-                f"({quote_list(several)}): name one of them"
-            )
-        key = several[0] if several else None
+    key = found[0] if found else None
     if key in table.unusable:
         raise RawFormatError(table.unusable[key])
     return key
@@ -839,13 +848,9 @@ def _table_time(
     """The time column: ``wanted`` (the manifest's `time_column`), else one named as
     :data:`TABLE_TIME_NAMES` (numbers before stamps), else the only column of stamps."""
     if wanted is not None:
-        base, unit = split_unit(wanted)
-        for n in names:
-            b, u = split_unit(n)
-            if n == wanted or (
-                b == base and (not unit or units.get(n, "").lower() == unit.lower())
-            ):
-                return n
+        found = _matches(names, units, wanted)
+        if found:
+            return found[0]
         raise RawFormatError(
             f"{where}time_column {quote(wanted)} is not a column of the file (it has "
             f"{quote_list(names)})"
@@ -1365,7 +1370,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def _unit_of(raw: RawTable, name: str) -> str:
     unit = raw.units.get(column_key(raw, name) or name, "")
-    if not unit and raw.format == "logger_csv" and name.upper().startswith("CH"):
+    if not unit and raw.in_volts(name):
         unit = "V"
     return f" {unit}" if unit else ""
 
