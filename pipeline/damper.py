@@ -181,15 +181,18 @@ LEVEL_STEP = 0.05
 """Smallest step between control levels a level channel is cut at [A or V]."""
 
 
-def _segments_by_level(i: np.ndarray, fs: float) -> list[tuple[int, int, float]]:
+def _segments_by_level(
+    i: np.ndarray, fs: float
+) -> tuple[list[tuple[int, int, float]], list[tuple[int, int]]]:
     """Runs of constant control level in a commanded or measured level channel.
 
     The channel is smoothed by a 0.1 s moving median, so a measured current's noise
     and ripple do not split a level; a run ends where the smoothed channel leaves the
     level it started at by more than half a step, the step being :data:`LEVEL_STEP`
     or six times the channel's noise (robust, about the median), whichever is larger.
-    Runs shorter than 1 s (transitions, a coil's rise) are ignored; each run's level
-    is the median of the channel over it.
+    Runs shorter than 1 s (transitions, a coil's rise) are not segments; each run's
+    level is the median of the channel over it. Returns the runs kept, as (start, end,
+    level), and the row ranges of those left out.
     """
     w = max(3, int(0.1 * fs) | 1)
     smooth = median_filter(i, size=w, mode="nearest")
@@ -202,15 +205,17 @@ def _segments_by_level(i: np.ndarray, fs: float) -> list[tuple[int, int, float]]
             ref = float(np.median(smooth[k : k + w]))  # settled, not the edge's value
     cuts.append(i.size)
     out: list[tuple[int, int, float]] = []
+    short: list[tuple[int, int]] = []
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
         if b - a < fs:
+            short.append((a, b))
             continue
         level = float(np.median(i[a:b]))
         if out and out[-1][1] == a and abs(out[-1][2] - level) < half:
             a = out.pop()[0]  # one level cut by a passing excursion: one run again
             level = float(np.median(i[a:b]))
         out.append((a, b, level))
-    return out
+    return out, short
 
 
 def _moving(x: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -293,10 +298,36 @@ def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int
     return spans
 
 
-def _spans_from_current(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
+SHORT_RUN = 0.25
+"""A run of one level between 0.25 s and 1 s long is not a transition: left out of
+the segments with a warning [s]."""
+
+
+def _spans_from_current(
+    raw: RawTable, test: DamperTest, fs: float, warnings: list[str]
+) -> list[tuple[int, int, float]]:
     cur = test.current_scale * _column(raw, test.current_channel, test)
-    spans = _segments_by_level(cur, fs)
+    spans, short = _segments_by_level(cur, fs)
     unit = test.level_unit
+    at = f"{test.file}: damper_test {test.name!r}: level channel {test.current_channel!r}"
+    if not spans:
+        runs = np.array([b - a for a, b in short]) / fs
+        lo, hi = np.percentile(cur, [1, 99])
+        raise ManifestError(
+            f"{at} holds no level for 1 s or more: it changes level {len(short) - 1} "
+            f"times, every {np.median(runs):.2g} s at the median, between {lo:.3g} and "
+            f"{hi:.3g} {unit}. vscreen fits its models at constant levels, so a test "
+            "whose level switches during the record (a random-voltage test) cannot be "
+            "cut into them; if the channel is not the control level, give the level "
+            "with segmentation = 'file' instead"
+        )
+    left = [(a, b) for a, b in short if b - a >= SHORT_RUN * fs]
+    if left:
+        warnings.append(
+            f"{at}: {len(left)} runs of one level shorter than 1 s (lines "
+            f"{raw.line(left[0][0])}-{raw.line(left[0][1] - 1)} the first; "
+            f"{sum(b - a for a, b in left) / fs:.3g} s in all) are left out of the segments"
+        )
     if not test.levels:
         return spans
     if len(spans) != len(test.levels):
@@ -319,7 +350,9 @@ def _spans_from_current(raw: RawTable, test: DamperTest, fs: float) -> list[tupl
     return [(a, b, c) for (a, b, _), c in zip(spans, test.levels, strict=True)]
 
 
-def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, float]]:
+def _spans(
+    raw: RawTable, test: DamperTest, fs: float, warnings: list[str]
+) -> list[tuple[int, int, float]]:
     """Row ranges [a, b) and currents [A] of the segments, by the manifest's segmentation."""
     if test.segmentation == "events":
         return _spans_from_events(raw, test)
@@ -327,7 +360,7 @@ def _spans(raw: RawTable, test: DamperTest, fs: float) -> list[tuple[int, int, f
         return _spans_from_schedule(raw, test)
     if test.segmentation == "file":
         return [(0, raw.time.size, test.levels[0])]
-    return _spans_from_current(raw, test, fs)
+    return _spans_from_current(raw, test, fs, warnings)
 
 
 def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
@@ -515,6 +548,6 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
     force, disp = _scaled_channels(raw, test, warnings)
     segments = tuple(
         _segment(raw, test, span, force, disp, fs, warnings, k)
-        for k, span in enumerate(_spans(raw, test, fs))
+        for k, span in enumerate(_spans(raw, test, fs, warnings))
     )
     return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

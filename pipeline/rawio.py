@@ -766,6 +766,11 @@ def _read_table(
         path, names_line + 1, names, sep, numeric, where, decimal, stamps, text_ok=True
     )
     first = names_line + 2
+    for name in [k for k, c in cols.items() if not k and np.isnan(c).all()]:
+        # a separator at each line's end (as MATLAB's and Snap-Master's writers put
+        # it): an unnamed column with nothing in it, not a channel
+        del cols[name]
+        units.pop(name, None)
     tcol = _table_time(names, units, stamps, time_column, where)
     warnings: list[str] = []
     unusable = {}
@@ -1232,29 +1237,50 @@ def _check_increasing(x: np.ndarray, what: str, where: str, first_line: int) -> 
 STAMP_TICKS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 """Clock ticks [s] a time column may be rounded to (10 ms ... 1 us), coarsest first."""
 
+SIGNIFICANT_DIGITS = range(4, 9)
+"""Significant digits a time column may be printed to (MATLAB's and C's ``%g`` write 5
+or 6: 12.3626 s, a 0.1 ms step where the record's 3 kHz samples are 0.33 ms apart)."""
 
-def _rounded_regular(t: np.ndarray) -> tuple[np.ndarray, float, float] | None:
-    """The regular sample times that times rounded to a clock tick stand for.
 
-    Millisecond stamps of a 300 Hz record step 3 or 4 ms, of a 1024 Hz one 0 or 1 ms:
-    neither a jitter of the samples nor a time order problem. When every time is a
-    whole number of ticks and lies within 0.6 tick of the least-squares line through
-    them (a regular rate, nothing missing), returns that line's times, the tick [s]
-    and the largest deviation [s]; else None.
-    """
+def _rounding(t: np.ndarray):
+    """Candidate roundings of a time column: (description, per-sample resolution [s])."""
     rel = t - t[0]
-    tick = next(
-        (q for q in STAMP_TICKS if np.all(np.abs(rel / q - np.round(rel / q)) < 1e-3)), None
-    )
-    if tick is None or t.size < 3:
+    for q in STAMP_TICKS:
+        if np.all(np.abs(rel / q - np.round(rel / q)) < 1e-3):
+            yield f"rounded to {1e3 * q:g} ms", np.full(t.size, q)
+            break
+    # each time to its own decade's resolution: coarser the later the record
+    decade = np.floor(np.log10(np.maximum(np.abs(t), 1e-12)))
+    for d in SIGNIFICANT_DIGITS:
+        q = 10.0 ** (decade - d + 1)
+        if np.all(np.abs(t / q - np.round(t / q)) < 1e-3):
+            yield f"printed to {d} significant digits (steps of up to {1e3 * q.max():g} ms)", q
+            break
+
+
+def _rounded_regular(t: np.ndarray) -> tuple[np.ndarray, str, float] | None:
+    """The regular sample times that rounded times stand for.
+
+    Millisecond stamps of a 300 Hz record step 3 or 4 ms, of a 1024 Hz one 0 or 1 ms;
+    a 3 kHz record's times printed to 6 significant digits step 0.3 or 0.4 ms past
+    10 s: neither a jitter of the samples nor a time order problem. When every time is
+    a whole number of its resolution (a clock tick, or its last printed digit) and lies
+    within 0.6 of it from the least-squares line through them (a regular rate, nothing
+    missing), returns that line's times, how the times were rounded and the largest
+    deviation [s]; else None.
+    """
+    if t.size < 3:
         return None
     k = np.arange(t.size, dtype=np.float64)
-    slope, icpt = np.polyfit(k, t, 1)
-    # fewer than 5 samples per tick: a gap of a sample would be invisible
-    if slope < 0.2 * tick:
-        return None
-    dev = float(np.max(np.abs(t - (icpt + slope * k))))
-    return (icpt + slope * k, tick, dev) if dev <= 0.6 * tick else None
+    for how, q in _rounding(t):
+        # each time weighed by its resolution: the finely printed early ones fix the line
+        slope, icpt = np.polyfit(k, t, 1, w=1.0 / q)
+        line = icpt + slope * k
+        dev = np.abs(t - line)
+        # fewer than 5 samples per tick: a gap of a sample would be invisible
+        if slope >= 0.2 * float(q.max()) and np.all(dev <= 0.6 * q):
+            return line, how, float(dev.max())
+    return None
 
 
 def _check_time(table: RawTable, where: str) -> None:
@@ -1264,10 +1290,10 @@ def _check_time(table: RawTable, where: str) -> None:
     if dt.size and ((dt <= 0).any() or (np.abs(dt - med) > 0.05 * med).any()):
         regular = _rounded_regular(t) if np.isfinite(t).all() else None
         if regular is not None:
-            grid, tick, dev = regular
+            grid, how, dev = regular
             table.time[:] = grid
             table.warnings.append(
-                f"{table.path.name}: times rounded to {1e3 * tick:g} ms; read as the regular "
+                f"{table.path.name}: times {how}; read as the regular "
                 f"{1 / (grid[1] - grid[0]):.6g} Hz samples they round (within "
                 f"{1e3 * dev:.2g} ms)"
             )

@@ -471,6 +471,88 @@ def test_a_level_channel_that_disagrees_with_the_manifest_says_what_it_shows(tmp
         run_ingest(root, tmp_path / "c.h5")
 
 
+def _level_runs(tmp_path: Path, runs: list[tuple[float, float]]) -> Path:
+    """A 5 mm, 2 Hz sine under a commanded voltage held at each (level, seconds) in turn."""
+    root = _level_channel_file(tmp_path, "voltage_v", (0.0,), 0.0, 0.0)
+    lev = np.concatenate([np.full(int(round(s * FS)), v) for v, s in runs])
+    t = np.arange(lev.size) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2.0 * t)
+    f = _force(x, FS, 0.0) * (1 + lev)
+    rows = "".join(
+        f"{a:.3f},{1e3 * b:.4f},{c:.2f},{d:.4f}\n" for a, b, c, d in zip(t, x, f, lev, strict=True)
+    )
+    (root / "rec.csv").write_text("time (s),displacement (mm),force (N),Level (V)\n" + rows)
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace("voltages_v = [0.0]\n", ""))
+    return root
+
+
+def test_a_level_that_switches_during_the_record_is_refused_saying_so(tmp_path):
+    # before: a random on/off voltage (as in Dyke's NEES white-noise tests) gave
+    # "0 segments" and an empty store, without a word
+    rng = np.random.default_rng(2)
+    runs = [(2.25 * (k % 2), float(s)) for k, s in enumerate(rng.uniform(0.05, 0.3, 60))]
+    with pytest.raises(
+        ManifestError,
+        match=r"'Level' holds no level for 1 s or more: it "
+        r"changes level 59 times, every 0.1. s .*random-voltage test",
+    ):
+        run_ingest(_level_runs(tmp_path, runs), tmp_path / "c.h5")
+
+
+def test_a_short_run_of_one_level_left_out_is_a_recorded_warning(tmp_path):
+    root = _level_runs(tmp_path, [(0.0, 4.0), (2.0, 0.5), (1.0, 4.0)])
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert [s.level for s in rec.segments] == [0.0, 1.0]
+    (w,) = [w for w in rec.warnings if "shorter than 1 s" in w]
+    assert "1 runs of one level shorter than 1 s (lines 402-451 the first; 0.5 s in all)" in w
+
+
+def _nees_export(path: Path, seconds: float, volts, drop: int | None = None) -> np.ndarray:
+    """A damper test as Dyke's NEES converted CSVs write it (3004.8 Hz; time, force and
+    the rest to 5-7 significant digits; quoted names, a separator at each line's end,
+    the rate in the first row only; cm and cm/s; force along the piston's velocity)."""
+    fs = 3004.8
+    t = np.arange(int(seconds * fs)) / fs
+    d = 1.5 * np.sin(2 * np.pi * 2.5 * t)  # cm
+    v = np.gradient(d, 1 / fs)
+    f = 900 * np.tanh(v / 3) + 20 * v + np.random.default_rng(4).normal(0, 5, t.size)
+    y = np.broadcast_to(volts, t.shape)
+    rows = [
+        f"{a:.6g},{b:.5g},{c:.5g},{'3004.8' if k == 0 else ''},{e:.5g},{g:.7g},\n"
+        for k, (a, b, c, e, g) in enumerate(zip(t, d, y, v, f, strict=True))
+        if k != drop
+    ]
+    path.write_text('"t","D","Y","fs","V","F",\n' + "".join(rows))
+    return t
+
+
+def test_a_nees_export_with_times_to_six_significant_digits(tmp_path):
+    # before: past 10 s its times step 0.3 or 0.4 ms (0.1 ms resolution at 3 kHz) and
+    # the file was refused as a jittery time base
+    root = tmp_path / "nees"
+    root.mkdir()
+    t = _nees_export(root / "c2v.csv", 12.0, 2.25)
+    (root / "campaign.toml").write_text(
+        '[[damper_test]]\nname = "c2v"\nfile = "c2v.csv"\nforce_channel = "F"\n'
+        'force_sign = -1\ndisplacement_channel = "D"\ndisplacement_scale = 0.01\n'
+        'current_channel = "Y"\nsegmentation = "current_channel"\ncontrol = "voltage_v"\n'
+        "amplitude_mm = 15\nfrequency_hz = 2.5\n"
+    )
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert rec.fs == pytest.approx(3004.8, rel=1e-6)
+    np.testing.assert_allclose(rec.raw.time, t, atol=1e-6)
+    assert "" not in rec.raw.columns  # the empty field at each line's end
+    assert any("printed to 6 significant digits (steps of up to 0.1 ms)" in w for w in rec.warnings)
+    (seg,) = rec.segments
+    assert seg.level == pytest.approx(2.25) and seg.amplitude_m == pytest.approx(0.015, rel=1e-3)
+    # a sample missing past 10 s is a gap still, not a rounding
+    _nees_export(root / "c2v.csv", 12.0, 2.25, drop=33000)
+    (rec,) = run_ingest(root, tmp_path / "d.h5").damper_records
+    assert not any("significant digits" in w for w in rec.warnings)
+    assert any("line 33002: gap of 0.0007 s in time" in w for w in rec.warnings)
+
+
 def _stepped_sines(tmp_path: Path, levels=(0.5, 1.0)) -> Path:
     """One file per level holding three sines one after the other (a stepped-sine
     characterisation), rest between them; the manifest names each segment's case."""
