@@ -83,10 +83,16 @@ _UNITS = {
     "µm": ("m", 1e-6),
     "cm": ("m", 1e-2),
     "in": ("m", 0.0254),
+    "inch": ("m", 0.0254),
     "n": ("N", 1.0),
     "kn": ("N", 1e3),
     "lbf": ("N", 4.4482216152605),
+    # a dyno's (Roehrig's) and a US test machine's force: pound-force
+    "lb": ("N", 4.4482216152605),
+    "lbs": ("N", 4.4482216152605),
     "kip": ("N", 4448.2216152605),
+    "dan": ("N", 10.0),  # decanewton, on European test machines
+    "kgf": ("N", 9.80665),
     "v": ("V", 1.0),
     "mv": ("V", 1e-3),
     "a": ("A", 1.0),
@@ -96,6 +102,11 @@ _UNITS = {
     "g": ("m/s^2", 9.80665),
     "m/s": ("m/s", 1.0),
     "mm/s": ("m/s", 1e-3),
+    "cm/s": ("m/s", 1e-2),
+    "in/s": ("m/s", 0.0254),
+    "in/sec": ("m/s", 0.0254),
+    "mm/sec": ("m/s", 1e-3),
+    "m/sec": ("m/s", 1.0),
     "hz": ("Hz", 1.0),
 }
 _UNIT_IN_NAME = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$")

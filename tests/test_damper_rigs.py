@@ -799,6 +799,21 @@ _T = np.arange(40) / 100.0
             "F",
             2.0,
         ),
+        (  # a damper dyno's export (Roehrig): seconds, inches, pounds, in/sec, deg F
+            "Time (sec),Displacement (in),Force (lbs),Velocity (in/sec),Temperature (F)\n"
+            + "".join(f"{a:.2f},1,2,0.5,85\n" for a in _T),
+            {},
+            _T,
+            "Force",
+            2 * 4.4482216152605,
+        ),
+        (  # a European test machine's decanewtons
+            "Zeit (s);Weg (mm);Kraft (daN)\n" + "".join(f"{a:.2f};1;3\n" for a in _T),
+            {},
+            _T,
+            "Kraft",
+            30.0,
+        ),
         (  # no time column: the manifest's rate
             "x (mm),F (N)\n" + "".join("1,3\n" for _ in range(40)),
             {"sample_rate_hz": 100.0},
@@ -845,6 +860,8 @@ _T = np.arange(40) / 100.0
         "us-date-time",
         "iso-utc",
         "clock-midnight",
+        "dyno-lbs",
+        "decanewton",
         "rate",
         "header-rate",
         "named",
