@@ -398,13 +398,19 @@ channels swapped) a warning; below minus twice this (a force pushing the piston 
 its motion) the force sign is the other way round: an error [-]."""
 
 
+def dissipated_share(f: np.ndarray, v: np.ndarray) -> float:
+    """-sum(F v) / sum(|F v|) [-]: 1 for a force wholly against the piston's velocity
+    (vscreen's sign), -1 for one wholly along it, ~0 for one doing no work."""
+    work = float(np.sum(np.abs(f * v)))
+    return -float(np.sum(f * v)) / work if work > 0 else 1.0
+
+
 def _check_dissipation(f, v, test: DamperTest, where: str, name: str, warnings: list[str]):
     """Refuse a force sign that makes the damper put energy in; warn where it does no work.
 
     vscreen's force is the damper's force on the piston, against its motion: F v < 0.
     """
-    work = float(np.sum(np.abs(f * v)))
-    d = -float(np.sum(f * v)) / work if work > 0 else 1.0
+    d = dissipated_share(f, v)
     if d < -2 * DISSIPATION_MIN:
         raise ManifestError(
             f"{where}: the force pushes the piston along its motion ({-d:.0%} of its work "

@@ -17,7 +17,8 @@ import numpy as np
 
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import dominant_frequency
-from vscreen.pipeline.rawio import known_unit, read_raw, si_factor
+from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share
+from vscreen.pipeline.rawio import known_unit, read_raw, si_factor, split_unit
 
 __all__ = ["ColumnSummary", "FileInspection", "inspect_file"]
 
@@ -82,9 +83,22 @@ class FileInspection(JsonRecord):
     """A ``[[damper_test]]`` entry to start from."""
 
 
-def _guess(columns: tuple[ColumnSummary, ...], words: tuple[str, ...], si: str) -> str:
-    """The column whose name holds one of ``words``, one in unit ``si`` first."""
-    named = [c for c in columns if not c.usable and any(w in c.name.lower() for w in words)]
+FORCE_SYMBOLS = ("f",)
+DISPLACEMENT_SYMBOLS = ("d", "x")
+"""Whole names that are a quantity's symbol (Dyke's NEES exports: ``D``, ``F``)."""
+
+
+def _guess(
+    columns: tuple[ColumnSummary, ...], words: tuple[str, ...], si: str, symbols: tuple[str, ...]
+) -> str:
+    """The column whose name holds one of ``words`` or is one of ``symbols``, one in unit
+    ``si`` first."""
+    named = [
+        c
+        for c in columns
+        if not c.usable
+        and (any(w in c.name.lower() for w in words) or split_unit(c.name)[0].lower() in symbols)
+    ]
     named.sort(key=lambda c: c.si_unit != si)
     return named[0].name if named else ""
 
@@ -131,6 +145,15 @@ def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) ->
         )
     if disp and not units.get(disp):
         lines.append("displacement_scale = 0.001      # m per file unit (0.001 for mm)")
+    if force and disp:
+        both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
+        f, x = raw.columns[force][both], raw.columns[disp][both]
+        along = x.size > 2 and dissipated_share(f - f.mean(), np.gradient(x, 1 / fs))
+        if along < -2 * DISSIPATION_MIN:
+            lines.append(
+                "force_sign = -1                 # the file's force is along the piston's "
+                "velocity; vscreen's is against it"
+            )
     x = raw.columns[disp][np.isfinite(raw.columns[disp])] if disp else np.empty(0)
     if x.size > 2 and np.ptp(x) > 0:
         scale = 1e3 if units.get(disp) else 1.0  # SI m -> mm; file units left as they are
@@ -186,8 +209,8 @@ def inspect_file(
     t = raw.time
     fs = (t.size - 1) / float(t[-1] - t[0])
     cols = tuple(_summary(raw, n) for n in raw.columns)
-    force = _guess(cols, FORCE_WORDS, "N")
-    disp = _guess(cols, DISPLACEMENT_WORDS, "m")
+    force = _guess(cols, FORCE_WORDS, "N", FORCE_SYMBOLS)
+    disp = _guess(cols, DISPLACEMENT_WORDS, "m", DISPLACEMENT_SYMBOLS)
     return FileInspection(
         file=str(path),
         format=raw.format,

@@ -553,6 +553,22 @@ def test_a_nees_export_with_times_to_six_significant_digits(tmp_path):
     assert any("line 33002: gap of 0.0007 s in time" in w for w in rec.warnings)
 
 
+def test_inspect_guesses_a_nees_exports_symbols_and_its_force_sign(tmp_path):
+    from vscreen.pipeline.inspection import inspect_file
+
+    root = tmp_path / "nees"
+    root.mkdir()
+    _nees_export(root / "c0v.csv", 4.0, 0.0)
+    got = inspect_file(root / "c0v.csv")
+    assert (got.force_channel, got.displacement_channel) == ("F", "D")
+    assert "force_sign = -1 " in got.manifest
+    # as proposed, but in cm (the file does not say so)
+    entry = got.manifest.replace("displacement_scale = 0.001", "displacement_scale = 0.01")
+    (root / "campaign.toml").write_text(entry)
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert rec.segments[0].frequency_hz == pytest.approx(2.5, rel=1e-3)
+
+
 def _stepped_sines(tmp_path: Path, levels=(0.5, 1.0)) -> Path:
     """One file per level holding three sines one after the other (a stepped-sine
     characterisation), rest between them; the manifest names each segment's case."""
