@@ -9,8 +9,8 @@ identifies every class on ``sample_data/mts_utfsm`` and applies each with
 ``vscreen predict``: the NRMSE per current of a stroke and frequency no fit saw.
 
 It also predicts the shipped ``sample_data/mts_utfsm_heldout`` (excerpts of the
-authors' 9-12 Hz validation logs and of a 25 mm / 0.25 Hz test), which needs
-no download.
+authors' 9-12 Hz validation logs, of a 25 mm / 0.25 Hz test and of their 5 mm /
+4 Hz logger export), which needs no download.
 
 Usage: python benchmarks/heldout_utfsm.py [--preprocessed DIR] [--case 10mm1Hz]
 (default DIR: ../shared/data/mts_utfsm/preprocessed beside the repository; the

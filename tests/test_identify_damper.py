@@ -148,9 +148,13 @@ def test_real_campaign(tmp_path):
         ("15Hz", 1.0),
         ("25mm0x25Hz", 0.0),
         ("25mm0x25Hz", 1.0),
+        *(("5mm4Hz", lv) for lv in (0.0, 0.25, 0.5, 0.75, 1.0)),
     }
     for r in got.values():
         assert r.agreement_floor is not None and r.nrmse >= r.agreement_floor
+    # 5 mm at 4 Hz, recorded right after the 5 mm / 3 Hz case: Eq. (11) predicts it within
+    # 10 % at every current (measured 6.4-9.8 %; eq11tanh, `auto`'s choice, 5.2-8.7 %)
+    assert all(got[("5mm4Hz", lv)].nrmse < 0.10 for lv in (0.0, 0.25, 0.5, 0.75, 1.0))
     # 9-12 Hz, 25 May 2022: 11-16 % more force at 0.5-1 A than the three cases at the
     # same velocity; the 0.29 Hz stroke at 0 A about 50 % more
     for level in (0.5, 1.0):
@@ -172,7 +176,7 @@ def test_real_campaign(tmp_path):
     assert "Table 1 equivalent" not in page and rep.figures == ("damper_prediction",)
     with h5py.File(held) as h5:
         cases = _cases(h5)
-        assert [c for c, _ in cases] == ["15Hz", "25mm0x25Hz"]  # one row per case
+        assert [c for c, _ in cases] == ["15Hz", "25mm0x25Hz", "5mm4Hz"]  # one row per case
         keys = set(h5["prediction/damper"])
         assert all(f"{c}_{lv:g}A_predicted_force" in keys for c, segs in cases for lv in segs)
 
