@@ -621,8 +621,7 @@ _STAMP = re.compile(
 """A time stamp cell: a date, a date and time of day, or a time of day."""
 
 STAMP_FORMATS = (
-    "%m/%d/%Y %I:%M:%S.%f %p",
-    "%m/%d/%Y %I:%M:%S %p",
+    *LOGGER_TIME_FORMATS[:2],  # a US logger's, AM/PM
     "%m/%d/%Y %H:%M:%S.%f",
     "%m/%d/%Y %H:%M:%S",
     "%d/%m/%Y %H:%M:%S.%f",
