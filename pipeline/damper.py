@@ -310,6 +310,10 @@ def _spans_from_current(
     spans, short = _segments_by_level(cur, fs)
     unit = test.level_unit
     at = f"{test.file}: damper_test {test.name!r}: level channel {test.current_channel!r}"
+    if not spans and len(short) < 2:
+        raise ManifestError(
+            f"{at} holds no level for 1 s or more: the record lasts {cur.size / fs:.2g} s"
+        )
     if not spans:
         runs = np.array([b - a for a, b in short]) / fs
         lo, hi = np.percentile(cur, [1, 99])

@@ -498,6 +498,10 @@ def test_a_level_that_switches_during_the_record_is_refused_saying_so(tmp_path):
         r"changes level 59 times, every 0.1. s .*random-voltage test",
     ):
         run_ingest(_level_runs(tmp_path, runs), tmp_path / "c.h5")
+    (tmp_path / "short").mkdir()
+    short = _level_runs(tmp_path / "short", [(1.0, 0.8)])
+    with pytest.raises(ManifestError, match=r"no level for 1 s or more: the record lasts 0.8 s"):
+        run_ingest(short, tmp_path / "d.h5")
 
 
 def test_a_short_run_of_one_level_left_out_is_a_recorded_warning(tmp_path):
