@@ -52,6 +52,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pandas as pd
+from scipy.optimize import minimize_scalar
 
 from vscreen.model.errors import VscreenError, quote, quote_list
 
@@ -1275,9 +1276,9 @@ def _rounded_regular(t: np.ndarray) -> tuple[np.ndarray, str, float] | None:
     a 3 kHz record's times printed to 6 significant digits step 0.3 or 0.4 ms past
     10 s: neither a jitter of the samples nor a time order problem. When every time is
     a whole number of its resolution (a clock tick, or its last printed digit) and lies
-    within 0.6 of it from the least-squares line through them (a regular rate, nothing
-    missing), returns that line's times, how the times were rounded and the largest
-    deviation [s]; else None.
+    within 0.6 of it from one regular rate (the least-squares line weighed by each
+    time's resolution, shifted to be nearest all of them), returns that line's times,
+    how the times were rounded and the largest deviation [s]; else None.
     """
     if t.size < 3:
         return None
@@ -1285,7 +1286,16 @@ def _rounded_regular(t: np.ndarray) -> tuple[np.ndarray, str, float] | None:
     for how, q in _rounding(t):
         # each time weighed by its resolution: the finely printed early ones fix the line
         slope, icpt = np.polyfit(k, t, 1, w=1.0 / q)
-        line = icpt + slope * k
+        r = t - (icpt + slope * k)
+        # exact halves round one way and the other: least squares is not then the line
+        # nearest every time, its offset is
+        shift = minimize_scalar(
+            lambda c, r=r, q=q: float(np.max(np.abs(r - c) / q)),
+            bounds=(float(r.min()), float(r.max()) + 1e-300),
+            method="bounded",
+            options={"xatol": 1e-3 * float(q.min())},
+        ).x
+        line = icpt + shift + slope * k
         dev = np.abs(t - line)
         # fewer than 5 samples per tick: a gap of a sample would be invisible
         if slope >= 0.2 * float(q.max()) and np.all(dev <= 0.6 * q):

@@ -1095,6 +1095,35 @@ def test_time_stamps_read_back_as_seconds_whatever_their_form(
     np.testing.assert_allclose(raw.columns["x"], 1e-3 * np.arange(n), rtol=1e-12)
 
 
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    fs=st.sampled_from([100.0, 300.0, 512.0, 1000.0, 2048.0, 3004.8]),
+    start=st.floats(0.0, 200.0),
+    n=st.integers(50, 3000),
+    digits=st.integers(5, 8),
+)
+def test_times_printed_to_significant_digits_read_back_or_are_refused(
+    tmp_path_factory, fs, start, n, digits
+):
+    # a regular record whose times a writer printed with %g: read as its regular samples
+    # where the coarsest printed digit is within 5 sample steps, else refused: never
+    # read with a step that is not the record's
+    path = tmp_path_factory.mktemp("sig") / "a.csv"
+    t = start + np.arange(n) / fs
+    path.write_text(
+        "t,x (mm),F (N)\n" + "".join(f"{a:.{digits}g},{k},1\n" for k, a in enumerate(t))
+    )
+    coarsest = 10.0 ** (np.floor(np.log10(t[-1])) - digits + 1)
+    try:
+        raw = read_raw(path)
+    except RawFormatError as exc:
+        assert coarsest > 0.2 / fs, exc  # refused only where a gap could hide in a digit
+        return
+    # regularised (within 0.6 of a digit), or as printed: two roundings, a digit at most
+    np.testing.assert_allclose(raw.time - raw.time[0], t - t[0], rtol=0, atol=1.01 * coarsest)
+    np.testing.assert_allclose(np.diff(raw.time), 1 / fs, rtol=0, atol=1.01 * coarsest)
+
+
 # -- MATLAB MAT-files ---------------------------------------------------------------------
 
 
