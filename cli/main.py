@@ -567,7 +567,10 @@ def _echo_damper(res, report: bool) -> None:
             typer.echo(f"        agreement floor {fl}")
         for p in f.parameters.values():
             flag = "" if p.determined else "  (undetermined)"
-            typer.echo(f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g} {p.unit}{flag}")
+            cases = f" (cases +- {p.case_stderr:.2g})" if p.case_stderr is not None else ""
+            typer.echo(
+                f"        {p.name:<20} {p.value:12.5g} +- {p.stderr:.2g}{cases} {p.unit}{flag}"
+            )
 
 
 StoreOpt = Annotated[

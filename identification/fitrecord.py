@@ -22,11 +22,17 @@ Definitions, used by every estimator:
 - Determined: a finite standard error at most :data:`POORLY_DETERMINED` of the
   parameter's scale (its magnitude, unless the estimator names another scale,
   e.g. the force scale for a force offset that may well be zero), and not at
-  a bound.
+  a bound; where the fit has leave-one-case-out refits (three cases or more),
+  also a case standard error (:func:`jackknife_stderr`) at most that share of
+  its magnitude (:func:`with_case_stderr`). The residuals' standard error
+  sees the noise and the model error of these records; the case one sees
+  how the estimate moves from case to case, which is what a prediction of
+  another case meets.
 """
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,11 +45,14 @@ __all__ = [
     "POORLY_DETERMINED",
     "FitParameter",
     "FitResult",
+    "MIN_CASES",
     "covariance",
     "effective_ratio",
     "fit_parameters",
+    "jackknife_stderr",
     "nrmse",
     "residual_statistics",
+    "with_case_stderr",
 ]
 
 POORLY_DETERMINED = 0.25
@@ -64,6 +73,10 @@ class FitParameter(JsonRecord):
     initial: float
     at_bound: bool
     determined: bool
+    case_stderr: float | None = None
+    """Delete-one-case jackknife standard error, in ``unit``: the spread of the refits
+    that each leave one excitation case out (systematic case-to-case differences
+    included, which ``stderr`` is not); None with fewer than :data:`MIN_CASES` cases."""
 
     @property
     def relative_stderr(self) -> float:
@@ -142,6 +155,7 @@ class FitResult(JsonRecord):
         width = max((len(k) for k in self.parameters), default=0)
         for p in self.parameters.values():
             rel = f" ({p.relative_stderr:.2%})" if math.isfinite(p.relative_stderr) else ""
+            rel += f" (cases +/- {p.case_stderr:.3g})" if p.case_stderr is not None else ""
             flags = ("  at bound" if p.at_bound else "") + (
                 "" if p.determined else "  poorly determined"
             )
@@ -198,6 +212,53 @@ def covariance(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     return cov, se, corr
+
+
+MIN_CASES = 3
+"""Excitation cases below which no case standard error is given [-]."""
+
+
+def jackknife_stderr(folds: list[Mapping[str, float]]) -> dict[str, float]:
+    """Delete-one jackknife standard error of each parameter over m leave-one-out refits:
+    sqrt((m - 1) / m * sum_j (theta_j - mean theta)^2)."""
+    m = len(folds)
+    names = set.intersection(*(set(f) for f in folds)) if folds else set()
+    out = {}
+    for k in names:
+        v = np.array([f[k] for f in folds], float)
+        out[k] = float(np.sqrt((m - 1) / m * np.sum((v - v.mean()) ** 2)))
+    return out
+
+
+def with_case_stderr(
+    fit, folds: list[Mapping[str, float]], label: str = "", skip=("force_offset",)
+):
+    """``fit`` with each parameter's :attr:`FitParameter.case_stderr` from its
+    leave-one-case-out refits ``folds``; a parameter whose case standard error exceeds
+    :data:`POORLY_DETERMINED` of its magnitude is not determined by these cases, with a
+    warning (``skip``: nuisance parameters that may differ between cases, such as a
+    load cell's offset)."""
+    if len(folds) < MIN_CASES:
+        return fit
+    se = jackknife_stderr(folds)
+    params, warnings = {}, list(fit.warnings)
+    for k, p in fit.parameters.items():
+        s = se.get(k)
+        weak = (
+            s is not None
+            and k not in skip
+            and p.determined
+            and not s <= POORLY_DETERMINED * abs(p.value)
+        )
+        if weak:
+            unit = "" if p.unit in ("", "1") else f" {p.unit}"
+            warnings.append(
+                f"{label}{k} moves by {s / abs(p.value):.0%} between the fits that leave one "
+                f"case out (case standard error {s:.3g}{unit}, against {p.stderr:.2g} from "
+                "the residuals): undetermined by these cases"
+            )
+        params[k] = dc.replace(p, case_stderr=s, determined=p.determined and not weak)
+    return dc.replace(fit, parameters=params, warnings=tuple(warnings))
 
 
 def nrmse(prediction: np.ndarray, measurement: np.ndarray) -> float:

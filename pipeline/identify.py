@@ -33,7 +33,7 @@ from vscreen.identification.bw_fit import (
     current_model,
     fit_damper,
 )
-from vscreen.identification.fitrecord import FitParameter, nrmse
+from vscreen.identification.fitrecord import FitParameter, nrmse, with_case_stderr
 from vscreen.identification.screen_fit import (
     ScreenFit,
     at_sensors,
@@ -221,6 +221,8 @@ def _write_damper(
             for k, p in f.parameters.items():
                 lg.attrs[f"{k}"] = p.value
                 lg.attrs[f"{k}_stderr"] = p.stderr
+                if p.case_stderr is not None:
+                    lg.attrs[f"{k}_case_stderr"] = p.case_stderr
                 lg.attrs[f"{k}_unit"] = p.unit
             for name, a in result.agreement.get(f.current_a, {}).items():
                 lg.attrs[f"{h5_key(name)}_agreement_floor"] = a.floor_nrmse
@@ -240,6 +242,7 @@ def leave_one_out(
     kind: str = "eq11",
     warm: DamperFit | None = None,
     base: DamperFit | None = None,
+    folds: list[dict[str, float]] | None = None,
     **fit_options,
 ) -> dict[str, float]:
     """NRMSE of each record predicted by the class fitted to the others [-].
@@ -249,6 +252,7 @@ def leave_one_out(
     another class's beside its standard starts, which come from Eq. (11)'s refit,
     itself started from ``base`` (Eq. 11's fit to all of ``recs``) when given.
     benchmarks/leave_one_out.py measures the scores against refits from scratch.
+    ``folds``: when given, each refit's parameter values are appended to it.
     """
     out = {}
     for j, rec in enumerate(recs):
@@ -258,6 +262,8 @@ def leave_one_out(
             start = fit_damper(sub, current, "eq11", warm=base, **fit_options)
         fit = fit_damper(sub, current, kind, start=start, warm=warm, **fit_options)
         out[rec.name] = nrmse(fit.predict(rec), rec.force)
+        if folds is not None:
+            folds.append(fit.values)
     return out
 
 
@@ -271,10 +277,11 @@ def _fit_level(args) -> dict[str, DamperFit]:
         # eq11play starts from eq11tanh's optimum: the one fitted just before, if any
         tanh = {"tanh": out["eq11tanh"]} if kind == "eq11play" and "eq11tanh" in out else {}
         fit = base if kind == "eq11" else fit_damper(train, level, kind, start=base, **opts, **tanh)
-        loo = {}
+        loo, folds = {}, []
         if len(train) >= 2:
-            loo = leave_one_out(train, level, kind, warm=fit, base=base, **opts)
+            loo = leave_one_out(train, level, kind, warm=fit, base=base, folds=folds, **opts)
         held = {r.name: nrmse(fit.predict(r), r.force) for r in test}
+        fit = with_case_stderr(fit, folds, f"{level:g} {options.get('unit', 'A')}: ")
         out[kind] = dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
     return out
 

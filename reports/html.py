@@ -165,12 +165,13 @@ def _table1(
         for name in order:
             p = fit.parameters[name]
             inv_key = INVARIANTS.get(name)
+            cases = f" (cases {_fmt(p.case_stderr, 2)})" if p.case_stderr is not None else ""
             rows.append(
                 {
                     "name": f"damper {fit.current_a:g} {damper.level_unit}: {name}",
                     "unit": p.unit,
                     "value": _fmt(p.value),
-                    "stderr": _fmt(p.stderr, 2),
+                    "stderr": _fmt(p.stderr, 2) + cases,
                     "paper": _fmt(ref.get(inv_key)),
                     "truth": _fmt(tru.get(inv_key)),
                     "error": _err(p.value, tru.get(inv_key)),

@@ -1376,6 +1376,12 @@ def test_a_second_rig_from_its_own_files_to_a_prediction_of_records_it_never_saw
     assert fit.level_unit == "V"
     alpha = [f.parameters["hysteretic_force"].value for f in fit.fits]
     assert alpha == pytest.approx([300.0, 1050.0, 1800.0], rel=0.03)
+    # k0 (at most 12 N of force over these strokes) comes back 0.4-3x its truth, 4-10
+    # residual standard errors off: the cases move it by 140-190 %, which flags it
+    for f in fit.fits:
+        k0 = f.parameters["k0"]
+        assert not k0.determined and abs(k0.value - 400.0) < 2 * k0.case_stderr
+        assert all(f.parameters[k].determined for k in ("hysteretic_force", "c0", "c1"))
     run_ingest(held, tmp_path / "held.h5")
     pred = predict_damper(tmp_path / "camp.h5", tmp_path / "held.h5")
     assert [r.level for r in pred.records] == [2.25, 3.0]

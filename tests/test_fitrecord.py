@@ -17,8 +17,10 @@ from vscreen.identification.fitrecord import (
     FitResult,
     covariance,
     fit_parameters,
+    jackknife_stderr,
     nrmse,
     residual_statistics,
+    with_case_stderr,
 )
 from vscreen.identification.screen_fit import ScreenFit, combine_runs
 from vscreen.model.boucwen import bw_response, from_invariants, model_at_current
@@ -209,3 +211,35 @@ def test_only_the_projects_errors_are_one_line(capsys):
     assert capsys.readouterr().err == "error: campaign.toml: key x: bad\n"
     with pytest.raises(ValueError, match="a bug"):
         bug()
+
+
+def test_jackknife_stderr_of_leave_one_case_out_refits():
+    # three refits at 1, 2, 3: sqrt(2/3 * ((1-2)^2 + 0 + (3-2)^2)) = sqrt(4/3)
+    se = jackknife_stderr([{"a": 1.0, "b": 5.0}, {"a": 2.0, "b": 5.0}, {"a": 3.0}])
+    assert se == {"a": pytest.approx(math.sqrt(4 / 3))}
+
+
+def test_a_parameter_the_cases_move_is_not_determined_by_them():
+    params, _ = fit_parameters(
+        ["c", "k", "force_offset"],
+        [1000.0, 400.0, 2.0],
+        [10.0, 20.0, 0.1],
+        units=["N s/m", "N/m", "N"],
+        lower=[0.0, 0.0, -100.0],
+        upper=[1e5, 1e5, 100.0],
+        initial=[1.0, 1.0, 0.0],
+    )
+    stats = dict(n=10, n_eff=10.0, rms=1.0, nrmse=0.1, chi2=1.0, aic=0.0, bic=0.0, nfev=1)
+    fit = FitResult(parameters=params, correlation=np.eye(3), success=True, message="", **stats)
+    folds = [{"c": 990.0, "k": 100.0, "force_offset": 20.0}, {"c": 1010.0, "k": 700.0}]
+    assert with_case_stderr(fit, folds) is fit  # two cases: no case standard error
+    folds[1]["force_offset"] = 0.0
+    folds.append({"c": 1000.0, "k": 400.0, "force_offset": -20.0})
+    out = with_case_stderr(fit, folds, "1 A: ")
+    c, k, f0 = (out.parameters[n] for n in ("c", "k", "force_offset"))
+    assert c.determined and c.case_stderr == pytest.approx(math.sqrt(2 / 3 * 200.0))
+    assert not k.determined and k.case_stderr > 100 and k.stderr == 20.0
+    assert f0.determined  # a load cell's offset may differ between cases: not judged
+    (w,) = out.warnings
+    assert w.startswith("1 A: k moves by 87% between the fits that leave one case out")
+    assert "(case standard error 346 N/m, against 20 from the residuals)" in w

@@ -29,8 +29,10 @@ FIT_PARAMETER_FIELDS = {
     "initial",
     "at_bound",
     "determined",
+    "case_stderr",
 }
-"""What every identified parameter's JSON record carries (issue 9)."""
+"""What every identified parameter's JSON record carries (issue 9; case_stderr null where
+no leave-one-case-out refits were made)."""
 KEYS = {
     "hysteretic_force": "hysteretic_force_n",
     "yield_displacement": "yield_displacement_m",
@@ -107,6 +109,14 @@ def test_standard_errors_and_correlations(twin_fit):
         np.testing.assert_allclose(np.diag(f.correlation), 1.0, atol=1e-9)
         for p in f.parameters.values():
             assert p.stderr >= 0 and np.isfinite(p.stderr)
+    # one damper behind the three cases: leaving one out flags no parameter; at 1 A it
+    # moves none further than a few residual standard errors (measured at most 2.6x),
+    # the invariants by under 1 %
+    assert all(p.case_stderr is not None for f in res.fits for p in f.parameters.values())
+    assert not any("between the fits that leave one case out" in w for w in res.warnings)
+    ub = res.fits[1].parameters
+    assert all(p.case_stderr < 5 * p.stderr for p in ub.values())
+    assert all(ub[k].case_stderr < 0.01 * abs(ub[k].value) for k in KEYS)
 
 
 def test_real_campaign(tmp_path):
@@ -125,6 +135,12 @@ def test_real_campaign(tmp_path):
     assert fh[2] < invariants(mid)["hysteretic_force_n"] < fh[3]
     rec = json.loads(json.dumps(res.to_json()))
     assert rec["fits"][4]["parameters"]["viscous"]["unit"] == "N s/m"
+    # the cases move the viscous coefficient far more than its residual standard error
+    # says (measured 4.6-9x at 0.25-1 A): the case standard error reports it
+    for f in res.fits[1:]:
+        c = f.parameters["viscous"]
+        assert c.case_stderr > 3 * c.stderr, f.current_a
+    assert rec["fits"][4]["parameters"]["viscous"]["case_stderr"] > 0
     # at 0 A the cases differ where every class gives the same force (the 2 mm one was
     # recorded another day); at 0.5-1 A they agree within a few percent
     floor = {lv: {k: a.floor_nrmse for k, a in d.items()} for lv, d in res.agreement.items()}
