@@ -252,10 +252,11 @@ def with_case_stderr(
         )
         if weak:
             unit = "" if p.unit in ("", "1") else f" {p.unit}"
+            by = f"{s / abs(p.value):.0%}" if p.value else f"{s:.3g}{unit} about 0"
             warnings.append(
-                f"{label}{k} moves by {s / abs(p.value):.0%} between the fits that leave one "
-                f"case out (case standard error {s:.3g}{unit}, against {p.stderr:.2g} from "
-                "the residuals): undetermined by these cases"
+                f"{label}{k} moves by {by} between the fits that leave one case out (case "
+                f"standard error {s:.3g}{unit}, against {p.stderr:.2g} from the residuals): "
+                "undetermined by these cases"
             )
         params[k] = dc.replace(p, case_stderr=s, determined=p.determined and not weak)
     return dc.replace(fit, parameters=params, warnings=tuple(warnings))

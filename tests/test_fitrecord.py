@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses as dc
 import json
 import math
 import sys
@@ -243,3 +244,7 @@ def test_a_parameter_the_cases_move_is_not_determined_by_them():
     (w,) = out.warnings
     assert w.startswith("1 A: k moves by 87% between the fits that leave one case out")
     assert "(case standard error 346 N/m, against 20 from the residuals)" in w
+    # a value of zero moves by an amount, not a share
+    zero = dc.replace(fit, parameters={**params, "k": dc.replace(params["k"], value=0.0)})
+    (w,) = with_case_stderr(zero, folds).warnings
+    assert "k moves by 346 N/m about 0 between" in w
