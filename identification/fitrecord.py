@@ -231,13 +231,13 @@ def jackknife_stderr(folds: list[Mapping[str, float]]) -> dict[str, float]:
 
 
 def with_case_stderr(
-    fit, folds: list[Mapping[str, float]], label: str = "", skip=("force_offset",)
+    fit, folds: list[Mapping[str, float]], label: str = "", skip: tuple[str, ...] = ()
 ):
     """``fit`` with each parameter's :attr:`FitParameter.case_stderr` from its
     leave-one-case-out refits ``folds``; a parameter whose case standard error exceeds
     :data:`POORLY_DETERMINED` of its magnitude is not determined by these cases, with a
     warning (``skip``: nuisance parameters that may differ between cases, such as a
-    load cell's offset)."""
+    load cell's offset, left unjudged)."""
     if len(folds) < MIN_CASES:
         return fit
     se = jackknife_stderr(folds)

@@ -337,8 +337,7 @@ def _spans_from_current(
     if len(spans) != len(test.levels):
         found = ", ".join(f"{round(c, 2) + 0.0:g}" for _, _, c in spans)
         raise ManifestError(
-            f"{test.file}: damper_test {test.name!r}: level channel "
-            f"{test.current_channel!r} shows {len(spans)} levels of at least 1 s "
+            f"{at} shows {len(spans)} levels of at least 1 s "
             f"({found or 'none'} {unit}), the manifest lists {len(test.levels)}"
         )
     # the manifest names the set-points; the channel must agree (a measured

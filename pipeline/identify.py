@@ -281,7 +281,8 @@ def _fit_level(args) -> dict[str, DamperFit]:
         if len(train) >= 2:
             loo = leave_one_out(train, level, kind, warm=fit, base=base, folds=folds, **opts)
         held = {r.name: nrmse(fit.predict(r), r.force) for r in test}
-        fit = with_case_stderr(fit, folds, f"{level:g} {options.get('unit', 'A')}: ")
+        # a load cell's offset may differ from file to file: not judged by the cases
+        fit = with_case_stderr(fit, folds, f"{level:g} {options['unit']}: ", ("force_offset",))
         out[kind] = dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
     return out
 

@@ -148,8 +148,8 @@ def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) ->
     if force and disp:
         both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
         f, x = raw.columns[force][both], raw.columns[disp][both]
-        along = x.size > 2 and dissipated_share(f - f.mean(), np.gradient(x, 1 / fs))
-        if along < -2 * DISSIPATION_MIN:
+        share = dissipated_share(f - f.mean(), np.gradient(x, 1 / fs)) if x.size > 2 else 1.0
+        if share < -2 * DISSIPATION_MIN:
             lines.append(
                 "force_sign = -1                 # the file's force is along the piston's "
                 "velocity; vscreen's is against it"

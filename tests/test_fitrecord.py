@@ -236,7 +236,7 @@ def test_a_parameter_the_cases_move_is_not_determined_by_them():
     assert with_case_stderr(fit, folds) is fit  # two cases: no case standard error
     folds[1]["force_offset"] = 0.0
     folds.append({"c": 1000.0, "k": 400.0, "force_offset": -20.0})
-    out = with_case_stderr(fit, folds, "1 A: ")
+    out = with_case_stderr(fit, folds, "1 A: ", ("force_offset",))
     c, k, f0 = (out.parameters[n] for n in ("c", "k", "force_offset"))
     assert c.determined and c.case_stderr == pytest.approx(math.sqrt(2 / 3 * 200.0))
     assert not k.determined and k.case_stderr > 100 and k.stderr == 20.0
@@ -246,5 +246,5 @@ def test_a_parameter_the_cases_move_is_not_determined_by_them():
     assert "(case standard error 346 N/m, against 20 from the residuals)" in w
     # a value of zero moves by an amount, not a share
     zero = dc.replace(fit, parameters={**params, "k": dc.replace(params["k"], value=0.0)})
-    (w,) = with_case_stderr(zero, folds).warnings
+    (w,) = with_case_stderr(zero, folds, skip=("force_offset",)).warnings
     assert "k moves by 346 N/m about 0 between" in w
