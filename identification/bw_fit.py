@@ -77,6 +77,7 @@ from vscreen.model.dampers import (
     SpencerParams,
     periodic_response,
 )
+from vscreen.model.levels import LevelDependentModel, level_dependent_response
 
 __all__ = [
     "CLASS_PARAMETERS",
@@ -106,10 +107,21 @@ class DamperRecordData:
     force: np.ndarray
     dt: float
     period: int = 0
+    level: np.ndarray | None = None
+    """Commanded control level at each sample [A or V], for a record whose level changes
+    during it (None: the record is at one level)."""
 
 
-def model_force(model: DamperModel, rec: DamperRecordData) -> np.ndarray:
-    """A model's force along a record's motion, started on its periodic loop [N]."""
+def model_force(model: DamperModel | LevelDependentModel, rec: DamperRecordData) -> np.ndarray:
+    """A model's force along a record's motion [N]: started on its periodic loop, or,
+    a level-dependent model (:mod:`vscreen.model.levels`), from rest along the
+    record's commanded level."""
+    if isinstance(model, LevelDependentModel):
+        if rec.level is None:
+            raise ValueError(f"{rec.name}: a level-dependent model needs the record's level")
+        return level_dependent_response(model, rec.level, rec.x, rec.v, rec.dt)
+    if rec.level is not None:
+        raise ValueError(f"{rec.name}: its level changes; a model at one level cannot follow it")
     return periodic_response(model, rec.x, rec.v, rec.dt, rec.period)
 
 
@@ -160,6 +172,7 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "play_share": ("1", 0.0, 0.95, False),
     "play_gap": ("m", 1e-6, 5e-3, True),
     "c0": ("N s/m", 1.0, 2e5, True),
+    "level_lag": ("s", 1e-4, 0.5, True),
     "c1": ("N s/m", 10.0, 1e7, True),
     "k0": ("N/m", 0.0, 1e6, False),
     "k1": ("N/m", 0.0, 1e6, False),
@@ -201,6 +214,16 @@ over peak piston speed [N s/m], over stroke amplitude [N/m], and stroke amplitud
 (a lab damper of up to ~10 kN, as the paper's and the UTFSM one)."""
 
 
+HIGH = "_high"
+"""Suffix of a parameter's value at the higher level, in a fit of two levels at once
+(:mod:`vscreen.identification.level_fit`)."""
+
+
+def base_name(name: str) -> str:
+    """The parameter a name is of (``c0_high`` -> ``c0``)."""
+    return name.removesuffix(HIGH)
+
+
 def data_scales(records: list[DamperRecordData]) -> dict[str, float]:
     """How many times larger than :data:`DESIGN_SCALES` the records' damper is (>= 1).
 
@@ -225,6 +248,7 @@ def data_scales(records: list[DamperRecordData]) -> dict[str, float]:
 def _bounds(kind: str, name: str, scales: dict[str, float] | None = None) -> tuple[float, float]:
     """Search bounds of parameter ``name`` in class ``kind`` [its unit], grown by
     ``scales`` (:func:`data_scales`) for a damper larger than the defaults are made for."""
+    name = base_name(name)
     lo, hi = _SPEC[name][1], _SPEC[name][2]
     if scales and name in _SCALED:
         k = scales[_SCALED[name]]
@@ -275,7 +299,7 @@ class _Problem:
 
     @cached_property
     def logs(self) -> np.ndarray:
-        return np.array([_SPEC[k][3] for k in self.names])
+        return np.array([_SPEC[base_name(k)][3] for k in self.names])
 
     @cached_property
     def f_scale(self) -> float:
@@ -286,6 +310,11 @@ class _Problem:
     def weights(self) -> list[float]:
         # each record weighs the same in the one mean-squared error
         return [1.0 / math.sqrt(r.force.size) for r in self.records]
+
+    @property
+    def label(self) -> str:
+        """Prefix of the fit's warnings."""
+        return f"{self.current:g} {self.unit}: "
 
     def to_u(self, p) -> np.ndarray:
         return np.array([math.log(v) if lg else v for v, lg in zip(p, self.logs, strict=True)])
@@ -357,7 +386,7 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> DamperFit:
         ]
     )
     _, se, corr = covariance(J, var_fun, n_obs, n_eff)
-    label = f"{prob.current:g} {prob.unit}: "
+    label = prob.label
     warnings = []
     if not np.all(np.isfinite(se)):
         warnings.append(f"{label}the fit is singular (J^T J not invertible); no standard errors")
@@ -374,7 +403,7 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> DamperFit:
         names,
         p_hat,
         se,
-        units=[_SPEC[k][0] for k in names],
+        units=[_SPEC[base_name(k)][0] for k in names],
         lower=prob.lower(),
         upper=prob.upper(),
         initial=prob.physical(u0),

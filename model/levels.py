@@ -1,0 +1,186 @@
+"""A damper whose control level changes during a record: the coil's lag and the
+parameters at the level of each instant.
+
+Dampers are often tested with the level switched during the record (Dyke's
+white-noise tests of the Spencer et al. 1997 damper switch its voltage on and off
+every 20-200 ms). Spencer, Dyke, Sain & Carlson (1997), "Phenomenological model for
+magnetorheological dampers", J. Eng. Mech. 123(3), Eqs. (12)-(13) there, model
+such a damper as the constant-level model with
+
+- the field following the commanded level ``v`` through a first-order lag,
+  ``du/dt = -eta (u - v)`` (the coil's inductance and the fluid's response; their
+  damper: eta = 190 1/s, a lag of 5 ms), and
+- the parameters that the field sets (alpha, c0, c1) linear in ``u``.
+
+vscreen does the same for every class of the family (:mod:`vscreen.model.dampers`):
+the model's step parameters at the lagged level ``u(t)`` are interpolated linearly
+between models of one class at a list of levels (two, for a model identified from a
+record switching between two levels; a grid of the level-dependent form otherwise).
+The states (Eq. 11's p, the play's q, Spencer's z and y) carry on across a change of
+level, each moved by the parameters of its step (the mean of the step's two ends).
+With one level, or a lag and a level that do not change, this is the class's own
+response exactly (tested).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from vscreen.model._jit import njit
+from vscreen.model.boucwen import bw_path
+from vscreen.model.dampers import play_advance, play_force, spencer_advance, spencer_force
+from vscreen.model.params import (
+    BoucWenParams,
+    BoucWenPlayParams,
+    BoucWenTanhParams,
+    DamperModel,
+    SpencerParams,
+)
+
+__all__ = [
+    "LevelDependentModel",
+    "kernel_row",
+    "lagged_level",
+    "level_dependent_response",
+]
+
+
+def lagged_level(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
+    """The level the damper's field follows: the commanded level through a first-order
+    lag of time constant ``lag_s`` [s] (Eq. 13 of Spencer et al. 1997, eta = 1 / lag_s),
+    exact for a command held over each sample; started at the first command (the level
+    held before the record). ``lag_s = 0``: the command itself."""
+    command = np.asarray(command, dtype=float)
+    if lag_s <= 0.0 or command.size == 0:
+        return command.copy()
+    a = math.exp(-dt / lag_s)
+    out, _ = lfilter([1.0 - a], [1.0, -a], command, zi=[a * command[0]])
+    return out
+
+
+def kernel_row(model: DamperModel) -> tuple[str, np.ndarray]:
+    """A model's step parameters as one row of the kernels below, and its kernel's name:
+    ``bw`` (eq11, eq11tanh, eq11play: alpha, beta, A, n, gamma, c, f_v, v_v, share,
+    half the play's width) or ``spencer`` (alpha, c0, k0, c1, k1, gamma, beta, A, n)."""
+    if isinstance(model, SpencerParams):
+        m = model
+        return "spencer", np.array(
+            [m.alpha, m.c0, m.k0, m.c1, m.k1, m.gamma, m.beta, m.A, m.n], dtype=float
+        )
+    share = gap = 0.0
+    if isinstance(model, BoucWenPlayParams):
+        share, gap, model = model.share, model.gap, model.base
+    f_v, v_v = 0.0, 1.0
+    if isinstance(model, BoucWenTanhParams):
+        f_v, v_v, model = model.f_v, model.v_v, model.bw
+    if not isinstance(model, BoucWenParams):
+        raise TypeError(f"not a damper model: {type(model).__name__}")
+    b = model
+    return "bw", np.array(
+        [b.alpha, b.beta, b.A, b.n, b.gamma, b.c, f_v, v_v, share, gap / 2], dtype=float
+    )
+
+
+@dataclass(frozen=True)
+class LevelDependentModel:
+    """Models of one class at a list of levels and the coil's lag: the damper at any
+    level history (module docstring)."""
+
+    levels: tuple[float, ...]
+    """Control levels of ``models``, increasing [A or V]."""
+    models: tuple[DamperModel, ...]
+    """The class's model at each level."""
+    lag_s: float = 0.0
+    """Time constant of the field's first-order lag behind the commanded level [s]
+    (identified from a record whose level switches; 0 where it was not)."""
+    offsets: tuple[float, ...] = ()
+    """Constant force offset at each level [N] (none: 0)."""
+
+    def __post_init__(self):
+        if len(self.levels) != len(self.models) or not self.levels:
+            raise ValueError("one model per level, at least one")
+        if any(b <= a for a, b in zip(self.levels, self.levels[1:], strict=False)):
+            raise ValueError(f"levels must increase: {self.levels}")
+        kinds = {kernel_row(m)[0] for m in self.models}
+        if len(kinds) > 1 or len({type(m) for m in self.models}) > 1:
+            raise ValueError("the models must be of one class")
+
+    def rows(self, level: np.ndarray) -> tuple[str, np.ndarray]:
+        """Step parameters at each (lagged) level: rows interpolated linearly between the
+        models' (held at the first or last model outside their levels)."""
+        kind = kernel_row(self.models[0])[0]
+        table = np.array([kernel_row(m)[1] for m in self.models])
+        level = np.asarray(level, dtype=float)
+        if len(self.levels) == 1:
+            return kind, np.broadcast_to(table[0], (level.size, table.shape[1])).copy()
+        cols = [np.interp(level, self.levels, table[:, j]) for j in range(table.shape[1])]
+        return kind, np.ascontiguousarray(np.column_stack(cols))
+
+    def offset(self, level: np.ndarray) -> np.ndarray:
+        """Force offset at each (lagged) level [N]."""
+        if not self.offsets:
+            return np.zeros(np.size(level))
+        return np.interp(level, self.levels, self.offsets)
+
+
+@njit
+def _bw_varying(x, v, dt, P, f_out):
+    p, q, u = 0.0, 0.0, x[0]
+    f_out[0] = play_force(p, q, v[0], P[0, 8], P[0, 4], P[0, 5], P[0, 6], P[0, 7])
+    for i in range(1, x.size):
+        alpha = 0.5 * (P[i - 1, 0] + P[i, 0])
+        beta = 0.5 * (P[i - 1, 1] + P[i, 1])
+        A = 0.5 * (P[i - 1, 2] + P[i, 2])
+        n = 0.5 * (P[i - 1, 3] + P[i, 3])
+        p = bw_path(p, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, beta, A, n)
+        if P[i, 8] > 0.0 or P[i - 1, 8] > 0.0:
+            half = 0.5 * (P[i - 1, 9] + P[i, 9])
+            q, u = play_advance(q, u, x[i - 1], x[i], v[i - 1], v[i], dt, half, alpha, beta, A, n)
+        else:
+            q, u = p, x[i]
+        f_out[i] = play_force(p, q, v[i], P[i, 8], P[i, 4], P[i, 5], P[i, 6], P[i, 7])
+
+
+@njit
+def _spencer_varying(x, v, dt, P, f_out):
+    z, y = 0.0, x[0]
+    f_out[0] = spencer_force(z, y, x[0], v[0], P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[0, 4])
+    for i in range(1, x.size):
+        m = np.empty(9)
+        for j in range(9):
+            m[j] = 0.5 * (P[i - 1, j] + P[i, j])
+        z, y = spencer_advance(
+            z, y, x[i - 1], x[i], v[i - 1], v[i], dt, m[0], m[1], m[2], m[3], m[5], m[6], m[7], m[8]
+        )
+        f_out[i] = spencer_force(z, y, x[i], v[i], P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4])
+
+
+def level_dependent_response(
+    model: LevelDependentModel,
+    command: np.ndarray,
+    x: np.ndarray,
+    v: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Force on the riddle [N] along a piston motion with the commanded level of each
+    sample, from rest, offsets included.
+
+    Parameters
+    ----------
+    model : the models at their levels and the coil's lag
+    command : commanded control level at each sample [A or V] (a scalar: held)
+    x, v : piston displacement [m] and velocity [m/s], uniformly sampled
+    dt : sampling interval [s]
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    v = np.ascontiguousarray(v, dtype=float)
+    command = np.broadcast_to(np.asarray(command, dtype=float), x.shape)
+    level = lagged_level(command, dt, model.lag_s)
+    kind, rows = model.rows(level)
+    f = np.empty_like(x)
+    (_spencer_varying if kind == "spencer" else _bw_varying)(x, v, float(dt), rows, f)
+    return f + model.offset(level)
