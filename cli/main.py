@@ -391,8 +391,9 @@ def ingest(
         for s in rec.segments:
             lo, hi = s.frequency_range_hz
             freq = f"{s.frequency_hz:6.3f} Hz" if lo == hi else f"{lo:.3g}-{hi:.3g} Hz"
+            level = f"{s.level:5.2f}" if s.level_range is None else "{:g}-{:g}".format(*s.level_range)
             typer.echo(
-                f"  {s.level:5.2f} {t.level_unit}  {1e3 * s.amplitude_m:6.3f} mm  "
+                f"  {level} {t.level_unit}  {1e3 * s.amplitude_m:6.3f} mm  "
                 f"{freq}  force {s.force_amplitude_n:8.1f} N"
             )
     for w in res.warnings:

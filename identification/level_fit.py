@@ -58,6 +58,9 @@ VARYING = ("hysteretic_force", "viscous", "tanh_force", "c0", "c1")
 LAG_STARTS = (0.001, 0.003, 0.01, 0.03, 0.1)
 """Lags [s] the linear start is tried at (Spencer et al.'s damper: 5 ms)."""
 
+START_S = 4.0
+"""Seconds of each record the global search for the loop's shape runs over [s]."""
+
 MIN_SPAN = 0.05
 """Least difference between the two levels a record must switch between [A or V]."""
 
@@ -126,8 +129,12 @@ def _scales(records, levels, x_y: float, r: float, lag: float, offset: bool):
 
 def _eq11_start(prob: _HistoryProblem, offset: bool, seed: int, unit: str) -> tuple[dict, int]:
     """Parameters of the joint Eq. (11) fit to start from (module docstring)."""
-    # the shape of the loop, from Eq. (11) at one level (its forces a mean over the levels)
-    held = [dc.replace(r, level=None, period=0) for r in prob.records]
+    # the shape of the loop, from Eq. (11) at one level (its forces a mean over the
+    # levels), over the first START_S of each record: the global search's cost
+    held = []
+    for r in prob.records:
+        k = max(int(START_S / r.dt), 2)
+        held.append(dc.replace(r, x=r.x[:k], v=r.v[:k], force=r.force[:k], level=None, period=0))
     one = fit_bouc_wen(held, prob.levels[0], offset=offset, seed=seed, unit=unit)
     x_y, r = one.values["yield_displacement"], one.values["shape"]
     best = min(
@@ -201,8 +208,8 @@ def fit_level_history(
     start : the joint Eq. (11) fit of the same records the other classes start from
         (fitted when None)
     tanh : eq11play only: the joint eq11tanh fit of the same records
-    warm : a joint fit of this class to overlapping records (leave-one-out) whose
-        optimum is a start too
+    warm : a joint fit of this class to overlapping records (leave-one-out): its
+        optimum is then the one start (no global search, ``start`` and ``tanh`` unused)
 
     Returns
     -------
@@ -223,7 +230,10 @@ def fit_level_history(
     names = joint_names(kind, offset)
     prob = _HistoryProblem(list(records), levels[0], names, kind, unit, levels=levels)
     nfev = 0
-    if kind == "eq11":
+    if warm is not None:
+        # a refit of overlapping records (leave-one-out) from the optimum of them all
+        starts = [warm.values]
+    elif kind == "eq11":
         d, nfev = _eq11_start(prob, offset, seed, unit)
         starts = [d]
     else:
@@ -232,8 +242,6 @@ def fit_level_history(
             tanh = fit_level_history(records, "eq11tanh", levels, offset, seed, unit, start=base)
         starts = _starts(kind, prob, base.values, tanh.values if tanh else None)
         nfev = base.nfev
-    if warm is not None:
-        starts.insert(0, warm.values)
     lo, hi = prob.bounds_u()
     u0 = [np.clip(prob.to_u([d[k] for k in names]), lo, hi) for d in starts]
     fit = _refine(prob, u0, nfev, max_nfev=100 * len(names))
@@ -254,9 +262,7 @@ def split_levels(joint: DamperFit) -> tuple[DamperFit, DamperFit]:
             or (not k.endswith(HIGH) and k + HIGH not in names)
         ]
         idx = [names.index(k) for k in own]
-        params = {
-            base_name(k): dc.replace(joint.parameters[k], name=base_name(k)) for k in own
-        }
+        params = {base_name(k): dc.replace(joint.parameters[k], name=base_name(k)) for k in own}
         out.append(
             dc.replace(
                 joint,

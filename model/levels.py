@@ -46,6 +46,7 @@ __all__ = [
     "kernel_row",
     "lagged_level",
     "level_dependent_response",
+    "model_from_row",
 ]
 
 
@@ -120,11 +121,34 @@ class LevelDependentModel:
         cols = [np.interp(level, self.levels, table[:, j]) for j in range(table.shape[1])]
         return kind, np.ascontiguousarray(np.column_stack(cols))
 
+    def at(self, level: float) -> DamperModel:
+        """The model of the class at one constant level (its step parameters interpolated)."""
+        kind, rows = self.rows(np.array([float(level)]))
+        return model_from_row(self.models[0], rows[0], float(level))
+
     def offset(self, level: np.ndarray) -> np.ndarray:
         """Force offset at each (lagged) level [N]."""
         if not self.offsets:
             return np.zeros(np.size(level))
         return np.interp(level, self.levels, self.offsets)
+
+
+def model_from_row(like: DamperModel, row: np.ndarray, level: float) -> DamperModel:
+    """The model of ``like``'s class with the step parameters ``row`` (:func:`kernel_row`)."""
+    r = [float(v) for v in row]
+    if isinstance(like, SpencerParams):
+        alpha, c0, k0, c1, k1, gamma, beta, A, n = r
+        return SpencerParams(
+            current=level, alpha=alpha, c0=c0, k0=k0, c1=c1, k1=k1, A=A, gamma=gamma, beta=beta, n=n
+        )
+    alpha, beta, A, n, gamma, c, f_v, v_v, share, half = r
+    bw = BoucWenParams(current=level, alpha=alpha, beta=beta, A=A, gamma=gamma, c=c, n=n)
+    if isinstance(like, BoucWenParams):
+        return bw
+    tanh = BoucWenTanhParams(bw=bw, f_v=f_v, v_v=v_v)
+    if isinstance(like, BoucWenTanhParams):
+        return tanh
+    return BoucWenPlayParams(base=tanh, share=share, gap=2.0 * half)
 
 
 @njit

@@ -26,6 +26,7 @@ not inflate it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,6 +81,11 @@ class DamperSegment:
     """Window of the Savitzky-Golay velocity [samples]."""
     case: str = ""
     """The excitation case this segment belongs to (the test's, or its ``cases`` entry)."""
+    level_series: np.ndarray | None = None
+    """A level history (``segmentation = "level_history"``): the commanded level at each
+    sample, in ``level_unit``; ``level`` is then NaN. None: the segment is at ``level``."""
+    level_range: tuple[float, float] | None = None
+    """A level history: the low and high level it switches between [level_unit]."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,8 @@ class SegmentSummary(JsonRecord):
     force_amplitude_n: float
     samples: int
     case: str = ""
+    level_range: tuple[float, float] | None = None
+    """A level history: the low and high level it switches between (``level`` NaN)."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +148,7 @@ class DamperRecord:
                     force_amplitude_n=s.force_amplitude_n,
                     samples=s.index[1] - s.index[0],
                     case=s.case,
+                    level_range=s.level_range,
                 )
                 for s in self.segments
             ),
@@ -320,10 +329,10 @@ def _spans_from_current(
         raise ManifestError(
             f"{at} holds no level for 1 s or more: it changes level {len(short) - 1} "
             f"times, every {np.median(runs):.2g} s at the median, between {lo:.3g} and "
-            f"{hi:.3g} {unit}. vscreen fits its models at constant levels, so a test "
-            "whose level switches during the record (a random-voltage test) cannot be "
-            "cut into them; if the channel is not the control level, give the level "
-            "with segmentation = 'file' instead"
+            f"{hi:.3g} {unit}: a test whose level switches during the record (a "
+            "random-voltage test) is not cut into levels; give segmentation = "
+            "'level_history' to fit and predict it along its level, or, if the channel is "
+            "not the control level, give the level with segmentation = 'file'"
         )
     left = [(a, b) for a, b in short if b - a >= SHORT_RUN * fs]
     if left:
@@ -363,7 +372,36 @@ def _spans(
         return _spans_from_schedule(raw, test)
     if test.segmentation == "file":
         return [(0, raw.time.size, test.levels[0])]
+    if test.segmentation == "level_history":
+        return [(0, raw.time.size, math.nan)]
     return _spans_from_current(raw, test, fs, warnings)
+
+
+def _level_history(raw: RawTable, test: DamperTest) -> tuple[np.ndarray, tuple[float, float]]:
+    """The commanded level at each row of a level-history record [level unit], and the
+    low and high level it switches between (the manifest's, or the channel's 1st and 99th
+    percentiles); refused where it does not switch or disagrees with the manifest."""
+    level = test.current_scale * _column(raw, test.current_channel, test)
+    at = f"{test.file}: damper_test {test.name!r}: level channel {test.current_channel!r}"
+    unit = test.level_unit
+    if not np.all(np.isfinite(level)):
+        bad = int(np.flatnonzero(~np.isfinite(level))[0])
+        raise RawFormatError(f"{at}: line {raw.line(bad)} has no level (NaN)")
+    lo, hi = (float(f"{v:.3g}") + 0.0 for v in np.percentile(level, [1, 99]))
+    if hi - lo < LEVEL_STEP:
+        raise ManifestError(
+            f"{at} stays at {np.median(level):.3g} {unit} (within {hi - lo:.2g} {unit}): "
+            "it is a record at one level; give segmentation = 'file' or 'current_channel'"
+        )
+    if test.levels:
+        tol = max(LEVEL_STEP, 0.05 * test.levels[1])
+        if abs(lo - test.levels[0]) > tol or abs(hi - test.levels[1]) > tol:
+            raise ManifestError(
+                f"{at} switches between {lo:g} and {hi:g} {unit}, the manifest lists "
+                f"{test.levels[0]:g} and {test.levels[1]:g} {unit}"
+            )
+        lo, hi = test.levels
+    return level, (lo, hi)
 
 
 def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
@@ -438,13 +476,20 @@ def _segment(
     fs: float,
     warnings: list[str],
     k: int = 0,
+    history: tuple[np.ndarray, tuple[float, float]] | None = None,
 ) -> DamperSegment:
-    """Segment ``k``, at one control level: window of motion, offsets, piston velocity,
-    amplitudes."""
+    """Segment ``k``, at one control level (or along the level ``history`` of
+    :func:`_level_history`): window of motion, offsets, piston velocity, amplitudes."""
     a, b, level = span
     case, frequency_hz, amplitude_mm = test.nominal(k)
     lines = f"lines {raw.line(a)}-{raw.line(b - 1)}"
-    where = f"{raw.path}: {lines}: {level:g} {test.level_unit} segment"
+    unit = test.level_unit
+    label = (
+        f"{level:g} {unit}"
+        if history is None
+        else "{:g}-{:g} {} level history".format(*history[1], unit)
+    )
+    where = f"{raw.path}: {lines}: {label} segment"
     sine = test.excitation == "sine"
     if sine:
         period = max(int(round(fs / frequency_hz)), 4)
@@ -489,7 +534,7 @@ def _segment(
     amp = amplitude(x, period) if sine else 0.5 * float(np.ptp(x))
     f_amp = savgol_filter(f, window, 3)
     f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))
-    name = f"{raw.path.name}: {level:g} {test.level_unit} segment"
+    name = f"{raw.path.name}: {label} segment"
     _check_dissipation(f, v, test, where, name, warnings)
     one_way = float(np.mean(np.sign(v)))
     if not sine and test.force_offset is None and abs(one_way) > ONE_WAY:
@@ -527,6 +572,8 @@ def _segment(
         period_samples=period,
         savgol_window=window,
         case=case,
+        level_series=None if history is None else history[0][i0:i1].copy(),
+        level_range=None if history is None else history[1],
     )
 
 
@@ -555,8 +602,9 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             f"{test.sample_rate_hz:g}"
         )
     force, disp = _scaled_channels(raw, test, warnings)
+    history = _level_history(raw, test) if test.segmentation == "level_history" else None
     segments = tuple(
-        _segment(raw, test, span, force, disp, fs, warnings, k)
+        _segment(raw, test, span, force, disp, fs, warnings, k, history)
         for k, span in enumerate(_spans(raw, test, fs, warnings))
     )
     return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

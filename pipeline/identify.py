@@ -32,8 +32,10 @@ from vscreen.identification.bw_fit import (
     DamperRecordData,
     current_model,
     fit_damper,
+    model_force,
 )
 from vscreen.identification.fitrecord import FitParameter, nrmse, with_case_stderr
+from vscreen.identification.level_fit import fit_level_history, split_levels
 from vscreen.identification.screen_fit import (
     ScreenFit,
     at_sensors,
@@ -43,6 +45,7 @@ from vscreen.identification.screen_fit import (
 )
 from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.frequency import LinearMode, linear_modes
+from vscreen.model.levels import LevelDependentModel
 from vscreen.model.params import ModelParams
 from vscreen.model.records import JsonRecord
 from vscreen.model.simulator import Scenario, simulate
@@ -131,21 +134,38 @@ class DamperIdentification(JsonRecord):
     on the saturated branch against the others' (:func:`record_agreement`): the NRMSE
     below which no model of the piston's motion predicts it from them."""
 
+    level_lag_s: float | None = None
+    """Identified from records whose level switches (``segmentation = "level_history"``):
+    the field's lag behind the commanded level [s] (:mod:`vscreen.model.levels`), the
+    two fits being one joint fit at the low and high level; None for fits at constant
+    levels."""
+
+    def level_dependent(self) -> LevelDependentModel | None:
+        """A model identified from level histories: its two levels and lag as one model
+        of any level history (None for fits at constant levels)."""
+        if self.level_lag_s is None:
+            return None
+        return LevelDependentModel(
+            levels=tuple(f.current_a for f in self.fits),
+            models=tuple(f.model for f in self.fits),
+            lag_s=self.level_lag_s,
+            offsets=tuple(f.force_offset_n for f in self.fits),
+        )
+
     def bounds(self) -> tuple[DamperFit, DamperFit] | None:
         """The fits at the lowest and highest level (Eq. 13's bounds), two levels or more."""
         return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
 
 
-def read_damper_records(
-    store: Path, with_unit: bool = False
-) -> dict[float, list[DamperRecordData]] | tuple[dict[float, list[DamperRecordData]], str]:
-    """Damper segments of a campaign store, grouped by control level (and, with
-    ``with_unit``, the levels' unit)."""
+def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]], list, str]:
+    """Damper segments of a campaign store: those at one level grouped by it, the level
+    histories, and the levels' unit."""
     units = set()
     with open_campaign(store) as h5:
         if "damper_tests" not in h5 or not len(h5["damper_tests"]):
             raise StoreError(f"{store}: the store holds no damper tests to identify")
         out: dict[float, list[DamperRecordData]] = {}
+        history: list[DamperRecordData] = []
         for name, g in h5["damper_tests"].items():
             fs = float(g.attrs["sample_rate_hz"])
             # a case recorded one file per level is one record name across levels
@@ -153,26 +173,42 @@ def read_damper_records(
             units.add(str(g.attrs.get("level_unit", "A")))
             for seg in g["segments"].values():
                 a = seg.attrs
-                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
                 period = a.get("period_samples")
                 period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
-                out.setdefault(level, []).append(
-                    DamperRecordData(
-                        name=str(a.get("case", case)),  # a file of several cases: its own
-                        x=seg["displacement"][...],
-                        v=seg["velocity"][...],
-                        force=seg["force"][...],
-                        dt=1.0 / fs,
-                        period=int(period),
-                    )
+                rec = DamperRecordData(
+                    name=str(a.get("case", case)),  # a file of several cases: its own
+                    x=seg["displacement"][...],
+                    v=seg["velocity"][...],
+                    force=seg["force"][...],
+                    dt=1.0 / fs,
+                    period=int(period),
                 )
+                if a.get("level_history", False):
+                    history.append(dc.replace(rec, period=0, level=seg["level"][...]))
+                    continue
+                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
+                out.setdefault(level, []).append(rec)
     if len(units) > 1:
         raise StoreError(
             f"{store}: damper tests driven by current and by voltage ({', '.join(sorted(units))}):"
             " identify them from separate campaigns"
         )
-    out = dict(sorted(out.items()))
-    return (out, units.pop()) if with_unit else out
+    return dict(sorted(out.items())), history, units.pop()
+
+
+def read_damper_records(
+    store: Path, with_unit: bool = False
+) -> dict[float, list[DamperRecordData]] | tuple[dict[float, list[DamperRecordData]], str]:
+    """Damper segments at one level of a campaign store, grouped by control level (and,
+    with ``with_unit``, the levels' unit); level histories: :func:`read_history_records`."""
+    out, _, unit = read_damper_store(store)
+    return (out, unit) if with_unit else out
+
+
+def read_history_records(store: Path) -> list[DamperRecordData]:
+    """The damper records of a store whose level switches during them, each with its
+    commanded level (``segmentation = "level_history"``)."""
+    return read_damper_store(store)[1]
 
 
 def record_days(store: Path) -> dict[str, str]:
@@ -210,8 +246,11 @@ def _write_damper(
     recs: dict[float, list[DamperRecordData]],
     read: dict[str, str],
 ) -> None:
+    joint = result.level_dependent()
     with rewrite_group(store, "identification/damper", result, command, read) as g:
         g.attrs.update(model_class=result.model_class, level_unit=result.level_unit)
+        if joint is not None:
+            g.attrs.update(level_history=True, level_lag_s=joint.lag_s)
         for f in result.fits:
             lg = g.create_group(f"{f.current_a:g}{result.level_unit}")
             lg.attrs.update(level=f.current_a, level_unit=result.level_unit)
@@ -226,11 +265,11 @@ def _write_damper(
                 lg.attrs[f"{k}_unit"] = p.unit
             for name, a in result.agreement.get(f.current_a, {}).items():
                 lg.attrs[f"{h5_key(name)}_agreement_floor"] = a.floor_nrmse
-            for rec in recs[f.current_a]:
+            for rec in recs.get(f.current_a, ()):
                 write_dataset(
                     lg,
                     f"{h5_key(rec.name)}_model_force",
-                    f.predict(rec),
+                    model_force(joint, rec) if rec.level is not None else f.predict(rec),
                     "N",
                     f"fitted {f.model_class} force along the record's motion",
                 )
@@ -381,6 +420,77 @@ def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, 
     return next(k for k in kinds if scores[k] <= best + tie), scores
 
 
+def _history_class(kind, train, test, offset, unit, done) -> DamperFit:
+    """One class fitted to level histories: joint fit, leave-one-case-out, held-out."""
+    opts = {"offset": offset, "unit": unit}
+    start = {} if kind == "eq11" else {"start": done["eq11"]}
+    tanh = {"tanh": done["eq11tanh"]} if kind == "eq11play" and "eq11tanh" in done else {}
+    fit = fit_level_history(train, kind, **opts, **start, **tanh)
+    levels = fit.model.levels
+    cases = sorted({r.name for r in train})
+    loo = {}
+    for case in cases if len(cases) >= 2 else ():
+        sub = [r for r in train if r.name != case]
+        refit = fit_level_history(sub, kind, levels, **opts, warm=fit)
+        out = [r for r in train if r.name == case]
+        loo[case] = nrmse(
+            np.concatenate([model_force(refit.model, r) for r in out]),
+            np.concatenate([r.force for r in out]),
+        )
+    held = {r.name: nrmse(model_force(fit.model, r), r.force) for r in test}
+    return dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
+
+
+def _identify_history(
+    store, history, kinds, model, holdout, offset, unit, warnings, command, read, t0, progress
+) -> DamperIdentification:
+    """:func:`identify_damper` of a store whose damper records all switch level: each
+    class fitted at the two levels at once with the field's lag
+    (:func:`~vscreen.identification.level_fit.fit_level_history`)."""
+    train = [r for r in history if r.name not in holdout]
+    test = [r for r in history if r.name in holdout]
+    if not train:
+        raise StoreError(f"{store}: --holdout leaves no record to fit")
+    rates, w = _reversal_rates([(None, train)])
+    if w:
+        warnings.append(w)
+    joint: dict[str, DamperFit] = {}
+    if progress:
+        progress(0, len(kinds))
+    # Eq. (11) first: the other classes start from it (eq11play from eq11tanh)
+    order = sorted(kinds, key=lambda k: (k != "eq11", k == "eq11play"))
+    starts = {} if "eq11" in kinds else {"eq11": fit_level_history(train, offset=offset, unit=unit)}
+    for j, kind in enumerate(order):
+        joint[kind] = _history_class(kind, train, test, offset, unit, {**starts, **joint})
+        if progress:
+            progress(j + 1, len(kinds))
+    candidates: dict[float, dict[str, DamperFit]] = {}
+    for kind, fit in joint.items():
+        for f in split_levels(fit):
+            candidates.setdefault(f.current_a, {})[kind] = f
+    chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
+    fits = [c[chosen] for c in candidates.values()]
+    warnings += joint[chosen].warnings
+    result = DamperIdentification(
+        store=store,
+        fits=tuple(fits),
+        holdout={f.current_a: f.holdout_nrmse for f in fits if f.holdout_nrmse},
+        current_model=None,
+        warnings=tuple(warnings),
+        seconds=time.perf_counter() - t0,
+        model_class=chosen,
+        requested=model,
+        level_unit=unit,
+        heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
+        candidates=candidates,
+        scores=scores,
+        reversal_acceleration=rates,
+        level_lag_s=joint[chosen].values["level_lag"],
+    )
+    _write_damper(store, result, command, {fits[0].current_a: train}, read)
+    return result
+
+
 def identify_damper(
     store: str | Path = "campaign.h5",
     free_n: bool = False,
@@ -411,11 +521,11 @@ def identify_damper(
     store = Path(store)
     t0 = time.perf_counter()
     read = read_state(store)
-    groups, unit = read_damper_records(store, with_unit=True)
+    groups, history, unit = read_damper_store(store)
     kinds = tuple(MODEL_CLASSES) if model == "auto" else (model,)
     if model != "auto" and model not in MODEL_CLASSES:
         raise StoreError(f"--model {model!r}: expected auto or one of {', '.join(MODEL_CLASSES)}")
-    names = {r.name for recs in groups.values() for r in recs}
+    names = {r.name for recs in [*groups.values(), history] for r in recs}
     unknown = [h for h in holdout if h not in names]
     if unknown:
         raise StoreError(
@@ -426,6 +536,17 @@ def identify_damper(
     jobs, warnings = [], []
     if w := sessions_warning(record_days(store)):
         warnings.append(w)
+    if history and not groups:
+        return _identify_history(
+            store, history, kinds, model, holdout, offset, unit, warnings, command, read, t0,
+            progress,
+        )  # fmt: skip
+    if history:
+        warnings.append(
+            f"{len(history)} damper records whose level switches ("
+            f"{', '.join(sorted({r.name for r in history}))}) are not fitted: the fit is per "
+            "level, of the records at one level; vscreen predict predicts them"
+        )
     for level, recs in groups.items():
         train = [r for r in recs if r.name not in holdout]
         if not train:

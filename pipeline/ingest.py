@@ -132,6 +132,12 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         write_dataset(sg, "displacement", s.displacement, "m", "piston, offset removed")
         write_dataset(sg, "velocity", s.velocity, "m/s", "piston, Savitzky-Golay derivative")
         write_dataset(sg, "force", s.force, "N", "damper force, offset removed, sign per manifest")
+        if s.level_series is not None:
+            sg.attrs.update(level_history=True, level_low=s.level_range[0])
+            sg.attrs["level_high"] = s.level_range[1]
+            write_dataset(
+                sg, "level", s.level_series, t.level_unit, "commanded control level, as read"
+            )
 
 
 def _screen_sink(h5: h5py.File, run_name: str):

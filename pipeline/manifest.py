@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 FORMATS = ("auto", "logger_csv", "csv", "mts_text", "mat", "xlsx")
-SEGMENTATIONS = ("events", "current_channel", "schedule", "file")
+SEGMENTATIONS = ("events", "current_channel", "schedule", "file", "level_history")
 EXCITATIONS = ("sine", "sweep", "random")
 CONTROLS = {"current_a": "A", "voltage_v": "V"}
 """The damper's control input: manifest key -> unit of its levels."""
@@ -83,7 +83,9 @@ class DamperTest:
     refused."""
     segmentation: str = "events"
     levels: tuple[float, ...] = ()
-    """Control level of each segment, in the unit of ``control``."""
+    """Control level of each segment, in the unit of ``control``; with ``segmentation =
+    "level_history"`` (one record whose level switches, read from ``current_channel``),
+    optionally the low and high level it switches between."""
     current_channel: str | None = None
     current_scale: float = 1.0
     schedule_s: tuple[tuple[float, float], ...] = ()
@@ -305,8 +307,13 @@ def _levels(t: dict, where: str, control: str, seg: str) -> tuple[float, ...]:
         isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= top for c in levels
     ):
         raise ManifestError(f"{where}{key}: expected a list of levels in {unit} (0 to {top:g})")
-    if seg != "current_channel" and not levels:
+    if seg not in ("current_channel", "level_history") and not levels:
         raise ManifestError(f"{where}{key}: required unless segmentation = 'current_channel'")
+    if seg == "level_history" and levels and (len(levels) != 2 or levels[0] >= levels[1]):
+        raise ManifestError(
+            f"{where}{key}: segmentation = 'level_history' takes the low and the high level "
+            "the record switches between, [low, high], or none (read from the channel)"
+        )
     if seg == "file" and len(levels) != 1:
         raise ManifestError(f"{where}{key}: segmentation = 'file' takes one level, the file's")
     return tuple(float(c) for c in levels)
@@ -371,14 +378,12 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         schedule = [_pair({"schedule_s": w}, "schedule_s", where, what) for w in schedule]
         if not all(0 <= a < b for a, b in schedule):
             raise ManifestError(f"{where}schedule_s: expected {what}, 0 <= start < end")
-    if seg == "current_channel" and "current_channel" not in t:
-        raise ManifestError(
-            f"{where}current_channel: required with segmentation = 'current_channel'"
-        )
+    if seg in ("current_channel", "level_history") and "current_channel" not in t:
+        raise ManifestError(f"{where}current_channel: required with segmentation = {quote(seg)}")
     sign = _get(t, "force_sign", where, float, False, 1.0)
     if sign not in (1.0, -1.0):
         raise ManifestError(f"{where}force_sign: must be 1 or -1")
-    per_segment = _per_segment(t, where, levels)
+    per_segment = _per_segment(t, where, () if seg == "level_history" else levels)
     nominal = {}
     for key in ("amplitude_mm", "frequency_hz"):
         # a steady sine is checked against its nominal stroke and frequency
@@ -495,7 +500,8 @@ def _check_cases(tests: tuple[DamperTest, ...], where: str) -> None:
     seen: dict[tuple[str, float], str] = {}
     controls: dict[str, str] = {}
     for t in tests:
-        for k, level in enumerate(t.levels):
+        # a level history's two levels are one record, not two
+        for k, level in enumerate(t.levels if t.segmentation != "level_history" else ()):
             case = t.nominal(k)[0]
             # a file may repeat a level of its one case (a drift check), not of its `cases`
             me = f"{t.name}#{k}" if t.cases else t.name

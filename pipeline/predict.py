@@ -32,6 +32,7 @@ from vscreen.identification.agreement import record_agreement, reversal_accelera
 from vscreen.identification.bw_fit import DamperFit, DamperRecordData, model_at_level, model_force
 from vscreen.identification.fitrecord import nrmse
 from vscreen.model.dampers import DamperModel
+from vscreen.model.levels import LevelDependentModel
 from vscreen.model.records import JsonRecord
 from vscreen.pipeline.h5store import (
     StoreError,
@@ -47,6 +48,7 @@ from vscreen.pipeline.identify import (
     DamperIdentification,
     disagreement_warning,
     read_damper_records,
+    read_damper_store,
     saturated_travel,
 )
 
@@ -79,6 +81,9 @@ class PredictedRecord(JsonRecord):
     amplitude for a sine); None without a reversal."""
     peak_speed: float = math.nan
     """Largest piston speed of the record [m/s]."""
+    level_range: tuple[float, float] | None = None
+    """A record whose level switches: the 1st and 99th percentiles of its commanded level
+    [level unit] (``level`` is then NaN)."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +109,8 @@ def _peak(f: np.ndarray) -> float:
 
 def model_for_level(ident: DamperIdentification, level: float) -> tuple[DamperModel, float]:
     """The identified model at ``level`` (within the identified range) and its force offset [N]."""
+    if (joint := ident.level_dependent()) is not None:
+        return joint.at(level), float(joint.offset(np.array([level]))[0])
     fits: tuple[DamperFit, ...] = ident.fits
     levels = np.array([f.current_a for f in fits])
     offset = float(np.interp(level, levels, [f.force_offset_n for f in fits]))
@@ -113,6 +120,28 @@ def model_for_level(ident: DamperIdentification, level: float) -> tuple[DamperMo
     if ident.current_model:
         return model_at_level(ident.model_class, ident.current_model, level), offset
     return fits[int(np.argmin(np.abs(levels - level)))].model, offset
+
+
+GRID_LEVELS = 41
+"""Levels the level-dependent form of a model fitted at constant levels is evaluated at,
+for a record whose level switches (interpolated between them) [-]."""
+
+
+def history_model(ident: DamperIdentification) -> LevelDependentModel:
+    """The identified model for a record whose level switches: the joint model of a
+    level-history fit, or the model at a grid of levels over the identified range
+    (:data:`GRID_LEVELS`; the fits themselves without a level-dependent form), no lag."""
+    if (joint := ident.level_dependent()) is not None:
+        return joint
+    levels = [f.current_a for f in ident.fits]
+    if ident.current_model:
+        levels = np.linspace(min(levels), max(levels), GRID_LEVELS).tolist()
+    pairs = [model_for_level(ident, lv) for lv in levels]
+    return LevelDependentModel(
+        levels=tuple(levels),
+        models=tuple(m for m, _ in pairs),
+        offsets=tuple(o for _, o in pairs),
+    )
 
 
 def _training_records(model_store: Path) -> dict[float, list[DamperRecordData]]:
@@ -208,6 +237,53 @@ def _speed_warning(
     )
 
 
+HISTORY = "history"
+"""Stands for the level in the names of a level history's datasets."""
+
+
+def _predict_histories(history, ident, unit, lo, hi, forces, warnings) -> list[PredictedRecord]:
+    """Records whose level switches, predicted along their commanded level."""
+    model = history_model(ident)
+    if ident.level_lag_s is None:
+        warnings.append(
+            f"{len(history)} records whose level switches are predicted with a model fitted "
+            "at constant levels: the field's lag behind the commanded level is not "
+            "identified from those, and is taken as none"
+        )
+    out = []
+    for rec in history:
+        a, b = np.percentile(rec.level, [1, 99])
+        if a < lo - LEVEL_SPAN * (hi - lo) or b > hi + LEVEL_SPAN * (hi - lo):
+            warnings.append(
+                f"{rec.name} switches between {a:.3g} and {b:.3g} {unit}, outside the "
+                f"model's identified range {lo:g}-{hi:g} {unit}; held at its ends there "
+                "(not extrapolated)"
+            )
+        pred = model_force(model, rec)
+        forces[(rec.name, math.nan)] = pred
+        acc = reversal_accelerations(rec.v, rec.dt)
+        out.append(
+            PredictedRecord(
+                name=rec.name,
+                current_a=None,
+                level=math.nan,
+                level_unit=unit,
+                nrmse=nrmse(pred, rec.force),
+                peak_force_error_n=_peak(pred) - _peak(rec.force),
+                n_samples=int(rec.force.size),
+                reversal_acceleration=float(np.median(acc)) if acc.size else None,
+                peak_speed=float(np.max(np.abs(rec.v))),
+                level_range=(float(a), float(b)),
+            )
+        )
+    return out
+
+
+LEVEL_SPAN = 0.05
+"""A level history may reach this share of the identified range beyond its ends before
+it is warned about (a measured level's noise) [-]."""
+
+
 def predict_damper(
     model_store: str | Path, store: str | Path, command: str = ""
 ) -> DamperPrediction:
@@ -230,7 +306,7 @@ def predict_damper(
             f"--store {model_store} first"
         )
     read = read_state(store)
-    groups, unit = read_damper_records(store, with_unit=True)
+    groups, history, unit = read_damper_store(store)
     if unit != ident.level_unit:
         raise StoreError(
             f"{store}: its damper levels are in {unit}, the model's ({model_store}) in "
@@ -277,6 +353,8 @@ def predict_damper(
                     peak_speed=speed,
                 )
             )
+    if history:
+        records += _predict_histories(history, ident, unit, lo, hi, forces, warnings)
     warnings += _rate_warnings(rates, unit, ident.reversal_acceleration)
     result = DamperPrediction(
         store=store,
@@ -292,7 +370,8 @@ def predict_damper(
         for (name, level), pred in forces.items():
             write_dataset(
                 g,
-                f"{h5_key(name)}_{level:g}{unit}_predicted_force",
+                f"{h5_key(name)}_{HISTORY if math.isnan(level) else f'{level:g}{unit}'}"
+                "_predicted_force",
                 pred,
                 "N",
                 f"force predicted by the {ident.model_class} model of {model_store} "
