@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 
 from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
 from vscreen.pipeline.h5store import h5_key, h5_name, read_record  # noqa: E402
+from vscreen.pipeline.predict import HISTORY  # noqa: E402
 from vscreen.pipeline.screenrun import RunSummary  # noqa: E402
 from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
 
@@ -215,15 +216,63 @@ def _level(attrs) -> float:
     return float(attrs["level"] if "level" in attrs else attrs["current_a"])
 
 
-def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:
-    """Each excitation case's segments by level, over the tests that record it (one file
-    per level tied by ``case``, or one file with its levels), in the store's order."""
-    out: dict[str, dict[float, h5py.Group]] = {}
+def _segments(h5):
+    """(case, segment) of every damper segment, in the store's order."""
     for name, tg in h5["damper_tests"].items():
         case = str(tg.attrs.get("case", h5_name(name)))  # stores before cases: the test
         for seg in tg["segments"].values():
+            yield case, seg
+
+
+def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:
+    """Each excitation case's segments at one level, by level, over the tests that record
+    it (one file per level tied by ``case``, or one file with its levels), in the store's
+    order; level histories: :func:`_histories`."""
+    out: dict[str, dict[float, h5py.Group]] = {}
+    for case, seg in _segments(h5):
+        if not seg.attrs.get("level_history", False):
             out.setdefault(case, {})[_level(seg.attrs)] = seg
     return list(out.items())
+
+
+def _histories(h5) -> list[tuple[str, h5py.Group]]:
+    """(case, segment) of each record whose level switches during it."""
+    return [(c, s) for c, s in _segments(h5) if s.attrs.get("level_history", False)]
+
+
+HISTORY_WINDOW_S = 1.0
+"""Seconds of a level history drawn against time (from the middle of the record) [s]."""
+
+
+def _history_figure(histories, pick, unit: str, what: str):
+    """Per record whose level switches: force against time over :data:`HISTORY_WINDOW_S`
+    with the commanded level, and force against velocity, measured and ``what``."""
+    fig, axs = plt.subplots(
+        len(histories), 2, figsize=(10, 3 * len(histories)), squeeze=False, layout="constrained"
+    )
+    for row, (case, seg) in enumerate(histories):
+        fm = pick(case)
+        if fm is None:
+            continue
+        t, v, f = seg["time"][...], seg["velocity"][...], seg["force"][...]
+        a, b = np.searchsorted(t, t[t.size // 2] + np.array([-0.5, 0.5]) * HISTORY_WINDOW_S)
+        w = slice(int(a), int(b))
+        ax = axs[row, 0]
+        ax.plot(t[w], f[w], ".", ms=1.5, alpha=0.5, label="measured")
+        ax.plot(t[w], fm[w], lw=0.8, label=what)
+        ax.set(xlabel="time [s]", ylabel="force [N]", title=case)
+        ax.grid(alpha=0.3)
+        lv = ax.twinx()
+        lv.plot(t[w], seg["level"][w], lw=0.6, color="0.5")
+        lv.set_ylabel(f"commanded level [{unit}]", color="0.4")
+        ax = axs[row, 1]
+        ax.plot(1e3 * v, f, ".", ms=1, alpha=0.3, label="measured")
+        ax.plot(1e3 * v, fm, ".", ms=1, alpha=0.3, label=what)
+        ax.set(xlabel="velocity [mm/s]", ylabel="force [N]", title=f"{case}, whole record")
+        ax.grid(alpha=0.3)
+    if axs[0, 0].get_legend_handles_labels()[0]:
+        axs[0, 0].legend(fontsize=7, markerscale=6, loc="upper left")
+    return fig
 
 
 def _loops(cases, pick, lo_hi, unit: str):
@@ -254,9 +303,32 @@ def _loops(cases, pick, lo_hi, unit: str):
     return fig
 
 
+def damper_history_overlays(h5):
+    ident = h5.get("identification/damper")
+    if ident is None or "damper_tests" not in h5 or not ident.attrs.get("level_history"):
+        return None
+    low = min((g for g in ident.values() if "level" in g.attrs), key=lambda g: g.attrs["level"])
+    unit = str(ident.attrs.get("level_unit", "A"))
+
+    def pick(case):
+        key = f"{h5_key(case)}_model_force"
+        return low[key][...] if key in low else None
+
+    fig = _history_figure(_histories(h5), pick, unit, "model")
+    return Figure(
+        "damper_history",
+        "MR damper: records whose level switches, measured and fitted force",
+        f"Left: {HISTORY_WINDOW_S:g} s from the middle of each record, force and the "
+        f"commanded level (grey); right: force against piston velocity over the record. "
+        f"Model: {ident.attrs.get('model_class', '?')} fitted at the two levels at once, "
+        f"the field lagging the command by {1e3 * ident.attrs['level_lag_s']:.3g} ms.",
+        _png(fig),
+    )
+
+
 def damper_overlays(h5):
     ident = h5.get("identification/damper")
-    if ident is None or "damper_tests" not in h5:
+    if ident is None or "damper_tests" not in h5 or ident.attrs.get("level_history"):
         return None
     groups = {_level(g.attrs): g for g in ident.values() if {"level", "current_a"} & set(g.attrs)}
     if not groups:
@@ -281,11 +353,36 @@ def damper_overlays(h5):
     )
 
 
+def damper_history_prediction(h5):
+    g = h5.get("prediction/damper")
+    if g is None or "damper_tests" not in h5 or not (histories := _histories(h5)):
+        return None
+    unit = str(next(iter(h5["damper_tests"].values())).attrs.get("level_unit", "A"))
+
+    def pick(case):
+        key = f"{h5_key(case)}_{HISTORY}_predicted_force"
+        return g[key][...] if key in g else None
+
+    fig = _history_figure(histories, pick, unit, "predicted")
+    return Figure(
+        "damper_history_prediction",
+        "MR damper: records whose level switches, not used for fitting, predicted",
+        f"Left: {HISTORY_WINDOW_S:g} s from the middle of each record, force and the "
+        "commanded level (grey); right: force against piston velocity over the record. "
+        f"Predicted along the commanded level by the {g.attrs.get('model_class', '?')} "
+        f"model identified in {g.attrs.get('model_store', '?')} (vscreen predict; no "
+        "refitting).",
+        _png(fig),
+    )
+
+
 def damper_prediction(h5):
     g = h5.get("prediction/damper")
     if g is None or "damper_tests" not in h5:
         return None
     cases = _cases(h5)
+    if not cases:
+        return None
     levels = sorted({lv for _, segs in cases for lv in segs})
     unit = str(next(iter(h5["damper_tests"].values())).attrs.get("level_unit", "A"))
 
@@ -489,7 +586,9 @@ FIGURES = (
     screen_trajectories,
     frequency_response,
     damper_overlays,
+    damper_history_overlays,
     damper_prediction,
+    damper_history_prediction,
     passive,
     dissipative_domain,
     active,

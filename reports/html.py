@@ -305,9 +305,17 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         {"label": {"none": "no dampers"}.get(k, f"dampers at constant {k}"), **v}
         for k, v in (val.passive if val else {}).items()
     ] + [{"label": f"active, Δα = {_pi(k)}", **v} for k, v in (val.active if val else {}).items()]
+    fits = damper.fits if damper else ()
+    joint = damper is not None and damper.level_lag_s is not None
+    if joint:  # one fit at both levels: its records once
+        fits = fits[:1]
     damper_fit = [
         {
-            "current": f"{fit.current_a:g}",
+            "current": (
+                f"{damper.fits[0].current_a:g}–{damper.fits[-1].current_a:g}, switching"
+                if joint
+                else f"{fit.current_a:g}"
+            ),
             "record": rec,
             "nrmse": _pct(fit.record_nrmse.get(rec)) if rec in fit.record_nrmse else "not fitted",
             "holdout": _pct(fit.holdout_nrmse.get(rec, fit.heldout_nrmse.get(rec))),
@@ -316,7 +324,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             ),
             "converged": "yes" if fit.success else "NO",
         }
-        for fit in (damper.fits if damper else ())
+        for fit in fits
         for rec in (*fit.record_nrmse, *fit.heldout_nrmse)
     ]
     candidates = _candidates(damper) if damper else []
