@@ -391,7 +391,9 @@ def ingest(
         for s in rec.segments:
             lo, hi = s.frequency_range_hz
             freq = f"{s.frequency_hz:6.3f} Hz" if lo == hi else f"{lo:.3g}-{hi:.3g} Hz"
-            level = f"{s.level:5.2f}" if s.level_range is None else "{:g}-{:g}".format(*s.level_range)
+            level = (
+                f"{s.level:5.2f}" if s.level_range is None else "{:g}-{:g}".format(*s.level_range)
+            )
             typer.echo(
                 f"  {level} {t.level_unit}  {1e3 * s.amplitude_m:6.3f} mm  "
                 f"{freq}  force {s.force_amplitude_n:8.1f} N"
@@ -551,12 +553,19 @@ def _echo_damper(res, report: bool) -> None:
         typer.echo(f"model {res.model_class} (auto; leave-one-out score {score})")
     else:
         typer.echo(f"model {res.model_class}")
+    if res.level_lag_s is not None:
+        typer.echo(
+            f"one fit of the records' level histories at {res.fits[0].current_a:g} and "
+            f"{res.fits[-1].current_a:g} {u}, the field lagging the command by "
+            f"{1e3 * res.level_lag_s:.3g} ms"
+        )
     for f in res.fits:
         if report:
             typer.echo(f"{f.current_a:g} {u}\n{f.fit_report()}")
             continue
         nr = ", ".join(f"{k} {v:.3f}" for k, v in f.record_nrmse.items())
-        typer.echo(f"{f.current_a:5.2f} {u}  NRMSE {nr}")
+        level = f"{f.current_a:5.2f}" if res.level_lag_s is None else f"{f.current_a:g}"
+        typer.echo(f"{level} {u}  NRMSE {nr}")
         if f.holdout_nrmse:
             loo = ", ".join(f"{k} {v:.3f}" for k, v in f.holdout_nrmse.items())
             typer.echo(f"        leave-one-out {loo}")
@@ -617,8 +626,11 @@ def predict(
     typer.echo(f"model {res.model['class']} from {res.model['store']}")
     for r in res.records:
         floor = "" if r.agreement_floor is None else f"  agreement floor {r.agreement_floor:.3f}"
+        level = (
+            f"{r.level:5.2f}" if r.level_range is None else "{:.3g}-{:.3g}".format(*r.level_range)
+        )
         typer.echo(
-            f"  {r.name:<20} {r.level:5.2f} {r.level_unit}  NRMSE {r.nrmse:.3f}  "
+            f"  {r.name:<20} {level} {r.level_unit}  NRMSE {r.nrmse:.3f}  "
             f"peak force error {r.peak_force_error_n:+8.1f} N  ({r.n_samples} samples){floor}"
         )
     typer.echo(f"worst NRMSE {res.worst_nrmse:.3f}")

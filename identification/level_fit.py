@@ -254,13 +254,9 @@ def split_levels(joint: DamperFit) -> tuple[DamperFit, DamperFit]:
     model: LevelDependentModel = joint.model
     names = joint.names
     out = []
+    low = [k for k in names if not k.endswith(HIGH)]
     for j, level in enumerate(model.levels):
-        own = [
-            k
-            for k in names
-            if (k.endswith(HIGH) if j else not k.endswith(HIGH))
-            or (not k.endswith(HIGH) and k + HIGH not in names)
-        ]
+        own = [k + HIGH if j and k + HIGH in names else k for k in low]
         idx = [names.index(k) for k in own]
         params = {base_name(k): dc.replace(joint.parameters[k], name=base_name(k)) for k in own}
         out.append(

@@ -441,8 +441,24 @@ def _history_class(kind, train, test, offset, unit, done) -> DamperFit:
     return dc.replace(fit, holdout_nrmse=loo, heldout_nrmse=held)
 
 
+def _history_job(args) -> DamperFit:
+    return _history_class(*args)
+
+
 def _identify_history(
-    store, history, kinds, model, holdout, offset, unit, warnings, command, read, t0, progress
+    store,
+    history,
+    kinds,
+    model,
+    holdout,
+    offset,
+    unit,
+    warnings,
+    command,
+    read,
+    t0,
+    progress,
+    workers,
 ) -> DamperIdentification:
     """:func:`identify_damper` of a store whose damper records all switch level: each
     class fitted at the two levels at once with the field's lag
@@ -457,13 +473,23 @@ def _identify_history(
     joint: dict[str, DamperFit] = {}
     if progress:
         progress(0, len(kinds))
-    # Eq. (11) first: the other classes start from it (eq11play from eq11tanh)
-    order = sorted(kinds, key=lambda k: (k != "eq11", k == "eq11play"))
-    starts = {} if "eq11" in kinds else {"eq11": fit_level_history(train, offset=offset, unit=unit)}
-    for j, kind in enumerate(order):
-        joint[kind] = _history_class(kind, train, test, offset, unit, {**starts, **joint})
-        if progress:
-            progress(j + 1, len(kinds))
+    # Eq. (11) first: the other classes start from it, eq11play from eq11tanh; the
+    # classes of a stage in parallel (each worker's BLAS on one thread, workers.py)
+    stages = [["eq11"], ["eq11tanh", "spencer"], ["eq11play"]]
+    n_workers = min(workers or os.cpu_count() or 1, 2)
+    with process_pool(n_workers) if n_workers > 1 else contextlib.nullcontext() as pool:
+        run = pool.map if pool else map
+        for stage in stages:
+            todo = [k for k in stage if k in kinds]
+            if stage == ["eq11"] and not todo:
+                joint["eq11"] = fit_level_history(train, offset=offset, unit=unit)
+                continue
+            jobs = [(k, train, test, offset, unit, dict(joint)) for k in todo]
+            for kind, fit in zip(todo, run(_history_job, jobs), strict=True):
+                joint[kind] = fit
+                if progress:
+                    progress(sum(k in joint for k in kinds), len(kinds))
+    joint = {k: joint[k] for k in kinds}
     candidates: dict[float, dict[str, DamperFit]] = {}
     for kind, fit in joint.items():
         for f in split_levels(fit):
@@ -539,7 +565,7 @@ def identify_damper(
     if history and not groups:
         return _identify_history(
             store, history, kinds, model, holdout, offset, unit, warnings, command, read, t0,
-            progress,
+            progress, workers,
         )  # fmt: skip
     if history:
         warnings.append(

@@ -1,0 +1,369 @@
+"""Records whose control level switches during them (Dyke's white-noise tests of the
+Spencer et al. 1997 damper): the level-dependent model with the field's lag, its joint
+fit at two levels, and the pipeline (ingest, identify, predict, report) on NEES-style
+exports.
+
+The truth of the recovery tests is Spencer et al.'s (1997) own identified damper
+(their Table: alpha_a 140 N/cm, alpha_b 695 N/cm/V, c0 21.0 + 3.50 V N s/cm, c1 283 +
+2.95 V N s/cm, k0 46.9 N/cm, k1 5.00 N/cm, gamma = beta = 363 cm^-2, A = 301, n = 2,
+eta = 190 1/s), in vscreen's scale (z saturating at 1: alpha times sqrt(A / (gamma +
+beta)) = 0.644 cm, A over that).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from scipy.signal import butter, sosfiltfilt
+
+from vscreen.identification.bw_fit import DamperRecordData, model_force
+from vscreen.identification.level_fit import fit_level_history, history_levels, split_levels
+from vscreen.model.dampers import damper_response, dissipated_energy
+from vscreen.model.levels import (
+    LevelDependentModel,
+    kernel_row,
+    lagged_level,
+    level_dependent_response,
+    model_from_row,
+)
+from vscreen.model.params import (
+    BoucWenParams,
+    BoucWenPlayParams,
+    BoucWenTanhParams,
+    SpencerParams,
+)
+from vscreen.pipeline.ingest import run_ingest
+from vscreen.pipeline.manifest import ManifestError
+from vscreen.pipeline.rawio import RawFormatError
+
+
+@pytest.fixture
+def cli_runner():
+    from typer.testing import CliRunner
+
+    from vscreen.cli.main import app
+
+    runner = CliRunner()
+    return lambda args: runner.invoke(app, args)
+
+
+Z_SAT = math.sqrt(301 / 726) * 1e-2
+"""Spencer et al.'s z at saturation [m]: their alpha [N/m] times this is vscreen's [N]."""
+A_Z = 301 / Z_SAT * 1e-2
+"""Their A over z at saturation: vscreen's A [1/m] (1/A = 21.4 um, the yield displacement)."""
+LAG = 1 / 190
+"""Their eta = 190 1/s [s]."""
+FS_NEES = 3004.8
+
+
+def spencer_1997(volts: float) -> SpencerParams:
+    """Spencer et al.'s (1997) damper at a constant voltage, in vscreen's scale."""
+    return SpencerParams(
+        current=volts,
+        alpha=(14000 + 69500 * volts) * Z_SAT,
+        c0=2100 + 350 * volts,
+        k0=4690,
+        c1=28300 + 295 * volts,
+        k1=500,
+        A=A_Z,
+        gamma=A_Z / 2,
+        beta=A_Z / 2,
+        n=2.0,
+    )
+
+
+TRUTH = LevelDependentModel((0.0, 2.25), (spencer_1997(0.0), spencer_1997(2.25)), lag_s=LAG)
+"""Spencer et al.'s damper between 0 and 2.25 V (linear in the lagged voltage, as theirs)."""
+
+
+def _white_noise_test(
+    seed: int, seconds: float, band_hz: float, peak_m: float, fs: float, high: float = 2.25
+):
+    """Displacement band-limited to ``band_hz``, at rest at both ends, and a voltage switched
+    between 0 and ``high`` at random every 20-200 ms (Dyke's white-noise tests: 2.25 V)."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * fs)
+    t = np.arange(n) / fs
+    x = sosfiltfilt(butter(4, band_hz, fs=fs, output="sos"), rng.standard_normal(n))
+    x *= np.clip(np.minimum(t, seconds - t) / 0.5, 0, 1)  # ramped from and to rest
+    x *= peak_m / np.max(np.abs(x))
+    volts, k, on = np.zeros(n), 0, 0
+    while k < n:
+        m = int(rng.uniform(0.02, 0.2) * fs)
+        volts[k : k + m] = high * on
+        on, k = 1 - on, k + m
+    return t, x, volts
+
+
+def _record(seed, seconds=4.0, band_hz=20.0, peak_m=0.008, fs=1500.0, model=TRUTH, name="r"):
+    high = model.levels[-1]
+    t, x, volts = _white_noise_test(seed, seconds, band_hz, peak_m, fs, high)
+    v = np.gradient(x, 1 / fs)
+    f = level_dependent_response(model, volts, x, v, 1 / fs)
+    f = f + np.random.default_rng(seed + 100).normal(0, 0.01 * np.std(f), f.size)
+    return DamperRecordData(name=name, x=x, v=v, force=f, dt=1 / fs, level=volts)
+
+
+CLASSES = (
+    BoucWenParams(alpha=2e4, beta=1.5e4, A=3.5e4, gamma=120.0, c=900.0),
+    BoucWenTanhParams(bw=BoucWenParams(alpha=2e4, beta=1.5e4, A=3.5e4, gamma=90.0), f_v=60.0),
+    BoucWenPlayParams(
+        base=BoucWenTanhParams(bw=BoucWenParams(alpha=2e4, beta=1.5e4, A=3.5e4, gamma=90.0)),
+        share=0.3,
+        gap=3e-4,
+    ),
+    spencer_1997(1.0),
+)
+
+
+def _motion(fs=2000.0, seconds=2.0):
+    t = np.arange(int(seconds * fs)) / fs
+    x = 0.004 * np.sin(2 * np.pi * 3 * t) + 0.0015 * np.sin(2 * np.pi * 11.3 * t)
+    return t, x, np.gradient(x, 1 / fs), 1 / fs
+
+
+# --- the model: invariants and limits -------------------------------------------------
+
+
+@pytest.mark.parametrize("model", CLASSES, ids=lambda m: type(m).__name__)
+def test_one_level_or_equal_models_are_the_class_itself(model):
+    t, x, v, dt = _motion()
+    own = damper_response(model, x, v, dt)
+    one = LevelDependentModel((0.5,), (model,))
+    np.testing.assert_allclose(
+        level_dependent_response(one, 0.5, x, v, dt), own, rtol=1e-13, atol=1e-9
+    )
+    # a switching command between two equal models changes nothing, whatever the lag
+    two = LevelDependentModel((0.0, 1.0), (model, model), lag_s=0.004)
+    switching = (np.sin(2 * np.pi * 7 * t) > 0).astype(float)
+    np.testing.assert_allclose(level_dependent_response(two, switching, x, v, dt), own, atol=1e-9)
+    # the step parameters of a row are the model's own
+    assert model_from_row(model, kernel_row(model)[1], model.current) == model
+
+
+def test_the_field_lags_the_command_by_a_first_order_lag():
+    dt, lag = 1e-4, 5e-3
+    step = np.r_[np.zeros(10), np.ones(500)]
+    u = lagged_level(step, dt, lag)
+    k = np.arange(500)
+    # exact for a command held over each sample: 1 - exp(-(k + 1) dt / lag) after the step
+    np.testing.assert_allclose(u[10:], 1 - np.exp(-(k + 1) * dt / lag), rtol=1e-12)
+    assert np.all(u[:10] == 0)
+    np.testing.assert_array_equal(lagged_level(step, dt, 0.0), step)
+
+
+@pytest.mark.parametrize("model", CLASSES, ids=lambda m: type(m).__name__)
+def test_a_switching_level_dissipates_and_lies_between_its_levels(model):
+    t, x, v, dt = _motion()
+    strong = model_from_row(model, kernel_row(model)[1] * _force_rows(model, 3.0), 1.0)
+    lev = LevelDependentModel((0.0, 1.0), (model, strong), lag_s=0.003)
+    switching = (np.sin(2 * np.pi * 4 * t) > 0).astype(float)
+    f = level_dependent_response(lev, switching, x, v, dt)
+    assert dissipated_energy(f, v, dt) > 0
+    # a model at a level in between: its force in between (monotone in the level)
+    weak_f = damper_response(model, x, v, dt)
+    strong_f = damper_response(strong, x, v, dt)
+    mid_f = damper_response(lev.at(0.5), x, v, dt)
+    half = x.size // 2  # past the start from rest
+    lo, hi = np.minimum(weak_f, strong_f)[half:], np.maximum(weak_f, strong_f)[half:]
+    scale = np.max(np.abs(strong_f))
+    assert np.all(mid_f[half:] >= lo - 0.02 * scale)
+    assert np.all(mid_f[half:] <= hi + 0.02 * scale)
+
+
+def _force_rows(model, k: float) -> np.ndarray:
+    """Factors of a kernel row that multiply its forces and dampings by ``k``."""
+    kind, row = kernel_row(model)
+    out = np.ones_like(row)
+    out[[0, 1, 3] if kind == "spencer" else [4, 5, 6]] = k  # alpha, c0, c1 / gamma, c, f_v
+    return out
+
+
+def test_a_model_of_one_class_per_level():
+    with pytest.raises(ValueError, match="one class"):
+        LevelDependentModel((0.0, 1.0), (CLASSES[0], CLASSES[3]))
+    with pytest.raises(ValueError, match="increase"):
+        LevelDependentModel((1.0, 0.0), (CLASSES[0], CLASSES[0]))
+
+
+# --- the joint fit: recovery -------------------------------------------------------------
+
+
+def test_eq11_at_two_levels_and_its_lag_come_back():
+    low = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=100.0, c=800.0)
+    high = BoucWenParams(current=2.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=700.0, c=2500.0)
+    truth = LevelDependentModel((0.0, 2.0), (low, high), lag_s=0.008)
+    recs = [
+        _record(1, 3.0, model=truth, name="a"),
+        _record(2, 3.0, band_hz=40.0, peak_m=0.003, model=truth, name="b"),
+    ]
+    assert history_levels(recs) == (0.0, 2.0)
+    fit = fit_level_history(recs, "eq11", unit="V")
+    v = fit.values
+    assert v["hysteretic_force"] == pytest.approx(100.0, rel=0.03)  # gamma: p saturates at 1
+    assert v["hysteretic_force_high"] == pytest.approx(700.0, rel=0.02)
+    assert v["viscous"] == pytest.approx(800.0, rel=0.05)
+    assert v["viscous_high"] == pytest.approx(2500.0, rel=0.02)
+    assert v["level_lag"] == pytest.approx(0.008, rel=0.03)
+    assert fit.nrmse < 0.012
+    lo, hi = split_levels(fit)
+    assert (lo.current_a, hi.current_a) == (0.0, 2.0)
+    assert lo.values["hysteretic_force"] == v["hysteretic_force"]
+    assert hi.values["hysteretic_force"] == v["hysteretic_force_high"]
+    assert hi.values["yield_displacement"] == v["yield_displacement"]  # one shape
+    assert set(lo.parameters) == set(hi.parameters)
+    assert lo.correlation.shape == (len(lo.parameters),) * 2
+    # the fit's model predicts an unseen record of the same damper
+    new = _record(9, 3.0, band_hz=10.0, model=truth, name="c")
+    err = np.sqrt(np.mean((model_force(fit.model, new) - new.force) ** 2)) / np.std(new.force)
+    assert err < 0.015
+
+
+@pytest.mark.slow
+def test_spencers_1997_damper_comes_back_from_white_noise_tests():
+    recs = [_record(1, name="a"), _record(2, band_hz=50.0, peak_m=0.004, name="b")]
+    fit = fit_level_history(recs, "spencer", unit="V")
+    v = fit.values
+    lo, hi = TRUTH.models
+    for name, attr in (("hysteretic_force", "alpha"), ("c0", "c0"), ("c1", "c1")):
+        assert v[name] == pytest.approx(getattr(lo, attr), rel=0.03), name
+        assert v[name + "_high"] == pytest.approx(getattr(hi, attr), rel=0.02), name
+    assert v["yield_displacement"] == pytest.approx(1 / A_Z, rel=0.02)
+    assert v["level_lag"] == pytest.approx(LAG, rel=0.02)
+    assert fit.nrmse < 0.012  # the 1 % noise
+
+
+# --- the pipeline: NEES-style exports ---------------------------------------------------
+
+
+def _nees_file(path: Path, seed: int, seconds: float, band_hz: float, peak_cm: float) -> None:
+    """A white-noise test as Dyke's NEES converted CSVs write it: time to 6 significant
+    digits, cm and cm/s, the commanded voltage ``Y`` with a 12 mV offset and noise, a
+    separator at each line's end, the force along the piston's velocity."""
+    t, x, volts = _white_noise_test(seed, seconds, band_hz, peak_cm / 100, FS_NEES)
+    rng = np.random.default_rng(seed + 50)
+    y = volts + 0.012 + rng.normal(0, 5e-4, t.size)
+    v = np.gradient(x, 1 / FS_NEES)
+    f = level_dependent_response(TRUTH, y, x, v, 1 / FS_NEES) + rng.normal(0, 8, t.size)
+    rows = [
+        f"{a:.6g},{100 * b:.5g},{c:.5g},{'3004.8' if k == 0 else ''},{100 * e:.5g},{-g:.7g},\n"
+        for k, (a, b, c, e, g) in enumerate(zip(t, x, y, v, f, strict=True))
+    ]
+    path.write_text('"t","D","Y","fs","V","F",\n' + "".join(rows))
+
+
+NEES_ENTRY = (
+    '[[damper_test]]\nname = "{name}"\nfile = "{name}.csv"\nforce_channel = "F"\n'
+    'force_sign = -1\ndisplacement_channel = "D"\ndisplacement_scale = 0.01\n'
+    'current_channel = "Y"\nsegmentation = "level_history"\ncontrol = "voltage_v"\n'
+    'excitation = "random"\n{extra}'
+)
+
+
+def _nees_campaign(root: Path, specs, extra: str = "") -> Path:
+    root.mkdir(parents=True)
+    text = []
+    for name, seed, seconds, band, peak in specs:
+        _nees_file(root / f"{name}.csv", seed, seconds, band, peak)
+        text.append(NEES_ENTRY.format(name=name, extra=extra))
+    (root / "campaign.toml").write_text("\n".join(text))
+    return root
+
+
+def test_a_level_history_is_ingested_as_one_record_with_its_level(tmp_path):
+    root = _nees_campaign(tmp_path / "nees", [("ranran", 1, 3.0, 20.0, 0.8)])
+    res = run_ingest(root, tmp_path / "c.h5")
+    (rec,) = res.damper_records
+    (seg,) = rec.segments
+    assert math.isnan(seg.level)
+    assert seg.level_range == pytest.approx((0.012, 2.26), abs=0.002)
+    assert seg.level_series.shape == seg.force.shape
+    assert rec.summary(root).segments[0].level_range == seg.level_range
+    with h5py.File(tmp_path / "c.h5") as h5:
+        (g,) = h5["damper_tests/ranran/segments"].values()
+        assert g.attrs["level_history"] and g["level"].attrs["unit"] == "V"
+        np.testing.assert_array_equal(g["level"][...], seg.level_series)
+
+
+def test_level_history_manifest_mistakes_are_one_line_each(tmp_path):
+    root = _nees_campaign(tmp_path / "nees", [("ranran", 1, 3.0, 20.0, 0.8)])
+    m = root / "campaign.toml"
+    entry = m.read_text()
+    m.write_text(entry.replace('current_channel = "Y"\n', ""))
+    with pytest.raises(ManifestError, match="current_channel: required with segmentation"):
+        run_ingest(root, tmp_path / "a.h5")
+    m.write_text(entry + "voltages_v = [0.0, 1.0, 2.0]\n")
+    with pytest.raises(ManifestError, match=r"takes the low and the high level .* \[low, high\]"):
+        run_ingest(root, tmp_path / "b.h5")
+    m.write_text(entry + "voltages_v = [0.0, 1.5]\n")
+    with pytest.raises(ManifestError, match=r"switches between 0.0\d+ and 2.26 V, the manifest"):
+        run_ingest(root, tmp_path / "c.h5")
+    m.write_text(entry.replace('current_channel = "Y"', 'current_channel = "fs"'))
+    with pytest.raises(RawFormatError, match="level channel .fs.: line 3 has no level"):
+        run_ingest(root, tmp_path / "d.h5")
+
+
+def test_a_level_channel_that_does_not_switch_is_not_a_level_history(tmp_path):
+    root = tmp_path / "const"
+    root.mkdir()
+    t = np.arange(3000) / 1000
+    x = 0.005 * np.sin(2 * np.pi * 2 * t)
+    rows = "".join(
+        f"{a:.4f},{1e3 * b:.4f},{500 * c:.2f},1.0\n" for a, b, c in zip(t, x, x, strict=True)
+    )
+    (root / "rec.csv").write_text("time (s),displacement (mm),force (N),Level (V)\n" + rows)
+    (root / "campaign.toml").write_text(
+        '[[damper_test]]\nname = "rec"\nfile = "rec.csv"\nforce_channel = "force"\n'
+        'displacement_channel = "displacement"\ncurrent_channel = "Level"\n'
+        'segmentation = "level_history"\ncontrol = "voltage_v"\nexcitation = "random"\n'
+    )
+    with pytest.raises(ManifestError, match=r"stays at 1 V .* a record at one level"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
+@pytest.mark.slow
+def test_white_noise_tests_end_to_end_identify_predict_report(tmp_path, cli_runner):
+    """Three records of the Spencer 1997 damper as Dyke's NEES exports, then a fourth
+    never fitted: auto chooses Spencer, finds the lag, predicts the fourth."""
+    train = _nees_campaign(
+        tmp_path / "train",
+        [
+            ("ranran_20", 1, 5.0, 20.0, 1.0),
+            ("ranran_50", 2, 5.0, 50.0, 0.4),
+            ("ransim", 3, 5.0, 20.0, 0.6),
+        ],
+    )
+    test = _nees_campaign(tmp_path / "test", [("slow", 7, 5.0, 8.0, 1.5)])
+    store, other = tmp_path / "train.h5", tmp_path / "test.h5"
+    for src, dst in ((train, store), (test, other)):
+        assert cli_runner(["ingest", str(src), "--store", str(dst)]).exit_code == 0
+    res = cli_runner(
+        ["identify", "--target", "damper", "--store", str(store), "--model", "auto", "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.stdout)
+    assert got["model_class"] == "spencer"
+    assert got["level_lag_s"] == pytest.approx(LAG, rel=0.03)
+    assert [f["current_a"] for f in got["fits"]] == pytest.approx([0.012, 2.26], abs=0.002)
+    assert max(got["holdout"][next(iter(got["holdout"]))].values()) < 0.03
+    assert got["scores"]["spencer"] < 0.5 * min(
+        v for k, v in got["scores"].items() if k != "spencer"
+    )
+    res = cli_runner(
+        ["predict", "--target", "damper", "--model", str(store), "--store", str(other), "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    pred = json.loads(res.stdout)
+    (rec,) = pred["records"]
+    assert rec["nrmse"] < 0.03 and rec["level_range"] == pytest.approx([0.012, 2.26], abs=0.005)
+    assert not pred["warnings"]
+    res = cli_runner(["report", "--store", str(other), "-o", str(tmp_path / "p.html")])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "p.html").read_text()
+    assert "records whose level switches, not used for fitting, predicted" in page
+    assert "switching" in page
