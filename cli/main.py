@@ -612,6 +612,16 @@ def predict(
             "--store", help="Campaign store with the damper records to predict.", dir_okay=False
         ),
     ] = Path("campaign.h5"),
+    level_lag_ms: Annotated[
+        float | None,
+        typer.Option(
+            "--level-lag-ms",
+            min=0.0,
+            help="For records whose level switches: the field's lag behind the commanded "
+            "level [ms] (a coil's time constant), in place of the identified one; a model "
+            "fitted at constant levels has none.",
+        ),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Predict the damper records of one store with the model identified in another."""
@@ -619,7 +629,8 @@ def predict(
 
     if target is not Target.damper:
         raise OptionError("predict: only --target damper is available")
-    res = predict_damper(model, store, command=_command())
+    lag = None if level_lag_ms is None else 1e-3 * level_lag_ms
+    res = predict_damper(model, store, command=_command(), level_lag_s=lag)
     if as_json:
         _emit_json(res.to_json())
         return

@@ -91,8 +91,10 @@ class DamperPrediction(JsonRecord):
     """What ``vscreen predict --target damper`` did (``prediction/damper`` of the test store)."""
 
     store: Path
-    model: dict[str, str]
-    """``class`` (the model's) and ``store`` (where it was identified)."""
+    model: dict[str, str | float]
+    """``class`` (the model's) and ``store`` (where it was identified); with records whose
+    level switches, ``level_lag_s`` [s] and where it came from, ``level_lag`` (identified,
+    given or none)."""
     records: tuple[PredictedRecord, ...]
     worst_nrmse: float
     warnings: tuple[str, ...]
@@ -241,14 +243,19 @@ HISTORY = "history"
 """Stands for the level in the names of a level history's datasets."""
 
 
-def _predict_histories(history, ident, unit, lo, hi, forces, warnings) -> list[PredictedRecord]:
-    """Records whose level switches, predicted along their commanded level."""
+def _predict_histories(
+    history, ident, unit, lo, hi, forces, warnings, lag
+) -> list[PredictedRecord]:
+    """Records whose level switches, predicted along their commanded level (the field's
+    lag ``lag`` [s] if given, else the identified one)."""
     model = history_model(ident)
-    if ident.level_lag_s is None:
+    if lag is not None:
+        model = dc.replace(model, lag_s=float(lag))
+    elif ident.level_lag_s is None:
         warnings.append(
             f"{len(history)} records whose level switches are predicted with a model fitted "
             "at constant levels: the field's lag behind the commanded level is not "
-            "identified from those, and is taken as none"
+            "identified from those, and is taken as none (give it: --level-lag-ms)"
         )
     out = []
     for rec in history:
@@ -285,10 +292,15 @@ it is warned about (a measured level's noise) [-]."""
 
 
 def predict_damper(
-    model_store: str | Path, store: str | Path, command: str = ""
+    model_store: str | Path, store: str | Path, command: str = "", level_lag_s: float | None = None
 ) -> DamperPrediction:
     """Apply the damper model identified in ``model_store`` to every damper record of
     ``store``; write and return the result.
+
+    ``level_lag_s`` [s]: the field's lag behind the commanded level for the records whose
+    level switches (:mod:`vscreen.model.levels`), in place of the identified one (a model
+    fitted at constant levels has none: without it such records are predicted with none,
+    and a warning says so).
 
     Raises
     ------
@@ -353,12 +365,19 @@ def predict_damper(
                     peak_speed=speed,
                 )
             )
+    lag, source = level_lag_s, "given"
+    if lag is None:
+        lag, source = ident.level_lag_s or 0.0, "identified" if ident.level_lag_s else "none"
     if history:
-        records += _predict_histories(history, ident, unit, lo, hi, forces, warnings)
+        records += _predict_histories(history, ident, unit, lo, hi, forces, warnings, level_lag_s)
     warnings += _rate_warnings(rates, unit, ident.reversal_acceleration)
     result = DamperPrediction(
         store=store,
-        model={"class": ident.model_class, "store": str(model_store)},
+        model={
+            "class": ident.model_class,
+            "store": str(model_store),
+            **({"level_lag_s": float(lag), "level_lag": source} if history else {}),
+        },
         records=tuple(records),
         worst_nrmse=max((r.nrmse for r in records), default=math.nan),
         warnings=tuple(warnings),

@@ -367,3 +367,74 @@ def test_white_noise_tests_end_to_end_identify_predict_report(tmp_path, cli_runn
     page = (tmp_path / "p.html").read_text()
     assert "records whose level switches, not used for fitting, predicted" in page
     assert "switching" in page
+
+
+def _csv_record(path: Path, t, x, f, level=None) -> None:
+    cols = [t, 1e3 * x, f] + ([level] if level is not None else [])
+    head = "time (s),displacement (mm),force (N)" + (",Level (V)" if level is not None else "")
+    rows = "".join(",".join(f"{c:.6g}" for c in row) + "\n" for row in zip(*cols, strict=True))
+    path.write_text(head + "\n" + rows)
+
+
+def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
+    """A model fitted to level histories predicts sines at constant levels between its
+    two (interpolated there), and a model fitted at constant levels predicts a level
+    history (no lag known: said so)."""
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.predict import predict_damper
+
+    low = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=100.0, c=800.0)
+    high = BoucWenParams(current=2.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=700.0, c=2500.0)
+    truth = LevelDependentModel((0.0, 2.0), (low, high), lag_s=0.008)
+    fs = 1000.0
+    hist = tmp_path / "hist"
+    hist.mkdir()
+    entry = (
+        '[[damper_test]]\nname = "{n}"\nfile = "{n}.csv"\nforce_channel = "force"\n'
+        'displacement_channel = "displacement"\ncontrol = "voltage_v"\n'
+    )
+    text = []
+    for k, (band, peak) in enumerate(((15.0, 0.006), (35.0, 0.002))):
+        t, x, volts = _white_noise_test(k + 1, 4.0, band, peak, fs, high=2.0)
+        f = level_dependent_response(truth, volts, x, np.gradient(x, 1 / fs), 1 / fs)
+        _csv_record(hist / f"w{k}.csv", t, x, f, volts)
+        text.append(
+            entry.format(n=f"w{k}")
+            + 'current_channel = "Level"\nsegmentation = "level_history"\nexcitation = "random"\n'
+        )
+    (hist / "campaign.toml").write_text("\n".join(text))
+    const = tmp_path / "const"
+    const.mkdir()
+    text = []
+    t = np.arange(int(4 * fs)) / fs
+    for volts in (0.0, 1.0, 2.0):
+        x = 0.005 * np.sin(2 * np.pi * 2 * t)
+        f = level_dependent_response(truth, volts, x, np.gradient(x, 1 / fs), 1 / fs)
+        _csv_record(const / f"s{volts:g}.csv", t, x, f)
+        text.append(
+            entry.format(n=f"s{volts:g}")
+            + f'segmentation = "file"\nvoltages_v = [{volts}]\ncase = "sine"\n'
+            + "amplitude_mm = 5\nfrequency_hz = 2\n"
+        )
+    (const / "campaign.toml").write_text("\n".join(text))
+    hs, cs = tmp_path / "h.h5", tmp_path / "c.h5"
+    run_ingest(hist, hs)
+    run_ingest(const, cs)
+    ih = identify_damper(hs, workers=1)
+    assert ih.level_lag_s == pytest.approx(0.008, rel=0.05)
+    assert [f.current_a for f in ih.fits] == [0.0, 2.0]
+    # the sines at 0, 1 and 2 V, never fitted: 1 V between the model's two levels
+    pred = predict_damper(hs, cs)
+    got = {r.level: r.nrmse for r in pred.records}
+    assert got[1.0] < 0.02 and pred.worst_nrmse < 0.04
+    assert not any("outside the model's identified range" in w for w in pred.warnings)
+    # the other way round: fitted at three constant levels, the switching records predicted
+    identify_damper(cs, workers=1)
+    pred = predict_damper(cs, hs)
+    assert [r.level_range for r in pred.records] == [pytest.approx((0.0, 2.0))] * 2
+    assert any("lag behind the commanded level is not identified" in w for w in pred.warnings)
+    assert pred.worst_nrmse > 0.15 and pred.model["level_lag"] == "none"
+    # with the coil's lag given (a datasheet's, a step test's), as if fitted to them
+    pred = predict_damper(cs, hs, level_lag_s=0.008)
+    assert pred.worst_nrmse < 0.03 and pred.model["level_lag_s"] == 0.008
+    assert not any("lag" in w for w in pred.warnings)
