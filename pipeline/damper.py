@@ -190,7 +190,7 @@ LEVEL_STEP = 0.05
 """Smallest step between control levels a level channel is cut at [A or V]."""
 
 
-def _segments_by_level(
+def segments_by_level(
     i: np.ndarray, fs: float
 ) -> tuple[list[tuple[int, int, float]], list[tuple[int, int]]]:
     """Runs of constant control level in a commanded or measured level channel.
@@ -316,7 +316,7 @@ def _spans_from_current(
     raw: RawTable, test: DamperTest, fs: float, warnings: list[str]
 ) -> list[tuple[int, int, float]]:
     cur = test.current_scale * _column(raw, test.current_channel, test)
-    spans, short = _segments_by_level(cur, fs)
+    spans, short = segments_by_level(cur, fs)
     unit = test.level_unit
     at = f"{test.file}: damper_test {test.name!r}: level channel {test.current_channel!r}"
     if not spans and len(short) < 2:

@@ -17,7 +17,7 @@ import numpy as np
 
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import dominant_frequency
-from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share
+from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share, segments_by_level
 from vscreen.pipeline.rawio import known_unit, read_raw, si_factor, split_unit
 
 __all__ = ["ColumnSummary", "FileInspection", "inspect_file"]
@@ -83,7 +83,12 @@ class FileInspection(JsonRecord):
     """A ``[[damper_test]]`` entry to start from."""
 
 
+LEVEL_WORDS = ("current", "voltage", "volt", "level", "command", "coil", "strom", "corriente")
+"""Words of a control level channel's name (a current or a voltage, commanded or measured)."""
+
 FORCE_SYMBOLS = ("f",)
+LEVEL_SYMBOLS = ("i", "y", "u")
+"""A level channel's symbols (Dyke's NEES exports: ``Y``, the voltage to the damper)."""
 DISPLACEMENT_SYMBOLS = ("d", "x")
 """Whole names that are a quantity's symbol (Dyke's NEES exports: ``D``, ``F``)."""
 
@@ -125,7 +130,40 @@ def _summary(raw, name: str) -> ColumnSummary:
     )
 
 
-def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) -> str:
+def _level_lines(raw, name: str, fs: float) -> list[str]:
+    """The manifest's segmentation by the level channel ``name``: its levels held for a
+    second or more, or, where it switches faster, a level history."""
+    col = raw.columns[name]
+    col = col[np.isfinite(col)]
+    unit = raw.units.get(name, "")
+    amps = bool(unit) and known_unit(unit) and si_factor(unit)[0] == "A"
+    control = "current_a" if amps else "voltage_v"
+    key = "currents_a" if amps else "voltages_v"
+    spans, short = segments_by_level(col, fs) if col.size else ([], [])
+    head = [
+        f'current_channel = "{name}"',
+        f'control = "{control}"{" " * (16 - len(control))}'
+        f"# {'amps' if amps else 'volts (or current_a, its levels in A)'}",
+    ]
+    if not spans and len(short) > 1:
+        lo, hi = np.percentile(col, [1, 99])
+        return [
+            'segmentation = "level_history"  # the level switches '
+            f"{len(short) - 1} times ({lo:.3g} to {hi:.3g}), never held for 1 s",
+            *head,
+            'excitation = "random"           # if the piston\'s motion is not a steady sine',
+        ]
+    levels = ", ".join(f"{round(c, 2) + 0.0:g}" for _, _, c in spans) or "0.0"
+    return [
+        'segmentation = "current_channel"  # a segment per level held for 1 s or more',
+        *head,
+        f"{key} = [{levels}]  # as the channel shows them: set the nominal ones",
+    ]
+
+
+def _manifest(
+    path: Path, raw, force: str, disp: str, fs: float, given: dict, level: str = ""
+) -> str:
     """A damper_test entry for the file, its nominal stroke and frequency estimated."""
     lines = [
         "[[damper_test]]",
@@ -175,7 +213,9 @@ def _manifest(path: Path, raw, force: str, disp: str, fs: float, given: dict) ->
         if raw.format == "logger_csv":
             lines.append("# logger channels are volts: force_scale [N/V], displacement_scale [m/V]")
     stops = sum(any(w in e.lower() for w in ("pause", "stop")) for _, e in raw.events)
-    if stops > 1:
+    if level:
+        lines += _level_lines(raw, level, fs)
+    elif stops > 1:
         lines += [
             'segmentation = "events"          # a level from each DAQ Resume to its Pause',
             f"currents_a = [{', '.join(['0.0'] * stops)}]  # one per segment ({stops}): set them",
@@ -211,6 +251,8 @@ def inspect_file(
     cols = tuple(_summary(raw, n) for n in raw.columns)
     force = _guess(cols, FORCE_WORDS, "N", FORCE_SYMBOLS)
     disp = _guess(cols, DISPLACEMENT_WORDS, "m", DISPLACEMENT_SYMBOLS)
+    level = _guess(cols, LEVEL_WORDS, "A", LEVEL_SYMBOLS)
+    level = "" if level in (force, disp) else level
     return FileInspection(
         file=str(path),
         format=raw.format,
@@ -236,5 +278,6 @@ def inspect_file(
                 "time_column": time_column,
                 "sample_rate_hz": sample_rate_hz,
             },
+            level,
         ),
     )

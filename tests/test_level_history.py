@@ -438,3 +438,21 @@ def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
     pred = predict_damper(cs, hs, level_lag_s=0.008)
     assert pred.worst_nrmse < 0.03 and pred.model["level_lag_s"] == 0.008
     assert not any("lag" in w for w in pred.warnings)
+
+
+def test_inspect_proposes_a_level_history_for_a_switching_level(tmp_path):
+    from vscreen.pipeline.inspection import inspect_file
+
+    root = tmp_path / "nees"
+    root.mkdir()
+    _nees_file(root / "ranran.csv", 1, 3.0, 20.0, 0.8)
+    entry = inspect_file(root / "ranran.csv").manifest
+    assert 'segmentation = "level_history"' in entry and 'current_channel = "Y"' in entry
+    assert 'control = "voltage_v"' in entry and 'excitation = "random"' in entry
+    # as proposed, with the stroke in cm (the file does not say so) and no nominal sine
+    keep = [ln for ln in entry.splitlines() if not ln.startswith(("amplitude_mm", "frequency_hz"))]
+    (root / "campaign.toml").write_text(
+        "\n".join(keep).replace("displacement_scale = 0.001", "displacement_scale = 0.01")
+    )
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    assert rec.segments[0].level_range == pytest.approx((0.012, 2.26), abs=0.005)
