@@ -50,7 +50,7 @@ from vscreen.model.boucwen import bw_response, from_invariants
 from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.levels import LevelDependentModel, lagged_level
 
-__all__ = ["VARYING", "fit_level_history", "history_levels", "split_levels"]
+__all__ = ["VARYING", "fit_level_history", "history_levels", "split_levels", "switching_levels"]
 
 VARYING = ("hysteretic_force", "viscous", "tanh_force", "c0", "c1")
 """Parameters with a value at each of the two levels: those the field sets."""
@@ -65,12 +65,17 @@ MIN_SPAN = 0.05
 """Least difference between the two levels a record must switch between [A or V]."""
 
 
-def history_levels(records: list[DamperRecordData]) -> tuple[float, float]:
-    """The low and high level the records switch between: the 1st and 99th percentiles
-    of their commanded levels, rounded to 3 significant digits [A or V]."""
-    cmd = np.concatenate([r.level for r in records])
-    lo, hi = (float(f"{v:.3g}") + 0.0 for v in np.percentile(cmd, [1, 99]))
+def switching_levels(level: np.ndarray) -> tuple[float, float]:
+    """The low and high level a commanded level switches between: its 1st and 99th
+    percentiles, rounded to 3 significant digits [A or V]."""
+    lo, hi = (float(f"{v:.3g}") + 0.0 for v in np.percentile(level, [1, 99]))
     return lo, hi
+
+
+def history_levels(records: list[DamperRecordData]) -> tuple[float, float]:
+    """The low and high level the records switch between (:func:`switching_levels` of all
+    their commanded levels) [A or V]."""
+    return switching_levels(np.concatenate([r.level for r in records]))
 
 
 def joint_names(kind: str, offset: bool) -> tuple[str, ...]:

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.ndimage import median_filter
 from scipy.signal import periodogram, savgol_filter
 
+from vscreen.identification.level_fit import switching_levels
 from vscreen.model.errors import quote_list
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import amplitude, dominant_frequency
@@ -387,7 +388,7 @@ def _level_history(raw: RawTable, test: DamperTest) -> tuple[np.ndarray, tuple[f
     if not np.all(np.isfinite(level)):
         bad = int(np.flatnonzero(~np.isfinite(level))[0])
         raise RawFormatError(f"{at}: line {raw.line(bad)} has no level (NaN)")
-    lo, hi = (float(f"{v:.3g}") + 0.0 for v in np.percentile(level, [1, 99]))
+    lo, hi = switching_levels(level)
     if hi - lo < LEVEL_STEP:
         raise ManifestError(
             f"{at} stays at {np.median(level):.3g} {unit} (within {hi - lo:.2g} {unit}): "

@@ -70,6 +70,7 @@ __all__ = [
     "identify_screen",
     "leave_one_out",
     "read_damper_records",
+    "read_damper_store",
     "read_screen_runs",
     "saturated_travel",
 ]
@@ -196,19 +197,22 @@ def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]],
     return dict(sorted(out.items())), history, units.pop()
 
 
+def history_range(store: Path) -> tuple[float, float]:
+    """The low and high level the store's level histories switch between, as ingest
+    found them (or the manifest gave them): the lowest and the highest over the records."""
+    with open_campaign(store) as h5:
+        segs = [s.attrs for g in h5["damper_tests"].values() for s in g["segments"].values()]
+        ranges = [(float(a["level_low"]), float(a["level_high"])) for a in segs if "level_low" in a]
+    return min(lo for lo, _ in ranges), max(hi for _, hi in ranges)
+
+
 def read_damper_records(
     store: Path, with_unit: bool = False
 ) -> dict[float, list[DamperRecordData]] | tuple[dict[float, list[DamperRecordData]], str]:
     """Damper segments at one level of a campaign store, grouped by control level (and,
-    with ``with_unit``, the levels' unit); level histories: :func:`read_history_records`."""
+    with ``with_unit``, the levels' unit); with the level histories: :func:`read_damper_store`."""
     out, _, unit = read_damper_store(store)
     return (out, unit) if with_unit else out
-
-
-def read_history_records(store: Path) -> list[DamperRecordData]:
-    """The damper records of a store whose level switches during them, each with its
-    commanded level (``segmentation = "level_history"``)."""
-    return read_damper_store(store)[1]
 
 
 def record_days(store: Path) -> dict[str, str]:
@@ -420,13 +424,12 @@ def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, 
     return next(k for k in kinds if scores[k] <= best + tie), scores
 
 
-def _history_class(kind, train, test, offset, unit, done) -> DamperFit:
+def _history_class(kind, train, test, levels, offset, unit, done) -> DamperFit:
     """One class fitted to level histories: joint fit, leave-one-case-out, held-out."""
     opts = {"offset": offset, "unit": unit}
     start = {} if kind == "eq11" else {"start": done["eq11"]}
     tanh = {"tanh": done["eq11tanh"]} if kind == "eq11play" and "eq11tanh" in done else {}
-    fit = fit_level_history(train, kind, **opts, **start, **tanh)
-    levels = fit.model.levels
+    fit = fit_level_history(train, kind, levels, **opts, **start, **tanh)
     cases = sorted({r.name for r in train})
     loo = {}
     for case in cases if len(cases) >= 2 else ():
@@ -463,6 +466,7 @@ def _identify_history(
     """:func:`identify_damper` of a store whose damper records all switch level: each
     class fitted at the two levels at once with the field's lag
     (:func:`~vscreen.identification.level_fit.fit_level_history`)."""
+    levels = history_range(store)
     train = [r for r in history if r.name not in holdout]
     test = [r for r in history if r.name in holdout]
     if not train:
@@ -482,9 +486,9 @@ def _identify_history(
         for stage in stages:
             todo = [k for k in stage if k in kinds]
             if stage == ["eq11"] and not todo:
-                joint["eq11"] = fit_level_history(train, offset=offset, unit=unit)
+                joint["eq11"] = fit_level_history(train, levels=levels, offset=offset, unit=unit)
                 continue
-            jobs = [(k, train, test, offset, unit, dict(joint)) for k in todo]
+            jobs = [(k, train, test, levels, offset, unit, dict(joint)) for k in todo]
             for kind, fit in zip(todo, run(_history_job, jobs), strict=True):
                 joint[kind] = fit
                 if progress:
@@ -494,14 +498,29 @@ def _identify_history(
     for kind, fit in joint.items():
         for f in split_levels(fit):
             candidates.setdefault(f.current_a, {})[kind] = f
+    result = _identification(store, candidates, kinds, model, unit, warnings, t0, rates)
+    _write_damper(store, result, command, {result.fits[0].current_a: train}, read)
+    return result
+
+
+def _identification(
+    store, candidates, kinds, model, unit, warnings, t0, rates, agreement=None
+) -> DamperIdentification:
+    """The record of the class chosen among ``candidates`` (per level, per class): the
+    fits' warnings and, with ``agreement``, the records' disagreements added to
+    ``warnings``. Fitted to level histories (a ``level_lag`` parameter): one joint fit at
+    two levels, no polynomial in level."""
     chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
     fits = [c[chosen] for c in candidates.values()]
-    warnings += joint[chosen].warnings
-    result = DamperIdentification(
+    warnings = [*warnings, *(w for f in fits for w in f.warnings)]
+    agreement = agreement or {}
+    warnings += filter(None, (disagreement_warning(k, unit, a) for k, a in agreement.items()))
+    lag = fits[0].values.get("level_lag")
+    return DamperIdentification(
         store=store,
         fits=tuple(fits),
         holdout={f.current_a: f.holdout_nrmse for f in fits if f.holdout_nrmse},
-        current_model=None,
+        current_model=current_model(fits) if len(fits) >= 3 and lag is None else None,
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
         model_class=chosen,
@@ -511,10 +530,9 @@ def _identify_history(
         candidates=candidates,
         scores=scores,
         reversal_acceleration=rates,
-        level_lag_s=joint[chosen].values["level_lag"],
+        agreement=agreement,
+        level_lag_s=lag,
     )
-    _write_damper(store, result, command, {fits[0].current_a: train}, read)
-    return result
 
 
 def identify_damper(
@@ -602,28 +620,8 @@ def identify_damper(
             candidates[job[0]] = res
             if progress:
                 progress(k + 1, len(jobs))
-    chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
-    fits = [c[chosen] for c in candidates.values()]
-    for f in fits:
-        warnings += f.warnings
     agreement = _agreement(groups, candidates)
-    warnings += filter(None, (disagreement_warning(k, unit, a) for k, a in agreement.items()))
-    result = DamperIdentification(
-        store=store,
-        fits=tuple(fits),
-        holdout={f.current_a: f.holdout_nrmse for f in fits if f.holdout_nrmse},
-        current_model=current_model(fits) if len(fits) >= 3 else None,
-        warnings=tuple(warnings),
-        seconds=time.perf_counter() - t0,
-        model_class=chosen,
-        requested=model,
-        level_unit=unit,
-        heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
-        candidates=candidates,
-        scores=scores,
-        reversal_acceleration=rates,
-        agreement=agreement,
-    )
+    result = _identification(store, candidates, kinds, model, unit, warnings, t0, rates, agreement)
     _write_damper(store, result, command, groups, read)
     return result
 
