@@ -249,8 +249,7 @@ def fit_level_history(
         nfev = base.nfev
     lo, hi = prob.bounds_u()
     u0 = [np.clip(prob.to_u([d[k] for k in names]), lo, hi) for d in starts]
-    fit = _refine(prob, u0, nfev, max_nfev=100 * len(names))
-    return dc.replace(fit, current_a=levels[0])
+    return _refine(prob, u0, nfev, max_nfev=100 * len(names))
 
 
 def split_levels(joint: DamperFit) -> tuple[DamperFit, DamperFit]:

@@ -14,7 +14,10 @@ where every model class gives the same force (:func:`~vscreen.identification.
 agreement.record_agreement`): its agreement floor, the NRMSE that a difference
 there adds alone, with a warning above 5 %. A record that reverses much faster or
 slower than the cases the model was fitted to, or moves faster than they did, is
-predicted with a warning that says so. Results and the predicted forces go to
+predicted with a warning that says so. A record whose level switches during it
+(``segmentation = "level_history"``) is predicted along its commanded level
+(:mod:`vscreen.model.levels`), with the field's lag the model was identified with, or
+the one given (``--level-lag-ms``), or none, said so. Results and the predicted forces go to
 ``prediction/damper`` of TEST_STORE (rewritten atomically).
 """
 
