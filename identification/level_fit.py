@@ -16,7 +16,8 @@ Spencer's alpha, c0, c1) have a value at each level (``<name>`` at the low one,
 velocity, play, k0, k1) is one for both, and so is ``level_lag`` [s], the time
 constant of the field's first-order lag (1 / eta), and the force offset.
 
-Start: Eq. (11) fitted as if at one level (a global search over its shape), then,
+Start: Eq. (11) fitted as if at one level (a global search over its shape, on the first
+12 s of the records, shared among them), then,
 for that shape and lags of 1 to 100 ms, the forces at the two levels by linear least
 squares (with the shape fixed Eq. 11's force is linear in them); the best lag's
 solution is refined with every parameter free. The other classes start from that
@@ -58,8 +59,11 @@ VARYING = ("hysteretic_force", "viscous", "tanh_force", "c0", "c1")
 LAG_STARTS = (0.001, 0.003, 0.01, 0.03, 0.1)
 """Lags [s] the linear start is tried at (Spencer et al.'s damper: 5 ms)."""
 
-START_S = 4.0
-"""Seconds of each record the global search for the loop's shape runs over [s]."""
+START_S = 12.0
+"""Seconds of the records (their beginnings, shared equally) the global search for the
+loop's shape runs over; at least :data:`START_MIN_S` of each [s]."""
+START_MIN_S = 1.0
+"""Least seconds of each record in that search, however many records there are [s]."""
 
 MIN_SPAN = 0.05
 """Least difference between the two levels a record must switch between [A or V]."""
@@ -135,10 +139,10 @@ def _scales(records, levels, x_y: float, r: float, lag: float, offset: bool):
 def _eq11_start(prob: _HistoryProblem, offset: bool, seed: int, unit: str) -> tuple[dict, int]:
     """Parameters of the joint Eq. (11) fit to start from (module docstring)."""
     # the shape of the loop, from Eq. (11) at one level (its forces a mean over the
-    # levels), over the first START_S of each record: the global search's cost
+    # levels), over the first START_S shared among the records: the global search's cost
     held = []
     for r in prob.records:
-        k = max(int(START_S / r.dt), 2)
+        k = max(int(max(START_S / len(prob.records), START_MIN_S) / r.dt), 2)
         held.append(dc.replace(r, x=r.x[:k], v=r.v[:k], force=r.force[:k], level=None, period=0))
     one = fit_bouc_wen(held, prob.levels[0], offset=offset, seed=seed, unit=unit)
     x_y, r = one.values["yield_displacement"], one.values["shape"]
