@@ -376,13 +376,9 @@ def _csv_record(path: Path, t, x, f, level=None) -> None:
     path.write_text(head + "\n" + rows)
 
 
-def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
-    """A model fitted to level histories predicts sines at constant levels between its
-    two (interpolated there), and a model fitted at constant levels predicts a level
-    history (no lag known: said so)."""
-    from vscreen.pipeline.identify import identify_damper
-    from vscreen.pipeline.predict import predict_damper
-
+def _eq11_campaigns(tmp_path: Path) -> tuple[Path, Path]:
+    """An Eq. (11) damper between 0 and 2 V (8 ms lag): two switching white-noise records
+    (plain CSV with the level), and sines at 0, 1 and 2 V, one file each."""
     low = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=100.0, c=800.0)
     high = BoucWenParams(current=2.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=700.0, c=2500.0)
     truth = LevelDependentModel((0.0, 2.0), (low, high), lag_s=0.008)
@@ -417,6 +413,17 @@ def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
             + "amplitude_mm = 5\nfrequency_hz = 2\n"
         )
     (const / "campaign.toml").write_text("\n".join(text))
+    return hist, const
+
+
+def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
+    """A model fitted to level histories predicts sines at constant levels between its
+    two (interpolated there), and a model fitted at constant levels predicts a level
+    history (no lag known: said so)."""
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.predict import predict_damper
+
+    hist, const = _eq11_campaigns(tmp_path)
     hs, cs = tmp_path / "h.h5", tmp_path / "c.h5"
     run_ingest(hist, hs)
     run_ingest(const, cs)
@@ -456,3 +463,30 @@ def test_inspect_proposes_a_level_history_for_a_switching_level(tmp_path):
     )
     (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
     assert rec.segments[0].level_range == pytest.approx((0.012, 2.26), abs=0.005)
+
+
+def test_holdout_and_a_mixed_store_of_level_histories(tmp_path):
+    """--holdout of a switching record predicts it from the other; a store holding both
+    kinds fits its constant levels and names the switching records it leaves out."""
+    import shutil
+
+    from vscreen.pipeline.identify import identify_damper
+
+    hist, const = _eq11_campaigns(tmp_path)
+    run_ingest(hist, tmp_path / "h.h5")
+    got = identify_damper(tmp_path / "h.h5", model="eq11", holdout=("w1",), workers=1)
+    (held,) = {tuple(v) for v in got.heldout.values()}
+    assert held == ("w1",)
+    assert got.heldout[0.0]["w1"] < 0.03 and not got.holdout  # one case: no leave-one-out
+    mixed = tmp_path / "mixed"
+    shutil.copytree(const, mixed)
+    for f in hist.glob("*.csv"):
+        shutil.copy(f, mixed)
+    both = (const / "campaign.toml").read_text() + "\n" + (hist / "campaign.toml").read_text()
+    (mixed / "campaign.toml").write_text(both)
+    run_ingest(mixed, tmp_path / "m.h5")
+    got = identify_damper(tmp_path / "m.h5", model="eq11", workers=1)
+    assert [f.current_a for f in got.fits] == [0.0, 1.0, 2.0] and got.level_lag_s is None
+    assert any(
+        "2 damper records whose level switches (w0, w1) are not fitted" in w for w in got.warnings
+    )
