@@ -110,16 +110,29 @@ class LevelDependentModel:
         if len(kinds) > 1 or len({type(m) for m in self.models}) > 1:
             raise ValueError("the models must be of one class")
 
+    def table(self) -> tuple[str, np.ndarray]:
+        """The kernel's name and the models' rows (:func:`kernel_row`), one per level; a
+        single level's row twice."""
+        kind = kernel_row(self.models[0])[0]
+        table = np.array([kernel_row(m)[1] for m in self.models])
+        return kind, np.vstack([table, table]) if len(self.models) == 1 else table
+
+    def weights(self, level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per (lagged) level, the row ``k`` of :meth:`table` below it and the weight ``w``
+        of row ``k + 1``: linear between the levels, held outside them."""
+        level = np.atleast_1d(np.asarray(level, dtype=float))
+        lv = np.asarray(self.levels if len(self.levels) > 1 else self.levels * 2, dtype=float)
+        k = np.clip(np.searchsorted(lv, level, side="right") - 1, 0, lv.size - 2)
+        span = lv[k + 1] - lv[k]
+        w = np.clip((level - lv[k]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+        return k.astype(np.int64), w
+
     def rows(self, level: np.ndarray) -> tuple[str, np.ndarray]:
         """Step parameters at each (lagged) level: rows interpolated linearly between the
         models' (held at the first or last model outside their levels)."""
-        kind = kernel_row(self.models[0])[0]
-        table = np.array([kernel_row(m)[1] for m in self.models])
-        level = np.asarray(level, dtype=float)
-        if len(self.levels) == 1:
-            return kind, np.broadcast_to(table[0], (level.size, table.shape[1])).copy()
-        cols = [np.interp(level, self.levels, table[:, j]) for j in range(table.shape[1])]
-        return kind, np.ascontiguousarray(np.column_stack(cols))
+        kind, table = self.table()
+        k, w = self.weights(level)
+        return kind, table[k] * (1.0 - w[:, None]) + table[k + 1] * w[:, None]
 
     def at(self, level: float) -> DamperModel:
         """The model of the class at one constant level (its step parameters interpolated)."""
@@ -152,35 +165,50 @@ def model_from_row(like: DamperModel, row: np.ndarray, level: float) -> DamperMo
 
 
 @njit
-def _bw_varying(x, v, dt, P, f_out):
-    p, q, u = 0.0, 0.0, x[0]
-    f_out[0] = play_force(p, q, v[0], P[0, 8], P[0, 4], P[0, 5], P[0, 6], P[0, 7])
-    for i in range(1, x.size):
-        alpha = 0.5 * (P[i - 1, 0] + P[i, 0])
-        beta = 0.5 * (P[i - 1, 1] + P[i, 1])
-        A = 0.5 * (P[i - 1, 2] + P[i, 2])
-        n = 0.5 * (P[i - 1, 3] + P[i, 3])
-        p = bw_path(p, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, beta, A, n)
-        if P[i, 8] > 0.0 or P[i - 1, 8] > 0.0:
-            half = 0.5 * (P[i - 1, 9] + P[i, 9])
-            q, u = play_advance(q, u, x[i - 1], x[i], v[i - 1], v[i], dt, half, alpha, beta, A, n)
-        else:
-            q, u = p, x[i]
-        f_out[i] = play_force(p, q, v[i], P[i, 8], P[i, 4], P[i, 5], P[i, 6], P[i, 7])
+def _row(T, k, w, i, out):
+    """Row ``i`` of the step parameters into ``out``: table rows k[i], k[i] + 1 mixed."""
+    a, b = k[i], k[i] + 1
+    for j in range(T.shape[1]):
+        out[j] = T[a, j] * (1.0 - w[i]) + T[b, j] * w[i]
 
 
 @njit
-def _spencer_varying(x, v, dt, P, f_out):
-    z, y = 0.0, x[0]
-    f_out[0] = spencer_force(z, y, x[0], v[0], P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[0, 4])
+def _bw_varying(x, v, dt, T, k, w, f_out):
+    r0, r1 = np.empty(T.shape[1]), np.empty(T.shape[1])
+    _row(T, k, w, 0, r0)
+    p, q, u = 0.0, 0.0, x[0]
+    f_out[0] = play_force(p, q, v[0], r0[8], r0[4], r0[5], r0[6], r0[7])
     for i in range(1, x.size):
-        m = np.empty(9)
+        _row(T, k, w, i, r1)
+        alpha = 0.5 * (r0[0] + r1[0])
+        beta = 0.5 * (r0[1] + r1[1])
+        A = 0.5 * (r0[2] + r1[2])
+        n = 0.5 * (r0[3] + r1[3])
+        p = bw_path(p, x[i - 1], x[i], v[i - 1], v[i], dt, alpha, beta, A, n)
+        if r0[8] > 0.0 or r1[8] > 0.0:
+            half = 0.5 * (r0[9] + r1[9])
+            q, u = play_advance(q, u, x[i - 1], x[i], v[i - 1], v[i], dt, half, alpha, beta, A, n)
+        else:
+            q, u = p, x[i]
+        f_out[i] = play_force(p, q, v[i], r1[8], r1[4], r1[5], r1[6], r1[7])
+        r0, r1 = r1, r0
+
+
+@njit
+def _spencer_varying(x, v, dt, T, k, w, f_out):
+    r0, r1, m = np.empty(T.shape[1]), np.empty(T.shape[1]), np.empty(T.shape[1])
+    _row(T, k, w, 0, r0)
+    z, y = 0.0, x[0]
+    f_out[0] = spencer_force(z, y, x[0], v[0], r0[0], r0[1], r0[2], r0[3], r0[4])
+    for i in range(1, x.size):
+        _row(T, k, w, i, r1)
         for j in range(9):
-            m[j] = 0.5 * (P[i - 1, j] + P[i, j])
+            m[j] = 0.5 * (r0[j] + r1[j])
         z, y = spencer_advance(
             z, y, x[i - 1], x[i], v[i - 1], v[i], dt, m[0], m[1], m[2], m[3], m[5], m[6], m[7], m[8]
         )
-        f_out[i] = spencer_force(z, y, x[i], v[i], P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4])
+        f_out[i] = spencer_force(z, y, x[i], v[i], r1[0], r1[1], r1[2], r1[3], r1[4])
+        r0, r1 = r1, r0
 
 
 def level_dependent_response(
@@ -204,7 +232,8 @@ def level_dependent_response(
     v = np.ascontiguousarray(v, dtype=float)
     command = np.broadcast_to(np.asarray(command, dtype=float), x.shape)
     level = lagged_level(command, dt, model.lag_s)
-    kind, rows = model.rows(level)
+    kind, table = model.table()
+    k, w = model.weights(level)
     f = np.empty_like(x)
-    (_spencer_varying if kind == "spencer" else _bw_varying)(x, v, float(dt), rows, f)
+    (_spencer_varying if kind == "spencer" else _bw_varying)(x, v, float(dt), table, k, w, f)
     return f + model.offset(level)
