@@ -581,6 +581,8 @@ def identify_damper(
     if w := sessions_warning(record_days(store)):
         warnings.append(w)
     if history and not groups:
+        if free_n:
+            warnings.append("--free-n: not for records whose level switches; fitted with n = 2")
         return _identify_history(
             store, history, kinds, model, holdout, offset, unit, warnings, command, read, t0,
             progress, workers,
