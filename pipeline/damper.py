@@ -308,6 +308,13 @@ def _spans_from_schedule(raw: RawTable, test: DamperTest) -> list[tuple[int, int
     return spans
 
 
+def level_tolerance(levels) -> float:
+    """How far a level channel may read from the manifest's levels [A or V]: a measured
+    channel within 5 % of the largest level (a sensor's offset and gain), at least
+    :data:`LEVEL_STEP`."""
+    return max(LEVEL_STEP, 0.05 * max(abs(v) for v in levels))
+
+
 SHORT_RUN = 0.25
 """A run of one level between 0.25 s and 1 s long is not a transition: left out of
 the segments with a warning [s]."""
@@ -350,9 +357,8 @@ def _spans_from_current(
             f"{at} shows {len(spans)} levels of at least 1 s "
             f"({found or 'none'} {unit}), the manifest lists {len(test.levels)}"
         )
-    # the manifest names the set-points; the channel must agree (a measured
-    # channel within 5 % of the largest level: a sensor's offset and gain)
-    tol = max(LEVEL_STEP, 0.05 * max(abs(v) for v in test.levels))
+    # the manifest names the set-points; the channel must agree
+    tol = level_tolerance(test.levels)
     for (a, b, measured), listed in zip(spans, test.levels, strict=True):
         if abs(measured - listed) > tol:
             raise ManifestError(
@@ -395,7 +401,7 @@ def _level_history(raw: RawTable, test: DamperTest) -> tuple[np.ndarray, tuple[f
             "it is a record at one level; give segmentation = 'file' or 'current_channel'"
         )
     if test.levels:
-        tol = max(LEVEL_STEP, 0.05 * test.levels[1])
+        tol = level_tolerance(test.levels)
         if abs(lo - test.levels[0]) > tol or abs(hi - test.levels[1]) > tol:
             raise ManifestError(
                 f"{at} switches between {lo:g} and {hi:g} {unit}, the manifest lists "

@@ -247,14 +247,12 @@ HISTORY = "history"
 
 
 def _predict_histories(
-    history, ident, unit, lo, hi, forces, warnings, lag
+    history, ident, unit, lo, hi, forces, warnings, lag, source
 ) -> list[PredictedRecord]:
-    """Records whose level switches, predicted along their commanded level (the field's
-    lag ``lag`` [s] if given, else the identified one)."""
-    model = history_model(ident)
-    if lag is not None:
-        model = dc.replace(model, lag_s=float(lag))
-    elif ident.level_lag_s is None:
+    """Records whose level switches, predicted along their commanded level with the
+    field's lag ``lag`` [s] (``source``: identified, given or none)."""
+    model = dc.replace(history_model(ident), lag_s=float(lag))
+    if source == "none":
         warnings.append(
             f"{len(history)} records whose level switches are predicted with a model fitted "
             "at constant levels: the field's lag behind the commanded level is not "
@@ -368,11 +366,14 @@ def predict_damper(
                     peak_speed=speed,
                 )
             )
-    lag, source = level_lag_s, "given"
-    if lag is None:
-        lag, source = ident.level_lag_s or 0.0, "identified" if ident.level_lag_s else "none"
+    if level_lag_s is not None:
+        lag, source = level_lag_s, "given"
+    elif ident.level_lag_s is not None:
+        lag, source = ident.level_lag_s, "identified"
+    else:
+        lag, source = 0.0, "none"
     if history:
-        records += _predict_histories(history, ident, unit, lo, hi, forces, warnings, level_lag_s)
+        records += _predict_histories(history, ident, unit, lo, hi, forces, warnings, lag, source)
     warnings += _rate_warnings(rates, unit, ident.reversal_acceleration)
     result = DamperPrediction(
         store=store,

@@ -242,6 +242,11 @@ def _histories(h5) -> list[tuple[str, h5py.Group]]:
 
 HISTORY_WINDOW_S = 1.0
 """Seconds of a level history drawn against time (from the middle of the record) [s]."""
+HISTORY_CAPTION = (
+    f"Left: {HISTORY_WINDOW_S:g} s from the middle of each record, force and the commanded "
+    "level (grey); right: force against piston velocity over the record."
+)
+"""What :func:`_history_figure` draws, for its figures' captions."""
 
 
 def _history_figure(histories, pick, unit: str, what: str):
@@ -318,9 +323,8 @@ def damper_history_overlays(h5):
     return Figure(
         "damper_history",
         "MR damper: records whose level switches, measured and fitted force",
-        f"Left: {HISTORY_WINDOW_S:g} s from the middle of each record, force and the "
-        f"commanded level (grey); right: force against piston velocity over the record. "
-        f"Model: {ident.attrs.get('model_class', '?')} fitted at the two levels at once, "
+        f"{HISTORY_CAPTION} Model: {ident.attrs.get('model_class', '?')} fitted at the two "
+        "levels at once, "
         f"the field lagging the command by {1e3 * ident.attrs['level_lag_s']:.3g} ms.",
         _png(fig),
     )
@@ -367,9 +371,8 @@ def damper_history_prediction(h5):
     return Figure(
         "damper_history_prediction",
         "MR damper: records whose level switches, not used for fitting, predicted",
-        f"Left: {HISTORY_WINDOW_S:g} s from the middle of each record, force and the "
-        "commanded level (grey); right: force against piston velocity over the record. "
-        f"Predicted along the commanded level by the {g.attrs.get('model_class', '?')} "
+        f"{HISTORY_CAPTION} Predicted along the commanded level by the "
+        f"{g.attrs.get('model_class', '?')} "
         f"model identified in {g.attrs.get('model_store', '?')} (vscreen predict; no "
         "refitting).",
         _png(fig),
