@@ -50,7 +50,13 @@ import numpy as np
 
 from vscreen.model.records import JsonRecord
 
-__all__ = ["RecordAgreement", "record_agreement", "reversal_accelerations", "saturated_mask"]
+__all__ = [
+    "RecordAgreement",
+    "record_agreement",
+    "reversal_accelerations",
+    "saturated_mask",
+    "yield_samples",
+]
 
 _BINS = 50
 """Velocity bins per peak speed of the level's records [-]."""
@@ -105,6 +111,29 @@ def saturated_mask(x: np.ndarray, v: np.ndarray, travel: float) -> np.ndarray:
     # before the first reversal the travel since the last one is unknown
     known = np.arange(len(x)) >= (turn[0] if len(turn) else len(x))
     return known & (moved > travel) & (np.abs(v) > _MIN_SPEED * np.max(np.abs(v), initial=0.0))
+
+
+def yield_samples(x: np.ndarray, v: np.ndarray, width: float) -> float:
+    """Samples per reversal within ``width`` [m] of piston travel after it [-], median
+    over the reversals that travel further than ``width`` (0.0 when none does).
+
+    This is how finely a record resolves a hysteretic state that yields over that
+    travel: the piston crosses it at the speeds just after each reversal, not at its
+    peak speed (a sine of amplitude X and angular frequency w takes about
+    sqrt(2 width / (w^2 X)) / dt samples). Sign changes of the velocity that move the
+    piston less than ``width`` before the next one (noise at rest) are not counted.
+    """
+    x = np.asarray(x, float)
+    turn = _sign_changes(np.asarray(v, float)) + 1
+    if len(turn) == 0:
+        return 0.0
+    seg = np.searchsorted(turn, np.arange(len(x)), side="right") - 1
+    after = seg >= 0
+    seg, moved = seg[after], np.abs(x[after] - x[turn[seg[after]]])
+    # the first sample after a sign change is the reference, not a sample within
+    within = np.bincount(seg, weights=moved <= width, minlength=len(turn)) - 1
+    beyond = np.bincount(seg, weights=moved > width, minlength=len(turn)) > 0
+    return float(np.median(within[beyond])) if beyond.any() else 0.0
 
 
 def reversal_accelerations(v: np.ndarray, dt: float) -> np.ndarray:

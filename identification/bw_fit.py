@@ -60,6 +60,7 @@ from functools import cached_property
 import numpy as np
 from scipy.optimize import differential_evolution, least_squares
 
+from vscreen.identification.agreement import yield_samples
 from vscreen.identification.fitrecord import (
     FitResult,
     covariance,
@@ -390,14 +391,16 @@ def _summarise(prob: _Problem, ls, u0: np.ndarray, nfev: int) -> DamperFit:
     warnings = []
     if not np.all(np.isfinite(se)):
         warnings.append(f"{label}the fit is singular (J^T J not invertible); no standard errors")
-    # Yielding within one sample of piston travel cannot be resolved (by the best-sampled record)
-    step = min(float(np.max(np.abs(r.v))) * r.dt for r in prob.records)
+    # A yield passed within one sample after the reversals of every record is not
+    # resolved by any of them (the best-resolved record decides)
     x_y = p_hat[names.index("yield_displacement")]
+    resolved = max(yield_samples(r.x, r.v, x_y) for r in prob.records)
     unresolved = {}
-    if x_y < step:
+    if resolved < 1.0:
         unresolved["yield_displacement"] = (
-            f"yield displacement {x_y:.2g} m is below the piston travel per sample "
-            f"({step:.2g} m): undetermined"
+            f"yield displacement {x_y:.2g} m is travelled within one sample after the "
+            f"piston's reversals in every record ({resolved:.1f} samples, median over "
+            "the reversals of the best-resolved record): undetermined"
         )
     params, pw = fit_parameters(
         names,

@@ -16,6 +16,7 @@ from vscreen.identification.agreement import (
     record_agreement,
     reversal_accelerations,
     saturated_mask,
+    yield_samples,
 )
 from vscreen.identification.bw_fit import DamperRecordData, fit_damper
 from vscreen.model.boucwen import bw_response, from_invariants
@@ -319,6 +320,24 @@ def test_saturated_mask_counts_travel_from_the_last_reversal():
     down = m[101:301]
     assert not down[:45].any() and down[55:195].all()
     assert m[-100:].all()
+
+
+@pytest.mark.parametrize(("amp", "freq"), [*CASES, (0.015, 1.5), (0.002, 20.0)])
+def test_yield_samples_follow_the_travel_after_each_reversal(amp, freq):
+    x, v = _sine(amp, freq)
+    rng = np.random.default_rng(3)
+    for width in (2e-5, 2e-4, 1e-3):
+        # a sine travels `width` from a reversal in sqrt(2 width / (w^2 X)) seconds;
+        # the count is of whole samples after the first one past the reversal
+        expected = np.sqrt(2 * width / ((2 * np.pi * freq) ** 2 * amp)) * FS
+        assert expected - 2 <= yield_samples(x, v, width) <= expected + 1
+    assert yield_samples(x, v, 1e-7) == 0.0
+    # velocity noise while at rest flips its sign without moving the piston: not counted
+    rest = np.full(200, x[-1])
+    xr = np.concatenate([x, rest])
+    vr = np.concatenate([v, 1e-6 * rng.standard_normal(200)])
+    assert yield_samples(xr, vr, 2e-4) == yield_samples(x, v, 2e-4)
+    assert yield_samples(x, np.abs(v), 2e-4) == 0.0  # no reversal at all
 
 
 def _eq11_at(level):

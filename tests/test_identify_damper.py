@@ -56,13 +56,11 @@ def test_twin_invariants_recovered(twin_fit):
         inv = invariants(truth[f.current_a])
         for name, key in KEYS.items():
             p = f.parameters[name]
-            if p.determined:
-                assert p.value == pytest.approx(inv[key], rel=0.05), (f.current_a, name)
-    # Table 1's 0 A model yields within one sample: flagged, not printed as precise
-    zero = res.fits[0].parameters["yield_displacement"]
-    assert not zero.determined
-    assert any("0 A: yield displacement" in w for w in res.warnings)
-    assert res.fits[1].parameters["yield_displacement"].determined
+            assert p.determined, (f.current_a, name)
+            assert p.value == pytest.approx(inv[key], rel=0.05), (f.current_a, name)
+    # Table 1's 0 A model yields over 23 um, a tenth of a sample at the 20 Hz case's peak
+    # speed, but over about five samples after each reversal of the 1.5 Hz case
+    assert not any("yield displacement" in w for w in res.warnings)
     # one damper model behind every record: they agree to the sensor noise; the paper's
     # three cases reverse at 1.3, 7.1 and 31 m/s^2
     assert not any("disagree" in w or "one acceleration" in w for w in res.warnings)

@@ -234,6 +234,8 @@ def test_spencers_1997_damper_comes_back_from_white_noise_tests():
         assert v[name] == pytest.approx(getattr(lo, attr), rel=0.03), name
         assert v[name + "_high"] == pytest.approx(getattr(hi, attr), rel=0.02), name
     assert v["yield_displacement"] == pytest.approx(1 / A_Z, rel=0.02)
+    # crossed in a few samples after the slow reversals of a random record
+    assert fit.parameters["yield_displacement"].determined
     assert v["level_lag"] == pytest.approx(LAG, rel=0.02)
     assert fit.nrmse < 0.012  # the 1 % noise
 
