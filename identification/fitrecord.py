@@ -108,6 +108,15 @@ class FitResult(JsonRecord):
     nfev: int
     """Model evaluations, global search included [-]."""
     warnings: tuple[str, ...] = field(default=())
+    joint_variables: int = 0
+    """Variables of the fit these statistics are of, where that is more than the
+    parameters listed [-]: one level's share of a fit over several levels (its n,
+    chi2, AIC and BIC are the joint fit's). 0: one per parameter listed."""
+
+    @property
+    def nvarys(self) -> int:
+        """Variables of the fit that the residual statistics are of [-]."""
+        return self.joint_variables or len(self.parameters)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -122,7 +131,7 @@ class FitResult(JsonRecord):
     @property
     def redchi(self) -> float:
         """chi2 / (n - k) [-]."""
-        return self.chi2 / max(self.n - len(self.parameters), 1)
+        return self.chi2 / max(self.n - self.nvarys, 1)
 
     def correlations(self, min_abs: float = 0.1) -> dict[tuple[str, str], float]:
         """Named correlations with |C| >= ``min_abs``, largest first."""
@@ -142,7 +151,12 @@ class FitResult(JsonRecord):
             f"    # function evals   = {self.nfev}",
             f"    # data points      = {self.n}",
             f"    # effective points = {self.n_eff:.1f}",
-            f"    # variables        = {len(self.parameters)}",
+            f"    # variables        = {self.nvarys}"
+            + (
+                f" (the joint fit's; {len(self.parameters)} listed here)"
+                if self.nvarys != len(self.parameters)
+                else ""
+            ),
             f"    chi-square         = {self.chi2:.6g}",
             f"    reduced chi-square = {self.redchi:.6g}",
             f"    Akaike info crit   = {self.aic:.6g}",

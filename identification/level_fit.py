@@ -258,7 +258,8 @@ def fit_level_history(
 
 def split_levels(joint: DamperFit) -> tuple[DamperFit, DamperFit]:
     """The joint fit as one fit per level, each with its level's parameters (the shared
-    ones, the lag and the offset in both) and their correlations; warnings on the first."""
+    ones, the lag and the offset in both) and their correlations; warnings on the first.
+    Their residual statistics are the joint fit's, and ``nvarys`` its variable count."""
     model: LevelDependentModel = joint.model
     names = joint.names
     out = []
@@ -276,6 +277,7 @@ def split_levels(joint: DamperFit) -> tuple[DamperFit, DamperFit]:
                 model=model.models[j],
                 force_offset_n=float(model.offsets[j]) if model.offsets else 0.0,
                 warnings=joint.warnings if j == 0 else (),
+                joint_variables=joint.nvarys,
             )
         )
     return out[0], out[1]

@@ -400,7 +400,7 @@ def comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
     hundreds on one 2700-sample record)."""
     n_eff = max(min(f.n_eff for f in fits.values()), 1.0)
     return {
-        k: n_eff * math.log(max(f.chi2, 1e-300) / f.n) + len(f.parameters) * math.log(n_eff)
+        k: n_eff * math.log(max(f.chi2, 1e-300) / f.n) + f.nvarys * math.log(n_eff)
         for k, f in fits.items()
     }
 

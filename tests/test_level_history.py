@@ -218,6 +218,10 @@ def test_eq11_at_two_levels_and_its_lag_come_back():
     assert hi.values["yield_displacement"] == v["yield_displacement"]  # one shape
     assert set(lo.parameters) == set(hi.parameters)
     assert lo.correlation.shape == (len(lo.parameters),) * 2
+    # each level's statistics are the joint fit's, with its variable count
+    assert lo.nvarys == hi.nvarys == len(fit.parameters) > len(lo.parameters)
+    assert (lo.redchi, lo.bic) == (fit.redchi, fit.bic)
+    assert f"# variables        = {len(fit.parameters)} (the joint fit's" in lo.fit_report()
     # the fit's model predicts an unseen record of the same damper
     new = _record(9, 3.0, band_hz=10.0, model=truth, name="c")
     err = np.sqrt(np.mean((model_force(fit.model, new) - new.force) ** 2)) / np.std(new.force)
