@@ -27,14 +27,14 @@ not inflate it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.ndimage import median_filter
 from scipy.signal import periodogram, savgol_filter
 
 from vscreen.identification.level_fit import switching_levels
-from vscreen.model.errors import quote_list
+from vscreen.model.errors import quote, quote_list
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import amplitude, dominant_frequency
 from vscreen.pipeline.manifest import DamperTest, ManifestError
@@ -43,6 +43,7 @@ from vscreen.pipeline.rawio import (
     RawTable,
     check_clipping,
     column_key,
+    is_temperature_unit,
     read_raw,
     repair_bad_samples,
 )
@@ -87,6 +88,10 @@ class DamperSegment:
     sample, in ``level_unit``; ``level`` is then NaN. None: the segment is at ``level``."""
     level_range: tuple[float, float] | None = None
     """A level history: the low and high level it switches between [level_unit]."""
+    temperature_c: float | None = None
+    """Mean of the test's ``temperature_channel`` over the window [°C]; None without one."""
+    temperature_range_c: tuple[float, float] | None = None
+    """Its least and greatest value over the window [°C]."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,8 @@ class SegmentSummary(JsonRecord):
     case: str = ""
     level_range: tuple[float, float] | None = None
     """A level history: the low and high level it switches between (``level`` NaN)."""
+    temperature_c: float | None = None
+    """Mean temperature over the window [°C] (the manifest's ``temperature_channel``)."""
 
 
 @dataclass(frozen=True)
@@ -150,6 +157,7 @@ class DamperRecord:
                     samples=s.index[1] - s.index[0],
                     case=s.case,
                     level_range=s.level_range,
+                    temperature_c=s.temperature_c,
                 )
                 for s in self.segments
             ),
@@ -584,6 +592,46 @@ def _segment(
     )
 
 
+def _temperature(raw: RawTable, test: DamperTest) -> np.ndarray | None:
+    """The test's temperature channel [°C], or None without one."""
+    if test.temperature_channel is None:
+        return None
+    col = _column(raw, test.temperature_channel, test)
+    unit = raw.units.get(column_key(raw, test.temperature_channel) or "", "")
+    if not is_temperature_unit(unit):
+        raise ManifestError(
+            f"{test.file}: damper_test {test.name!r}: temperature_channel "
+            f"{test.temperature_channel!r} is in {quote(unit or 'no unit')}; name a column "
+            "in °C, °F or K (the unit in its header, e.g. 'Temperature (C)')"
+        )
+    return col
+
+
+def _with_temperature(
+    seg: DamperSegment, temp: np.ndarray | None, raw: RawTable, warnings: list[str]
+) -> DamperSegment:
+    """The segment with its window's temperature; missing samples are said, not hidden."""
+    if temp is None:
+        return seg
+    i0, i1 = seg.index
+    window = temp[i0:i1]
+    ok = np.isfinite(window)
+    where = f"{raw.path.name}: lines {raw.line(i0)}-{raw.line(i1 - 1)}: temperature"
+    if not ok.any():
+        warnings.append(f"{where}: no value in the segment's window; none recorded")
+        return seg
+    if not ok.all():
+        warnings.append(
+            f"{where}: {int((~ok).sum())} of {ok.size} samples missing; the mean is of the others"
+        )
+    good = window[ok]
+    return replace(
+        seg,
+        temperature_c=float(np.mean(good)),
+        temperature_range_c=(float(good.min()), float(good.max())),
+    )
+
+
 def process_damper_test(test: DamperTest) -> DamperRecord:
     """Read, check, scale and segment one damper record of the manifest."""
     raw = read_raw(
@@ -610,8 +658,11 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
         )
     force, disp = _scaled_channels(raw, test, warnings)
     history = _level_history(raw, test) if test.segmentation == "level_history" else None
+    temp = _temperature(raw, test)
     segments = tuple(
-        _segment(raw, test, span, force, disp, fs, warnings, k, history)
+        _with_temperature(
+            _segment(raw, test, span, force, disp, fs, warnings, k, history), temp, raw, warnings
+        )
         for k, span in enumerate(_spans(raw, test, fs, warnings))
     )
     return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

@@ -65,6 +65,7 @@ from vscreen.pipeline.workers import process_pool
 __all__ = [
     "DamperIdentification",
     "disagreement_warning",
+    "record_temperatures",
     "ScreenIdentification",
     "identify_damper",
     "identify_screen",
@@ -228,6 +229,21 @@ def record_days(store: Path) -> dict[str, str]:
     return out
 
 
+def record_temperatures(store: Path) -> dict[float, dict[str, float]]:
+    """Per control level, each damper case's mean temperature over its window [°C]
+    (cases whose test names no ``temperature_channel`` are left out)."""
+    out: dict[float, dict[str, float]] = {}
+    with open_campaign(store) as h5:
+        for name, g in h5.get("damper_tests", {}).items():
+            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
+            for seg in g["segments"].values():
+                a = seg.attrs
+                if "temperature_c" in a and not a.get("level_history", False):
+                    level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
+                    out.setdefault(level, {})[str(a.get("case", case))] = float(a["temperature_c"])
+    return out
+
+
 def sessions_warning(days: dict[str, str]) -> str | None:
     """A warning when the damper cases were recorded on more than one day, else None."""
     by_day: dict[str, list[str]] = {}
@@ -373,9 +389,15 @@ def _reversal_rates(jobs) -> tuple[dict[str, float], str | None]:
     )
 
 
-def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreement]) -> str | None:
+def disagreement_warning(
+    level: float,
+    unit: str,
+    agree: dict[str, RecordAgreement],
+    temperatures: dict[str, float] | None = None,
+) -> str | None:
     """A warning naming the records of one level whose agreement floor exceeds
-    :data:`DISAGREE_NRMSE`, else None."""
+    :data:`DISAGREE_NRMSE`, else None; with the records' ``temperatures`` [°C] where
+    their tests recorded one."""
     bad = {k: a for k, a in agree.items() if a.floor_nrmse > DISAGREE_NRMSE}
     if not bad:
         return None
@@ -384,11 +406,20 @@ def disagreement_warning(level: float, unit: str, agree: dict[str, RecordAgreeme
         f" than the others there ({a.floor_nrmse:.1%} NRMSE from that alone)"
         for k, a in bad.items()
     )
+    if temperatures:
+        why = (
+            "temperatures "
+            + ", ".join(
+                f"{k} {t:.1f} °C" for k, t in sorted(temperatures.items(), key=lambda kv: kv[1])
+            )
+            + "; the session or the level may differ too"
+        )
+    else:
+        why = "the fluid's temperature, the session or the level may differ"
     return (
         f"{level:g} {unit}: the records disagree where every model class gives the same "
         f"force (past the reversals, at the same piston velocity): {parts}; no model of "
-        "the piston's motion predicts them from the others better than that (the fluid's "
-        "temperature, the session or the level may differ)"
+        f"the piston's motion predicts them from the others better than that ({why})"
     )
 
 
@@ -514,7 +545,10 @@ def _identification(
     fits = [c[chosen] for c in candidates.values()]
     warnings = [*warnings, *(w for f in fits for w in f.warnings)]
     agreement = agreement or {}
-    warnings += filter(None, (disagreement_warning(k, unit, a) for k, a in agreement.items()))
+    temps = record_temperatures(store) if agreement else {}
+    warnings += filter(
+        None, (disagreement_warning(k, unit, a, temps.get(k)) for k, a in agreement.items())
+    )
     lag = fits[0].values.get("level_lag")
     return DamperIdentification(
         store=store,

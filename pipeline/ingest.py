@@ -31,7 +31,12 @@ from vscreen.pipeline.h5store import (
 )
 from vscreen.pipeline.manifest import Manifest, ManifestError, load_manifest
 from vscreen.pipeline.paramfile import dumps
-from vscreen.pipeline.rawio import RawFormatError, known_unit
+from vscreen.pipeline.rawio import (
+    TEMPERATURE_UNIT,
+    RawFormatError,
+    is_temperature_unit,
+    known_unit,
+)
 from vscreen.pipeline.screenrun import (
     TIME_DOMAIN,
     TRAJECTORY,
@@ -103,7 +108,9 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
     write_dataset(raw, "time", rec.raw.time, "s", "sample times from the file")
     for name, col in rec.raw.columns.items():
         unit = "V" if rec.raw.in_volts(name) else ""
-        what = "converted to SI when the file gave a unit"
+        if is_temperature_unit(rec.raw.units.get(name, "")):
+            unit = TEMPERATURE_UNIT
+        what = "converted to SI when the file gave a unit (a temperature to degC)"
         if name in rec.raw.unusable:
             what = f"no channel may use it: {rec.raw.why_unusable(name)}"
             if not known_unit(rec.raw.units.get(name, "")):
@@ -132,6 +139,9 @@ def _write_damper(h5: h5py.File, rec: DamperRecord, root: Path) -> None:
         write_dataset(sg, "displacement", s.displacement, "m", "piston, offset removed")
         write_dataset(sg, "velocity", s.velocity, "m/s", "piston, Savitzky-Golay derivative")
         write_dataset(sg, "force", s.force, "N", "damper force, offset removed, sign per manifest")
+        if s.temperature_c is not None:
+            sg.attrs.update(temperature_c=s.temperature_c)
+            sg.attrs["temperature_range_c"] = s.temperature_range_c
         if s.level_series is not None:
             sg.attrs.update(level_history=True, level_low=s.level_range[0])
             sg.attrs["level_high"] = s.level_range[1]

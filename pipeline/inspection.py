@@ -18,7 +18,13 @@ import numpy as np
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import dominant_frequency
 from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share, segments_by_level
-from vscreen.pipeline.rawio import known_unit, read_raw, si_factor, split_unit
+from vscreen.pipeline.rawio import (
+    is_temperature_unit,
+    known_unit,
+    read_raw,
+    si_affine,
+    split_unit,
+)
 
 __all__ = ["ColumnSummary", "FileInspection", "inspect_file"]
 
@@ -81,6 +87,8 @@ class FileInspection(JsonRecord):
     warnings: tuple[str, ...]
     manifest: str
     """A ``[[damper_test]]`` entry to start from."""
+    temperature_channel: str = ""
+    """The column in a temperature unit ('' when none; one named for it first)."""
 
 
 LEVEL_WORDS = ("current", "voltage", "volt", "level", "command", "coil", "strom", "corriente")
@@ -114,7 +122,7 @@ def _summary(raw, name: str) -> ColumnSummary:
     if not unit:
         si = "V" if raw.in_volts(name) else "file units"
     elif known_unit(unit):
-        si = si_factor(unit)[0]
+        si = si_affine(unit)[0]
     else:
         si = unit
     finite = col[np.isfinite(col)]
@@ -136,7 +144,7 @@ def _level_lines(raw, name: str, fs: float) -> list[str]:
     col = raw.columns[name]
     col = col[np.isfinite(col)]
     unit = raw.units.get(name, "")
-    amps = bool(unit) and known_unit(unit) and si_factor(unit)[0] == "A"
+    amps = bool(unit) and known_unit(unit) and si_affine(unit)[0] == "A"
     control = "current_a" if amps else "voltage_v"
     key = "currents_a" if amps else "voltages_v"
     spans, short = segments_by_level(col, fs) if col.size else ([], [])
@@ -161,8 +169,22 @@ def _level_lines(raw, name: str, fs: float) -> list[str]:
     ]
 
 
+def _temperature(raw) -> str:
+    """The column in a temperature unit, one whose name says so first ('' when none)."""
+    found = [c for c in raw.columns if is_temperature_unit(raw.units.get(c, ""))]
+    found.sort(key=lambda c: "temp" not in c.lower())
+    return found[0] if found else ""
+
+
 def _manifest(
-    path: Path, raw, force: str, disp: str, fs: float, given: dict, level: str = ""
+    path: Path,
+    raw,
+    force: str,
+    disp: str,
+    fs: float,
+    given: dict,
+    level: str = "",
+    temperature: str = "",
 ) -> str:
     """A damper_test entry for the file, its nominal stroke and frequency estimated."""
     lines = [
@@ -208,6 +230,10 @@ def _manifest(
             )
     elif disp:
         lines.append(f"# {disp} does not move: is it the displacement?")
+    if temperature:
+        lines.append(
+            f'temperature_channel = "{temperature}"  # its mean per level goes into the store'
+        )
     if not (force and disp):
         lines.append(f"# name the force and displacement among: {', '.join(raw.columns)}")
         if raw.format == "logger_csv":
@@ -253,6 +279,7 @@ def inspect_file(
     disp = _guess(cols, DISPLACEMENT_WORDS, "m", DISPLACEMENT_SYMBOLS)
     level = _guess(cols, LEVEL_WORDS, "A", LEVEL_SYMBOLS)
     level = "" if level in (force, disp) else level
+    temperature = _temperature(raw)
     return FileInspection(
         file=str(path),
         format=raw.format,
@@ -279,5 +306,7 @@ def inspect_file(
                 "sample_rate_hz": sample_rate_hz,
             },
             level,
+            temperature,
         ),
+        temperature_channel=temperature,
     )

@@ -105,6 +105,10 @@ class DamperTest:
     """The file's time column (seconds, another time unit, or time stamps) where it is
     not called ``time``, ``Timestamp``, ``Date/Time``, ...; without one, the file
     needs ``sample_rate_hz``."""
+    temperature_channel: str | None = None
+    """A column of the fluid's (or the damper body's) temperature, in °C, °F or K:
+    its mean and range over each segment's window go into the store, the JSON and
+    the disagreement warnings (a viscous force depends on it)."""
     case: str = ""
     """The excitation case the records belong to (``name`` if not given): files of
     one case at other levels are one case to the fit, to ``--holdout`` and to
@@ -354,6 +358,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         "voltages_v",
         "current_channel",
         "current_scale",
+        "temperature_channel",
         "schedule_s",
         "case",
         "columns",
@@ -424,6 +429,7 @@ def _damper_test(t: dict, k: int, root: Path, where0: str) -> DamperTest:
         levels=levels,
         current_channel=t.get("current_channel"),
         current_scale=_positive(t, "current_scale", where, "A per file unit"),
+        temperature_channel=_get(t, "temperature_channel", where, str, False),
         schedule_s=tuple(schedule) if seg == "schedule" else (),
         **nominal,
         **per_segment,

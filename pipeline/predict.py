@@ -52,6 +52,7 @@ from vscreen.pipeline.identify import (
     disagreement_warning,
     read_damper_records,
     read_damper_store,
+    record_temperatures,
     saturated_travel,
 )
 
@@ -176,19 +177,28 @@ def _floor(
     unit: str,
     train: dict[float, list[DamperRecordData]],
     ident: DamperIdentification,
+    temperatures: tuple[float | None, dict[float, dict[str, float]]] = (None, {}),
 ) -> tuple[float | None, str | None]:
     """The record's agreement floor against the records the model was fitted to at its
     level, compared as identify compares them, and a warning when it exceeds the identify
-    stage's threshold."""
+    stage's threshold; ``temperatures``, the record's [°C] and the model store's
+    (:func:`record_temperatures`), go into the warning where the record has one."""
     fit, fitted = _fitted_at(level, train, ident)
     if fit is None:
         return None, None
+    own, by_level = temperatures
+    temps = None
+    if own is not None:
+        near = (t for k, t in by_level.items() if abs(k - fit.current_a) < LEVEL_MATCH)
+        others = next(near, {})
+        temps = {r.name: others[r.name] for r in fitted if r.name in others}
+        temps[rec.name] = own
     test = dc.replace(rec, name=f"{rec.name} (predicted)")
     tried = ident.candidates.get(fit.current_a) or {fit.model_class: fit}
     a = record_agreement([*fitted, test], saturated_travel(tried.values())).get(test.name)
     if a is None:
         return None, None
-    return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a})
+    return a.floor_nrmse, disagreement_warning(level, unit, {rec.name: a}, temps)
 
 
 FASTER = 1.1
@@ -329,6 +339,7 @@ def predict_damper(
     levels = [f.current_a for f in ident.fits]
     lo, hi = min(levels), max(levels)
     train = _training_records(model_store)
+    train_temps, temps = record_temperatures(model_store), record_temperatures(store)
     records, warnings, forces, rates = [], [], {}, {}
     for level, recs in groups.items():
         used = min(max(level, lo), hi)
@@ -342,7 +353,8 @@ def predict_damper(
                 )
             pred = model_force(model, rec) + offset
             forces[(rec.name, level)] = pred
-            floor, w = _floor(rec, level, unit, train, ident)
+            own = temps.get(level, {}).get(rec.name)
+            floor, w = _floor(rec, level, unit, train, ident, (own, train_temps))
             if w:
                 warnings.append(w)
             acc = reversal_accelerations(rec.v, rec.dt)

@@ -59,11 +59,14 @@ from vscreen.model.errors import VscreenError, quote, quote_list
 __all__ = [
     "RawFormatError",
     "RawTable",
+    "TEMPERATURE_UNIT",
     "check_clipping",
     "column_key",
+    "is_temperature_unit",
     "known_unit",
     "read_raw",
     "repair_bad_samples",
+    "si_affine",
     "si_factor",
 ]
 
@@ -110,6 +113,15 @@ _UNITS = {
     "m/sec": ("m/s", 1.0),
     "hz": ("Hz", 1.0),
 }
+TEMPERATURE_UNIT = "degC"
+"""The unit temperatures are kept in: a rig's oil or coil temperature is read and
+reported in degrees Celsius, the unit its users read."""
+# unit -> (factor, offset) to degrees Celsius; "C" on a damper rig is a temperature
+_TEMPERATURES = {
+    **dict.fromkeys(("c", "°c", "ºc", "degc", "deg.c", "celsius", "℃"), (1.0, 0.0)),
+    **dict.fromkeys(("f", "°f", "ºf", "degf", "deg.f", "fahrenheit", "℉"), (5 / 9, -160 / 9)),
+    **dict.fromkeys(("k", "kelvin"), (1.0, -273.15)),
+}
 _UNIT_IN_NAME = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$")
 
 
@@ -121,17 +133,41 @@ def si_factor(unit: str, where: str = "") -> tuple[str, float]:
     RawFormatError
         For a unit vscreen does not know (rather than assuming one).
     """
-    key = unit.strip().lower().replace(" ", "").replace("²", "^2")
+    key = _unit_key(unit)
     if key not in _UNITS:
-        raise RawFormatError(
-            f"{where}unknown unit {quote(unit)} (known: {', '.join(sorted({k for k in _UNITS}))})"
-        )
+        known = ", ".join(sorted(_UNITS)) + "; temperatures " + ", ".join(sorted(_TEMPERATURES))
+        raise RawFormatError(f"{where}unknown unit {quote(unit)} (known: {known})")
     return _UNITS[key]
 
 
+def _unit_key(unit: str) -> str:
+    return unit.strip().lower().replace(" ", "").replace("²", "^2")
+
+
+def si_affine(unit: str, where: str = "") -> tuple[str, float, float]:
+    """Unit, multiplier and offset that convert a column in ``unit`` to vscreen's:
+    ``value * factor + offset``. SI (:func:`si_factor`, offset 0), except
+    temperatures, which go to :data:`TEMPERATURE_UNIT` (°F and K with an offset).
+
+    Raises
+    ------
+    RawFormatError
+        For a unit vscreen does not know.
+    """
+    key = _unit_key(unit)
+    if key in _TEMPERATURES:
+        return (TEMPERATURE_UNIT, *_TEMPERATURES[key])
+    return (*si_factor(unit, where), 0.0)
+
+
+def is_temperature_unit(unit: str) -> bool:
+    """True for a unit :func:`si_affine` converts to :data:`TEMPERATURE_UNIT`."""
+    return _unit_key(unit) in _TEMPERATURES
+
+
 def known_unit(unit: str) -> bool:
-    """True for no unit or one :func:`si_factor` converts."""
-    return not unit or unit.strip().lower().replace(" ", "").replace("²", "^2") in _UNITS
+    """True for no unit or one :func:`si_affine` converts."""
+    return not unit or _unit_key(unit) in _UNITS or is_temperature_unit(unit)
 
 
 def split_unit(name: str) -> tuple[str, str]:
@@ -142,7 +178,7 @@ def split_unit(name: str) -> tuple[str, str]:
 
 @dataclass(frozen=True)
 class RawTable:
-    """Columns of one raw file, numeric, in SI units (or V).
+    """Columns of one raw file, numeric, in SI units (or V; temperatures in °C).
 
     Attributes
     ----------
@@ -167,8 +203,8 @@ class RawTable:
     warnings: list[str] = field(default_factory=list)
     unusable: dict[str, str] = field(default_factory=dict)
     """Columns no channel may use, kept as read: a unit vscreen does not know (a
-    temperature in °C, a pressure; left in file units) or text cells (a notes
-    column; NaN there): name -> the error that using one raises."""
+    pressure; left in file units) or text cells (a notes column; NaN there): name ->
+    the error that using one raises."""
 
     def line(self, row: int) -> int:
         """1-based line number in the file of data row ``row``."""
@@ -385,13 +421,14 @@ def _finish(
         unit = units.get(name, "")
         if unit:
             try:
-                _, factor = si_factor(unit, where=f"{where}column {name!r}: ")
+                _, factor, offset = si_affine(unit, where=f"{where}column {name!r}: ")
             except RawFormatError as exc:
-                # a rig logs more than force and displacement (a temperature in C,
-                # a pressure): refuse the unit only where a channel uses it
+                # a rig logs more than force and displacement (a pressure, a strain):
+                # refuse the unit only where a channel uses it
                 unusable.setdefault(name, str(exc))
                 continue
             col *= factor
+            col += offset
     return RawTable(
         path=path,
         format=fmt,

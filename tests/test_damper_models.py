@@ -299,6 +299,10 @@ def test_a_record_with_more_force_is_named_with_its_share():
     assert 1 / 1.15 - 1 - 0.01 < agree["5mm_3Hz"].relative_bias < 1 / 1.075 - 1
     w = disagreement_warning(0.5, "A", agree)
     assert w.startswith("0.5 A: the records disagree") and "10mm_2Hz 15% more force" in w
+    assert w.endswith("(the fluid's temperature, the session or the level may differ)")
+    # where the tests recorded a temperature, the warning gives them, coldest first
+    w = disagreement_warning(0.5, "A", agree, {"2mm_5Hz": 31.0, "10mm_2Hz": 18.2, "5mm_3Hz": 30.4})
+    assert "(temperatures 10mm_2Hz 18.2 °C, 5mm_3Hz 30.4 °C, 2mm_5Hz 31.0 °C;" in w
     assert disagreement_warning(0.5, "A", record_agreement(_records(_models()[1]), 6e-4)) is None
 
 

@@ -22,9 +22,10 @@ import pytest
 from vscreen.model.boucwen import bw_response
 from vscreen.model.dampers import damper_response
 from vscreen.model.params import BoucWenParams, SpencerParams
+from vscreen.pipeline.identify import record_temperatures
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.manifest import ManifestError
-from vscreen.pipeline.rawio import RawFormatError, read_raw
+from vscreen.pipeline.rawio import RawFormatError, read_raw, si_affine
 
 FS = 100.0
 MODEL = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=120 / 1.0, c=900.0)
@@ -657,7 +658,8 @@ def test_per_segment_cases_errors(tmp_path, edit, message):
 def _dyno_export(path: Path, fs: float = 300.0) -> tuple[np.ndarray, np.ndarray]:
     """A damper dyno's Python logger as written (a real one's header): ISO time stamps
     rounded to the microsecond, each quantity in volts and in its unit, a temperature in
-    C; the piston rests 1 s at mid-stroke before and after 6 cycles of 25 mm at 1.5 Hz."""
+    C rising 1 C/s from 24.7 C; the piston rests 1 s at mid-stroke before and after 6
+    cycles of 25 mm at 1.5 Hz."""
     t = np.arange(int(6 * fs)) / fs
     x = 0.025 * np.sin(2 * np.pi * 1.5 * t)
     x = np.concatenate([np.zeros(int(fs)), x, np.zeros(int(fs))]) + 0.0129
@@ -667,8 +669,8 @@ def _dyno_export(path: Path, fs: float = 300.0) -> tuple[np.ndarray, np.ndarray]
         (t0 + timedelta(microseconds=round(1e6 * k / fs))).isoformat(" ") for k in range(x.size)
     ]
     rows = "".join(
-        f"{s},{a / 198.4:.6f},{a:.4f},{b * 1e3 / 9.64:.6f},{b * 1e3:.4f},0.99,24.7\n"
-        for s, a, b in zip(stamps, f, x, strict=True)
+        f"{s},{a / 198.4:.6f},{a:.4f},{b * 1e3 / 9.64:.6f},{b * 1e3:.4f},0.99,{c:.2f}\n"
+        for s, a, b, c in zip(stamps, f, x, 24.7 + np.arange(x.size) / fs, strict=True)
     )
     path.write_text(
         "Timestamp,Force (V),Force (N),Displacement (V),Displacement (mm),"
@@ -689,23 +691,61 @@ def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
     (root / "campaign.toml").write_text(manifest)
     with pytest.raises(RawFormatError, match=r"'Force' is in the file in several units "):
         run_ingest(root, tmp_path / "c.h5")
-    (root / "campaign.toml").write_text(manifest.replace('"Force"', '"Force (N)"'))
+    manifest = manifest.replace('"Force"', '"Force (N)"')
+    for channel, message in (
+        ("Temperature (V)", r"temperature_channel 'Temperature \(V\)' is in 'V'; name a column"),
+        ("Oil temperature", r"channel 'Oil temperature' not in the file"),
+        ("Temperature", r"'Temperature' is in the file in several units"),
+    ):
+        (root / "campaign.toml").write_text(manifest + f'temperature_channel = "{channel}"\n')
+        with pytest.raises((ManifestError, RawFormatError), match=message):
+            run_ingest(root, tmp_path / "c.h5")
+    (root / "campaign.toml").write_text(manifest + 'temperature_channel = "Temperature (C)"\n')
     res = run_ingest(root, tmp_path / "c.h5")
     (rec,) = res.damper_records
     (seg,) = rec.segments
+    # the window's temperature: 24.7 C + 1 C/s from the file's start
+    i0, i1 = seg.index
+    assert seg.temperature_c == pytest.approx(24.7 + 0.5 * (i0 + i1 - 1) / 300, abs=0.01)
+    ends = (24.7 + i0 / 300, 24.7 + (i1 - 1) / 300)
+    assert seg.temperature_range_c == pytest.approx(ends, abs=0.01)
     assert rec.fs == pytest.approx(300.0, rel=1e-6)  # not the median of 3333 / 3334 us
     assert seg.frequency_hz == pytest.approx(1.5, rel=1e-4)
     assert seg.amplitude_m == pytest.approx(0.025, rel=2e-3)
     assert rec.raw.header["Started"] == "2025-11-14T19:15:18"
-    assert "Temperature (C)" in rec.raw.unusable  # kept, unused, not converted
+    assert "Temperature (C)" not in rec.raw.unusable
     with h5py.File(tmp_path / "c.h5") as h5:
         g = h5["damper_tests/t1"]
         assert g.attrs["started_at"] == "2025-11-14T19:15:18"
-        assert g["raw/Temperature (C)"].attrs["unit"] == "C"
+        assert g["raw/Temperature (C)"].attrs["unit"] == "degC"
+        assert g["segments/00"].attrs["temperature_c"] == pytest.approx(seg.temperature_c)
         # the rest before and after (1 s each, 300 samples) is not in the window
         s = g["segments/00"].attrs
         assert 300 <= s["row_start"] < 300 + 300 // 1.5
         assert 2100 - 300 // 1.5 < s["row_stop"] <= 2100
+    assert record_temperatures(tmp_path / "c.h5") == {0.0: {"t1": seg.temperature_c}}
+
+
+def test_missing_temperatures_are_said_and_left_out_of_the_mean(tmp_path):
+    root = tmp_path / "dyno"
+    root.mkdir()
+    _dyno_export(root / "t1.csv")
+    lines = (root / "t1.csv").read_text().splitlines(True)
+    for k in range(700, 710):  # the sensor dropped out for ten samples
+        lines[k] = lines[k].rsplit(",", 1)[0] + ",\n"
+    (root / "t1.csv").write_text("".join(lines))
+    (root / "campaign.toml").write_text(
+        '[campaign]\nname = "dyno"\n\n[[damper_test]]\nname = "t1"\nfile = "t1.csv"\n'
+        'force_channel = "Force (N)"\ndisplacement_channel = "Displacement (mm)"\n'
+        'amplitude_mm = 25\nfrequency_hz = 1.5\nsegmentation = "file"\ncurrents_a = [0]\n'
+        'temperature_channel = "Temperature (C)"\n'
+    )
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    (seg,) = rec.segments
+    i0, i1 = seg.index
+    kept = [24.7 + k / 300 for k in range(i0, i1) if not 699 <= k < 709]
+    assert seg.temperature_c == pytest.approx(np.mean(kept), abs=0.01)
+    assert any(f"10 of {i1 - i0} samples missing" in w for w in rec.warnings)
 
 
 def test_inspect_shows_a_new_rigs_file_and_a_manifest_entry_that_ingests(tmp_path):
@@ -734,11 +774,13 @@ def test_inspect_shows_a_new_rigs_file_and_a_manifest_entry_that_ingests(tmp_pat
     cols = {c["name"]: c for c in got["columns"]}
     assert cols["Displacement (mm)"]["si_unit"] == "m"
     assert cols["Displacement (mm)"]["maximum"] == pytest.approx(0.0379, abs=1e-4)
-    assert cols["Temperature (C)"]["usable"] == "column 'Temperature (C)': unknown unit 'C'"
+    assert (cols["Temperature (C)"]["si_unit"], cols["Temperature (C)"]["usable"]) == ("degC", "")
+    assert got["temperature_channel"] == "Temperature (C)"  # not the volts beside it
     # the entry it proposes is a manifest that ingests as it stands
     (root / "campaign.toml").write_text('[campaign]\nname = "dyno"\n\n' + got["manifest"])
     (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
     (seg,) = rec.segments
+    assert 25.7 < seg.temperature_c < 31.7
     assert seg.frequency_hz == pytest.approx(1.5, rel=1e-3)
     assert seg.amplitude_m == pytest.approx(0.025, rel=2e-3)
     proc = subprocess.run(
@@ -914,9 +956,22 @@ def test_text_files_read_in_the_encodings_windows_programs_write(tmp_path, encod
     path.write_bytes(data)
     raw = read_raw(path)
     assert raw.units == {"Weg": "µm", "Kraft": "N", "Temperatur": "°C"}
+    np.testing.assert_allclose(raw.columns["Temperatur"], 21.0)  # the ° read in each
     np.testing.assert_allclose(raw.time, _T, atol=1e-12)
     np.testing.assert_allclose(raw.columns["Weg"], 1e-6 * np.arange(_T.size), rtol=1e-12)
     assert raw.warnings == []  # in particular, the last line is not taken as truncated
+
+
+@pytest.mark.parametrize(
+    ("unit", "reading", "celsius"),
+    [("C", 21.5, 21.5), ("°C", -3.0, -3.0), ("deg C", 40.0, 40.0), ("°F", 85.0, 29.444444),
+     ("F", -40.0, -40.0), ("K", 300.0, 26.85), ("kelvin", 273.15, 0.0)],
+)  # fmt: skip
+def test_temperatures_are_read_in_celsius_whatever_unit_the_rig_writes(unit, reading, celsius):
+    si, factor, offset = si_affine(unit)
+    assert si == "degC"
+    assert reading * factor + offset == pytest.approx(celsius, abs=1e-6)
+    assert si_affine("mm") == ("m", 1e-3, 0.0)
 
 
 def _workbook(path: Path, stamped: bool) -> np.ndarray:
