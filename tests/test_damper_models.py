@@ -358,33 +358,63 @@ def _vscreen(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def _one_campaign(tmp_path, name, levels, model_at, cases=CASES):
+def _one_campaign(tmp_path, name, levels, model_at, cases=CASES, oil_c=None, gain=None):
     """A current-driven rig writing plain CSV (time, mm, N): one file per case, its levels
-    one after the other, segmented by a schedule."""
+    one after the other, segmented by a schedule; with ``oil_c`` (case -> °C) an oil
+    temperature column too, ``gain`` (case -> factor) scaling a case's force."""
     root = tmp_path / name
     root.mkdir()
     text = [f'[campaign]\nname = "{name}"\n']
     for amp, freq in cases:
+        stem = f"{amp * 1e3:g}mm_{freq:g}Hz"
+        oil = f",{oil_c[stem]:.1f}" if oil_c else ""
         rows, sched, t0 = [], [], 0.0
         for level in levels:
             x, v = _sine(amp, freq, cycles=6)
             f = periodic_response(model_at(level), x, v, 1 / FS, int(FS / freq))
+            f *= (gain or {}).get(stem, 1.0)
             f += 3.0 * np.random.default_rng(int(100 * level)).standard_normal(f.size)
             t = t0 + np.arange(x.size) / FS
-            rows += [f"{a:.4f},{1e3 * b:.5f},{c:.2f}\n" for a, b, c in zip(t, x, f, strict=True)]
+            rows += [
+                f"{a:.4f},{1e3 * b:.5f},{c:.2f}{oil}\n" for a, b, c in zip(t, x, f, strict=True)
+            ]
             sched.append(f"[{t0:.4f}, {t[-1]:.4f}]")
             t0 = t[-1] + 1 / FS
-        stem = f"{amp * 1e3:g}mm_{freq:g}Hz"
-        (root / f"{stem}.csv").write_text("time (s),displacement (mm),force (N)\n" + "".join(rows))
+        head = "time (s),displacement (mm),force (N)" + (",oil (°C)" if oil_c else "")
+        (root / f"{stem}.csv").write_text(head + "\n" + "".join(rows))
         text.append(
             f'[[damper_test]]\nname = "{stem}"\nfile = "{stem}.csv"\n'
             'force_channel = "force"\ndisplacement_channel = "displacement"\n'
             f"amplitude_mm = {amp * 1e3:g}\nfrequency_hz = {freq:g}\n"
             f'segmentation = "schedule"\ncurrents_a = [{", ".join(f"{lv:g}" for lv in levels)}]\n'
             f"schedule_s = [{', '.join(sched)}]\n"
+            + ('temperature_channel = "oil"\n' if oil_c else "")
         )
     (root / "campaign.toml").write_text("\n".join(text))
     return root
+
+
+def test_records_that_disagree_are_named_with_their_temperatures(tmp_path):
+    # the 10 mm case run cold: 15 % more viscous force than the two warm ones
+    oil = {"2mm_5Hz": 31.0, "5mm_3Hz": 30.2, "10mm_2Hz": 18.4}
+    cold = {"10mm_2Hz": 1.15}
+    store = tmp_path / "c.h5"
+    run_ingest(_one_campaign(tmp_path, "c", [0.0], _eq11_at, oil_c=oil, gain=cold), store)
+    res = identify_damper(store, model="eq11")
+    (w,) = [w for w in res.warnings if "disagree" in w]
+    assert "10mm_2Hz 1" in w and "% more force" in w
+    assert "(temperatures 10mm_2Hz 18.4 °C, 5mm_3Hz 30.2 °C, 2mm_5Hz 31.0 °C;" in w
+    # a model fitted to the warm cases, applied to the cold one
+    warm = tmp_path / "warm.h5"
+    two = CASES[:2]
+    run_ingest(_one_campaign(tmp_path, "warm", [0.0], _eq11_at, cases=two, oil_c=oil), warm)
+    identify_damper(warm, model="eq11")
+    test = tmp_path / "cold.h5"
+    run_ingest(
+        _one_campaign(tmp_path, "cold", [0.0], _eq11_at, CASES[2:], oil_c=oil, gain=cold), test
+    )
+    (w,) = [w for w in predict_damper(warm, test).warnings if "disagree" in w]
+    assert "(temperatures 10mm_2Hz 18.4 °C, 5mm_3Hz 30.2 °C, 2mm_5Hz 31.0 °C;" in w
 
 
 @pytest.fixture(scope="module")
