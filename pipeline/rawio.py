@@ -891,7 +891,10 @@ def _is_unit_row(cells: list[str]) -> bool:
     bare = [c.strip().strip("()[]") for c in cells]
     if any(_is_number(c) for c in bare if c):
         return False
-    known = sum(bool(c) and known_unit(c) for c in bare)
+    # a lone C, F or K is a column's symbol as often as a temperature unit: not counted
+    known = sum(
+        bool(c) and known_unit(c) and not (len(c) == 1 and is_temperature_unit(c)) for c in bare
+    )
     return known >= 1 and 2 * known >= len(bare)
 
 
