@@ -559,8 +559,9 @@ def test_auto_on_one_record_compares_classes_by_bic_over_one_effective_count():
 
     def fit(chi2, n_eff, k):
         return SimpleNamespace(
-            chi2=chi2, n=2684, n_eff=n_eff, parameters=dict.fromkeys(range(k)), holdout_nrmse={}
-        )
+            chi2=chi2, n=2684, n_eff=n_eff, nvarys=k, parameters=dict.fromkeys(range(k)),
+            holdout_nrmse={},
+        )  # fmt: skip
 
     fits = {"eq11tanh": fit(1.3449e-5, 2600.0, 7), "eq11play": fit(1.3426e-5, 2640.0, 9)}
     own = {
