@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from vscreen.identification.agreement import (
@@ -229,18 +230,21 @@ def record_days(store: Path) -> dict[str, str]:
     return out
 
 
-def record_temperatures(store: Path) -> dict[float, dict[str, float]]:
+def record_temperatures(store: Path | h5py.File) -> dict[float, dict[str, float]]:
     """Per control level, each damper case's mean temperature over its window [°C]
-    (cases whose test names no ``temperature_channel`` are left out)."""
+    (cases whose test names no ``temperature_channel`` are left out); ``store`` a path
+    or an open store."""
+    if not isinstance(store, h5py.File):
+        with open_campaign(store) as h5:
+            return record_temperatures(h5)
     out: dict[float, dict[str, float]] = {}
-    with open_campaign(store) as h5:
-        for name, g in h5.get("damper_tests", {}).items():
-            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
-            for seg in g["segments"].values():
-                a = seg.attrs
-                if "temperature_c" in a and not a.get("level_history", False):
-                    level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
-                    out.setdefault(level, {})[str(a.get("case", case))] = float(a["temperature_c"])
+    for name, g in store.get("damper_tests", {}).items():
+        case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
+        for seg in g["segments"].values():
+            a = seg.attrs
+            if "temperature_c" in a and not a.get("level_history", False):
+                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
+                out.setdefault(level, {})[str(a.get("case", case))] = float(a["temperature_c"])
     return out
 
 

@@ -42,6 +42,7 @@ from vscreen.pipeline.identify import (
     DamperIdentification,
     ScreenIdentification,
     comparable_bic,
+    record_temperatures,
 )
 from vscreen.pipeline.paramfile import load_params, params_from_dict
 from vscreen.pipeline.predict import DamperPrediction
@@ -309,6 +310,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     joint = damper is not None and damper.level_lag_s is not None
     if joint:  # one fit at both levels: its records once
         fits = fits[:1]
+    temps = record_temperatures(h5)
     damper_fit = [
         {
             "current": (
@@ -323,6 +325,11 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
                 a.floor_nrmse if (a := damper.agreement.get(fit.current_a, {}).get(rec)) else None
             ),
             "converged": "yes" if fit.success else "NO",
+            "temperature": (
+                "—"
+                if (t := temps.get(round(fit.current_a, 6), {}).get(rec)) is None
+                else f"{t:.1f}"
+            ),
         }
         for fit in fits
         for rec in (*fit.record_nrmse, *fit.heldout_nrmse)
@@ -382,6 +389,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "dampers": DAMPER_NAMES,
         "passive": passive,
         "damper_fit": damper_fit,
+        "damper_temperatures": bool(temps),
         "damper_class": (
             f"{damper.model_class}, {MODEL_CLASSES.get(damper.model_class, '')}" if damper else ""
         ),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,6 +34,7 @@ from vscreen.model.dampers import (
 from vscreen.pipeline.identify import disagreement_warning, identify_damper, leave_one_out
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.predict import predict_damper
+from vscreen.reports.html import write_report
 
 FS = 1000.0
 CASES = ((0.002, 5.0), (0.005, 3.0), (0.010, 2.0))
@@ -404,6 +406,10 @@ def test_records_that_disagree_are_named_with_their_temperatures(tmp_path):
     (w,) = [w for w in res.warnings if "disagree" in w]
     assert "10mm_2Hz 1" in w and "% more force" in w
     assert "(temperatures 10mm_2Hz 18.4 °C, 5mm_3Hz 30.2 °C, 2mm_5Hz 31.0 °C;" in w
+    # the report's damper table gives each record's temperature beside its floor
+    html = write_report(store, tmp_path / "c.html").html.read_text()
+    assert "<th>temperature [°C]</th>" in html
+    assert re.search(r">10mm_2Hz</td>(<td>[^<]*</td>){3}<td>18\.4</td>", html)
     # a model fitted to the warm cases, applied to the cold one
     warm = tmp_path / "warm.h5"
     two = CASES[:2]
