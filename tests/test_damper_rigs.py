@@ -679,15 +679,20 @@ def _dyno_export(path: Path, fs: float = 300.0) -> tuple[np.ndarray, np.ndarray]
     return x, f
 
 
+def _dyno_manifest(file: str, force: str = "Force (N)") -> str:
+    """The manifest of one :func:`_dyno_export` file, test ``t1``."""
+    return (
+        f'[campaign]\nname = "dyno"\n\n[[damper_test]]\nname = "t1"\nfile = "{file}"\n'
+        f'force_channel = "{force}"\ndisplacement_channel = "Displacement (mm)"\n'
+        'amplitude_mm = 25\nfrequency_hz = 1.5\nsegmentation = "file"\ncurrents_a = [0]\n'
+    )
+
+
 def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
     root = tmp_path / "dyno"
     root.mkdir()
     x, _ = _dyno_export(root / "t1_s5_50psi.csv")
-    manifest = (
-        '[campaign]\nname = "dyno"\n\n[[damper_test]]\nname = "t1"\nfile = "t1_s5_50psi.csv"\n'
-        'force_channel = "Force"\ndisplacement_channel = "Displacement (mm)"\n'
-        'amplitude_mm = 25\nfrequency_hz = 1.5\nsegmentation = "file"\ncurrents_a = [0]\n'
-    )
+    manifest = _dyno_manifest("t1_s5_50psi.csv", force="Force")
     (root / "campaign.toml").write_text(manifest)
     with pytest.raises(RawFormatError, match=r"'Force' is in the file in several units "):
         run_ingest(root, tmp_path / "c.h5")
@@ -735,10 +740,7 @@ def test_missing_temperatures_are_said_and_left_out_of_the_mean(tmp_path):
         lines[k] = lines[k].rsplit(",", 1)[0] + ",\n"
     (root / "t1.csv").write_text("".join(lines))
     (root / "campaign.toml").write_text(
-        '[campaign]\nname = "dyno"\n\n[[damper_test]]\nname = "t1"\nfile = "t1.csv"\n'
-        'force_channel = "Force (N)"\ndisplacement_channel = "Displacement (mm)"\n'
-        'amplitude_mm = 25\nfrequency_hz = 1.5\nsegmentation = "file"\ncurrents_a = [0]\n'
-        'temperature_channel = "Temperature (C)"\n'
+        _dyno_manifest("t1.csv") + 'temperature_channel = "Temperature (C)"\n'
     )
     (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
     (seg,) = rec.segments
