@@ -46,6 +46,7 @@ from vscreen.pipeline.rawio import (
     is_temperature_unit,
     read_raw,
     repair_bad_samples,
+    si_affine,
 )
 
 __all__ = [
@@ -422,6 +423,17 @@ def _level_history(raw: RawTable, test: DamperTest) -> tuple[np.ndarray, tuple[f
 def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
     """Force [N] and displacement [m] of a record: bad samples repaired, clipping and
     duplicates refused."""
+    for name, si, what in (
+        (test.force_channel, "N", "force"),
+        (test.displacement_channel, "m", "displacement"),
+    ):
+        unit = raw.units.get(column_key(raw, name) or "", "")
+        # volts (a logger's, scaled by the manifest) or the quantity's own unit
+        if unit and si_affine(unit)[0] not in (si, "V"):
+            raise ManifestError(
+                f"{test.file}: damper_test {test.name!r}: {what}_channel {name!r} is in "
+                f"{quote(unit)}, not a {what} (or a voltage): name the {what} column"
+            )
     fraw, xraw = (
         repair_bad_samples(_column(raw, name, test), name, raw, warnings)
         for name in (test.force_channel, test.displacement_channel)

@@ -731,6 +731,22 @@ def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
     assert record_temperatures(tmp_path / "c.h5") == {0.0: {"t1": seg.temperature_c}}
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (('"Force (N)"', '"Temperature (C)"'), r"force_channel '[^']+' is in 'C', not a force"),
+        (('"Displacement (mm)"', '"Force (N)"'), r"displacement_channel '[^']+' is in 'N', not a"),
+    ],
+)
+def test_a_channel_in_another_quantitys_unit_is_refused(tmp_path, edit, message):
+    root = tmp_path / "dyno"
+    root.mkdir()
+    _dyno_export(root / "t1.csv")
+    (root / "campaign.toml").write_text(_dyno_manifest("t1.csv").replace(*edit, 1))
+    with pytest.raises(ManifestError, match=message):
+        run_ingest(root, tmp_path / "c.h5")
+
+
 def test_missing_temperatures_are_said_and_left_out_of_the_mean(tmp_path):
     root = tmp_path / "dyno"
     root.mkdir()
