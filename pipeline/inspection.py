@@ -138,6 +138,15 @@ def _summary(raw, name: str) -> ColumnSummary:
     )
 
 
+def _switches(col: np.ndarray, lo: float, hi: float) -> int:
+    """How often a level channel switches between ``lo`` and ``hi``: crossings of a
+    quarter and three quarters of the way, one after the other (noise on a level
+    does not count)."""
+    high = col > lo + 0.75 * (hi - lo)
+    known = high | (col < lo + 0.25 * (hi - lo))
+    return int(np.count_nonzero(np.diff(high[known])))
+
+
 def _level_lines(raw, name: str, fs: float) -> list[str]:
     """The manifest's segmentation by the level channel ``name``: its levels held for a
     second or more, or, where it switches faster, a level history."""
@@ -155,9 +164,10 @@ def _level_lines(raw, name: str, fs: float) -> list[str]:
     ]
     if not spans and len(short) > 1:
         lo, hi = np.percentile(col, [1, 99])
+        n = _switches(col, lo, hi)
         return [
             'segmentation = "level_history"  # the level switches '
-            f"{len(short) - 1} times ({lo:.3g} to {hi:.3g}), never held for 1 s",
+            f"{n} time{'' if n == 1 else 's'} ({lo:.3g} to {hi:.3g}), never held for 1 s",
             *head,
             'excitation = "random"           # if the piston\'s motion is not a steady sine',
         ]

@@ -461,6 +461,9 @@ def test_inspect_proposes_a_level_history_for_a_switching_level(tmp_path):
     _nees_file(root / "ranran.csv", 1, 3.0, 20.0, 0.8)
     entry = inspect_file(root / "ranran.csv").manifest
     assert 'segmentation = "level_history"' in entry and 'current_channel = "Y"' in entry
+    volts = _white_noise_test(1, 3.0, 20.0, 0.008, FS_NEES)[2]
+    switches = np.count_nonzero(np.diff(volts))  # the command, before offset and noise
+    assert f"# the level switches {switches} times (" in entry
     assert 'control = "voltage_v"' in entry and 'excitation = "random"' in entry
     # as proposed, with the stroke in cm (the file does not say so) and no nominal sine
     keep = [ln for ln in entry.splitlines() if not ln.startswith(("amplitude_mm", "frequency_hz"))]
