@@ -52,6 +52,7 @@ from vscreen.model.records import JsonRecord
 
 __all__ = [
     "RecordAgreement",
+    "force_fade",
     "record_agreement",
     "reversal_accelerations",
     "saturated_mask",
@@ -134,6 +135,42 @@ def yield_samples(x: np.ndarray, v: np.ndarray, width: float) -> float:
     within = np.bincount(seg, weights=moved <= width, minlength=len(turn)) - 1
     beyond = np.bincount(seg, weights=moved > width, minlength=len(turn)) > 0
     return float(np.median(within[beyond])) if beyond.any() else 0.0
+
+
+_FADE_SPEED = 0.8
+"""Samples faster than this fraction of a record's peak speed measure its force level
+for :func:`force_fade` [-]: there the force is the saturated branch's, and changes
+least with the speed."""
+_FADE_CYCLES = 4
+"""Whole periods a steady sine needs for :func:`force_fade` [-]."""
+
+
+def force_fade(v: np.ndarray, f: np.ndarray, period: int) -> float | None:
+    """Change of a steady sine's force over its record, relative to its mean [-]: the
+    mean |force| near peak speed per period, fitted by a line over the periods, its
+    rise from the first to the last (negative: the force fades).
+
+    A damper at one level, stroke and frequency in a steady state gives one force per
+    period: a trend is the damper changing during the test (the fluid warming, or
+    settling after rest), which no model of the piston's motion follows. None for a
+    record that is not a steady sine (``period`` 0) or holds fewer than
+    :data:`_FADE_CYCLES` periods.
+    """
+    v, f = np.asarray(v, float), np.asarray(f, float)
+    n = v.size // period if period > 0 else 0
+    if n < _FADE_CYCLES:
+        return None
+    fast = np.abs(v) > _FADE_SPEED * np.max(np.abs(v))
+    level = []
+    for k in range(n):
+        sl = slice(k * period, (k + 1) * period)
+        level.append(float(np.mean(np.abs(f[sl][fast[sl]]))) if fast[sl].any() else np.nan)
+    level = np.asarray(level)
+    ok = np.isfinite(level)
+    if ok.sum() < _FADE_CYCLES or not np.mean(level[ok]) > 0:
+        return None
+    slope = np.polyfit(np.flatnonzero(ok), level[ok], 1)[0]
+    return float(slope * (n - 1) / np.mean(level[ok]))
 
 
 def reversal_accelerations(v: np.ndarray, dt: float) -> np.ndarray:

@@ -25,6 +25,7 @@ import numpy as np
 
 from vscreen.identification.agreement import (
     RecordAgreement,
+    force_fade,
     record_agreement,
     reversal_accelerations,
 )
@@ -137,6 +138,9 @@ class DamperIdentification(JsonRecord):
     on the saturated branch against the others' (:func:`record_agreement`): the NRMSE
     below which no model of the piston's motion predicts it from them."""
 
+    force_fade: dict[float, dict[str, float]] = field(default_factory=dict)
+    """Per level, each steady-sine record's change of force over its periods, relative
+    to its mean (:func:`force_fade`; negative: fading) [-]."""
     level_lag_s: float | None = None
     """Identified from records whose level switches (``segmentation = "level_history"``):
     the field's lag behind the commanded level [s] (:mod:`vscreen.model.levels`), the
@@ -361,6 +365,38 @@ def _agreement(
     return out
 
 
+FADE_WARN = 0.025
+"""Change of a record's force over its periods (:func:`force_fade`) beyond which the
+damper is reported as not in a steady state [-]. The twin's records: at most 0.2 %
+(noise); the UTFSM records at 0.25-1 A: -0.7 to +2.3 %, at 0 A -3.0 to -7.3 % in 2-5 s
+(the first level of each file, the damper having rested before it)."""
+
+
+def _fades(groups: dict[float, list[DamperRecordData]]) -> dict[float, dict[str, float]]:
+    """Per level, :func:`force_fade` of each steady-sine record."""
+    out: dict[float, dict[str, float]] = {}
+    for level, recs in groups.items():
+        for r in recs:
+            if (d := force_fade(r.v, r.force, r.period)) is not None:
+                out.setdefault(level, {})[r.name] = d
+    return out
+
+
+def fade_warning(level: float, unit: str, fades: dict[str, float]) -> str | None:
+    """A warning naming the records of one level whose force changes by more than
+    :data:`FADE_WARN` over their periods, else None."""
+    bad = {k: d for k, d in fades.items() if abs(d) > FADE_WARN}
+    if not bad:
+        return None
+    parts = ", ".join(f"{k} {100 * d:+.1f} %" for k, d in sorted(bad.items()))
+    return (
+        f"{level:g} {unit}: the force at peak speed changes over the record's periods "
+        f"({parts}, first to last): the damper was not in a steady state (its fluid "
+        "warming, or settling after rest), which no model of the piston's motion follows; "
+        "records taken at other times may differ by more (run the damper in before a test)"
+    )
+
+
 def saturated_travel(fits) -> float:
     """Travel after a reversal past which the hysteretic state counts as saturated [m]:
     :data:`SATURATED_TRAVEL` times the longest yield displacement of ``fits`` (the classes
@@ -539,7 +575,7 @@ def _identify_history(
 
 
 def _identification(
-    store, candidates, kinds, model, unit, warnings, t0, rates, agreement=None
+    store, candidates, kinds, model, unit, warnings, t0, rates, agreement=None, fades=None
 ) -> DamperIdentification:
     """The record of the class chosen among ``candidates`` (per level, per class): the
     fits' warnings and, with ``agreement``, the records' disagreements added to
@@ -550,6 +586,8 @@ def _identification(
     warnings = [*warnings, *(w for f in fits for w in f.warnings)]
     agreement = agreement or {}
     temps = record_temperatures(store) if agreement else {}
+    fades = fades or {}
+    warnings += filter(None, (fade_warning(k, unit, d) for k, d in fades.items()))
     warnings += filter(
         None, (disagreement_warning(k, unit, a, temps.get(k)) for k, a in agreement.items())
     )
@@ -569,6 +607,7 @@ def _identification(
         scores=scores,
         reversal_acceleration=rates,
         agreement=agreement,
+        force_fade=fades,
         level_lag_s=lag,
     )
 
@@ -661,7 +700,9 @@ def identify_damper(
             if progress:
                 progress(k + 1, len(jobs))
     agreement = _agreement(groups, candidates)
-    result = _identification(store, candidates, kinds, model, unit, warnings, t0, rates, agreement)
+    result = _identification(
+        store, candidates, kinds, model, unit, warnings, t0, rates, agreement, _fades(groups)
+    )
     _write_damper(store, result, command, groups, read)
     return result
 

@@ -325,6 +325,11 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
                 a.floor_nrmse if (a := damper.agreement.get(fit.current_a, {}).get(rec)) else None
             ),
             "converged": "yes" if fit.success else "NO",
+            "fade": (
+                "—"
+                if (d := damper.force_fade.get(fit.current_a, {}).get(rec)) is None
+                else f"{100 * d:+.1f} %"
+            ),
             "temperature": (
                 "—"
                 if (t := temps.get(round(fit.current_a, 6), {}).get(rec)) is None
@@ -390,6 +395,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         "passive": passive,
         "damper_fit": damper_fit,
         "damper_temperatures": bool(temps),
+        "damper_fades": bool(damper and damper.force_fade),
         "damper_class": (
             f"{damper.model_class}, {MODEL_CLASSES.get(damper.model_class, '')}" if damper else ""
         ),

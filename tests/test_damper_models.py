@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from vscreen.identification.agreement import (
+    force_fade,
     record_agreement,
     reversal_accelerations,
     saturated_mask,
@@ -346,6 +347,21 @@ def test_yield_samples_follow_the_travel_after_each_reversal(amp, freq):
     assert yield_samples(x, np.abs(v), 2e-4) == 0.0  # no reversal at all
 
 
+def test_force_fade_is_the_change_of_a_sines_force_over_its_periods():
+    x, v = _sine(0.005, 3.0, cycles=8)
+    model = _eq11_at(0.5)
+    f = periodic_response(model, x, v, 1 / FS, int(FS / 3.0))
+    period = int(FS / 3.0)
+    assert abs(force_fade(v, f, period)) < 1e-3  # one damper in a steady state
+    ramp = 1 - 0.06 * np.arange(f.size) / f.size  # fading 6 % over the record
+    # a line over the periods' levels: 6 % less one period's share at the ends
+    assert force_fade(v, ramp * f, period) == pytest.approx(-0.06 * 7 / 8, rel=0.05)
+    noisy = f + 20.0 * np.random.default_rng(1).standard_normal(f.size)
+    assert abs(force_fade(v, noisy, period)) < 5e-3
+    assert force_fade(v, f, 0) is None  # not a steady sine
+    assert force_fade(v[: 3 * period], f[: 3 * period], period) is None  # too few periods
+
+
 def _eq11_at(level):
     return from_invariants(level, f_h=150 + 900 * level, x_y=2e-4, r=0.3, c=900 + 600 * level)
 
@@ -596,8 +612,16 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
     assert "eq11play" not in ident["scores"]
     assert any(w.startswith("auto left out eq11play") for w in ident["warnings"])
     assert any(w.startswith("0 A: the records disagree") for w in ident["warnings"])
+    # at 0 A, the first level of each file, every case's force fades by 3-7 % within
+    # its 2-5 s; at 0.25-1 A it changes by less than 2.5 %
+    fade = ident["force_fade"]
+    assert all(-0.08 < d < -0.025 for d in fade["0.0"].values()) and len(fade["0.0"]) == 3
+    assert all(abs(d) < 0.025 for lv in ("0.25", "0.5", "0.75", "1.0") for d in fade[lv].values())
+    (w,) = [w for w in ident["warnings"] if "not in a steady state" in w]
+    assert w.startswith("0 A: the force at peak speed changes over the record's periods")
     page = (out / "report.html").read_text()
     assert "agreement floor" in page and "Damper model classes tried" in page
+    assert "<th>force change over the record</th>" in page
     assert _vscreen("run", str(raw), "--model", "kwok").stderr.startswith("error: --model 'kwok'")
 
 

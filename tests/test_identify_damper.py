@@ -61,6 +61,9 @@ def test_twin_invariants_recovered(twin_fit):
     # Table 1's 0 A model yields over 23 um, a tenth of a sample at the 20 Hz case's peak
     # speed, but over about five samples after each reversal of the 1.5 Hz case
     assert not any("yield displacement" in w for w in res.warnings)
+    # a model damper's force does not change from period to period
+    assert not any("not in a steady state" in w for w in res.warnings)
+    assert max(abs(d) for lv in res.force_fade.values() for d in lv.values()) < 0.005
     # one damper model behind every record: they agree to the sensor noise; the paper's
     # three cases reverse at 1.3, 7.1 and 31 m/s^2
     assert not any("disagree" in w or "one acceleration" in w for w in res.warnings)
