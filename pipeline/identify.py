@@ -67,6 +67,7 @@ from vscreen.pipeline.workers import process_pool
 __all__ = [
     "DamperIdentification",
     "disagreement_warning",
+    "fade_warning",
     "record_temperatures",
     "ScreenIdentification",
     "identify_damper",

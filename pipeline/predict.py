@@ -31,7 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vscreen.identification.agreement import record_agreement, reversal_accelerations
+from vscreen.identification.agreement import (
+    force_fade,
+    record_agreement,
+    reversal_accelerations,
+)
 from vscreen.identification.bw_fit import DamperFit, DamperRecordData, model_at_level, model_force
 from vscreen.identification.fitrecord import nrmse
 from vscreen.model.dampers import DamperModel
@@ -50,6 +54,7 @@ from vscreen.pipeline.identify import (
     RATE_SPREAD,
     DamperIdentification,
     disagreement_warning,
+    fade_warning,
     read_damper_records,
     read_damper_store,
     record_temperatures,
@@ -88,6 +93,9 @@ class PredictedRecord(JsonRecord):
     level_range: tuple[float, float] | None = None
     """A record whose level switches: the 1st and 99th percentiles of its commanded level
     [level unit] (``level`` is then NaN)."""
+    force_fade: float | None = None
+    """A steady sine's change of force from its first period to its last, relative to
+    its mean (:func:`force_fade`) [-]; None for other records and short ones."""
 
 
 @dataclass(frozen=True)
@@ -364,6 +372,9 @@ def predict_damper(
             speed = float(np.max(np.abs(rec.v)))
             if w := _speed_warning(rec.name, speed, level, unit, train, ident):
                 warnings.append(w)
+            fade = force_fade(rec.v, rec.force, rec.period)
+            if fade is not None and (w := fade_warning(level, unit, {rec.name: fade})):
+                warnings.append(w)
             records.append(
                 PredictedRecord(
                     name=rec.name,
@@ -376,6 +387,7 @@ def predict_damper(
                     agreement_floor=floor,
                     reversal_acceleration=rate,
                     peak_speed=speed,
+                    force_fade=fade,
                 )
             )
     if level_lag_s is not None:

@@ -376,10 +376,13 @@ def _vscreen(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def _one_campaign(tmp_path, name, levels, model_at, cases=CASES, oil_c=None, gain=None):
+def _one_campaign(
+    tmp_path, name, levels, model_at, cases=CASES, oil_c=None, gain=None, fade=None, cycles=6
+):
     """A current-driven rig writing plain CSV (time, mm, N): one file per case, its levels
     one after the other, segmented by a schedule; with ``oil_c`` (case -> °C) an oil
-    temperature column too, ``gain`` (case -> factor) scaling a case's force."""
+    temperature column too, ``gain`` (case -> factor) scaling a case's force, ``fade``
+    (case -> change) changing it linearly over each level's ``cycles`` periods."""
     root = tmp_path / name
     root.mkdir()
     text = [f'[campaign]\nname = "{name}"\n']
@@ -388,9 +391,9 @@ def _one_campaign(tmp_path, name, levels, model_at, cases=CASES, oil_c=None, gai
         oil = f",{oil_c[stem]:.1f}" if oil_c else ""
         rows, sched, t0 = [], [], 0.0
         for level in levels:
-            x, v = _sine(amp, freq, cycles=6)
+            x, v = _sine(amp, freq, cycles=cycles)
             f = periodic_response(model_at(level), x, v, 1 / FS, int(FS / freq))
-            f *= (gain or {}).get(stem, 1.0)
+            f *= (gain or {}).get(stem, 1.0) * np.linspace(1, 1 + (fade or {}).get(stem, 0), f.size)
             f += 3.0 * np.random.default_rng(int(100 * level)).standard_normal(f.size)
             t = t0 + np.arange(x.size) / FS
             rows += [
@@ -458,6 +461,20 @@ def test_holdout_is_never_fitted_and_is_predicted(trained):
     rec = json.loads(json.dumps(res.to_json()))
     assert rec["model_class"] == "eq11" and rec["level_unit"] == "A"
     assert set(rec["candidates"]["0.5"]) == {"eq11"}
+
+
+def test_predict_names_a_record_whose_force_fades(trained):
+    tmp, model_store, _ = trained
+    test_store = tmp / "fading.h5"
+    fade = {"5mm_3Hz": -0.06}  # 6 % less force at the end of each level's 12 periods
+    run_ingest(_one_campaign(tmp, "fading", [0.5], _eq11_at, fade=fade, cycles=12), test_store)
+    res = predict_damper(model_store, test_store)
+    got = {r.name: r.force_fade for r in res.records}
+    assert got["5mm_3Hz"] == pytest.approx(-0.06 * 10 / 12, abs=0.01)  # its window: 10
+    assert abs(got["2mm_5Hz"]) < 0.005 and abs(got["10mm_2Hz"]) < 0.005
+    (w,) = [w for w in res.warnings if "not in a steady state" in w]
+    assert w.startswith("0.5 A: the force at peak speed changes over the record's periods")
+    assert "5mm_3Hz -5." in w or "5mm_3Hz -4." in w
 
 
 def test_predict_other_currents_warns_outside_the_range(trained):
