@@ -787,7 +787,10 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
     coarsely (``fit_screen(coarse=True)``: it only has to find its basin), then
     refitted in full from the combination of the others (:func:`combine_runs`).
     Where that refit ends above the objective of the run's own coarse fit, the
-    run's own basin is the better one and the coarse fit is finished from there.
+    run's own basin is the better one and the coarse fit is finished from there;
+    where it ends more than 1 % below, a warning says the run's result came from the
+    others' start (the coarse search stops early, so its own basin, finished, may be
+    the same one: on screen B of benchmarks/screens, two of three runs).
     """
     names = list(runs_data)
     several = len(names) > 1
@@ -817,9 +820,11 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
         refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=first[n].motor)
         if refit.cost <= first[n].cost:
             gain = 1.0 - refit.cost / first[n].cost
+            # the coarse search stops early: a lower cost here may be its own basin
+            # finished, or another one (screen B: two of three runs were the former)
             note = (
-                f"refitted from the other runs' values: objective {100 * gain:.1f} % "
-                "lower than the run's own fit (that had stalled in a local minimum)"
+                f"fitted from the other runs' values, which end {100 * gain:.1f} % below "
+                "its own coarse search's objective: not an independent check of them"
             )
             fits[n] = dc.replace(refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ()))
         else:
