@@ -470,12 +470,12 @@ def test_predict_names_a_record_whose_force_fades(trained):
     run_ingest(_one_campaign(tmp, "fading", [0.5], _eq11_at, fade=fade, cycles=12), test_store)
     res = predict_damper(model_store, test_store)
     got = {r.name: r.force_fade for r in res.records}
-    # its steady window holds 10 of the 12 periods (one trimmed at each end)
-    assert got["5mm_3Hz"] == pytest.approx(-0.06 * 10 / 12, abs=0.01)
+    # its steady window holds 9 whole periods of the 12: their first to last is 8 of them
+    assert got["5mm_3Hz"] == pytest.approx(-0.06 * 8 / 12, abs=0.003)
     assert abs(got["2mm_5Hz"]) < 0.005 and abs(got["10mm_2Hz"]) < 0.005
     (w,) = [w for w in res.warnings if "not in a steady state" in w]
     assert w.startswith("0.5 A: the force at peak speed changes over the record's periods")
-    assert "5mm_3Hz -5." in w or "5mm_3Hz -4." in w
+    assert "5mm_3Hz -4.1 %" in w
 
 
 def test_predict_other_currents_warns_outside_the_range(trained):
