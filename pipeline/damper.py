@@ -113,6 +113,8 @@ class SegmentSummary(JsonRecord):
     """A level history: the low and high level it switches between (``level`` NaN)."""
     temperature_c: float | None = None
     """Mean temperature over the window [°C] (the manifest's ``temperature_channel``)."""
+    temperature_range_c: tuple[float, float] | None = None
+    """Its least and greatest value over the window [°C]."""
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,7 @@ class DamperRecord:
                     case=s.case,
                     level_range=s.level_range,
                     temperature_c=s.temperature_c,
+                    temperature_range_c=s.temperature_range_c,
                 )
                 for s in self.segments
             ),

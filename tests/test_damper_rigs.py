@@ -729,6 +729,11 @@ def test_a_dyno_export_with_time_stamps_and_two_units_per_quantity(tmp_path):
         assert 300 <= s["row_start"] < 300 + 300 // 1.5
         assert 2100 - 300 // 1.5 < s["row_stop"] <= 2100
     assert record_temperatures(tmp_path / "c.h5") == {0.0: {"t1": seg.temperature_c}}
+    (summary,) = rec.summary(root).segments  # ingest --json
+    assert (summary.temperature_c, summary.temperature_range_c) == (
+        seg.temperature_c,
+        seg.temperature_range_c,
+    )
 
 
 @pytest.mark.parametrize(
