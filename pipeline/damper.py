@@ -43,6 +43,7 @@ from vscreen.pipeline.rawio import (
     RawTable,
     check_clipping,
     column_key,
+    column_unit,
     is_temperature_unit,
     read_raw,
     repair_bad_samples,
@@ -430,7 +431,7 @@ def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
         (test.force_channel, "N", "force"),
         (test.displacement_channel, "m", "displacement"),
     ):
-        unit = raw.units.get(column_key(raw, name) or "", "")
+        unit = column_unit(raw, name)
         # volts (a logger's, scaled by the manifest) or the quantity's own unit
         if unit and si_affine(unit)[0] not in (si, "V"):
             raise ManifestError(
@@ -612,7 +613,7 @@ def _temperature(raw: RawTable, test: DamperTest) -> np.ndarray | None:
     if test.temperature_channel is None:
         return None
     col = _column(raw, test.temperature_channel, test)
-    unit = raw.units.get(column_key(raw, test.temperature_channel) or "", "")
+    unit = column_unit(raw, test.temperature_channel)
     if not is_temperature_unit(unit):
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: temperature_channel "

@@ -62,6 +62,7 @@ __all__ = [
     "TEMPERATURE_UNIT",
     "check_clipping",
     "column_key",
+    "column_unit",
     "is_temperature_unit",
     "known_unit",
     "read_raw",
@@ -1454,8 +1455,14 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
+def column_unit(table: RawTable, name: str) -> str:
+    """The unit the file writes for the channel a manifest calls ``name`` ('' when it
+    writes none or has no such column; :func:`column_key` raises as there)."""
+    return table.units.get(column_key(table, name) or "", "")
+
+
 def _unit_of(raw: RawTable, name: str) -> str:
-    unit = raw.units.get(column_key(raw, name) or name, "")
+    unit = column_unit(raw, name)
     if not unit and raw.in_volts(name):
         unit = "V"
     return f" {unit}" if unit else ""
