@@ -287,22 +287,33 @@ def _predict_histories(
             )
         pred = model_force(model, rec)
         forces[(rec.name, math.nan)] = pred
-        acc = reversal_accelerations(rec.v, rec.dt)
-        out.append(
-            PredictedRecord(
-                name=rec.name,
-                current_a=None,
-                level=math.nan,
-                level_unit=unit,
-                nrmse=nrmse(pred, rec.force),
-                peak_force_error_n=_peak(pred) - _peak(rec.force),
-                n_samples=int(rec.force.size),
-                reversal_acceleration=float(np.median(acc)) if acc.size else None,
-                peak_speed=float(np.max(np.abs(rec.v))),
-                level_range=(float(a), float(b)),
-            )
-        )
+        out.append(_predicted(rec, pred, math.nan, unit, level_range=(float(a), float(b))))
     return out
+
+
+def _predicted(
+    rec: DamperRecordData,
+    pred: np.ndarray,
+    level: float,
+    unit: str,
+    current_a: float | None = None,
+    **extra,
+) -> PredictedRecord:
+    """The record of one prediction: its errors and the record's motion statistics;
+    ``extra``, the other fields."""
+    acc = reversal_accelerations(rec.v, rec.dt)
+    return PredictedRecord(
+        name=rec.name,
+        level=level,
+        level_unit=unit,
+        nrmse=nrmse(pred, rec.force),
+        peak_force_error_n=_peak(pred) - _peak(rec.force),
+        n_samples=int(rec.force.size),
+        reversal_acceleration=float(np.median(acc)) if acc.size else None,
+        peak_speed=float(np.max(np.abs(rec.v))),
+        current_a=current_a,
+        **extra,
+    )
 
 
 LEVEL_SPAN = 0.05
@@ -365,31 +376,18 @@ def predict_damper(
             floor, w = _floor(rec, level, unit, train, ident, (own, train_temps))
             if w:
                 warnings.append(w)
-            acc = reversal_accelerations(rec.v, rec.dt)
-            rate = float(np.median(acc)) if acc.size else None
-            if rate:
-                rates.setdefault(rec.name, []).append((level, rate))
-            speed = float(np.max(np.abs(rec.v)))
-            if w := _speed_warning(rec.name, speed, level, unit, train, ident):
-                warnings.append(w)
             fade = force_fade(rec.v, rec.force, rec.period)
+            r = _predicted(
+                rec, pred, level, unit, current_a=level if unit == "A" else None,
+                agreement_floor=floor, force_fade=fade,
+            )  # fmt: skip
+            if r.reversal_acceleration:
+                rates.setdefault(rec.name, []).append((level, r.reversal_acceleration))
+            if w := _speed_warning(rec.name, r.peak_speed, level, unit, train, ident):
+                warnings.append(w)
             if fade is not None and (w := fade_warning(level, unit, {rec.name: fade})):
                 warnings.append(w)
-            records.append(
-                PredictedRecord(
-                    name=rec.name,
-                    current_a=level if unit == "A" else None,
-                    level=level,
-                    level_unit=unit,
-                    nrmse=nrmse(pred, rec.force),
-                    peak_force_error_n=_peak(pred) - _peak(rec.force),
-                    n_samples=int(rec.force.size),
-                    agreement_floor=floor,
-                    reversal_acceleration=rate,
-                    peak_speed=speed,
-                    force_fade=fade,
-                )
-            )
+            records.append(r)
     if level_lag_s is not None:
         lag, source = level_lag_s, "given"
     elif ident.level_lag_s is not None:
