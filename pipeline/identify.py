@@ -165,6 +165,21 @@ class DamperIdentification(JsonRecord):
         return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
 
 
+def _damper_segments(h5: h5py.File):
+    """(test group, case, segment) of every damper segment of an open store: the case
+    is the segment's own (a file of several cases), else its test's (one file per level
+    tied by ``case``), else, in stores before cases, the test's name."""
+    for name, g in h5.get("damper_tests", {}).items():
+        case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
+        for seg in g["segments"].values():
+            yield g, str(seg.attrs.get("case", case)), seg
+
+
+def _level_key(attrs) -> float:
+    """A constant-level segment's level, as the levels are keyed here [A or V]."""
+    return round(float(attrs["level"] if "level" in attrs else attrs["current_a"]), 6)
+
+
 def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]], list, str]:
     """Damper segments of a campaign store: those at one level grouped by it, the level
     histories, and the levels' unit."""
@@ -174,28 +189,25 @@ def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]],
             raise StoreError(f"{store}: the store holds no damper tests to identify")
         out: dict[float, list[DamperRecordData]] = {}
         history: list[DamperRecordData] = []
-        for name, g in h5["damper_tests"].items():
+        # a case recorded one file per level is one record name across levels
+        for g, case, seg in _damper_segments(h5):
             fs = float(g.attrs["sample_rate_hz"])
-            # a case recorded one file per level is one record name across levels
-            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
             units.add(str(g.attrs.get("level_unit", "A")))
-            for seg in g["segments"].values():
-                a = seg.attrs
-                period = a.get("period_samples")
-                period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
-                rec = DamperRecordData(
-                    name=str(a.get("case", case)),  # a file of several cases: its own
-                    x=seg["displacement"][...],
-                    v=seg["velocity"][...],
-                    force=seg["force"][...],
-                    dt=1.0 / fs,
-                    period=int(period),
-                )
-                if a.get("level_history", False):
-                    history.append(dc.replace(rec, period=0, level=seg["level"][...]))
-                    continue
-                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
-                out.setdefault(level, []).append(rec)
+            a = seg.attrs
+            period = a.get("period_samples")
+            period = int(round(fs / float(a["frequency_hz"]))) if period is None else period
+            rec = DamperRecordData(
+                name=case,
+                x=seg["displacement"][...],
+                v=seg["velocity"][...],
+                force=seg["force"][...],
+                dt=1.0 / fs,
+                period=int(period),
+            )
+            if a.get("level_history", False):
+                history.append(dc.replace(rec, period=0, level=seg["level"][...]))
+                continue
+            out.setdefault(_level_key(a), []).append(rec)
     if len(units) > 1:
         raise StoreError(
             f"{store}: damper tests driven by current and by voltage ({', '.join(sorted(units))}):"
@@ -227,11 +239,9 @@ def record_days(store: Path) -> dict[str, str]:
     without one are left out)."""
     out: dict[str, str] = {}
     with open_campaign(store) as h5:
-        for name, g in h5.get("damper_tests", {}).items():
-            started = str(g.attrs.get("started_at", ""))
-            case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
-            for seg in g["segments"].values() if started else ():
-                out[str(seg.attrs.get("case", case))] = started[:10]
+        for g, case, _ in _damper_segments(h5):
+            if started := str(g.attrs.get("started_at", "")):
+                out[case] = started[:10]
     return out
 
 
@@ -243,13 +253,10 @@ def record_temperatures(store: Path | h5py.File) -> dict[float, dict[str, float]
         with open_campaign(store) as h5:
             return record_temperatures(h5)
     out: dict[float, dict[str, float]] = {}
-    for name, g in store.get("damper_tests", {}).items():
-        case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
-        for seg in g["segments"].values():
-            a = seg.attrs
-            if "temperature_c" in a and not a.get("level_history", False):
-                level = round(float(a["level"] if "level" in a else a["current_a"]), 6)
-                out.setdefault(level, {})[str(a.get("case", case))] = float(a["temperature_c"])
+    for _, case, seg in _damper_segments(store):
+        a = seg.attrs
+        if "temperature_c" in a and not a.get("level_history", False):
+            out.setdefault(_level_key(a), {})[case] = float(a["temperature_c"])
     return out
 
 
