@@ -32,6 +32,7 @@ from vscreen.pipeline.atomic import atomic_path
 
 __all__ = [
     "StoreError",
+    "damper_segments",
     "file_sha256",
     "h5_key",
     "h5_name",
@@ -67,6 +68,16 @@ def h5_key(name: str) -> str:
 def h5_name(key: str) -> str:
     """The user's name behind an :func:`h5_key` link name."""
     return key.replace("%2E", ".").replace("%2F", "/").replace("%25", "%")
+
+
+def damper_segments(h5: h5py.File):
+    """(test group, case, segment) of every damper segment of an open store: the case
+    is the segment's own (a file of several cases), else its test's (one file per level
+    tied by ``case``), else, in stores before cases, the test's name."""
+    for name, g in h5.get("damper_tests", {}).items():
+        case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
+        for seg in g["segments"].values():
+            yield g, str(seg.attrs.get("case", case)), seg
 
 
 def vscreen_version() -> str:

@@ -53,6 +53,7 @@ from vscreen.model.records import JsonRecord
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.h5store import (
     StoreError,
+    damper_segments,
     h5_key,
     h5_name,
     open_campaign,
@@ -165,16 +166,6 @@ class DamperIdentification(JsonRecord):
         return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
 
 
-def _damper_segments(h5: h5py.File):
-    """(test group, case, segment) of every damper segment of an open store: the case
-    is the segment's own (a file of several cases), else its test's (one file per level
-    tied by ``case``), else, in stores before cases, the test's name."""
-    for name, g in h5.get("damper_tests", {}).items():
-        case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
-        for seg in g["segments"].values():
-            yield g, str(seg.attrs.get("case", case)), seg
-
-
 def _level_key(attrs) -> float:
     """A constant-level segment's level, as the levels are keyed here [A or V]."""
     return round(float(attrs["level"] if "level" in attrs else attrs["current_a"]), 6)
@@ -190,7 +181,7 @@ def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]],
         out: dict[float, list[DamperRecordData]] = {}
         history: list[DamperRecordData] = []
         # a case recorded one file per level is one record name across levels
-        for g, case, seg in _damper_segments(h5):
+        for g, case, seg in damper_segments(h5):
             fs = float(g.attrs["sample_rate_hz"])
             units.add(str(g.attrs.get("level_unit", "A")))
             a = seg.attrs
@@ -239,7 +230,7 @@ def record_days(store: Path) -> dict[str, str]:
     without one are left out)."""
     out: dict[str, str] = {}
     with open_campaign(store) as h5:
-        for g, case, _ in _damper_segments(h5):
+        for g, case, _ in damper_segments(h5):
             if started := str(g.attrs.get("started_at", "")):
                 out[case] = started[:10]
     return out
@@ -253,7 +244,7 @@ def record_temperatures(store: Path | h5py.File) -> dict[float, dict[str, float]
         with open_campaign(store) as h5:
             return record_temperatures(h5)
     out: dict[float, dict[str, float]] = {}
-    for _, case, seg in _damper_segments(store):
+    for _, case, seg in damper_segments(store):
         a = seg.attrs
         if "temperature_c" in a and not a.get("level_history", False):
             out.setdefault(_level_key(a), {})[case] = float(a["temperature_c"])

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
-from vscreen.pipeline.h5store import h5_key, h5_name, read_record  # noqa: E402
+from vscreen.pipeline.h5store import damper_segments, h5_key, h5_name, read_record  # noqa: E402
 from vscreen.pipeline.predict import HISTORY  # noqa: E402
 from vscreen.pipeline.screenrun import RunSummary  # noqa: E402
 from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
@@ -217,11 +217,10 @@ def _level(attrs) -> float:
 
 
 def _segments(h5):
-    """(case, segment) of every damper segment, in the store's order."""
-    for name, tg in h5["damper_tests"].items():
-        case = str(tg.attrs.get("case", h5_name(name)))  # stores before cases: the test
-        for seg in tg["segments"].values():
-            yield case, seg
+    """(case, segment) of every damper segment, in the store's order (a file of several
+    cases: each segment's own)."""
+    for _, case, seg in damper_segments(h5):
+        yield case, seg
 
 
 def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:

@@ -623,6 +623,13 @@ def test_a_file_of_several_cases_at_one_level_gives_each_segment_its_case(tmp_pa
         0.5: ["10mm_1Hz", "2mm_5Hz", "5mm_2Hz"],
         1.0: ["10mm_1Hz", "2mm_5Hz", "5mm_2Hz"],
     }
+    # the report's overlays draw each case at both levels (not the file's last one)
+    from vscreen.reports.figures import _cases
+
+    with h5py.File(tmp_path / "c.h5") as h5:
+        assert {c: sorted(lv) for c, lv in _cases(h5)} == {
+            c: [0.5, 1.0] for c in ("10mm_1Hz", "5mm_2Hz", "2mm_5Hz")
+        }
 
 
 @pytest.mark.parametrize(
