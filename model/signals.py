@@ -50,6 +50,20 @@ def dominant_frequency(x: np.ndarray, fs: float) -> float:
     return float(k * fs / n)
 
 
+def band_share(x: np.ndarray, fs: float, f0: float, rel: float = 0.15) -> float:
+    """Share of a signal's power (about its mean, Hann-windowed) within ``f0`` ± ``rel``
+    ``f0`` [-]: near 1 for one steady sine at ``f0``, small for a broadband motion."""
+    x = np.asarray(x, float)
+    x = x - x.mean()
+    p = np.abs(np.fft.rfft(x * np.hanning(x.size))) ** 2
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    total = float(np.sum(p[1:]))
+    if total <= 0.0 or not np.isfinite(f0):
+        return 0.0
+    near = (f >= f0 * (1.0 - rel)) & (f <= f0 * (1.0 + rel))
+    return float(np.sum(p[near]) / total)
+
+
 def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
     """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds.
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from vscreen.model.records import JsonRecord
-from vscreen.model.signals import dominant_frequency
+from vscreen.model.signals import band_share, dominant_frequency
 from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share, segments_by_level
 from vscreen.pipeline.rawio import (
     is_temperature_unit,
@@ -147,6 +147,12 @@ def _switches(col: np.ndarray, lo: float, hi: float) -> int:
     return int(np.count_nonzero(np.diff(high[known])))
 
 
+SINE_SHARE = 0.7
+"""Least share of the motion's power within 15 % of its dominant frequency for inspect
+to propose it as one steady sine (:func:`vscreen.model.signals.band_share`; a sine with
+rest and ramps: 0.9 or more, Dyke's white noise: 0.1) [-]."""
+
+
 def _level_lines(raw, name: str, fs: float) -> list[str]:
     """The manifest's segmentation by the level channel ``name``: its levels held for a
     second or more, or, where it switches faster, a level history."""
@@ -169,7 +175,6 @@ def _level_lines(raw, name: str, fs: float) -> list[str]:
             'segmentation = "level_history"  # the level switches '
             f"{n} time{'' if n == 1 else 's'} ({lo:.3g} to {hi:.3g}), never held for 1 s",
             *head,
-            'excitation = "random"           # if the piston\'s motion is not a steady sine',
         ]
     levels = ", ".join(f"{round(c, 2) + 0.0:g}" for _, _, c in spans) or "0.0"
     return [
@@ -211,10 +216,14 @@ def _manifest(
     units = {c: raw.units.get(c, "") for c in (force, disp) if c}
     if force and not units.get(force):
         lines.append(
-            "force_scale = 1.0               # N per file unit (per volt of a logger channel)"
+            "force_scale = 1.0               # N per file unit: the file gives none "
+            "(N/V for a logger's volts)"
         )
     if disp and not units.get(disp):
-        lines.append("displacement_scale = 0.001      # m per file unit (0.001 for mm)")
+        lines.append(
+            "displacement_scale = 0.001      # m per file unit: the file gives none "
+            "(0.001 for mm, 0.01 for cm)"
+        )
     if force and disp:
         both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
         f, x = raw.columns[force][both], raw.columns[disp][both]
@@ -229,14 +238,21 @@ def _manifest(
         scale = 1e3 if units.get(disp) else 1.0  # SI m -> mm; file units left as they are
         with np.errstate(all="ignore"):
             freq = dominant_frequency(x, fs)
-        lines.append(
-            f"amplitude_mm = {0.5 * scale * float(np.ptp(x)):.3g}"
-            "          # half the peak-to-peak (check: with rest and ramps it is less)"
-        )
-        if math.isfinite(freq) and freq > 0:
+        share = band_share(x, fs, freq) if math.isfinite(freq) and freq > 0 else 0.0
+        if share >= SINE_SHARE:
+            lines.append(
+                f"amplitude_mm = {0.5 * scale * float(np.ptp(x)):.3g}"
+                "          # half the peak-to-peak (check: with rest and ramps it is less)"
+            )
             lines.append(
                 f"frequency_hz = {freq:.3g}"
                 '          # or excitation = "sweep" / "random" without these two'
+            )
+        else:
+            lines.append(
+                'excitation = "random"           # not one steady sine: '
+                f"{100 * share:.0f} % of the motion near {freq:.3g} Hz "
+                '("sweep" if swept; several sines: a schedule and cases)'
             )
     elif disp:
         lines.append(f"# {disp} does not move: is it the displacement?")
