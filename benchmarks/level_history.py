@@ -103,6 +103,7 @@ def fit() -> dict:
         "chosen": got["model_class"],
         "scores": got["scores"],
         "level_lag_s": got["level_lag_s"],
+        "level_lag_down_s": got["level_lag_down_s"],
         "true_lag_s": TRUTH.lag_s,
     }
 
@@ -123,7 +124,8 @@ def main() -> None:
         result["fit"] = f = fit()
         print(
             f"identify auto: {f['seconds']:.0f} s, chose {f['chosen']}, lag "
-            f"{1e3 * f['level_lag_s']:.2f} ms (truth {1e3 * f['true_lag_s']:.2f} ms)"
+            f"{1e3 * f['level_lag_s']:.2f} ms rising, {1e3 * f['level_lag_down_s']:.2f} ms "
+            f"decaying (truth {1e3 * f['true_lag_s']:.2f} ms both ways)"
         )
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))

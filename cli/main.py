@@ -547,17 +547,19 @@ def identify(
 
 def _echo_damper(res, report: bool) -> None:
     """The damper identification as text: the choice, then per level NRMSE and parameters."""
+    from vscreen.pipeline.identify import lags_in_words
+
     u = res.level_unit
     if res.scores:
         score = ", ".join(f"{k} {v:.4f}" for k, v in res.scores.items())
-        typer.echo(f"model {res.model_class} (auto; leave-one-out score {score})")
+        typer.echo(f"model {res.model_class} (auto; {res.score or 'score'} {score})")
     else:
         typer.echo(f"model {res.model_class}")
     if res.level_lag_s is not None:
         typer.echo(
             f"one fit of the records' level histories at {res.fits[0].current_a:g} and "
             f"{res.fits[-1].current_a:g} {u}, the field lagging the command by "
-            f"{1e3 * res.level_lag_s:.3g} ms"
+            f"{lags_in_words(res.level_lag_s, res.level_lag_down_s)}"
         )
     for f in res.fits:
         if report:

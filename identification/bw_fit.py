@@ -174,6 +174,7 @@ _SPEC = {  # name: (unit, lower, upper, log-scaled in the search)
     "play_gap": ("m", 1e-6, 5e-3, True),
     "c0": ("N s/m", 1.0, 2e5, True),
     "level_lag": ("s", 1e-4, 0.5, True),
+    "level_lag_down": ("s", 1e-4, 0.5, True),
     "c1": ("N s/m", 10.0, 1e7, True),
     "k0": ("N/m", 0.0, 1e6, False),
     "k1": ("N/m", 0.0, 1e6, False),

@@ -13,17 +13,19 @@ grow with the field, gamma, beta, A, n, k0, k1 do not. Here the forces and dampi
 (:data:`VARYING`: Eq. 11's hysteretic force and viscous coefficient, the tanh force,
 Spencer's alpha, c0, c1) have a value at each level (``<name>`` at the low one,
 ``<name>_high`` at the high one); the loop's shape (yield displacement, shape, tanh
-velocity, play, k0, k1) is one for both, and so is ``level_lag`` [s], the time
-constant of the field's first-order lag (1 / eta), and the force offset.
+velocity, play, k0, k1) is one for both, and so are the time constants of the field's
+first-order lag (1 / eta), ``level_lag`` [s] while it rises toward a higher command and
+``level_lag_down`` [s] while it decays toward a lower one
+(:func:`vscreen.model.levels.lagged_level`), and the force offset.
 
 Start: Eq. (11) fitted as if at one level (a global search over its shape, on the first
-12 s of the records, shared among them), then,
-for that shape and lags of 1 to 100 ms, the forces at the two levels by linear least
-squares (with the shape fixed Eq. 11's force is linear in them); the best lag's
-solution is refined with every parameter free. The other classes start from that
-optimum as :func:`~vscreen.identification.bw_fit.fit_damper` starts them from Eq.
-(11)'s. Uncertainty and statistics: as every fit (:func:`~vscreen.identification.
-bw_fit.fit_damper`), over all samples of the records.
+12 s of the records, shared among them), then, for that shape and every pair of rising
+and decaying lags of 1 to 100 ms, the forces at the two levels by linear least squares
+(with the shape fixed Eq. 11's force is linear in them); the best pair's solution is
+refined with every parameter free. The other classes start from that optimum as
+:func:`~vscreen.identification.bw_fit.fit_damper` starts them from Eq. (11)'s.
+Uncertainty and statistics: as every fit (:func:`~vscreen.identification.bw_fit.
+fit_damper`), over all samples of the records.
 """
 
 from __future__ import annotations
@@ -57,7 +59,8 @@ VARYING = ("hysteretic_force", "viscous", "tanh_force", "c0", "c1")
 """Parameters with a value at each of the two levels: those the field sets."""
 
 LAG_STARTS = (0.001, 0.003, 0.01, 0.03, 0.1)
-"""Lags [s] the linear start is tried at (Spencer et al.'s damper: 5 ms)."""
+"""Lags [s] the linear start is tried at, rising and decaying in every pair (Spencer et
+al.'s damper: 5 ms both ways)."""
 
 START_S = 12.0
 """Seconds of the records (their beginnings, shared equally) the global search for the
@@ -86,7 +89,7 @@ def joint_names(kind: str, offset: bool) -> tuple[str, ...]:
     """The joint fit's parameters: the class's, those of :data:`VARYING` twice."""
     names = list(CLASS_PARAMETERS[kind])
     names += [k + HIGH for k in CLASS_PARAMETERS[kind] if k in VARYING]
-    return (*names, "level_lag", *(["force_offset"] if offset else []))
+    return (*names, "level_lag", "level_lag_down", *(["force_offset"] if offset else []))
 
 
 def history_model(kind: str, levels: tuple[float, float], d: dict) -> LevelDependentModel:
@@ -98,6 +101,7 @@ def history_model(kind: str, levels: tuple[float, float], d: dict) -> LevelDepen
         levels=levels,
         models=(_build(kind, levels[0], low), _build(kind, levels[1], high)),
         lag_s=float(d["level_lag"]),
+        lag_down_s=float(d.get("level_lag_down", d["level_lag"])),
         offsets=(f0, f0),
     )
 
@@ -117,23 +121,29 @@ class _HistoryProblem(_Problem):
         return history_model(self.kind, self.levels, d), 0.0
 
 
-def _scales(records, levels, x_y: float, r: float, lag: float, offset: bool):
+def _scales(records, levels, x_y: float, r: float, lags, offset: bool):
     """Eq. (11)'s hysteretic forces and viscous coefficients at the two levels, for a
-    fixed shape and lag, by linear least squares; (values, cost)."""
+    fixed shape and each (rising, decaying) lag pair of ``lags``, by linear least
+    squares; the best pair's (lags, values, cost)."""
     bw = from_invariants(levels[0], 1.0, x_y, r, 0.0)
     lo, hi = levels
-    blocks, rhs = [], []
-    for rec in records:
-        h = bw_response(bw, rec.x, rec.v, rec.dt)[0]  # the hysteretic force per newton
-        s = np.clip((lagged_level(rec.level, rec.dt, lag) - lo) / (hi - lo), 0.0, 1.0)
-        w = 1.0 / math.sqrt(rec.force.size)
-        cols = [h * (1 - s), h * s, -rec.v * (1 - s), -rec.v * s]
-        blocks.append(w * np.column_stack([*cols, *([np.ones_like(s)] if offset else [])]))
-        rhs.append(w * rec.force)
-    A, b = np.vstack(blocks), np.concatenate(rhs)
-    k = A.shape[1]
-    sol = lsq_linear(A, b, bounds=([0.0] * 4 + [-np.inf] * (k - 4), [np.inf] * k))
-    return sol.x, float(sol.cost)
+    hyst = [bw_response(bw, rec.x, rec.v, rec.dt)[0] for rec in records]  # per newton
+    best = None
+    for up, down in lags:
+        blocks, rhs = [], []
+        for rec, h in zip(records, hyst, strict=True):
+            lagged = lagged_level(rec.level, rec.dt, up, down)
+            s = np.clip((lagged - lo) / (hi - lo), 0.0, 1.0)
+            w = 1.0 / math.sqrt(rec.force.size)
+            cols = [h * (1 - s), h * s, -rec.v * (1 - s), -rec.v * s]
+            blocks.append(w * np.column_stack([*cols, *([np.ones_like(s)] if offset else [])]))
+            rhs.append(w * rec.force)
+        A, b = np.vstack(blocks), np.concatenate(rhs)
+        k = A.shape[1]
+        sol = lsq_linear(A, b, bounds=([0.0] * 4 + [-np.inf] * (k - 4), [np.inf] * k))
+        if best is None or sol.cost < best[2]:
+            best = ((up, down), sol.x, float(sol.cost))
+    return best
 
 
 def _eq11_start(prob: _HistoryProblem, offset: bool, seed: int, unit: str) -> tuple[dict, int]:
@@ -146,13 +156,10 @@ def _eq11_start(prob: _HistoryProblem, offset: bool, seed: int, unit: str) -> tu
         held.append(dc.replace(r, x=r.x[:k], v=r.v[:k], force=r.force[:k], level=None, period=0))
     one = fit_bouc_wen(held, prob.levels[0], offset=offset, seed=seed, unit=unit)
     x_y, r = one.values["yield_displacement"], one.values["shape"]
-    best = min(
-        ((lag, *_scales(prob.records, prob.levels, x_y, r, lag, offset)) for lag in LAG_STARTS),
-        key=lambda t: t[2],
-    )
-    lag, sol, _ = best
+    pairs = [(up, down) for up in LAG_STARTS for down in LAG_STARTS]
+    (up, down), sol, _ = _scales(prob.records, prob.levels, x_y, r, pairs, offset)
     f_lo, f_hi, c_lo, c_hi = (max(v, 1e-3) for v in sol[:4])
-    d = {"yield_displacement": x_y, "shape": r, "level_lag": lag}
+    d = {"yield_displacement": x_y, "shape": r, "level_lag": up, "level_lag_down": down}
     d |= {"hysteretic_force": max(f_lo, 1.0), "hysteretic_force" + HIGH: max(f_hi, 1.0)}
     d |= {"viscous": c_lo, "viscous" + HIGH: c_hi}
     if offset:
@@ -163,7 +170,7 @@ def _eq11_start(prob: _HistoryProblem, offset: bool, seed: int, unit: str) -> tu
 def _starts(kind: str, prob: _HistoryProblem, b: dict, tanh: dict | None) -> list[dict]:
     """Starts of class ``kind`` from the joint Eq. (11) optimum ``b`` (as fit_damper's)."""
     vmax = max(float(np.max(np.abs(r.v))) for r in prob.records)
-    common = {k: b[k] for k in ("level_lag", "force_offset") if k in b}
+    common = {k: b[k] for k in ("level_lag", "level_lag_down", "force_offset") if k in b}
     common["yield_displacement"] = max(b["yield_displacement"], _SPENCER_MIN_YIELD)
     common["shape"] = float(np.clip(b["shape"], -0.9, 0.9))
     out = []

@@ -12,6 +12,14 @@ such a damper as the constant-level model with
   damper: eta = 190 1/s, a lag of 5 ms), and
 - the parameters that the field sets (alpha, c0, c1) linear in ``u``.
 
+vscreen's lag may have one time constant while the field rises toward a higher command
+and another while it decays toward a lower one (a driver can force a coil's current up
+faster than it lets it fall, and eddy currents in the steel slow the field's decay).
+Dyke's real white-noise record of that damper (NEES-2012-1158, ``ranran_50``, its
+first second) gives 5.3-5.8 ms rising and 15.3-15.7 ms decaying
+(docs/identification.md). With one time constant given (``lag_down_s`` None) it is
+Spencer et al.'s form.
+
 vscreen does the same for every class of the family (:mod:`vscreen.model.dampers`):
 the model's step parameters at the lagged level ``u(t)`` are interpolated linearly
 between models of one class at a list of levels (two, for a model identified from a
@@ -50,16 +58,36 @@ __all__ = [
 ]
 
 
-def lagged_level(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
+@njit
+def _two_way_lag(command, a_up, a_down, out):
+    u = command[0]
+    for i in range(command.size):
+        a = a_up if command[i] > u else a_down
+        u = command[i] + (u - command[i]) * a
+        out[i] = u
+
+
+def lagged_level(
+    command: np.ndarray, dt: float, lag_s: float, lag_down_s: float | None = None
+) -> np.ndarray:
     """The level the damper's field follows: the commanded level through a first-order
     lag of time constant ``lag_s`` [s] (Eq. 13 of Spencer et al. 1997, eta = 1 / lag_s),
     exact for a command held over each sample; started at the first command (the level
-    held before the record). ``lag_s = 0``: the command itself."""
+    held before the record). ``lag_s = 0``: the command itself.
+
+    ``lag_down_s`` [s]: the time constant of the steps where the command is below the
+    field's level (the field decaying), ``lag_s`` then being that of the steps where it
+    is above (rising); None: ``lag_s`` both ways."""
     command = np.asarray(command, dtype=float)
-    if lag_s <= 0.0 or command.size == 0:
+    if command.size == 0 or (lag_s <= 0.0 and not lag_down_s):
         return command.copy()
-    a = math.exp(-dt / lag_s)
-    out, _ = lfilter([1.0 - a], [1.0, -a], command, zi=[a * command[0]])
+    if lag_down_s is None or lag_down_s == lag_s:
+        a = math.exp(-dt / lag_s)
+        out, _ = lfilter([1.0 - a], [1.0, -a], command, zi=[a * command[0]])
+        return out
+    a_up, a_down = (math.exp(-dt / t) if t > 0.0 else 0.0 for t in (lag_s, lag_down_s))
+    out = np.empty_like(command)
+    _two_way_lag(np.ascontiguousarray(command), a_up, a_down, out)
     return out
 
 
@@ -97,7 +125,11 @@ class LevelDependentModel:
     """The class's model at each level."""
     lag_s: float = 0.0
     """Time constant of the field's first-order lag behind the commanded level [s]
-    (identified from a record whose level switches; 0 where it was not)."""
+    (identified from a record whose level switches; 0 where it was not); while the
+    field rises, where ``lag_down_s`` is given."""
+    lag_down_s: float | None = None
+    """Time constant of the lag while the field decays toward a lower command [s]
+    (identified from records whose level switches); None: ``lag_s`` both ways."""
     offsets: tuple[float, ...] = ()
     """Constant force offset at each level [N] (none: 0)."""
 
@@ -223,7 +255,7 @@ def level_dependent_response(
 
     Parameters
     ----------
-    model : the models at their levels and the coil's lag
+    model : the models at their levels and the field's lag (rising and decaying)
     command : commanded control level at each sample [A or V] (a scalar: held)
     x, v : piston displacement [m] and velocity [m/s], uniformly sampled
     dt : sampling interval [s]
@@ -231,7 +263,7 @@ def level_dependent_response(
     x = np.ascontiguousarray(x, dtype=float)
     v = np.ascontiguousarray(v, dtype=float)
     command = np.broadcast_to(np.asarray(command, dtype=float), x.shape)
-    level = lagged_level(command, dt, model.lag_s)
+    level = lagged_level(command, dt, model.lag_s, model.lag_down_s)
     kind, table = model.table()
     k, w = model.weights(level)
     f = np.empty_like(x)

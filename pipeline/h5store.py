@@ -33,6 +33,7 @@ from vscreen.pipeline.atomic import atomic_path
 __all__ = [
     "StoreError",
     "damper_segments",
+    "level_of",
     "file_sha256",
     "h5_key",
     "h5_name",
@@ -68,6 +69,12 @@ def h5_key(name: str) -> str:
 def h5_name(key: str) -> str:
     """The user's name behind an :func:`h5_key` link name."""
     return key.replace("%2E", ".").replace("%2F", "/").replace("%25", "%")
+
+
+def level_of(attrs) -> float:
+    """A damper segment's or fit's control level [A or V] (stores before levels: its
+    current)."""
+    return float(attrs["level"] if "level" in attrs else attrs["current_a"])
 
 
 def damper_segments(h5: h5py.File):

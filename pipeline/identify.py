@@ -56,6 +56,7 @@ from vscreen.pipeline.h5store import (
     damper_segments,
     h5_key,
     h5_name,
+    level_of,
     open_campaign,
     read_state,
     rewrite_group,
@@ -132,6 +133,8 @@ class DamperIdentification(JsonRecord):
     scores: dict[str, float] = field(default_factory=dict)
     """Per class tried: the score it was chosen by (mean leave-one-out NRMSE over levels
     and records; mean BIC per level with a single training record) [-]."""
+    score: str = ""
+    """What ``scores`` are: ``leave-one-out NRMSE`` or ``BIC`` ("" with one class)."""
     reversal_acceleration: dict[str, float] = field(default_factory=dict)
     """Per training case, the median piston acceleration at its reversals [m/s^2]
     (:func:`reversal_accelerations`; omega^2 times the amplitude for a sine)."""
@@ -145,9 +148,12 @@ class DamperIdentification(JsonRecord):
     to its mean (:func:`force_fade`; negative: fading) [-]."""
     level_lag_s: float | None = None
     """Identified from records whose level switches (``segmentation = "level_history"``):
-    the field's lag behind the commanded level [s] (:mod:`vscreen.model.levels`), the
-    two fits being one joint fit at the low and high level; None for fits at constant
-    levels."""
+    the field's lag behind the commanded level while it rises [s]
+    (:mod:`vscreen.model.levels`), the two fits being one joint fit at the low and high
+    level; None for fits at constant levels."""
+    level_lag_down_s: float | None = None
+    """With ``level_lag_s``: the field's lag while it decays toward a lower command [s]
+    (None in a record written before vscreen identified it: ``level_lag_s`` both ways)."""
 
     def level_dependent(self) -> LevelDependentModel | None:
         """A model identified from level histories: its two levels and lag as one model
@@ -158,6 +164,7 @@ class DamperIdentification(JsonRecord):
             levels=tuple(f.current_a for f in self.fits),
             models=tuple(f.model for f in self.fits),
             lag_s=self.level_lag_s,
+            lag_down_s=self.level_lag_down_s,
             offsets=tuple(f.force_offset_n for f in self.fits),
         )
 
@@ -166,9 +173,17 @@ class DamperIdentification(JsonRecord):
         return (self.fits[0], self.fits[-1]) if len(self.fits) >= 2 else None
 
 
+def lags_in_words(up: float, down: float | None) -> str:
+    """The field's lag behind the commanded level [s] in words: one time constant, or
+    rising and decaying."""
+    if down is None or f"{1e3 * up:.3g}" == f"{1e3 * down:.3g}":
+        return f"{1e3 * up:.3g} ms"
+    return f"{1e3 * up:.3g} ms rising, {1e3 * down:.3g} ms decaying"
+
+
 def _level_key(attrs) -> float:
     """A constant-level segment's level, as the levels are keyed here [A or V]."""
-    return round(float(attrs["level"] if "level" in attrs else attrs["current_a"]), 6)
+    return round(level_of(attrs), 6)
 
 
 def read_damper_store(store: Path) -> tuple[dict[float, list[DamperRecordData]], list, str]:
@@ -277,7 +292,8 @@ def _write_damper(
     with rewrite_group(store, "identification/damper", result, command, read) as g:
         g.attrs.update(model_class=result.model_class, level_unit=result.level_unit)
         if joint is not None:
-            g.attrs.update(level_history=True, level_lag_s=joint.lag_s)
+            down = joint.lag_s if joint.lag_down_s is None else joint.lag_down_s
+            g.attrs.update(level_history=True, level_lag_s=joint.lag_s, level_lag_down_s=down)
         for f in result.fits:
             lg = g.create_group(f"{f.current_a:g}{result.level_unit}")
             lg.attrs.update(level=f.current_a, level_unit=result.level_unit)
@@ -475,10 +491,11 @@ def comparable_bic(fits: dict[str, DamperFit]) -> dict[str, float]:
     }
 
 
-def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict]:
+def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, dict, str]:
     """The class with the lowest mean leave-one-out NRMSE; within :data:`TIE_NRMSE`
     of it, the simplest. Without leave-one-out (one training record): the lowest mean
-    BIC over levels (:func:`comparable_bic`), within 2 of it the simplest."""
+    BIC over levels (:func:`comparable_bic`), within 2 of it the simplest. Returns the
+    class, every class's score and what the scores are."""
     loo = all(c[k].holdout_nrmse for c in candidates.values() for k in kinds)
     bics = [comparable_bic({k: c[k] for k in kinds}) for c in candidates.values()]
     scores = {}
@@ -491,7 +508,8 @@ def _choose(candidates: dict[float, dict[str, DamperFit]], kinds) -> tuple[str, 
             scores[k] = float(np.mean([b[k] for b in bics]))
     best = min(scores.values())
     tie = TIE_NRMSE if loo else 2.0  # BIC: a difference under 2 is no evidence
-    return next(k for k in kinds if scores[k] <= best + tie), scores
+    chosen = next(k for k in kinds if scores[k] <= best + tie)
+    return chosen, scores, "leave-one-out NRMSE" if loo else "BIC"
 
 
 def _history_class(kind, train, test, levels, offset, unit, done) -> DamperFit:
@@ -580,7 +598,7 @@ def _identification(
     fits' warnings and, with ``agreement``, the records' disagreements added to
     ``warnings``. Fitted to level histories (a ``level_lag`` parameter): one joint fit at
     two levels, no polynomial in level."""
-    chosen, scores = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {})
+    chosen, scores, score = _choose(candidates, kinds) if len(kinds) > 1 else (kinds[0], {}, "")
     fits = [c[chosen] for c in candidates.values()]
     warnings = [*warnings, *(w for f in fits for w in f.warnings)]
     agreement = agreement or {}
@@ -604,10 +622,12 @@ def _identification(
         heldout={f.current_a: f.heldout_nrmse for f in fits if f.heldout_nrmse},
         candidates=candidates,
         scores=scores,
+        score=score,
         reversal_acceleration=rates,
         agreement=agreement,
         force_fade=fades,
         level_lag_s=lag,
+        level_lag_down_s=fits[0].values.get("level_lag_down"),
     )
 
 

@@ -105,8 +105,9 @@ class DamperPrediction(JsonRecord):
     store: Path
     model: dict[str, str | float]
     """``class`` (the model's) and ``store`` (where it was identified); with records whose
-    level switches, ``level_lag_s`` [s] and where it came from, ``level_lag`` (identified,
-    given or none)."""
+    level switches, the field's lag ``level_lag_s`` [s] (rising) and
+    ``level_lag_down_s`` [s] (decaying) and where they came from, ``level_lag``
+    (identified, given or none; a given lag is one both ways)."""
     records: tuple[PredictedRecord, ...]
     worst_nrmse: float
     warnings: tuple[str, ...]
@@ -269,7 +270,9 @@ def _predict_histories(
 ) -> list[PredictedRecord]:
     """Records whose level switches, predicted along their commanded level with the
     field's lag ``lag`` [s] (``source``: identified, given or none)."""
-    model = dc.replace(history_model(ident), lag_s=float(lag))
+    model = history_model(ident)
+    if source != "identified":
+        model = dc.replace(model, lag_s=float(lag), lag_down_s=None)
     if source == "none":
         warnings.append(
             f"{len(history)} records whose level switches are predicted with a model fitted "
@@ -289,6 +292,16 @@ def _predict_histories(
         forces[(rec.name, math.nan)] = pred
         out.append(_predicted(rec, pred, math.nan, unit, level_range=(float(a), float(b))))
     return out
+
+
+def _lag_entry(lag: float, ident: DamperIdentification, source: str) -> dict:
+    """The field's lags the level histories were predicted with, for the JSON's ``model``."""
+    down = ident.level_lag_down_s if source == "identified" else None
+    return {
+        "level_lag_s": float(lag),
+        "level_lag_down_s": float(lag if down is None else down),
+        "level_lag": source,
+    }
 
 
 def _predicted(
@@ -402,7 +415,7 @@ def predict_damper(
         model={
             "class": ident.model_class,
             "store": str(model_store),
-            **({"level_lag_s": float(lag), "level_lag": source} if history else {}),
+            **(_lag_entry(lag, ident, source) if history else {}),
         },
         records=tuple(records),
         worst_nrmse=max((r.nrmse for r in records), default=math.nan),

@@ -611,8 +611,8 @@ def test_auto_on_one_record_compares_classes_by_bic_over_one_effective_count():
     assert own["eq11play"] < own["eq11tanh"] - 100  # the artefact
     for k, f in fits.items():
         f.bic = own[k]
-    chosen, scores = _choose({0.0: fits}, ("eq11tanh", "eq11play"))
-    assert chosen == "eq11tanh"
+    chosen, scores, score = _choose({0.0: fits}, ("eq11tanh", "eq11play"))
+    assert (chosen, score) == ("eq11tanh", "BIC")
     assert scores["eq11play"] - scores["eq11tanh"] == pytest.approx(
         2600 * np.log(1.3426 / 1.3449) + 2 * np.log(2600), rel=1e-9
     )
@@ -626,6 +626,7 @@ def test_run_on_the_real_campaign_chooses_a_class_and_reports_the_agreement(tmp_
     ident = json.loads(proc.stdout)["stages"]["identify_damper"]
     assert ident["requested"] == "auto" and ident["model_class"] in {"eq11tanh", "spencer"}
     assert ident["scores"][ident["model_class"]] < ident["scores"]["eq11"]
+    assert ident["score"] == "leave-one-out NRMSE"  # three cases: not a BIC
     # three cases reversing at one rate: the play is left out, and said so
     assert "eq11play" not in ident["scores"]
     assert any(w.startswith("auto left out eq11play") for w in ident["warnings"])
