@@ -20,9 +20,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 
 from vscreen.model.screen import DAMPER_NAMES  # noqa: E402
-from vscreen.pipeline.h5store import damper_segments, h5_key, h5_name, read_record  # noqa: E402
+from vscreen.pipeline.h5store import (  # noqa: E402
+    damper_segments,
+    h5_key,
+    h5_name,
+    level_of,
+    read_record,
+)
+from vscreen.pipeline.identify import lags_in_words  # noqa: E402
 from vscreen.pipeline.predict import HISTORY  # noqa: E402
 from vscreen.pipeline.screenrun import RunSummary  # noqa: E402
 from vscreen.pipeline.validate import SEMI_DALPHA, ValidationResult  # noqa: E402
@@ -169,6 +177,15 @@ def screen_trajectories(h5):
     )
 
 
+def log_y(ax) -> None:
+    """A logarithmic y axis labelled in plain numbers (0.01, 0.1, 1, 10): matplotlib's own
+    labels are math text, which the report's literal text (:func:`all_figures`) would
+    print as ``$\\mathdefault{10^{1}}$``."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def frequency_response(h5):
     g = h5.get("validation/frequency_response")
     if g is None:
@@ -179,7 +196,8 @@ def frequency_response(h5):
         for k, ax in enumerate(axs):
             ax.plot(f, a[k], label={"none": "no dampers"}.get(control, f"dampers {control}"))
     for ax, lab in zip(axs, ("x_s", "z_s", "φ_s"), strict=True):
-        ax.set(xlabel="exciter frequency [Hz]", title=lab, yscale="log")
+        ax.set(xlabel="exciter frequency [Hz]", title=lab)
+        log_y(ax)
         ax.grid(alpha=0.3)
     axs[0].set_ylabel("A / A_n")
     axs[0].legend(fontsize=8)
@@ -211,11 +229,6 @@ def frequency_response(h5):
     )
 
 
-def _level(attrs) -> float:
-    """A segment's or fit's control level (stores before levels: its current)."""
-    return float(attrs["level"] if "level" in attrs else attrs["current_a"])
-
-
 def _segments(h5):
     """(case, segment) of every damper segment, in the store's order (a file of several
     cases: each segment's own)."""
@@ -230,7 +243,7 @@ def _cases(h5) -> list[tuple[str, dict[float, h5py.Group]]]:
     out: dict[str, dict[float, h5py.Group]] = {}
     for case, seg in _segments(h5):
         if not seg.attrs.get("level_history", False):
-            out.setdefault(case, {})[_level(seg.attrs)] = seg
+            out.setdefault(case, {})[level_of(seg.attrs)] = seg
     return list(out.items())
 
 
@@ -324,7 +337,8 @@ def damper_history_overlays(h5):
         "MR damper: records whose level switches, measured and fitted force",
         f"{HISTORY_CAPTION} Model: {ident.attrs.get('model_class', '?')} fitted at the two "
         "levels at once, "
-        f"the field lagging the command by {1e3 * ident.attrs['level_lag_s']:.3g} ms.",
+        "the field lagging the command by "
+        f"{lags_in_words(ident.attrs['level_lag_s'], ident.attrs.get('level_lag_down_s'))}.",
         _png(fig),
     )
 
@@ -333,7 +347,7 @@ def damper_overlays(h5):
     ident = h5.get("identification/damper")
     if ident is None or "damper_tests" not in h5 or ident.attrs.get("level_history"):
         return None
-    groups = {_level(g.attrs): g for g in ident.values() if {"level", "current_a"} & set(g.attrs)}
+    groups = {level_of(g.attrs): g for g in ident.values() if {"level", "current_a"} & set(g.attrs)}
     if not groups:
         return None
     levels = sorted(groups)

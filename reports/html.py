@@ -156,8 +156,11 @@ def _table1(
             }
         )
     fits = damper.fits if damper else ()
-    for k, fit in enumerate(fits):
-        bound = "lb" if k == 0 else "ub" if k == len(fits) - 1 and len(fits) > 1 else None
+    # Table 1 has the paper's damper at 0 A and 1 A: no counterpart at other levels, nor
+    # for a damper driven by a voltage
+    at = {0.0: "lb", 1.0: "ub"} if damper and damper.level_unit == "A" else {}
+    for fit in fits:
+        bound = at.get(round(fit.current_a, 6))
         ref = invariants(getattr(paper.damper, bound)) if bound else {}
         tru = invariants(getattr(truth.damper, bound)) if bound and truth else {}
         # Eq. (11)'s invariants first (Table 1 has them), then the class's own parameters

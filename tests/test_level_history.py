@@ -12,6 +12,7 @@ beta)) = 0.644 cm, A over that).
 
 from __future__ import annotations
 
+import dataclasses as dc
 import json
 import math
 from pathlib import Path
@@ -155,6 +156,30 @@ def test_the_field_lags_the_command_by_a_first_order_lag():
     np.testing.assert_allclose(u[10:], 1 - np.exp(-(k + 1) * dt / lag), rtol=1e-12)
     assert np.all(u[:10] == 0)
     np.testing.assert_array_equal(lagged_level(step, dt, 0.0), step)
+    # one time constant given twice is the one-way lag
+    np.testing.assert_array_equal(lagged_level(step, dt, lag, lag), u)
+
+
+def test_the_field_rises_and_decays_with_their_own_time_constants():
+    dt, up, down = 1e-4, 3e-3, 12e-3
+    cmd = np.r_[np.zeros(10), np.ones(400), np.zeros(400)]
+    u = lagged_level(cmd, dt, up, down)
+    k = np.arange(400)
+    rise = 1 - np.exp(-(k + 1) * dt / up)
+    np.testing.assert_allclose(u[10:410], rise, rtol=1e-12)
+    np.testing.assert_allclose(u[410:], rise[-1] * np.exp(-(k + 1) * dt / down), rtol=1e-12)
+    # reversed: a command stepping down from a held high level decays with lag_down_s
+    w = lagged_level(1.0 - cmd, dt, up, down)
+    np.testing.assert_allclose(w[10:410], np.exp(-(k + 1) * dt / down), rtol=1e-12)
+    # rising as the fast one-way lag and decaying as the slow one, the field is never
+    # below either of them, whatever the command, nor above the command's range
+    t = np.arange(4000) * dt
+    sw = (np.sin(2 * np.pi * 23 * t) > 0).astype(float)
+    both = lagged_level(sw, dt, up, down)
+    one_way = np.maximum(lagged_level(sw, dt, up), lagged_level(sw, dt, down))
+    assert np.all(both >= one_way - 1e-12)
+    assert np.all((both >= 0) & (both <= 1))
+    assert np.max(both - one_way) > 0.05  # and it differs from both
 
 
 @pytest.mark.parametrize("model", CLASSES, ids=lambda m: type(m).__name__)
@@ -210,6 +235,7 @@ def test_eq11_at_two_levels_and_its_lag_come_back():
     assert v["viscous"] == pytest.approx(800.0, rel=0.05)
     assert v["viscous_high"] == pytest.approx(2500.0, rel=0.02)
     assert v["level_lag"] == pytest.approx(0.008, rel=0.03)
+    assert v["level_lag_down"] == pytest.approx(0.008, rel=0.03)  # one lag both ways
     assert fit.nrmse < 0.012
     lo, hi = split_levels(fit)
     assert (lo.current_a, hi.current_a) == (0.0, 2.0)
@@ -228,6 +254,26 @@ def test_eq11_at_two_levels_and_its_lag_come_back():
     assert err < 0.015
 
 
+def test_a_field_that_rises_faster_than_it_decays_comes_back():
+    low = BoucWenParams(current=0.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=100.0, c=800.0)
+    high = BoucWenParams(current=2.0, alpha=2e4, beta=1.5e4, A=3.5e4, gamma=700.0, c=2500.0)
+    truth = LevelDependentModel((0.0, 2.0), (low, high), lag_s=0.005, lag_down_s=0.015)
+    recs = [
+        _record(1, 3.0, model=truth, name="a"),
+        _record(2, 3.0, band_hz=40.0, peak_m=0.003, model=truth, name="b"),
+    ]
+    fit = fit_level_history(recs, "eq11", unit="V")
+    v = fit.values
+    assert v["level_lag"] == pytest.approx(0.005, rel=0.05)
+    assert v["level_lag_down"] == pytest.approx(0.015, rel=0.05)
+    assert v["hysteretic_force_high"] == pytest.approx(700.0, rel=0.02)
+    assert fit.nrmse < 0.012
+    # fitted with one lag both ways, the same records leave a larger error
+    one_way = dc.replace(fit.model, lag_down_s=fit.model.lag_s)
+    err = np.sqrt(np.mean((model_force(one_way, recs[0]) - recs[0].force) ** 2))
+    assert err / np.std(recs[0].force) > 2 * fit.nrmse
+
+
 @pytest.mark.slow
 def test_spencers_1997_damper_comes_back_from_white_noise_tests():
     recs = [_record(1, name="a"), _record(2, band_hz=50.0, peak_m=0.004, name="b")]
@@ -241,6 +287,7 @@ def test_spencers_1997_damper_comes_back_from_white_noise_tests():
     # crossed in a few samples after the slow reversals of a random record
     assert fit.parameters["yield_displacement"].determined
     assert v["level_lag"] == pytest.approx(LAG, rel=0.02)
+    assert v["level_lag_down"] == pytest.approx(LAG, rel=0.02)
     assert fit.nrmse < 0.012  # the 1 % noise
 
 
@@ -294,6 +341,26 @@ def test_a_level_history_is_ingested_as_one_record_with_its_level(tmp_path):
         (g,) = h5["damper_tests/ranran/segments"].values()
         assert g.attrs["level_history"] and g["level"].attrs["unit"] == "V"
         np.testing.assert_array_equal(g["level"][...], seg.level_series)
+
+
+def test_inspect_proposes_a_white_noise_level_history_and_its_entry_ingests(tmp_path):
+    from vscreen.pipeline.inspection import inspect_file
+
+    root = tmp_path / "nees"
+    root.mkdir()
+    _nees_file(root / "ranran.csv", 1, 3.0, 20.0, 0.8)
+    got = inspect_file(root / "ranran.csv")
+    entry = got.manifest
+    assert 'segmentation = "level_history"' in entry and 'control = "voltage_v"' in entry
+    # broadband: not proposed as a sine of its zero crossings' frequency
+    assert 'excitation = "random"' in entry and "frequency_hz" not in entry
+    assert "the file gives none (0.001 for mm, 0.01 for cm)" in entry
+    (root / "campaign.toml").write_text(
+        entry.replace("displacement_scale = 0.001", "displacement_scale = 0.01")
+    )
+    (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
+    (seg,) = rec.segments
+    assert seg.level_range == pytest.approx((0.012, 2.26), abs=0.002)
 
 
 def test_level_history_manifest_mistakes_are_one_line_each(tmp_path):
@@ -355,6 +422,8 @@ def test_white_noise_tests_end_to_end_identify_predict_report(tmp_path, cli_runn
     got = json.loads(res.stdout)
     assert got["model_class"] == "spencer"
     assert got["level_lag_s"] == pytest.approx(LAG, rel=0.03)
+    assert got["level_lag_down_s"] == pytest.approx(LAG, rel=0.03)
+    assert got["score"] == "leave-one-out NRMSE"
     assert [f["current_a"] for f in got["fits"]] == pytest.approx([0.012, 2.26], abs=0.002)
     assert max(got["holdout"][next(iter(got["holdout"]))].values()) < 0.03
     assert got["scores"]["spencer"] < 0.5 * min(
@@ -368,11 +437,26 @@ def test_white_noise_tests_end_to_end_identify_predict_report(tmp_path, cli_runn
     (rec,) = pred["records"]
     assert rec["nrmse"] < 0.03 and rec["level_range"] == pytest.approx([0.012, 2.26], abs=0.005)
     assert not pred["warnings"]
+    assert pred["model"]["level_lag"] == "identified"
+    assert pred["model"]["level_lag_down_s"] == got["level_lag_down_s"]
     res = cli_runner(["report", "--store", str(other), "-o", str(tmp_path / "p.html")])
     assert res.exit_code == 0, res.output
     page = (tmp_path / "p.html").read_text()
     assert "records whose level switches, not used for fitting, predicted" in page
     assert "switching" in page
+    # the training store's report: both lags, and no Table 1 value beside a voltage's fit
+    from vscreen.pipeline.h5store import open_campaign, read_record
+    from vscreen.pipeline.identify import DamperIdentification, lags_in_words
+    from vscreen.reports.html import _table1
+
+    with open_campaign(store) as h5:
+        ident = read_record(h5, "identification/damper", DamperIdentification)
+    rows = [r for r in _table1(None, ident, None) if r["name"].startswith("damper ")]
+    assert rows and all(r["paper"] == "—" for r in rows)
+    res = cli_runner(["report", "--store", str(store), "-o", str(tmp_path / "t.html")])
+    assert res.exit_code == 0, res.output
+    lags = lags_in_words(got["level_lag_s"], got["level_lag_down_s"])
+    assert f"the field lagging the command by {lags}." in (tmp_path / "t.html").read_text()
 
 
 def _csv_record(path: Path, t, x, f, level=None) -> None:
@@ -450,6 +534,7 @@ def test_predict_crosses_constant_levels_and_level_histories(tmp_path):
     # with the coil's lag given (a datasheet's, a step test's), as if fitted to them
     pred = predict_damper(cs, hs, level_lag_s=0.008)
     assert pred.worst_nrmse < 0.03 and pred.model["level_lag_s"] == 0.008
+    assert pred.model["level_lag_down_s"] == 0.008  # a given lag: one both ways
     assert not any("lag" in w for w in pred.warnings)
 
 

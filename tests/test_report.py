@@ -237,3 +237,20 @@ def test_report_refuses_a_stale_validation_and_validates_on_request(tmp_path):
     assert res.report.html.exists()
     with open_campaign(store) as h5:
         assert read_record(h5, "validation", ValidationResult).model.fs == 1000.0
+
+
+def test_a_log_axis_is_labelled_in_numbers_under_the_reports_literal_text():
+    # before: the frequency response's ticks read "$\mathdefault{10^{1}}$" in the report
+    import matplotlib.pyplot as plt
+
+    from vscreen.reports.figures import log_y
+
+    with plt.rc_context({"text.parse_math": False}):
+        fig, ax = plt.subplots()
+        ax.plot([1, 2, 3], [0.02, 1.0, 30.0])
+        log_y(ax)
+        fig.canvas.draw()
+        labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+        plt.close(fig)
+    assert labels and not any("$" in t for t in labels)
+    assert {"0.1", "1", "10"} <= set(labels)
