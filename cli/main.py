@@ -400,7 +400,10 @@ def ingest(
             )
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
+    replaced = res.replaced_in_words()
     typer.echo(f"store {res.store}{' (unchanged)' if res.unchanged else ''}")
+    if replaced:
+        typer.echo(f"  {replaced}")
 
 
 @app.command()

@@ -305,10 +305,17 @@ def _power_band(x: np.ndarray, fs: float) -> tuple[float, float, float]:
 def _spans_from_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int, float]]:
     bounds = _segments_by_events(raw, test)
     if len(bounds) != len(test.levels):
+        # a file cut short loses its last levels: say so, not only the consequence
+        short = [w.partition(": ")[2] for w in raw.warnings if "Sample Count" in w]
+        hint = (
+            f" ({short[0]}: is the file cut short?)"
+            if short and len(bounds) < len(test.levels)
+            else ""
+        )
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: the file has "
             f"{len(bounds)} segments between DAQ events, the manifest lists "
-            f"{len(test.levels)} levels"
+            f"{len(test.levels)} levels{hint}"
         )
     return [(a, b, c) for (a, b), c in zip(bounds, test.levels, strict=True)]
 

@@ -61,12 +61,34 @@ class IngestResult(JsonRecord):
     damper_tests: tuple[DamperTestSummary, ...]
     warnings: tuple[str, ...]
     inputs: dict[str, str] = field(default_factory=dict)
+    """SHA-256 of the manifest and every raw file, by path relative to the campaign folder."""
     skipped: dict[str, str] = field(default_factory=dict)
     """With ``--skip-bad``: each refused record's name and why it was refused."""
-    """SHA-256 of the manifest and every raw file, by path relative to the campaign folder."""
+    replaced: dict[str, list[str]] = field(default_factory=dict)
+    """A campaign store of other inputs rewritten: the campaign folder's files that
+    ``changed``, were ``added`` or ``removed`` since its ingest, the vscreen version
+    that wrote it if another (``written_by``), and the stages' results it held
+    (``results_removed``: ``identification/damper``, ``validation``, …), which
+    described the old data. Empty for a new or unchanged store."""
     manifest: Manifest | None = field(default=None, metadata={"json": False})
     damper_records: tuple[DamperRecord, ...] = field(default=(), metadata={"json": False})
     screen_records: tuple[ScreenRecord, ...] = field(default=(), metadata={"json": False})
+
+    def replaced_in_words(self) -> str:
+        """``replaced`` as one sentence ('' when nothing was replaced)."""
+        r = self.replaced
+        why = [f"{', '.join(r[k])} {k}" for k in ("changed", "added", "removed") if k in r]
+        if "written_by" in r:
+            why.append(f"written by vscreen {r['written_by'][0] or '(unknown)'}")
+        if not why:
+            return ""
+        text = f"rewritten: {'; '.join(why)} since its last ingest"
+        if "results_removed" in r:
+            text += (
+                f"; removed {', '.join(r['results_removed'])}, computed from the old data:"
+                " run those stages again"
+            )
+        return text
 
 
 def _fingerprint(manifest: Manifest, inputs: dict[str, str]) -> str:
@@ -220,6 +242,39 @@ def _inputs(manifest: Manifest) -> dict[str, str]:
     return {str(p.relative_to(manifest.root)): file_sha256(p) for p in sorted(files)}
 
 
+RESULT_GROUPS = ("identification", "prediction", "validation")
+"""The stages' groups of a campaign store: they describe the data they were computed
+from, so a re-ingest of other data does not carry them over."""
+
+
+def _replaced(store: Path, inputs: dict[str, str]) -> dict[str, list[str]]:
+    """What a rewrite of the campaign store at ``store`` replaces (``IngestResult.replaced``)."""
+    if not store.exists():
+        return {}
+    try:
+        with h5py.File(store, "r") as h5:
+            if h5.attrs.get("kind") != "campaign":
+                return {}
+            old = json.loads(h5.attrs.get("inputs_json", "{}"))
+            version = str(h5.attrs.get("vscreen_version", ""))
+            results = []
+            for top in RESULT_GROUPS:
+                if top in h5:
+                    # validation is one stage; identification and prediction one per target
+                    parts = list(h5[top]) if top != "validation" else []
+                    results += [f"{top}/{p}" for p in parts] or [top]
+    except (OSError, ValueError):  # damaged (replaced with --force): nothing to list
+        return {}
+    out = {
+        "changed": sorted(k for k in inputs if k in old and old[k] != inputs[k]),
+        "added": sorted(k for k in inputs if k not in old),
+        "removed": sorted(k for k in old if k not in inputs),
+        "written_by": [version] if version != vscreen_version() else [],
+        "results_removed": results,
+    }
+    return {k: v for k, v in out.items() if v}
+
+
 def _existing_fingerprint(store: Path, force: bool) -> str | None:
     """The fingerprint of the campaign store at ``store``; None when there is none.
 
@@ -272,6 +327,7 @@ def run_ingest(
         inputs = _inputs(manifest)
         fingerprint = _fingerprint(manifest, inputs)
         same = _existing_fingerprint(store, force) == fingerprint
+        replaced = {} if same else _replaced(store, inputs)
         if same:
             records, screens, skipped = _process(manifest, None, skip_bad)
             warnings = _warnings(manifest, records, screens, skipped)
@@ -304,15 +360,33 @@ def run_ingest(
         warnings=tuple(warnings),
         inputs=inputs,
         skipped=skipped,
+        replaced=replaced,
         manifest=manifest,
         damper_records=records,
         screen_records=screens,
     )
 
 
+def _unlisted(manifest: Manifest) -> list[str]:
+    """Files beside the manifest's data files, of their kind (suffix), that it does not
+    name: a record added to the folder and not to the manifest is not ingested, and the
+    user is told rather than left to miss it. Other folders (an authors' own
+    preprocessed copy, a twin's truth) are not looked at."""
+    listed = {t.file for t in manifest.damper_tests} | {r.file for r in manifest.screen_runs}
+    kinds = {"".join(f.suffixes).lower() for f in listed}
+    beside = {f for d in {f.parent for f in listed} for f in d.iterdir() if f.is_file()}
+    return [
+        f"{f.relative_to(manifest.root)}: beside the campaign's records but not in "
+        f"{manifest.path.name}: not ingested (add an entry for it, or move it)"
+        for f in sorted(beside - listed)
+        if "".join(f.suffixes).lower() in kinds and not f.name.startswith(".")
+    ]
+
+
 def _warnings(manifest: Manifest, records, screens, skipped: dict[str, str]) -> list[str]:
     return (
         manifest.machine_warnings()
+        + _unlisted(manifest)
         + [w for r in records + screens for w in r.warnings]
         + [f"skipped {name} (--skip-bad): {why}" for name, why in skipped.items()]
     )

@@ -297,6 +297,13 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
             warnings[name] = list(rec.warnings)
+    if "damper_tests" in h5 and damper is None and "prediction/damper" not in h5:
+        # a re-ingest of changed files removes the old data's results: say what is missing
+        warnings["report"] = [
+            "the store holds damper records but no damper model fitted to them or "
+            f"prediction of them: run vscreen identify --target damper --store {store} "
+            "(or vscreen predict) first for its fits and overlays"
+        ]
     table2 = [
         {
             "label": _pi(r["dalpha_rad"]),

@@ -58,7 +58,7 @@ LOGGER_ROW = re.compile(r"(?m)^(\s+(\d+),\s+[^,]+,\s+)([-0-9.]+)(,\s+)([-0-9.]+)
 def _mts(tmp_path: Path, edit_file=None, edit_manifest=None, one_test: bool = True) -> Path:
     """The real UTFSM campaign (only its small 2 mm record by default), edited as text."""
     root = tmp_path / "mts"
-    skip = ("preprocessed", "ME5mm3Hz.txt") if one_test else ("preprocessed",)
+    skip = ("preprocessed", "ME5mm3Hz.txt", "ME10mm2Hz.txt") if one_test else ("preprocessed",)
     shutil.copytree(MTS, root, ignore=shutil.ignore_patterns(*skip))
     m = root / "campaign.toml"
     text = m.read_text()
@@ -111,6 +111,46 @@ def test_manifest_comment_edit_changes_the_fingerprint(tmp_path):
     m.write_text(m.read_text() + "\n# calibrated again 2026-12-01\n")
     assert not run_ingest(root, store).unchanged
     assert run_ingest(root, store).unchanged
+
+
+def test_a_reingest_of_edited_files_says_which_and_what_results_it_removed(tmp_path):
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.reports.html import write_report
+
+    root = _mts(tmp_path)
+    store = tmp_path / "c.h5"
+    assert run_ingest(root, store).replaced == {}  # a new store replaces nothing
+    identify_damper(store)
+    f = root / "raw" / "ME2mm5Hz.txt"
+    f.write_text(LOGGER_ROW.sub(r"\g<1>0.0300\4\5", f.read_text(), count=1))
+    again = run_ingest(root, store)
+    assert again.replaced == {
+        "changed": ["raw/ME2mm5Hz.txt"],
+        "results_removed": ["identification/damper"],
+    }
+    words = again.replaced_in_words()
+    assert "raw/ME2mm5Hz.txt changed" in words and "run those stages again" in words
+    with h5py.File(store, "r") as h5:
+        assert "identification" not in h5
+    rep = write_report(store, tmp_path / "r.html")
+    assert "no damper model fitted to them" in rep.warnings["report"][0]
+    assert run_ingest(root, store).replaced == {}  # unchanged now
+
+
+def test_a_record_beside_the_listed_ones_but_not_in_the_manifest_is_named(tmp_path):
+    root = _mts(tmp_path)
+    (root / "raw" / "ME2mm5Hz copy.txt").write_bytes((root / "raw" / "ME2mm5Hz.txt").read_bytes())
+    (root / "raw" / "notes.md").write_text("not a record")
+    (root / "preprocessed").mkdir()
+    (root / "preprocessed" / "2mm5Hz0A.txt").write_text("0 0 0 0\n")
+    res = run_ingest(root, tmp_path / "c.h5")
+    unlisted = [w for w in res.warnings if "not in campaign.toml" in w]
+    assert unlisted == [
+        "raw/ME2mm5Hz copy.txt: beside the campaign's records but not in campaign.toml: "
+        "not ingested (add an entry for it, or move it)"
+    ]
+    with h5py.File(tmp_path / "c.h5", "r") as h5:
+        assert unlisted[0] in json.loads(h5.attrs["warnings_json"])
 
 
 # -- 2. files stay inside the campaign folder; messages quote short tokens -----------
@@ -508,6 +548,13 @@ def _header_only(text):
             None,
             RawFormatError,
             "'CHANNEL0' is constant at 0 over the whole file: no signal",
+        ),
+        (
+            lambda t: t[:300000],  # a copy cut short mid-line, in the fourth level
+            None,
+            ManifestError,
+            "4 segments between DAQ events, the manifest lists 5 levels .header says Sample "
+            "Count 7420, the file has \\d+ rows: is the file cut short",
         ),
         (None, lambda t: t.replace('name = "2mm_5Hz"', 'name = ""'), ManifestError, "name: empty"),
         (
