@@ -444,8 +444,8 @@ def _finish(
     )
 
 
-TIME_NAMES = ("t", "time")
-"""Names of a MAT-file's time vector (any case)."""
+TIME_NAMES = ("t", "time", "tout")
+"""Names of a MAT-file's time vector (any case; ``tout``: Simulink's)."""
 
 TABLE_TIME_NAMES = TIME_NAMES + (
     "timestamp",
@@ -936,11 +936,50 @@ def _is_time(name: str) -> bool:
     return name.lower().rsplit(".", 1)[-1] in TIME_NAMES
 
 
+MAT_NUMERIC = {
+    "double",
+    "single",
+    "int8",
+    "int16",
+    "int32",
+    "int64",
+    "uint8",
+    "uint16",
+    "uint32",
+    "uint64",
+    "logical",
+}
+"""MATLAB classes of a v7.3 MAT-file's datasets that hold numbers."""
+
+
+def _mat_kind(value) -> str:
+    """What a MAT-file variable without numbers is, in a user's words."""
+    from scipy.io.matlab import MatlabFunction, MatlabOpaque
+
+    if isinstance(value, MatlabOpaque):
+        # MCOS objects (Simulink's default To Workspace format, timeseries) are
+        # stored in a form only MATLAB reads
+        return "a MATLAB object (a timeseries?) only MATLAB can read"
+    if isinstance(value, MatlabFunction):
+        return "a function handle"
+    if isinstance(value, str):
+        return "text"
+    a = np.asarray(value)
+    if a.dtype.kind == "O":
+        return "a cell array"
+    if a.dtype.kind == "c":
+        return "complex numbers"
+    return "empty" if a.size == 0 else f"of type {a.dtype}"
+
+
 def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
     """Every numeric array of a MAT-file by name (struct fields as ``s.field``), in
-    MATLAB's orientation (rows x columns)."""
+    MATLAB's orientation (rows x columns). A file with none is refused, naming what
+    its variables are instead."""
     from scipy.io import loadmat
     from scipy.io.matlab import MatReadError
+
+    other: dict[str, str] = {}
 
     def flat(prefix: str, value, out: dict) -> None:
         if isinstance(value, dict):
@@ -950,6 +989,8 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
         a = np.asarray(value)
         if a.dtype.kind in "iuf" and a.size:
             out[prefix] = a.astype(np.float64)
+        else:
+            other[prefix] = _mat_kind(value)
 
     out: dict[str, np.ndarray] = {}
     try:
@@ -962,10 +1003,20 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
             with h5py.File(path, "r") as h5:
 
                 def visit(name, obj):
-                    if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "iuf":
-                        a = np.asarray(obj[()], np.float64).T
-                        # a MATLAB vector is 1 x N or N x 1; scipy squeezes v5 ones too
-                        out[name.replace("/", ".")] = a.ravel() if 1 in a.shape else a
+                    if not isinstance(obj, h5py.Dataset) or name.startswith("#"):
+                        return  # MATLAB's own (#refs#, #subsystem#: objects' storage)
+                    cls = obj.attrs.get("MATLAB_class", b"double")
+                    cls = cls.decode() if isinstance(cls, bytes) else str(cls)
+                    if cls not in MAT_NUMERIC or obj.dtype.kind not in "iuf":
+                        # text is stored as uint16, an object as uint32 references
+                        other[name.replace("/", ".")] = {
+                            "char": "text",
+                            "cell": "a cell array",
+                        }.get(cls, "a MATLAB object (a timeseries?) only MATLAB can read")
+                        return
+                    a = np.asarray(obj[()], np.float64).T
+                    # a MATLAB vector is 1 x N or N x 1; scipy squeezes v5 ones too
+                    out[name.replace("/", ".")] = a.ravel() if 1 in a.shape else a
 
                 h5.visititems(visit)
         # a damaged HDF5 file fails in h5py's object visits too (RuntimeError, KeyError)
@@ -975,6 +1026,17 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
     except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, zlib.error) as exc:
         why = " ".join(str(exc).split())
         raise RawFormatError(f"{where}not a readable MAT-file ({why})") from None
+    if not out:
+        held = "; ".join(f"{quote(k)}: {v}" for k, v in list(other.items())[:6])
+        raise RawFormatError(
+            f"{where}no numeric variable in the MAT-file"
+            + (
+                f" ({held}): in MATLAB, save the signals as numeric arrays (To Workspace "
+                "as 'Array' or 'Structure With Time', or x = ts.Data; t = ts.Time)"
+                if other
+                else ""
+            )
+        )
     return out
 
 
@@ -992,8 +1054,6 @@ def _read_mat(
 ) -> RawTable:
     """A MAT-file as a table (see the module docstring)."""
     found = _mat_variables(path, where)
-    if not found:
-        raise RawFormatError(f"{where}no numeric variable in the MAT-file")
     header = {f"variable {k}": _shape(v) for k, v in found.items()}
     warnings: list[str] = []
     if columns:

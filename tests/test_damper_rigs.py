@@ -1285,13 +1285,61 @@ def test_mat_files_of_every_kind_read_as_their_records(tmp_path, kind, extra):
         ("matrix", 'columns = ["time (s)", "force (N)"]\n', "no matrix has that many"),
         ("matrix", 'columns = ["t (s)", "displacement", "force (N)"]\nmatrix = "P"\n', "is 3x3"),
         ("matrix", 'columns = ["t (s)", "d", "f"]\nmatrix = "Q"\n', "no variable 'Q'"),
-        ("v73", "", r"no time variable \(t or time\) and no sample_rate_hz"),
+        ("v73", "", r"no time variable \(t or time or tout\) and no sample_rate_hz"),
     ],
 )
 def test_mat_file_errors_say_what_to_write(tmp_path, kind, extra, message):
     root, _ = _mat_rig(tmp_path, kind, extra)
     with pytest.raises(RawFormatError, match=message):
         run_ingest(root, tmp_path / "c.h5")
+
+
+def test_simulink_logs_read_by_their_own_names(tmp_path):
+    """Simulink's To Workspace blocks: 'Array' vectors beside its time vector ``tout``
+    (a shaking-table rig's dist and forc, in mm and N), and 'Structure With Time'."""
+    from scipy.io import savemat
+
+    root, x = _mat_rig(tmp_path, "vectors")
+    t = np.arange(x.size) / FS
+    f = _force(x, FS, 0.0)
+    force = {
+        "time": t,
+        "signals": {"values": f, "dimensions": 1, "label": "F"},
+        "blockName": "rig/To Workspace1",
+    }
+    savemat(root / "rec.mat", {"tout": t, "dist": 1e3 * x, "forc": force})
+    m = root / "campaign.toml"
+    text = m.read_text().replace('"x_mm"', '"dist"').replace('"F"', '"forc.signals.values"')
+    m.write_text(text)
+    rec = run_ingest(root, tmp_path / "c.h5").damper_records[0]
+    assert rec.fs == pytest.approx(FS)
+    assert rec.segments[0].amplitude_m == pytest.approx(0.005, rel=5e-3)
+
+
+@pytest.mark.parametrize("v73", [False, True])
+def test_a_mat_file_of_objects_and_text_says_what_it_holds(tmp_path, v73):
+    from scipy.io import savemat
+
+    root, _ = _mat_rig(tmp_path, "vectors")
+    path = root / "rec.mat"
+    if v73:  # text as uint16, an object as references into MATLAB's own #refs#
+        _mat73(path, {})
+        with h5py.File(path, "r+") as h5:
+            h5["note"] = np.frombuffer("bench 3".encode("utf-16-le"), np.uint16)
+            h5["note"].attrs["MATLAB_class"] = np.bytes_("char")
+            h5["simout"] = np.array([[3707764736, 2, 1, 1, 1, 1]], np.uint32)
+            h5["simout"].attrs["MATLAB_class"] = np.bytes_("timeseries")
+            h5["#refs#/a"] = np.arange(10.0)
+    else:
+        savemat(path, {"note": "bench 3", "runs": np.array([[1.0, "x"]], dtype=object)})
+    with pytest.raises(RawFormatError) as err:
+        run_ingest(root, tmp_path / "c.h5")
+    held = (
+        "'note': text; 'simout': a MATLAB object (a timeseries?) only MATLAB can read"
+        if v73
+        else "'note': text; 'runs': a cell array"
+    )
+    assert f"no numeric variable in the MAT-file ({held}): in MATLAB, save" in str(err.value)
 
 
 def test_a_file_that_is_not_a_mat_file_is_one_line(tmp_path):
