@@ -37,6 +37,8 @@ __all__ = [
     "file_sha256",
     "h5_key",
     "h5_name",
+    "input_warnings",
+    "inputs_changed",
     "open_campaign",
     "machine_of",
     "open_existing",
@@ -136,6 +138,37 @@ def file_sha256(path: Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def inputs_changed(h5: h5py.File) -> str:
+    """A warning when the files a campaign store was ingested from have changed since
+    ('' when they have not, or the store does not say where they are, or they have
+    moved): the stages then work on the data as ingested, not as the files now are."""
+    root = Path(str(h5.attrs.get("campaign_dir", "")))
+    if not h5.attrs.get("campaign_dir") or not root.is_dir():
+        return ""
+    old = json.loads(h5.attrs.get("inputs_json", "{}"))
+    changed = []
+    for name, digest in old.items():
+        path = root / name
+        if not path.is_file():
+            changed.append(f"{name} removed")
+        elif file_sha256(path) != digest:
+            changed.append(f"{name} changed")
+    if not changed:
+        return ""
+    return (
+        f"the campaign's files changed after this store was ingested ({', '.join(changed)}, "
+        f"in {root}): these results are of the data as ingested; run vscreen ingest "
+        f"{root} --store {h5.filename} again to use the files as they are"
+    )
+
+
+def input_warnings(store: Path) -> list[str]:
+    """:func:`inputs_changed` of a campaign store, as a stage's list of warnings."""
+    with open_campaign(store) as h5:
+        w = inputs_changed(h5)
+    return [w] if w else []
 
 
 def open_existing(

@@ -56,6 +56,7 @@ from vscreen.pipeline.h5store import (
     damper_segments,
     h5_key,
     h5_name,
+    input_warnings,
     level_of,
     open_campaign,
     read_state,
@@ -673,7 +674,7 @@ def identify_damper(
             f"{', '.join(sorted(names))})"
         )
     options = {"free_n": free_n, "offset": offset, "unit": unit}
-    jobs, warnings = [], []
+    jobs, warnings = [], input_warnings(store)
     if w := sessions_warning(record_days(store)):
         warnings.append(w)
     if history and not groups:
@@ -889,7 +890,8 @@ def identify_screen(
     read = read_state(store)
     runs_data = read_screen_runs(store, params.fs)
     fits = _fit_runs(store, params, runs_data, progress)
-    warnings = [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
+    warnings = input_warnings(store)
+    warnings += [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
     combined, cw = combine_runs(fits)
     sensors = next(iter(runs_data.values()))[3]
     identified = with_fitted(at_sensors(params, sensors), {k: p.value for k, p in combined.items()})

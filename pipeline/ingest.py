@@ -345,6 +345,8 @@ def run_ingest(
                     manifest_toml=manifest.text,
                     manifest_sha256=hashlib.sha256(manifest.text.encode()).hexdigest(),
                     inputs_json=json.dumps(inputs),
+                    # where they were, so that later stages can tell they changed since
+                    campaign_dir=str(manifest.root.resolve()),
                     warnings_json=json.dumps(warnings),
                     fingerprint=fingerprint,
                     machine_toml=dumps(manifest.machine_params),

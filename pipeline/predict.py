@@ -44,6 +44,7 @@ from vscreen.model.records import JsonRecord
 from vscreen.pipeline.h5store import (
     StoreError,
     h5_key,
+    input_warnings,
     open_campaign,
     read_record,
     read_state,
@@ -372,7 +373,7 @@ def predict_damper(
     lo, hi = min(levels), max(levels)
     train = _training_records(model_store)
     train_temps, temps = record_temperatures(model_store), record_temperatures(store)
-    records, warnings, forces, rates = [], [], {}, {}
+    records, warnings, forces, rates = [], input_warnings(store), {}, {}
     for level, recs in groups.items():
         used = min(max(level, lo), hi)
         model, offset = model_for_level(ident, used)

@@ -45,6 +45,7 @@ from vscreen.model.screen import DAMPER_NAMES
 from vscreen.model.simulator import Scenario, simulate, steady_state
 from vscreen.pipeline.h5store import (
     StoreError,
+    input_warnings,
     open_campaign,
     read_record,
     read_state,
@@ -395,6 +396,7 @@ def run_validation(
     t0 = time.perf_counter()
     read = read_state(store, IDENTIFICATION_GROUPS)
     params, prov, warnings = validation_params(store, base)
+    warnings = [*input_warnings(store), *warnings]
     cases = _cases(fine_steps)
     with _executor(executor, scheduler) as ex:
         outs, freq = _simulate_all(params, cases, ex, frequencies, progress)

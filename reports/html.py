@@ -33,6 +33,7 @@ from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.h5store import (
     StoreError,
     h5_name,
+    inputs_changed,
     machine_of,
     open_campaign,
     read_record,
@@ -297,13 +298,16 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
             warnings[name] = list(rec.warnings)
+    report = [inputs_changed(h5)]
     if "damper_tests" in h5 and damper is None and "prediction/damper" not in h5:
         # a re-ingest of changed files removes the old data's results: say what is missing
-        warnings["report"] = [
+        report.append(
             "the store holds damper records but no damper model fitted to them or "
             f"prediction of them: run vscreen identify --target damper --store {store} "
             "(or vscreen predict) first for its fits and overlays"
-        ]
+        )
+    if any(report):
+        warnings["report"] = [w for w in report if w]
     table2 = [
         {
             "label": _pi(r["dalpha_rad"]),

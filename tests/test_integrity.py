@@ -137,6 +137,27 @@ def test_a_reingest_of_edited_files_says_which_and_what_results_it_removed(tmp_p
     assert run_ingest(root, store).replaced == {}  # unchanged now
 
 
+def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.predict import predict_damper
+    from vscreen.reports.html import write_report
+
+    root = _mts(tmp_path)
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    assert not any("changed after" in w for w in identify_damper(store).warnings)
+    f = root / "raw" / "ME2mm5Hz.txt"
+    f.write_text(LOGGER_ROW.sub(r"\g<1>0.0300\4\5", f.read_text(), count=1))
+    stale = f"(raw/ME2mm5Hz.txt changed, in {root.resolve()}): these results are of the data"
+    assert any(stale in w for w in identify_damper(store).warnings)
+    assert any(stale in w for w in predict_damper(store, store).warnings)
+    assert any(stale in w for w in write_report(store, tmp_path / "r.html").warnings["report"])
+    (root / "campaign.toml").unlink()
+    assert any("campaign.toml removed" in w for w in identify_damper(store).warnings)
+    shutil.rmtree(root)  # moved or deleted: nothing to compare with, no warning
+    assert not any("changed after" in w for w in identify_damper(store).warnings)
+
+
 def test_a_record_beside_the_listed_ones_but_not_in_the_manifest_is_named(tmp_path):
     root = _mts(tmp_path)
     (root / "raw" / "ME2mm5Hz copy.txt").write_bytes((root / "raw" / "ME2mm5Hz.txt").read_bytes())
