@@ -382,9 +382,8 @@ def _spans_from_current(
     for (a, b, measured), listed in zip(spans, test.levels, strict=True):
         if abs(measured - listed) > tol:
             raise ManifestError(
-                f"{test.file}: damper_test {test.name!r}: lines {raw.line(a)}-"
-                f"{raw.line(b - 1)}: level channel reads {measured:.3f} {unit}, the "
-                f"manifest lists {listed:g} {unit}"
+                f"{test.file}: damper_test {test.name!r}: {raw.rows(a, b)}: level channel "
+                f"reads {measured:.3f} {unit}, the manifest lists {listed:g} {unit}"
             )
     return [(a, b, c) for (a, b, _), c in zip(spans, test.levels, strict=True)]
 
@@ -520,7 +519,7 @@ def _segment(
     :func:`_level_history`): window of motion, offsets, piston velocity, amplitudes."""
     a, b, level = span
     case, frequency_hz, amplitude_mm = test.nominal(k)
-    lines = f"lines {raw.line(a)}-{raw.line(b - 1)}"
+    lines = raw.rows(a, b)
     unit = test.level_unit
     label = (
         f"{level:g} {unit}"
@@ -639,7 +638,7 @@ def _with_temperature(
     i0, i1 = seg.index
     window = temp[i0:i1]
     ok = np.isfinite(window)
-    where = f"{raw.path.name}: lines {raw.line(i0)}-{raw.line(i1 - 1)}: temperature"
+    where = f"{raw.path.name}: {raw.rows(i0, i1)}: temperature"
     if not ok.any():
         warnings.append(f"{where}: no value in the segment's window; none recorded")
         return seg

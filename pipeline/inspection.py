@@ -28,12 +28,14 @@ from vscreen.pipeline.rawio import (
 
 __all__ = ["ColumnSummary", "FileInspection", "inspect_file"]
 
-FORCE_WORDS = ("force", "load", "kraft", "fuerza", "carga", "effort", "last")
+FORCE_WORDS = ("forc", "força", "load", "kraft", "fuerza", "carga", "effort", "last")
 """Words (any case, any language the rigs use) of a force column's name."""
 
 DISPLACEMENT_WORDS = (
     "displacement",
     "disp",
+    "dist",
+    "desloc",
     "position",
     "stroke",
     "extension",

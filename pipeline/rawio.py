@@ -211,6 +211,12 @@ class RawTable:
         """1-based line number in the file of data row ``row``."""
         return self.first_data_line + row
 
+    def rows(self, a: int, b: int) -> str:
+        """Data rows ``a`` to ``b - 1`` in the file's terms: ``lines 8-1860`` of a text
+        file, ``samples 1-10001`` of a MAT-file."""
+        word = "samples" if self.format == "mat" else "lines"
+        return f"{word} {self.line(a)}-{self.line(b - 1)}"
+
     def in_volts(self, name: str) -> bool:
         """A logger export's channel (``CHANNELk``): volts, though no unit is written."""
         return self.format == "logger_csv" and name.upper().startswith("CH")
@@ -1040,6 +1046,28 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
     return out
 
 
+def _time_value_pairs(found: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The MAT-file's two-column matrices (N x 2 or 2 x N) of a record's length whose first
+    column is an increasing time, as N x 2, where they share that time (those of the
+    first one's length and time; {} when fewer than two do)."""
+    pairs: dict[str, np.ndarray] = {}
+    for k, v in found.items():
+        if v.ndim == 2 and 2 in v.shape and max(v.shape) >= MAT_MIN_SAMPLES:
+            m = v if v.shape[1] == 2 else v.T
+            if np.all(np.diff(m[:, 0]) > 0):
+                pairs[k] = m
+    if not pairs:
+        return {}
+    t = next(iter(pairs.values()))[:, 0]
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(t))))
+    same = {
+        k: m
+        for k, m in pairs.items()
+        if m.shape[0] == t.size and np.allclose(m[:, 0], t, rtol=0, atol=tol)
+    }
+    return same if len(same) >= 2 else {}
+
+
 def _shape(a: np.ndarray) -> str:
     return "x".join(str(n) for n in a.shape) if a.ndim else "1x1"
 
@@ -1090,6 +1118,15 @@ def _read_mat(
         header["matrix"] = name
     else:
         vectors = {k: v for k, v in found.items() if v.ndim == 1 and v.size > 1}
+        if not vectors and (pairs := _time_value_pairs(found)):
+            # one [time, value] matrix per signal (Simulink's 'Array' with time, a lab's
+            # own dist1 = [t, x]): their values are the columns, their time the record's
+            vectors = {"time": next(iter(pairs.values()))[:, 0]}
+            vectors |= {k: m[:, 1] for k, m in pairs.items()}
+            warnings.append(
+                f"{path.name}: {', '.join(pairs)} are [time, value] pairs with one time: "
+                "read as the record's columns and its time"
+            )
         if not vectors:
             mats = ", ".join(f"{k} ({_shape(v)})" for k, v in found.items() if v.ndim == 2)
             raise RawFormatError(

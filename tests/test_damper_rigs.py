@@ -1316,6 +1316,36 @@ def test_simulink_logs_read_by_their_own_names(tmp_path):
     assert rec.segments[0].amplitude_m == pytest.approx(0.005, rel=5e-3)
 
 
+def test_one_time_value_matrix_per_signal_reads_as_one_record(tmp_path):
+    """A shaking-table lab's own layout: dist1 = [t, x], forc1 = [t, F], each N x 2."""
+    from scipy.io import savemat
+
+    from vscreen.pipeline.inspection import inspect_file
+
+    root, x = _mat_rig(tmp_path, "vectors")
+    t = np.arange(x.size) / FS
+    f = _force(x, FS, 0.0)
+    savemat(
+        root / "rec.mat",
+        {"dist1": np.column_stack([t, 1e3 * x]), "forc1": np.vstack([t, f]), "Ts": 1 / FS},
+    )
+    seen = inspect_file(root / "rec.mat")
+    assert (seen.displacement_channel, seen.force_channel) == ("dist1", "forc1")
+    m = root / "campaign.toml"
+    m.write_text(m.read_text().replace('"x_mm"', '"dist1"').replace('"F"', '"forc1"'))
+    res = run_ingest(root, tmp_path / "c.h5")
+    assert res.damper_records[0].fs == pytest.approx(FS)
+    assert res.damper_records[0].segments[0].amplitude_m == pytest.approx(0.005, rel=5e-3)
+    assert any("dist1, forc1 are [time, value] pairs" in w for w in res.warnings)
+    # pairs whose times differ are not one record
+    savemat(
+        root / "rec.mat",
+        {"dist1": np.column_stack([t, 1e3 * x]), "forc1": np.column_stack([t + 1.0, f])},
+    )
+    with pytest.raises(RawFormatError, match="no vector variables, only matrices"):
+        run_ingest(root, tmp_path / "c.h5")
+
+
 @pytest.mark.parametrize("v73", [False, True])
 def test_a_mat_file_of_objects_and_text_says_what_it_holds(tmp_path, v73):
     from scipy.io import savemat
