@@ -1011,6 +1011,8 @@ def _mat_variables(path: Path, where: str) -> dict[str, np.ndarray]:
                 def visit(name, obj):
                     if not isinstance(obj, h5py.Dataset) or name.startswith("#"):
                         return  # MATLAB's own (#refs#, #subsystem#: objects' storage)
+                    if obj.attrs.get("MATLAB_empty", 0):
+                        return  # an empty array, stored as its dimensions
                     cls = obj.attrs.get("MATLAB_class", b"double")
                     cls = cls.decode() if isinstance(cls, bytes) else str(cls)
                     if cls not in MAT_NUMERIC or obj.dtype.kind not in "iuf":

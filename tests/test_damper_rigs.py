@@ -1360,6 +1360,8 @@ def test_a_mat_file_of_objects_and_text_says_what_it_holds(tmp_path, v73):
             h5["simout"] = np.array([[3707764736, 2, 1, 1, 1, 1]], np.uint32)
             h5["simout"].attrs["MATLAB_class"] = np.bytes_("timeseries")
             h5["#refs#/a"] = np.arange(10.0)
+            h5["unused"] = np.array([0, 0], np.uint64)  # [] as MATLAB stores it
+            h5["unused"].attrs["MATLAB_empty"] = np.uint8(1)
     else:
         savemat(path, {"note": "bench 3", "runs": np.array([[1.0, "x"]], dtype=object)})
     with pytest.raises(RawFormatError) as err:
