@@ -298,7 +298,9 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
             warnings[name] = list(rec.warnings)
-    report = [inputs_changed(h5)]
+    # the files' state now; a stage run after the edit has said so already
+    stale = inputs_changed(h5)
+    report = [stale if not any(stale in w for ws in warnings.values() for w in ws) else ""]
     if "damper_tests" in h5 and damper is None and "prediction/damper" not in h5:
         # a re-ingest of changed files removes the old data's results: say what is missing
         report.append(

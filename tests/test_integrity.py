@@ -151,7 +151,15 @@ def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
     stale = f"(raw/ME2mm5Hz.txt changed, in {root.resolve()}): these results are of the data"
     assert any(stale in w for w in identify_damper(store).warnings)
     assert any(stale in w for w in predict_damper(store, store).warnings)
-    assert any(stale in w for w in write_report(store, tmp_path / "r.html").warnings["report"])
+    rep = write_report(store, tmp_path / "r.html").warnings
+    assert "report" not in rep  # said once, by the identification that saw the edit
+    assert any(stale in w for w in rep["identify damper"])
+    with h5py.File(store, "r+") as h5:  # as if identified before the edit
+        h5["identification/damper"].attrs["json"] = (
+            h5["identification/damper"].attrs["json"].replace("changed after", "CHANGED AFTER")
+        )
+    rep = write_report(store, tmp_path / "r.html").warnings
+    assert any(stale in w for w in rep["report"])
     (root / "campaign.toml").unlink()
     assert any("campaign.toml removed" in w for w in identify_damper(store).warnings)
     shutil.rmtree(root)  # moved or deleted: nothing to compare with, no warning
