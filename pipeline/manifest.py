@@ -691,6 +691,22 @@ def _screen_run(t: dict, k: int, root: Path, where0: str) -> ScreenRun:
     )
 
 
+def _near_miss(path: Path, root: Path) -> str:
+    """A hint naming the file the manifest probably means, where ``path`` is missing: one
+    whose name differs only in case (a manifest written on Windows or macOS, whose file
+    systems ignore case), or a compressed or decompressed copy (``run1.csv`` for
+    ``run1.csv.gz`` and back); '' when there is none."""
+    folder = path.parent
+    if not folder.is_dir():
+        return f" (no folder {folder.relative_to(root) if folder.is_relative_to(root) else folder})"
+    name = path.name.lower()
+    alike = {name, name.removesuffix(".gz"), f"{name}.gz"}
+    near = sorted(f for f in folder.iterdir() if f.is_file() and f.name.lower() in alike)
+    if not near:
+        return ""
+    return f" (there is {near[0].relative_to(root)}: name it as it is spelled there)"
+
+
 def _machine(data: dict, root: Path, where: str) -> tuple[dict, ModelParams, Path | None]:
     """``[machine]`` (a parameter file's tables inline) or ``machine = "file.toml"``."""
     value, path = data.get("machine"), None
@@ -772,10 +788,14 @@ def load_manifest(raw_dir: str | Path) -> Manifest:
         if dup:
             raise ManifestError(f"{where}{kind} names must be unique: {', '.join(sorted(dup))}")
     _check_cases(tests, where)
-    for kind, items in (("damper_test", tests), ("screen_run", runs)):
-        for k, t in enumerate(items):
-            if not t.file.is_file():
-                raise ManifestError(f"{where}{kind}[{k}].file: {t.file} does not exist")
+    missing = [
+        f"{kind}[{k}].file: {t.file.relative_to(root)} does not exist{_near_miss(t.file, root)}"
+        for kind, items in (("damper_test", tests), ("screen_run", runs))
+        for k, t in enumerate(items)
+        if not t.file.is_file()
+    ]
+    if missing:  # every one at once: a folder renamed or files not copied lose several
+        raise ManifestError(f"{where}{'; '.join(missing)}")
     if runs and not sensors:
         raise ManifestError(f"{where}screen_run needs [[accelerometer]] entries")
     if runs and logger is None:

@@ -166,6 +166,19 @@ def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
     assert not any("changed after" in w for w in identify_damper(store).warnings)
 
 
+def test_every_missing_file_is_named_at_once_with_the_file_meant(tmp_path):
+    root = _mts(tmp_path, one_test=False)
+    (root / "raw" / "ME5mm3Hz.txt").rename(root / "raw" / "me5mm3hz.txt")  # case, as on Windows
+    (root / "raw" / "ME2mm5Hz.txt").unlink()
+    with pytest.raises(ManifestError) as err:
+        run_ingest(root, tmp_path / "c.h5")
+    assert str(err.value).endswith(
+        "damper_test[0].file: raw/ME2mm5Hz.txt does not exist; damper_test[1].file: "
+        "raw/ME5mm3Hz.txt does not exist (there is raw/me5mm3hz.txt: name it as it is "
+        "spelled there)"
+    )
+
+
 def test_a_record_beside_the_listed_ones_but_not_in_the_manifest_is_named(tmp_path):
     root = _mts(tmp_path)
     (root / "raw" / "ME2mm5Hz copy.txt").write_bytes((root / "raw" / "ME2mm5Hz.txt").read_bytes())
