@@ -544,17 +544,24 @@ def _time_from(table: RawTable, tcol: str) -> RawTable:
     return dc.replace(table, columns=cols, units=units, time=time)
 
 
-LOGGER_TIME_FORMATS = ("%m/%d/%Y %I:%M:%S.%f %p", "%m/%d/%Y %I:%M:%S %p", "%Y-%m-%d %H:%M:%S.%f")
-"""How loggers write ``Date/Time`` (the UTFSM export: ``05/13/2022 05:00:29.714 PM``)."""
+LOGGER_TIME_FORMATS = (
+    "%m/%d/%Y %I:%M:%S.%f %p",
+    "%m/%d/%Y %I:%M:%S %p",
+    "%Y-%m-%d %H:%M:%S.%f",
+    "%m/%d/%Y %H:%M:%S",
+    "%m/%d/%Y %H:%M",
+)
+"""How loggers write ``Date/Time`` (the UTFSM export: ``05/13/2022 05:00:29.714 PM``;
+Excel, saving the export again: ``5/13/2022 17:00``)."""
 
 
-def _logger_start(names: list[str], row: str) -> str:
+def _logger_start(names: list[str], row: str, sep: str = ",") -> str:
     """ISO date and time of a logger export's first row, '' when it has none we can read.
 
     Only informative (which records were taken in one session), so an odd
     format is not an error."""
     k = names.index("Date/Time") if "Date/Time" in names else -1
-    cells = row.split(",")
+    cells = row.split(sep)
     if not 0 <= k < len(cells):
         return ""
     text = cells[k].strip()
@@ -566,6 +573,12 @@ def _logger_start(names: list[str], row: str) -> str:
     return ""
 
 
+def _header_value(text: str) -> str:
+    """A logger header line's value, without the empty cells a spreadsheet adds when it
+    saves the export again (``Header Size:  7,,,,``)."""
+    return text.strip().rstrip(",;\t").strip()
+
+
 def _read_logger_csv(path: Path, where: str) -> RawTable:
     header: dict[str, str] = {}
     with _open_text(path) as fh:
@@ -574,7 +587,7 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     for line in lines:
         key, sep, value = line.partition(":")
         if key.strip().lower() == "header size" and sep:
-            size = value.strip()
+            size = _header_value(value)
             break
     if size is None:
         raise RawFormatError(
@@ -594,9 +607,13 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
     for line in lines[: size - 1]:
         key, sep, value = line.partition(":")
         if sep:
-            header[key.strip()] = value.strip()
-    names = [n.strip() for n in lines[size - 1].split(",")]
-    started = _logger_start(names, lines[size] if size < len(lines) else "")
+            header[key.strip()] = _header_value(value)
+    # saved again by a spreadsheet in a European locale: ';' between cells, ',' decimals
+    first = lines[size] if size < len(lines) else ""
+    sep = ";" if lines[size - 1].count(";") > lines[size - 1].count(",") else ","
+    decimal = "," if sep == ";" and re.search(r"\d,\d", first) else "."
+    names = [n.strip() for n in lines[size - 1].split(sep)]
+    started = _logger_start(names, first, sep)
     if started:
         header["Started"] = started
     if not names or names[0].lower() != "sample number":
@@ -605,7 +622,9 @@ def _read_logger_csv(path: Path, where: str) -> RawTable:
             f"'Sample Number, ...', got {quote(lines[size - 1].strip())}"
         )
     numeric = [n for n in names if n not in ("Date/Time", "Events")]
-    cols, events, _, _ = _read_numeric(path, size, names, ",", numeric, where)
+    cols, events, _, _ = _read_numeric(path, size, names, sep, numeric, where, decimal)
+    if decimal == ",":
+        header = {k: v.replace(",", ".") for k, v in header.items()}
     try:
         interval = float(header["Sampling Interval"])
     except (KeyError, ValueError):

@@ -166,6 +166,38 @@ def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
     assert not any("changed after" in w for w in identify_damper(store).warnings)
 
 
+def _spreadsheet_saved(text: str, sep: str) -> str:
+    """A logger export opened in a spreadsheet and saved as CSV again: every line padded
+    to five cells, stamps shown to the minute, and in a European locale ';' between
+    cells and decimal commas."""
+    from datetime import datetime
+
+    out = []
+    for i, line in enumerate(text.splitlines()):
+        cells = [c.strip() for c in line.split(",")]
+        if i >= 7:
+            d = datetime.strptime(cells[1], "%m/%d/%Y %I:%M:%S.%f %p")
+            cells[1] = f"{d.month}/{d.day}/{d.year} {d.hour}:{d.minute:02d}"
+        if sep == ";":
+            cells = [c.replace(".", ",") for c in cells]
+        out.append(sep.join(cells + [""] * (5 - len(cells))))
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("sep", [",", ";"])
+def test_a_logger_export_saved_again_by_a_spreadsheet_reads_the_same(tmp_path, sep):
+    first = run_ingest(_mts(tmp_path / "a"), tmp_path / "a.h5")
+    again = run_ingest(
+        _mts(tmp_path / "b", lambda t: _spreadsheet_saved(t, sep)), tmp_path / "b.h5"
+    )
+    (a,), (b,) = first.damper_records, again.damper_records
+    np.testing.assert_array_equal(a.raw.time, b.raw.time)
+    for name in a.raw.columns:
+        np.testing.assert_array_equal(a.raw.columns[name], b.raw.columns[name])
+    assert [e for _, e in a.raw.events] == [e for _, e in b.raw.events]
+    assert b.raw.header["Started"] == "2022-04-29T12:11:00"  # the day still known
+
+
 def test_every_missing_file_is_named_at_once_with_the_file_meant(tmp_path):
     root = _mts(tmp_path, one_test=False)
     (root / "raw" / "ME5mm3Hz.txt").rename(root / "raw" / "me5mm3hz.txt")  # case, as on Windows
