@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from vscreen.identification.agreement import (
@@ -49,6 +50,7 @@ from vscreen.pipeline.h5store import (
     read_record,
     read_state,
     rewrite_group,
+    store_state,
     write_dataset,
 )
 from vscreen.pipeline.identify import (
@@ -121,6 +123,27 @@ class DamperPrediction(JsonRecord):
 def _peak(f: np.ndarray) -> float:
     lo, hi = np.percentile(f, [0.5, 99.5])
     return 0.5 * float(hi - lo)
+
+
+def prediction_is_stale(h5: h5py.File) -> str:
+    """A warning when the model store a test store's prediction came from has been
+    identified again since ('' when not, or when it is not where it was)."""
+    g = h5.get("prediction/damper")
+    if g is None or "model_state" not in g.attrs:
+        return ""
+    model_store = Path(str(g.attrs["model_store_path"]))
+    try:
+        with open_campaign(model_store) as m:
+            now = store_state(m, ["identification/damper"])["identification/damper"]
+    except (StoreError, OSError):
+        return ""  # moved, deleted or damaged: nothing to compare with
+    if now == g.attrs["model_state"]:
+        return ""
+    return (
+        f"the damper model of {model_store} has changed since this prediction was made "
+        f"(identified again, or its store ingested again): run vscreen predict --target damper "
+        f"--model {model_store} --store {h5.filename} again"
+    )
 
 
 def model_for_level(ident: DamperIdentification, level: float) -> tuple[DamperModel, float]:
@@ -356,6 +379,7 @@ def predict_damper(
     model_store, store = Path(model_store), Path(store)
     with open_campaign(model_store) as h5:
         ident = read_record(h5, "identification/damper", DamperIdentification)
+        model_state = store_state(h5, ["identification/damper"])["identification/damper"]
     if ident is None or not ident.fits:
         raise StoreError(
             f"{model_store}: no identified damper model; run vscreen identify --target damper "
@@ -425,7 +449,13 @@ def predict_damper(
         identified_levels=tuple(levels),
     )
     with rewrite_group(store, "prediction/damper", result, command, read) as g:
-        g.attrs.update(model_class=ident.model_class, model_store=str(model_store))
+        # which identification predicted: the report tells a model store re-identified since
+        g.attrs.update(
+            model_class=ident.model_class,
+            model_store=str(model_store),
+            model_store_path=str(model_store.resolve()),
+            model_state=model_state,
+        )
         for (name, level), pred in forces.items():
             write_dataset(
                 g,

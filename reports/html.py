@@ -46,7 +46,7 @@ from vscreen.pipeline.identify import (
     record_temperatures,
 )
 from vscreen.pipeline.paramfile import load_params, params_from_dict
-from vscreen.pipeline.predict import DamperPrediction
+from vscreen.pipeline.predict import DamperPrediction, prediction_is_stale
 from vscreen.pipeline.validate import ValidationResult, validation_is_current
 from vscreen.reports.figures import all_figures
 
@@ -308,6 +308,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             f"prediction of them: run vscreen identify --target damper --store {store} "
             "(or vscreen predict) first for its fits and overlays"
         )
+    report.append(prediction_is_stale(h5))
     if any(report):
         warnings["report"] = [w for w in report if w]
     table2 = [

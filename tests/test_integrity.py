@@ -211,6 +211,24 @@ def test_every_missing_file_is_named_at_once_with_the_file_meant(tmp_path):
     )
 
 
+def test_a_prediction_from_a_model_identified_again_since_is_called_stale(tmp_path):
+    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.predict import predict_damper
+    from vscreen.reports.html import write_report
+
+    model, test = tmp_path / "m.h5", tmp_path / "t.h5"
+    run_ingest(_mts(tmp_path / "a"), model)
+    run_ingest(_mts(tmp_path / "b"), test)
+    identify_damper(model)
+    predict_damper(model, test)
+    assert "report" not in write_report(test, tmp_path / "r.html").warnings
+    identify_damper(model, model="eq11tanh")
+    (w,) = write_report(test, tmp_path / "r.html").warnings["report"]
+    assert w.startswith(f"the damper model of {model.resolve()} has changed since this")
+    model.unlink()  # gone: nothing to compare with
+    assert "report" not in write_report(test, tmp_path / "r.html").warnings
+
+
 def test_a_record_beside_the_listed_ones_but_not_in_the_manifest_is_named(tmp_path):
     root = _mts(tmp_path)
     (root / "raw" / "ME2mm5Hz copy.txt").write_bytes((root / "raw" / "ME2mm5Hz.txt").read_bytes())
