@@ -39,7 +39,6 @@ from vscreen.pipeline.rawio import (
 )
 from vscreen.pipeline.screenrun import (
     TIME_DOMAIN,
-    TRAJECTORY,
     RunSummary,
     ScreenRecord,
     process_screen_run,
@@ -214,7 +213,7 @@ def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
         sample_rate_hz=rec.fs,
         summary_json=json.dumps(s.to_json()),
         filters_time_domain=TIME_DOMAIN.describe(),
-        filters_trajectory=TRAJECTORY.describe(),
+        filters_trajectory=rec.trajectory.describe(),
         warnings_json=json.dumps(list(rec.warnings)),
         # the manifest's motor times (NaN: not declared), for the identification
         motor_on_s=math.nan if rec.run.motor_on_s is None else rec.run.motor_on_s,
@@ -225,8 +224,10 @@ def _write_screen(g: h5py.Group, rec: ScreenRecord, root: Path) -> None:
     write_dataset(a, "acc_z", rec.acc_a[1], "m/s^2", "mean of the sensors, low-pass 50 Hz")
     write_dataset(a, "x_a", rec.disp_a[0], "m", "x at (l_a, h_a), Eq. (8) with 4 Hz high-pass")
     write_dataset(a, "z_a", rec.disp_a[1], "m", "z at (l_a, h_a), Eq. (8) with 4 Hz high-pass")
-    write_dataset(a, "x_a_18hz", rec.traj_a[0], "m", "trajectory signal, 18 Hz high-pass")
-    write_dataset(a, "z_a_18hz", rec.traj_a[1], "m", "trajectory signal, 18 Hz high-pass")
+    # named for the paper's 18 Hz; a screen slower than 19.2 Hz: lower, as its description says
+    hp = f"trajectory signal, {rec.trajectory.highpass_hz:g} Hz high-pass"
+    write_dataset(a, "x_a_18hz", rec.traj_a[0], "m", hp)
+    write_dataset(a, "z_a_18hz", rec.traj_a[1], "m", hp)
     p = g.create_group("phi_s")
     write_dataset(
         p, "rigid_fit", rec.phi_rigid, "rad", "least-squares rigid-body fit, all sensors, both axes"

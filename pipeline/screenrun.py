@@ -56,6 +56,19 @@ __all__ = ["RunSummary", "ScreenRecord", "SensorSignals", "process_screen_run"]
 
 TIME_DOMAIN = FilterSettings(highpass_hz=4.0)
 TRAJECTORY = FilterSettings(highpass_hz=18.0)
+"""Eq. (8)'s trajectory setting, for the paper's screen at 19.2 Hz."""
+TRAJECTORY_AT_HZ = 19.2
+"""The paper's nominal frequency, which its 18 Hz trajectory high-pass sits just below [Hz]."""
+
+
+def trajectory_filter(f_nominal: float) -> FilterSettings:
+    """Eq. (8)'s trajectory setting for a screen running at ``f_nominal`` [Hz]: the
+    paper's 18 Hz at 19.2 Hz or faster; for a slower screen the same fraction of its own
+    frequency (0.94), so that the fundamental passes as in the paper. At 18 Hz a 15 Hz
+    screen's fundamental would come out at 2 % (two zero-phase 4th-order passes), its
+    second harmonic and the noise at full strength."""
+    scale = min(1.0, f_nominal / TRAJECTORY_AT_HZ) if f_nominal > 0 else 1.0
+    return dc.replace(TRAJECTORY, highpass_hz=round(TRAJECTORY.highpass_hz * scale, 2))
 
 
 @dataclass(frozen=True)
@@ -105,6 +118,8 @@ class ScreenRecord:
     acc_a: tuple[np.ndarray, np.ndarray]
     disp_a: tuple[np.ndarray, np.ndarray]
     traj_a: tuple[np.ndarray, np.ndarray]
+    """Eq. (8)'s trajectory signals at (l_a, h_a) [m], high-passed at ``trajectory``."""
+    trajectory: FilterSettings
     phi_eq10: np.ndarray
     phi_rigid: np.ndarray
     summary: RunSummary
@@ -435,8 +450,8 @@ class _Sums:
         return self.acc, self.disp
 
 
-def _summary(run, raw, fs, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting) -> RunSummary:
-    a, b, how = _nominal_window(lp_a[0], fs, run)
+def _summary(run, raw, fs, window, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting):
+    a, b, how = window
     sl = slice(a, b)
     f0 = dominant_frequency(traj_a[0][sl], fs)
     period = max(int(round(fs / f0)), 4)
@@ -495,13 +510,18 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
         del ax, az, dx, dz, signals
     mounting = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
     acc_sum, disp_sum = sums.means()
-    traj_a = tuple(double_integrate(acc_sum[k], fs, TRAJECTORY)[2] for k in range(2))
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
-    del acc_sum
     disp_a = tuple(disp_sum)
+    window = _nominal_window(lp_a[0], fs, run)
+    # the trajectory high-pass below the run's own frequency (the 4 Hz signal's)
+    traj = trajectory_filter(dominant_frequency(disp_a[0][window[0] : window[1]], fs))
+    traj_a = tuple(double_integrate(acc_sum[k], fs, traj)[2] for k in range(2))
+    del acc_sum
     pos, front, rear = sums.pos, sums.front, sums.rear
     phi10 = phi_eq10(sums.x_ends[rear], sums.x_ends[front], *pos[rear], *pos[front])
-    summary = _summary(run, raw, fs, lp_a, disp_a, traj_a, sums.phi, phi10, warnings, mounting)
+    summary = _summary(
+        run, raw, fs, window, lp_a, disp_a, traj_a, sums.phi, phi10, warnings, mounting
+    )
     return ScreenRecord(
         run=run,
         time=raw.time,
@@ -510,6 +530,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
         acc_a=lp_a,
         disp_a=disp_a,
         traj_a=traj_a,
+        trajectory=traj,
         phi_eq10=phi10,
         phi_rigid=sums.phi,
         summary=summary,
