@@ -274,6 +274,15 @@ def frequency_response_cmd(
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Write a PNG figure here.", file_okay=False)
     ] = None,
+    nominal_hz: Annotated[
+        float | None,
+        typer.Option(
+            "--nominal-hz",
+            min=0.1,
+            help="Normalise at this exciter frequency [Hz] (default: the model's own "
+            "nominal speed without dampers; the paper's is 19.2 Hz).",
+        ),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Steady-state normalised amplitudes over exciter frequency (Sec. 3.4, Fig. 12)."""
@@ -285,7 +294,7 @@ def frequency_response_cmd(
     p = _model(params)
     _simulator_ready()
     with _progress("frequency response") as progress:
-        fr = frequency_response(p, control=control.value, progress=progress)
+        fr = frequency_response(p, f_nominal=nominal_hz, control=control.value, progress=progress)
     record = {
         "resonance_hz": fr.resonance_hz,
         "natural_frequency_hz": list(natural_frequencies(p)),
@@ -303,6 +312,7 @@ def frequency_response_cmd(
         _emit_json(record)
         return
     peaks = fr.normalised.max(axis=1)
+    typer.echo(f"normalised at {fr.f_nominal:.2f} Hz (A_n)")
     for i, k in enumerate(("x", "z", "phi")):
         typer.echo(f"resonance {k:<4} {fr.resonance_hz[k]:6.2f} Hz, peak {peaks[i]:6.2f} x A_n")
     if "figure" in record:
@@ -674,6 +684,11 @@ def validate(
     if as_json:
         _emit_json(res.to_json())
         return
+    n = res.nominal
+    typer.echo(
+        f"nominal point (no dampers): {n['frequency_hz']:.2f} Hz, x {n['amplitude_x_mm']:.2f} mm,"
+        f" z {n['amplitude_z_mm']:.2f} mm (Fig. 12's A_n, Fig. 21's piston)"
+    )
     for d, j in sorted(res.j_tl.items()):
         typer.echo(f"semi-active dalpha {d / math.pi:+.4f} pi: J_TL {j:.3f}")
     for w in res.warnings:

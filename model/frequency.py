@@ -11,7 +11,13 @@ from vscreen.model import screen as S
 from vscreen.model.modes import PASSIVE_MODES
 from vscreen.model.params import ModelParams
 from vscreen.model.records import JsonRecord
-from vscreen.model.simulator import simulate_prescribed
+from vscreen.model.simulator import (
+    Scenario,
+    SteadyState,
+    simulate,
+    simulate_prescribed,
+    steady_state,
+)
 
 __all__ = [
     "FrequencyResponse",
@@ -21,6 +27,7 @@ __all__ = [
     "linear_model",
     "linear_modes",
     "natural_frequencies",
+    "nominal_point",
 ]
 
 
@@ -49,14 +56,35 @@ class FrequencyResponse:
         return self.rms / self.rms_nominal[:, None]
 
 
-def default_frequencies() -> np.ndarray:
-    """Grid of Fig. 12: dense (0.05 Hz) over the resonances, coarser elsewhere [Hz]."""
+def nominal_point(params: ModelParams | None = None) -> SteadyState:
+    """The screen in nominal operation with no dampers: the exciter at the speed where the
+    motor's torque (Eq. 1) meets its load, and the riddle's amplitudes there (the
+    paper's 19.2 Hz and 1.8 mm for its screen; Table 1's model runs at 19.37 Hz).
+
+    A 4-s nominal run from steady state (:class:`~vscreen.model.simulator.Scenario`),
+    summarised over its last 2 s: tens of milliseconds once the simulator is compiled.
+    """
+    res = simulate(params or ModelParams(), Scenario(kind="nominal", control="none", t_nominal=4.0))
+    return steady_state(res, window=2.0)
+
+
+def default_frequencies(
+    params: ModelParams | None = None, f_nominal: float | None = None
+) -> np.ndarray:
+    """Grid of Fig. 12 for a screen [Hz]: 0.05 Hz over its resonances (from 0.75 of its
+    lowest to 1.25 of its highest natural frequency, :func:`natural_frequencies`: 2.85 to
+    6.6 Hz for Table 1's), 0.25 Hz below, 0.5 Hz above to 25 Hz or 1.3 times the
+    nominal frequency ``f_nominal``, whichever is higher."""
+    fn = natural_frequencies(params)
+    lo = max(math.floor(0.75 * fn[0] / 0.05) * 0.05, 0.5)
+    hi = math.ceil(1.25 * fn[-1] / 0.05) * 0.05
+    top = math.ceil(max(25.0, 1.3 * (f_nominal or 0.0)) / 0.5) * 0.5
     return np.unique(
         np.concatenate(
             [
-                np.arange(1.0, 3.0, 0.25),
-                np.arange(3.0, 6.5, 0.05),
-                np.arange(6.5, 25.01, 0.5),
+                np.arange(min(1.0, lo), lo, 0.25),
+                np.arange(lo, hi + 0.01, 0.05),
+                np.arange(math.floor(hi / 0.5) * 0.5 + 0.5, top + 0.01, 0.5),
             ]
         ).round(4)
     )
@@ -101,7 +129,7 @@ def _steady_rms(params, fk, n_cycles, t_settle, control, P, tol) -> np.ndarray:
 def frequency_response(
     params: ModelParams | None = None,
     frequencies=None,
-    f_nominal: float = 19.2,
+    f_nominal: float | None = None,
     n_cycles: int = 5,
     t_settle: float = 8.0,
     control: str = "none",
@@ -120,7 +148,9 @@ def frequency_response(
     Parameters
     ----------
     frequencies : exciter frequencies [Hz]; :func:`default_frequencies` when None
-    f_nominal : frequency whose amplitude normalises the curves [Hz] (19.2 Hz)
+    f_nominal : frequency whose amplitude normalises the curves (A_n) [Hz]; when None
+        the screen's own nominal speed, :func:`nominal_point` (the paper's 19.2 Hz
+        is its screen's)
     t_settle : the longest settling per point [s]
     control : damper mode, 'none', '0A' or '1A'
     progress : optional callable(done, total)
@@ -129,7 +159,11 @@ def frequency_response(
     params = params or ModelParams()
     if control not in PASSIVE_MODES:
         raise ValueError(f"frequency_response: control must be one of {', '.join(PASSIVE_MODES)}")
-    f = np.asarray(default_frequencies() if frequencies is None else frequencies, float)
+    if f_nominal is None:
+        f_nominal = nominal_point(params).exciter_frequency_hz
+    if frequencies is None:
+        frequencies = default_frequencies(params, f_nominal)
+    f = np.asarray(frequencies, float)
     if f.size == 0 or np.any(~np.isfinite(f)) or np.any(f <= 0):
         raise ValueError("frequency_response: frequencies must be finite and > 0 Hz")
     P = S.pack(params)

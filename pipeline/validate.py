@@ -29,14 +29,9 @@ import numpy as np
 from scipy.signal import spectrogram
 
 from vscreen.identification.screen_fit import with_fitted
-from vscreen.model.boucwen import (
-    DISSIPATIVE_AMPLITUDE_M,
-    DISSIPATIVE_FREQUENCY_HZ,
-    DISSIPATIVE_UNITS,
-    dissipative_domain,
-)
+from vscreen.model.boucwen import DISSIPATIVE_UNITS, dissipative_domain
 from vscreen.model.errors import MissingDependencyError, VscreenError
-from vscreen.model.frequency import LinearMode, frequency_response, linear_modes
+from vscreen.model.frequency import LinearMode, frequency_response, linear_modes, nominal_point
 from vscreen.model.metrics import mse_ft, mse_ft_max
 from vscreen.model.motor import motor_torque_curve
 from vscreen.model.params import ModelParams
@@ -137,8 +132,8 @@ def run_case(params: ModelParams, case: Case) -> dict:
     return out
 
 
-def _frequency_task(params: ModelParams, control: str, frequencies=None):
-    return control, frequency_response(params, frequencies, control=control)
+def _frequency_task(params: ModelParams, control: str, frequencies, f_nominal: float):
+    return control, frequency_response(params, frequencies, f_nominal, control=control)
 
 
 @dataclass(frozen=True)
@@ -154,9 +149,9 @@ class ValidationResult(JsonRecord):
     table2: list[dict[str, float]]
     """Table 2: ``dalpha_rad`` and J_FT (Eq. 15) per damper (names of DAMPER_NAMES)."""
     passive: dict[str, dict[str, float]]
-    """Per damper mode (none, 0A, 1A): j_tl, amplitude_x_mm, amplitude_z_mm."""
+    """Per damper mode (none, 0A, 1A): j_tl, amplitude_x_mm, amplitude_z_mm, frequency_hz."""
     active: dict[float, dict[str, float]]
-    """Per Delta alpha [rad]: j_tl, amplitude_x_mm, amplitude_z_mm."""
+    """Per Delta alpha [rad]: j_tl, amplitude_x_mm, amplitude_z_mm, frequency_hz."""
     mse_ft_max: float
     """Eq. (15)'s normalisation: the worst clipped desired force's MSE [N^2]."""
     warnings: tuple[str, ...]
@@ -164,6 +159,11 @@ class ValidationResult(JsonRecord):
     stage: str = "validate"
     modes: dict[str, LinearMode] = field(default_factory=dict)
     """Linear modes of the validated model (python-control), beside Fig. 12's peaks."""
+    nominal: dict[str, float] = field(default_factory=dict)
+    """The validated model in nominal operation with no dampers (its ``frequency_hz``,
+    ``amplitude_x_mm``, ``amplitude_z_mm``): where Fig. 12 is normalised and Fig. 21's
+    dissipative domain is drawn (the paper's 19.2 Hz and 18.85 Hz, 1.8 mm are its
+    screen's)."""
 
 
 IDENTIFICATION_GROUPS = ("identification/screen", "identification/damper")
@@ -272,13 +272,18 @@ def _executor(executor: cf.Executor | None, scheduler: str | None):
 
 
 def _simulate_all(params, cases, executor, frequencies, progress):
-    """Every case and the three frequency responses, through the executor.
+    """The nominal point, then every case and the three frequency responses, through
+    the executor.
 
-    The frequency responses first: each takes as long as a dozen cases, and
+    The nominal point first (milliseconds): the frequency responses are normalised
+    there. Then the frequency responses: each takes as long as a dozen cases, and
     started last they would leave the other workers idle at the end.
     """
+    nominal = executor.submit(nominal_point, params).result()
+    f_nom = nominal.exciter_frequency_hz
     futures = [
-        executor.submit(_frequency_task, params, c, frequencies) for c in ("none", "0A", "1A")
+        executor.submit(_frequency_task, params, c, frequencies, f_nom)
+        for c in ("none", "0A", "1A")
     ]
     futures += [executor.submit(run_case, params, c) for c in cases]
     if progress:
@@ -288,7 +293,7 @@ def _simulate_all(params, cases, executor, frequencies, progress):
             progress(k + 1, len(futures))
     freq = dict(f.result() for f in futures[:3])
     outs = [f.result() for f in futures[3:]]
-    return outs, freq
+    return outs, freq, nominal
 
 
 def _is_table2(dalpha: float) -> bool:
@@ -312,7 +317,7 @@ def _table2(semi: list[dict]) -> tuple[list[dict[str, float]], float]:
     return rows, mse_max
 
 
-SUMMARY = ("j_tl", "amplitude_x_mm", "amplitude_z_mm")
+SUMMARY = ("j_tl", "amplitude_x_mm", "amplitude_z_mm", "frequency_hz")
 
 
 def _write_case(g, group: str, o: dict) -> None:
@@ -320,7 +325,7 @@ def _write_case(g, group: str, o: dict) -> None:
     cg.attrs.update(
         dalpha_rad=o["case"].dalpha,
         control=o["case"].control,
-        **{k: o[k] for k in (*SUMMARY, "frequency_hz")},
+        **{k: o[k] for k in SUMMARY},
     )
     write_dataset(cg, "trajectory", o["trajectory"], "m", "x_s, z_s over two nominal periods")
     if "x_s" in o:
@@ -342,9 +347,9 @@ def _write_case(g, group: str, o: dict) -> None:
         write_dataset(cg, "j_ft", o["j_ft"], "1", "Eq. (15) per damper")
 
 
-def _write_curves(g, params: ModelParams, freq: dict, spec) -> None:
-    """Frequency response (Fig. 12), dissipative domain (Fig. 21), motor curve (Fig. 4),
-    spectrogram (Fig. 6)."""
+def _write_curves(g, params: ModelParams, freq: dict, spec, nominal: dict[str, float]) -> None:
+    """Frequency response (Fig. 12), dissipative domain (Fig. 21) at the nominal point,
+    motor curve (Fig. 4), spectrogram (Fig. 6)."""
     fg = g.create_group("frequency_response")
     for control, fr in freq.items():
         cg = fg.create_group(control)
@@ -353,8 +358,13 @@ def _write_curves(g, params: ModelParams, freq: dict, spec) -> None:
         write_dataset(cg, "frequency", fr.frequency_hz, "Hz", "exciter frequency")
         write_dataset(cg, "normalised", fr.normalised, "1", "A/A_n of x_s, z_s, phi_s")
     dd = g.create_group("dissipative_domain")
-    dd.attrs.update(frequency_hz=DISSIPATIVE_FREQUENCY_HZ, amplitude_m=DISSIPATIVE_AMPLITUDE_M)
-    for key, arr in dissipative_domain(params.damper.lb, params.damper.ub).items():
+    # the piston's motion in nominal operation: the exciter's frequency, the riddle's
+    # mean amplitude (a circular trajectory: both axes alike)
+    f_dd = nominal["frequency_hz"]
+    a_dd = 0.5e-3 * (nominal["amplitude_x_mm"] + nominal["amplitude_z_mm"])
+    dd.attrs.update(frequency_hz=f_dd, amplitude_m=a_dd)
+    domain = dissipative_domain(params.damper.lb, params.damper.ub, f_dd, a_dd)
+    for key, arr in domain.items():
         write_dataset(dd, key, arr, DISSIPATIVE_UNITS[key], f"{key}, one steady cycle (Fig. 21)")
     mg = g.create_group("motor_curve")
     speed = np.linspace(0.0, params.motor.f_m0, 501)
@@ -399,7 +409,12 @@ def run_validation(
     warnings = [*input_warnings(store), *warnings]
     cases = _cases(fine_steps)
     with _executor(executor, scheduler) as ex:
-        outs, freq = _simulate_all(params, cases, ex, frequencies, progress)
+        outs, freq, nom = _simulate_all(params, cases, ex, frequencies, progress)
+    nominal = {
+        "frequency_hz": nom.exciter_frequency_hz,
+        "amplitude_x_mm": nom.amplitude_x_mm,
+        "amplitude_z_mm": nom.amplitude_z_mm,
+    }
     by_group: dict[str, list[dict]] = {"passive": [], "active": [], "semi": []}
     for o in outs:
         by_group[o["case"].group].append(o)
@@ -416,13 +431,14 @@ def run_validation(
         warnings=tuple(warnings),
         seconds=time.perf_counter() - t0,
         modes=linear_modes(params),
+        nominal=nominal,
     )
     spec = _spectrogram(store)
     with rewrite_group(store, "validation", result, command, read) as g:
         for group, items in by_group.items():
             for o in items:
                 _write_case(g, group, o)
-        _write_curves(g, params, freq, spec)
+        _write_curves(g, params, freq, spec, nominal)
     return result
 
 

@@ -203,6 +203,7 @@ def frequency_response(h5):
     axs[0].legend(fontsize=8)
     res = json.loads(g["none"].attrs["resonance_json"]) if "none" in g else {}
     peaks = ", ".join(f"{k} {v:.2f} Hz" for k, v in res.items())
+    f_n = float(g["none"].attrs["f_nominal_hz"]) if "none" in g else float("nan")
     record = read_record(h5, "validation", ValidationResult)
     modes = record.modes if record is not None else {}
     for k, dof in enumerate(("x", "z", "phi")):
@@ -217,8 +218,8 @@ def frequency_response(h5):
         "fig12",
         "Frequency response",
         "Paper Fig. 12: RMS over five steady cycles with the exciter held at each speed, "
-        "normalised by the amplitude at 19.2 Hz (validated model). "
-        f"Peaks without dampers: {peaks}."
+        f"normalised by the amplitude at {f_n:.2f} Hz, the validated model's nominal speed "
+        f"without dampers (the paper's: 19.2 Hz). Peaks without dampers: {peaks}."
         + (
             f" Linear modes (python-control: the suspension linearised about its static "
             f"equilibrium, exciter locked, no Coulomb friction; dotted lines): {linear}."
@@ -465,8 +466,9 @@ def dissipative_domain(h5):
         "fig21",
         "Dissipative domain",
         f"Paper Fig. 21: one steady cycle of a sinusoidal piston motion at "
-        f"{g.attrs['frequency_hz']:g} Hz and {1e3 * g.attrs['amplitude_m']:g} mm; the "
-        "semi-active damper can produce any force between the two curves (Eq. 13).",
+        f"{g.attrs['frequency_hz']:.2f} Hz and {1e3 * g.attrs['amplitude_m']:.2f} mm, the "
+        "validated model's nominal operation without dampers (the paper's: 18.85 Hz, 1.8 mm); "
+        "the semi-active damper can produce any force between the two curves (Eq. 13).",
         _png(fig),
     )
 

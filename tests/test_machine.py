@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from vscreen.model.params import MACHINE_KEYS, ModelParams
@@ -136,3 +137,92 @@ def test_bad_sensor_layouts(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(ManifestError, match=message):
         load_layout(path)
+
+
+@pytest.fixture(scope="module")
+def slow_screen(tmp_path_factory):
+    """A twin of a screen whose exciter runs at about 15.6 Hz, not Table 1's 19.4 Hz
+    (belt ratio 1.55 against 1.25), ingested; and its truth."""
+    root = tmp_path_factory.mktemp("slow")
+    p = ModelParams()
+    params = dc.replace(p, motor=dc.replace(p.motor, p_e=1.55))
+    write_twin(root / "raw", seed=7, params=params)
+    store = root / "c.h5"
+    run_ingest(root / "raw", store)
+    return store, root / "raw" / "truth" / "truth.h5"
+
+
+def test_a_slower_screens_trajectory_is_measured_below_its_own_frequency(slow_screen):
+    """The paper's 18 Hz trajectory high-pass sits below its 19.2 Hz; a 15.6 Hz screen's
+    is put as far below its own frequency. At 18 Hz its fundamental came out at 2 % and
+    its J_TL 0.009 off the truth's (0.023 against 0.032); here within 0.004."""
+    from vscreen.model.filters import highpass
+    from vscreen.model.metrics import j_tl
+
+    store, truth = slow_screen
+    with h5py.File(store, "r") as h5, h5py.File(truth, "r") as tr:
+        for name, g in h5["screen_runs"].items():
+            s = json.loads(g.attrs["summary_json"])
+            f0 = s["nominal_frequency_hz"]
+            t = tr[f"screen_runs/{name}/t"][...]
+            sl = (t >= s["window_s"][0]) & (t <= s["window_s"][1])
+            assert f0 == pytest.approx(tr[f"screen_runs/{name}/exciter_hz"][sl].mean(), rel=0.01)
+            assert 15.0 < f0 < 16.5
+            hp = 18.0 * f0 / 19.2
+            assert f"high-pass {round(hp, 2):g} Hz" in g.attrs["filters_trajectory"]
+            assert f"{round(hp, 2):g} Hz" in g["averaged/x_a_18hz"].attrs["description"]
+            x, z = (highpass(tr[f"screen_runs/{name}/{k}_a"][...], 1000.0, 4.0) for k in "xz")
+            assert s["j_tl"] == pytest.approx(j_tl(x[sl], z[sl], 1000.0, f0), abs=0.004)
+
+
+def test_the_paper_screens_trajectory_high_pass_is_the_papers():
+    from vscreen.pipeline.screenrun import trajectory_filter
+
+    assert trajectory_filter(19.37).highpass_hz == 18.0
+    assert trajectory_filter(25.0).highpass_hz == 18.0
+    assert trajectory_filter(12.0).highpass_hz == pytest.approx(11.25)
+
+
+def test_the_frequency_grid_follows_the_screens_modes_and_speed():
+    """Fig. 12's fine grid over a stiffer screen's resonances (Table 1's grid is fine over
+    3-6.5 Hz, where this screen has none), and the grid past a faster screen's speed."""
+    from vscreen.model.frequency import default_frequencies, natural_frequencies
+
+    p = ModelParams()
+    screen = dc.replace(p.screen, k_sx=4 * p.screen.k_sx, k_sz=4 * p.screen.k_sz)
+    stiff = dc.replace(p, screen=screen)
+    fn = natural_frequencies(stiff)
+    assert fn[0] > 6.5
+    f = default_frequencies(stiff)
+    for fk in fn:
+        near = f[np.abs(f - fk) < 1.0]
+        assert np.allclose(np.diff(near), 0.05)
+    assert default_frequencies(p, f_nominal=30.0).max() >= 39.0
+    table1 = default_frequencies(p)
+    assert table1.max() == 25.0
+    assert np.allclose(np.diff(table1[(table1 >= 3) & (table1 <= 6.5)]), 0.05)
+
+
+@pytest.mark.slow
+def test_a_slower_screen_is_validated_at_its_own_nominal_point(slow_screen, tmp_path):
+    """Fig. 12 normalised and Fig. 21 drawn at the validated model's nominal speed and
+    amplitude, not at the paper's 19.2 Hz and 18.85 Hz / 1.8 mm."""
+    import shutil
+
+    from vscreen.pipeline.validate import run_validation
+
+    store = tmp_path / "c.h5"
+    shutil.copy(slow_screen[0], store)
+    res = run_validation(store, fine_steps=8, frequencies=[3.0, 5.0, 15.0])
+    nom = res.nominal
+    assert 15.0 < nom["frequency_hz"] < 16.5
+    # the passive run without dampers, 20 s of nominal operation, runs there too
+    assert nom["frequency_hz"] == pytest.approx(res.passive["none"]["frequency_hz"], rel=0.002)
+    assert nom["amplitude_x_mm"] == pytest.approx(res.passive["none"]["amplitude_x_mm"], rel=0.02)
+    with h5py.File(store, "r") as h5:
+        fr = h5["validation/frequency_response/none"]
+        assert fr.attrs["f_nominal_hz"] == pytest.approx(nom["frequency_hz"])
+        dd = h5["validation/dissipative_domain"].attrs
+        assert dd["frequency_hz"] == pytest.approx(nom["frequency_hz"])
+        amp = 0.5e-3 * (nom["amplitude_x_mm"] + nom["amplitude_z_mm"])
+        assert dd["amplitude_m"] == pytest.approx(amp)

@@ -56,7 +56,7 @@ def test_run_down_time(paper_run):
 
 @pytest.fixture(scope="module")
 def freq_response():
-    return frequency_response()
+    return frequency_response(f_nominal=19.2)  # the paper's A_n (Table 1's model: 19.37 Hz)
 
 
 def test_resonances(freq_response):
