@@ -758,8 +758,9 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
             if abs(float(g.attrs["sample_rate_hz"]) - fs) > 1e-6 * fs:
                 raise StoreError(
                     f"{store}: run {h5_name(name)} is sampled at "
-                    f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at "
-                    f"{fs:g} Hz (set fs in the parameter file)"
+                    f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at {fs:g} Hz (in "
+                    f"--params: fs = {g.attrs['sample_rate_hz']:g} at its top level; runs of "
+                    "one logger rate get it from the store)"
                 )
             t = g["raw/time"][...]
             sensors = [

@@ -226,3 +226,41 @@ def test_a_slower_screen_is_validated_at_its_own_nominal_point(slow_screen, tmp_
         assert dd["frequency_hz"] == pytest.approx(nom["frequency_hz"])
         amp = 0.5e-3 * (nom["amplitude_x_mm"] + nom["amplitude_z_mm"])
         assert dd["amplitude_m"] == pytest.approx(amp)
+
+
+def _at_half_rate(src: Path, dst: Path) -> None:
+    """The twin's screen runs as a 500 Hz logger exports them: every other sample (the
+    first, with its DAQ Start, kept), numbered on, the header's interval, rate, count."""
+    import gzip
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("damper", "truth"))
+    for path in sorted((dst / "screen").glob("*.csv.gz")):
+        lines = gzip.open(path, "rt").read().splitlines()
+        head, rows = lines[:7], lines[7:]
+        kept = [",".join([f"{k + 1:10d}", *r.split(",")[1:]]) for k, r in enumerate(rows[::2])]
+        rate = ["Sampling Interval:  0.002", "Sampling Rate:  500"]
+        head[2:5] = [*rate, f"Sample Count:  {len(kept)}"]
+        with gzip.open(path, "wt") as fh:
+            fh.write("\n".join(head + kept) + "\n")
+    man = dst / "campaign.toml"
+    text = man.read_text().replace("sample_rate_hz = 1000.0", "sample_rate_hz = 500.0")
+    man.write_text(text.split("[[damper_test]]")[0])
+
+
+@pytest.mark.slow
+def test_a_500_hz_logger_is_identified_at_its_own_rate(tmp_path):
+    """Screen runs logged at 500 Hz: the model is simulated at 500 Hz with 8 RK4
+    substeps (the default 0.25 ms step), where the fit refused them for not being
+    Table 1's 1 kHz; the suspension comes back as from the 1 kHz files."""
+    from vscreen.pipeline.identify import identify_screen
+
+    _at_half_rate(TWIN, tmp_path / "raw")
+    store = tmp_path / "c.h5"
+    run_ingest(tmp_path / "raw", store)
+    params, _ = store_machine(store)
+    assert (params.fs, params.numerics.substeps) == (500.0, 8.0)
+    res = identify_screen(store)
+    truth = ModelParams().screen
+    for name in ("k_sx", "k_sz", "c_zs"):
+        assert res.parameters[name].value == pytest.approx(getattr(truth, name), rel=0.01)
