@@ -450,7 +450,9 @@ class _Sums:
         return self.acc, self.disp
 
 
-def _summary(run, raw, fs, window, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting):
+def _summary(
+    run, raw, fs, window, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting
+) -> RunSummary:
     a, b, how = window
     sl = slice(a, b)
     f0 = dominant_frequency(traj_a[0][sl], fs)
