@@ -793,8 +793,11 @@ def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
     return {k: p.value for k, p in combined.items()}
 
 
-def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> dict[str, ScreenFit]:
-    """Fit the runs, then refit each from the others.
+def _fit_runs(
+    store: Path, params: ModelParams, runs_data: dict, progress
+) -> tuple[dict[str, ScreenFit], dict[str, str]]:
+    """Fit the runs, then refit each from the others; returns the fits and, of several
+    runs, those that cannot be fitted (no start-up or run-down) with why.
 
     One run after the other: each fit spreads its Jacobian's replays over the
     local cores (threads), which keeps every core busy whatever the number of
@@ -833,10 +836,24 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
         return out
 
     if not several:
-        return {name: fit(name, params) for name in names}
-    first = {n: fit(n, params, coarse=True) for n in names}
-    fits = {}
+        return {name: fit(name, params) for name in names}, {}
+    first, skipped = {}, {}
     for n in names:
+        try:
+            first[n] = fit(n, params, coarse=True)
+        except StoreError as exc:
+            # a log stopped before the switch-off (or started after the start-up) has
+            # no run-down (start-up) to fit: the other runs identify the screen
+            skipped[n] = str(exc).partition(": ")[2]
+            total -= 2
+    if not first:
+        raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
+    if len(first) == 1:
+        (n,) = first
+        total -= 1
+        return {n: fit(n, params)}, skipped
+    fits = {}
+    for n in first:
         refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=first[n].motor)
         if refit.cost <= first[n].cost:
             gain = 1.0 - refit.cost / first[n].cost
@@ -851,7 +868,7 @@ def _fit_runs(store: Path, params: ModelParams, runs_data: dict, progress) -> di
             total += 1
             own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
             fits[n] = fit(n, own, restart=True, motor=first[n].motor)
-    return fits
+    return fits, skipped
 
 
 def _write_screen(
@@ -890,8 +907,13 @@ def identify_screen(
     t0 = time.perf_counter()
     read = read_state(store)
     runs_data = read_screen_runs(store, params.fs)
-    fits = _fit_runs(store, params, runs_data, progress)
+    fits, skipped = _fit_runs(store, params, runs_data, progress)
+    runs_data = {n: d for n, d in runs_data.items() if n not in skipped}
     warnings = input_warnings(store)
+    warnings += [
+        f"{why}: not used; the screen is identified from {', '.join(map(h5_name, fits))}"
+        for why in skipped.values()
+    ]
     warnings += [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
     combined, cw = combine_runs(fits)
     sensors = next(iter(runs_data.values()))[3]

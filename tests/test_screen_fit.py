@@ -151,3 +151,37 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
     for name, fit in res.runs.items():
         assert fit.t_on == pytest.approx(times[name][0], abs=5e-3), name
         assert fit.t_off == pytest.approx(times[name][1], abs=5e-3), name
+
+
+@pytest.mark.slow
+def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path):
+    """A run whose log ends in the nominal phase has no run-down to fit: the screen is
+    identified from the other runs, with a warning naming it, where identify refused
+    the campaign."""
+    import gzip
+    import shutil
+
+    from vscreen.pipeline.identify import identify_screen
+
+    raw = tmp_path / "raw"
+    shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth"))
+    path = raw / "screen" / "run1.csv.gz"
+    lines = gzip.open(path, "rt").read().splitlines()
+    kept = lines[7 : 7 + 17000]  # 17 s: the switch-off is at 22 s
+    lines[4] = f"Sample Count:  {len(kept)}"
+    with gzip.open(path, "wt") as fh:
+        fh.write("\n".join(lines[:7] + kept) + "\n")
+    man = raw / "campaign.toml"
+    text = man.read_text().split("[[damper_test]]")[0]
+    man.write_text(text.replace("motor_off_s = 22.0\n", "", 1))
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    assert set(res.runs) == {"run2", "run3"}
+    hits = [w for w in res.warnings if w.startswith("run run1: no run-down")]
+    assert len(hits) == 1 and "identified from run2, run3" in hits[0]
+    truth = ModelParams().screen
+    for name in ("k_sx", "k_sz"):
+        assert res.parameters[name].value == pytest.approx(getattr(truth, name), rel=TOL[name])
+    with h5py.File(store, "r") as h5:
+        assert set(h5["identification/screen/runs"]) == {"run2", "run3"}
