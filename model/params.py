@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from vscreen.model.errors import VscreenError
 
 __all__ = [
+    "at_sample_rate",
     "MACHINE_KEYS",
     "BoucWenParams",
     "BoucWenPlayParams",
@@ -327,6 +328,20 @@ MACHINE_KEYS = (
 """What describes a screen and is measured or taken from drawings and nameplates, not
 identified: riddle mass and inertia, spring and exciter positions, exciter unbalance,
 motor nameplate and torque curve, damper mounting (dotted paths in ModelParams)."""
+
+
+INTEGRATION_HZ = 4000.0
+"""The simulator's default RK4 rate (1 kHz output, 4 substeps) [Hz]."""
+
+
+def at_sample_rate(params: ModelParams, fs: float) -> ModelParams:
+    """``params`` sampled at ``fs`` [Hz] (a logger's rate), with as many RK4 substeps as
+    keep the step at or under 1/:data:`INTEGRATION_HZ` (500 Hz: 8; 2 kHz: 2; at most 64)."""
+    if fs == params.fs:
+        return params
+    substeps = float(min(64, max(1, math.ceil(INTEGRATION_HZ / fs - 1e-9))))
+    numerics = dataclasses.replace(params.numerics, substeps=substeps)
+    return dataclasses.replace(params, fs=fs, numerics=numerics)
 
 
 def get_dotted(params: ModelParams, key: str) -> float:

@@ -15,13 +15,11 @@ killed runs left behind.
 from __future__ import annotations
 
 import contextlib
-import dataclasses as dc
 import errno
 import glob
 import hashlib
 import io
 import json
-import math
 import shutil
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -439,25 +437,7 @@ def machine_of(h5: h5py.File):
     from vscreen.pipeline.paramfile import params_from_dict
 
     given = json.loads(h5.attrs.get("machine_given_json", "{}"))
-    params = params_from_dict(given) if given else ModelParams()
-    return _at_logger_rate(params, h5), given
-
-
-INTEGRATION_HZ = 4000.0
-"""The simulator's default RK4 rate (1 kHz output, 4 substeps) [Hz]: a logger at another
-rate gets as many substeps as keep the step at or under it."""
-
-
-def _at_logger_rate(params, h5: h5py.File):
-    """``params`` sampled as the store's screen runs are (their one logger rate), the RK4
-    step at or under 1/:data:`INTEGRATION_HZ`: a 500 Hz logger's runs are simulated at
-    500 Hz with 8 substeps, not refused for not being Table 1's 1 kHz."""
-    runs = h5.get("screen_runs")
-    rates = {round(float(g.attrs["sample_rate_hz"]), 6) for g in runs.values()} if runs else set()
-    if len(rates) != 1 or (fs := rates.pop()) == params.fs:
-        return params
-    substeps = float(max(1, math.ceil(INTEGRATION_HZ / fs - 1e-9)))
-    return dc.replace(params, fs=fs, numerics=dc.replace(params.numerics, substeps=substeps))
+    return (params_from_dict(given) if given else ModelParams()), given
 
 
 def store_machine(store: Path):

@@ -48,7 +48,7 @@ from vscreen.identification.screen_fit import (
 from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.frequency import LinearMode, linear_modes
 from vscreen.model.levels import LevelDependentModel
-from vscreen.model.params import ModelParams
+from vscreen.model.params import ModelParams, at_sample_rate
 from vscreen.model.records import JsonRecord
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.h5store import (
@@ -743,9 +743,9 @@ class ScreenIdentification(JsonRecord):
     """The identified suspension's linear modes (python-control, :func:`linear_modes`)."""
 
 
-def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
+def read_screen_runs(store: Path) -> dict[str, tuple]:
     """Each screen run's (time, averaged a_x, a_z, sensors, nominal window, declared
-    motor switch times) from a store.
+    motor switch times, sample rate [Hz]) from a store.
 
     ``sensors`` is ``[(l, h, x, z, impulsive event times), ...]`` as
     :func:`fit_screen` takes it; keys are the runs' HDF5 names.
@@ -755,13 +755,6 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
         if "screen_runs" not in h5 or not len(h5["screen_runs"]):
             raise StoreError(f"{store}: the store holds no screen runs to identify")
         for name, g in h5["screen_runs"].items():
-            if abs(float(g.attrs["sample_rate_hz"]) - fs) > 1e-6 * fs:
-                raise StoreError(
-                    f"{store}: run {h5_name(name)} is sampled at "
-                    f"{g.attrs['sample_rate_hz']:g} Hz; the model runs at {fs:g} Hz (in "
-                    f"--params: fs = {g.attrs['sample_rate_hz']:g} at its top level; runs of "
-                    "one logger rate get it from the store)"
-                )
             t = g["raw/time"][...]
             sensors = [
                 (
@@ -783,6 +776,7 @@ def read_screen_runs(store: Path, fs: float) -> dict[str, tuple]:
                 sensors,
                 RunSummary.from_json(json.loads(g.attrs["summary_json"])).window_s,
                 declared,
+                round(float(g.attrs["sample_rate_hz"]), 6),  # 1/median step: 500.00000000006
             )
     return runs
 
@@ -824,8 +818,9 @@ def _fit_runs(
 
     def fit(name: str, start: ModelParams, **kw) -> ScreenFit:
         nonlocal done
-        try:
-            out = fit_screen(start, *runs_data[name], **kw)
+        *data, fs = runs_data[name]
+        try:  # replayed at the run's own rate (two loggers, or one unlike Table 1's)
+            out = fit_screen(at_sample_rate(start, fs), *data, **kw)
         except ValueError as exc:
             raise StoreError(
                 f"{store}: run {h5_name(name)}: {exc} (needs start-up, nominal phase and run-down)"
@@ -906,7 +901,7 @@ def identify_screen(
     params = params or store_machine(store)[0]
     t0 = time.perf_counter()
     read = read_state(store)
-    runs_data = read_screen_runs(store, params.fs)
+    runs_data = read_screen_runs(store)
     fits, skipped = _fit_runs(store, params, runs_data, progress)
     runs_data = {n: d for n, d in runs_data.items() if n not in skipped}
     warnings = input_warnings(store)

@@ -250,17 +250,19 @@ def _at_half_rate(src: Path, dst: Path) -> None:
 
 @pytest.mark.slow
 def test_a_500_hz_logger_is_identified_at_its_own_rate(tmp_path):
-    """Screen runs logged at 500 Hz: the model is simulated at 500 Hz with 8 RK4
-    substeps (the default 0.25 ms step), where the fit refused them for not being
-    Table 1's 1 kHz; the suspension comes back as from the 1 kHz files."""
+    """Screen runs logged at 500 Hz: each is replayed at 500 Hz with 8 RK4 substeps
+    (the default 0.25 ms step), where the fit refused them for not being Table 1's
+    1 kHz; the suspension comes back as from the 1 kHz files."""
+    from vscreen.model.params import at_sample_rate
     from vscreen.pipeline.identify import identify_screen
 
+    assert at_sample_rate(ModelParams(), 500.0).numerics.substeps == 8.0
+    assert at_sample_rate(ModelParams(), 2000.0).numerics.substeps == 2.0
     _at_half_rate(TWIN, tmp_path / "raw")
     store = tmp_path / "c.h5"
     run_ingest(tmp_path / "raw", store)
-    params, _ = store_machine(store)
-    assert (params.fs, params.numerics.substeps) == (500.0, 8.0)
     res = identify_screen(store)
+    assert {(f.params.fs, f.params.numerics.substeps) for f in res.runs.values()} == {(500.0, 8.0)}
     truth = ModelParams().screen
     for name in ("k_sx", "k_sz", "c_zs"):
         assert res.parameters[name].value == pytest.approx(getattr(truth, name), rel=0.01)
