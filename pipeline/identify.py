@@ -819,7 +819,7 @@ def _fit_runs(
     def fit(name: str, start: ModelParams, **kw) -> ScreenFit:
         nonlocal done
         *data, fs = runs_data[name]
-        try:  # replayed at the run's own rate (two loggers, or one unlike Table 1's)
+        try:  # replayed at the run's own rate (a logger unlike Table 1's 1 kHz)
             out = fit_screen(at_sample_rate(start, fs), *data, **kw)
         except ValueError as exc:
             raise StoreError(
@@ -843,9 +843,8 @@ def _fit_runs(
             total -= 2
     if not first:
         raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
-    if len(first) == 1:
+    if len(first) == 1:  # no others to refit it from: fitted in full
         (n,) = first
-        total -= 1
         return {n: fit(n, params)}, skipped
     fits = {}
     for n in first:
