@@ -330,16 +330,14 @@ identified: riddle mass and inertia, spring and exciter positions, exciter unbal
 motor nameplate and torque curve, damper mounting (dotted paths in ModelParams)."""
 
 
-INTEGRATION_HZ = 4000.0
-"""The simulator's default RK4 rate (1 kHz output, 4 substeps) [Hz]."""
-
-
 def at_sample_rate(params: ModelParams, fs: float) -> ModelParams:
     """``params`` sampled at ``fs`` [Hz] (a logger's rate), with as many RK4 substeps as
-    keep the step at or under 1/:data:`INTEGRATION_HZ` (500 Hz: 8; 2 kHz: 2; at most 64)."""
+    keep the step at or under ``params``' own (the default 1 kHz x 4: 500 Hz gets 8,
+    2 kHz 2; at most 64)."""
     if fs == params.fs:
         return params
-    substeps = float(min(64, max(1, math.ceil(INTEGRATION_HZ / fs - 1e-9))))
+    rk4_hz = params.fs * params.numerics.substeps
+    substeps = float(min(64, max(1, math.ceil(rk4_hz / fs - 1e-9))))
     numerics = dataclasses.replace(params.numerics, substeps=substeps)
     return dataclasses.replace(params, fs=fs, numerics=numerics)
 

@@ -787,6 +787,14 @@ def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
     return {k: p.value for k, p in combined.items()}
 
 
+class UnfittableRun(StoreError):
+    """A screen run the fit cannot use (``why``: which, and what it lacks)."""
+
+    def __init__(self, store: Path, why: str):
+        super().__init__(f"{store}: {why}")
+        self.why = why
+
+
 def _fit_runs(
     store: Path, params: ModelParams, runs_data: dict, progress
 ) -> tuple[dict[str, ScreenFit], dict[str, str]]:
@@ -822,9 +830,8 @@ def _fit_runs(
         try:  # replayed at the run's own rate (a logger unlike Table 1's 1 kHz)
             out = fit_screen(at_sample_rate(start, fs), *data, **kw)
         except ValueError as exc:
-            raise StoreError(
-                f"{store}: run {h5_name(name)}: {exc} (needs start-up, nominal phase and run-down)"
-            ) from None
+            why = f"run {h5_name(name)}: {exc} (needs start-up, nominal phase and run-down)"
+            raise UnfittableRun(store, why) from None
         done += 1
         if progress:
             progress(done, total)
@@ -836,10 +843,10 @@ def _fit_runs(
     for n in names:
         try:
             first[n] = fit(n, params, coarse=True)
-        except StoreError as exc:
+        except UnfittableRun as exc:
             # a log stopped before the switch-off (or started after the start-up) has
             # no run-down (start-up) to fit: the other runs identify the screen
-            skipped[n] = str(exc).partition(": ")[2]
+            skipped[n] = exc.why
             total -= 2
     if not first:
         raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
