@@ -68,8 +68,12 @@ def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
     """Amplitude envelope: |analytic signal|, smoothed over ``smooth_s`` seconds.
 
     Along the last axis (each row of a 2-D array is one signal). The analytic
-    signal is taken over the signal zero-padded to a fast FFT length: a length
-    with a large prime factor made one transform four times slower. A complex
+    signal is taken over the signal zero-padded to at least twice its length, at
+    a fast FFT length: unpadded, the transform joins the signal's end to its
+    start, and a log begun with the screen running put 1 % of its nominal
+    amplitude into the free decay at its end, where the screen has come to rest
+    (the Hilbert kernel falls off as 1 / time); and a length with a large prime
+    factor made one transform four times slower. A complex
     ``x`` is taken as the analytic signal itself. The moving mean (``smooth_s *
     fs`` samples, zero beyond the ends) is centred as ``np.convolve(...,
     mode="same")`` centres it.
@@ -79,7 +83,7 @@ def envelope(x: np.ndarray, fs: float, smooth_s: float = 0.05) -> np.ndarray:
     if np.iscomplexobj(x):
         env = np.abs(x)
     else:
-        env = np.abs(hilbert(x.astype(float), N=next_fast_len(n_t), axis=-1)[..., :n_t])
+        env = np.abs(hilbert(x.astype(float), N=next_fast_len(2 * n_t), axis=-1)[..., :n_t])
     n = max(int(smooth_s * fs), 1)
     pad = [(0, 0)] * (env.ndim - 1) + [(n // 2 + 1, (n - 1) // 2)]
     c = np.cumsum(np.pad(env, pad), axis=-1)

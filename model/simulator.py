@@ -419,7 +419,10 @@ class Scenario:
     ``t_nominal``, switch-off, run-down until the exciter stops and the riddle
     settles (at most ``t_rundown_max`` after switch-off). ``nominal``: starts
     in steady state (a start-up of ``t_preroll`` is simulated and discarded)
-    and lasts ``t_nominal`` with the motor on.
+    and lasts ``t_nominal`` with the motor on. ``full`` with ``running``: the
+    motor was switched on ``t_preroll`` before the first sample (that start-up
+    simulated and discarded, as for ``nominal``), so the run begins in its
+    nominal phase: a log begun after the start-up.
     """
 
     kind: str = "full"
@@ -431,6 +434,8 @@ class Scenario:
     t_nominal: float = 20.0
     t_rundown_max: float = 30.0
     t_preroll: float = 3.0
+    running: bool = False
+    """``full`` only: the motor on since ``t_preroll`` before the first sample."""
     w_stop: float = 2 * math.pi * 0.1
     """Exciter standstill: |alpha_dot_e + phi_dot_s| below this [rad/s]."""
     v_settle: float = 1e-4
@@ -450,9 +455,13 @@ class Scenario:
         """The ``full`` scenario with the motor switched at given times, to ``t_end`` [s].
 
         For replaying a measured run: rest until ``t_on``, motor on until ``t_off``
-        (no separate start-up allowance), run-down to at least ``t_end``.
+        (no separate start-up allowance), run-down to at least ``t_end``. A
+        negative ``t_on`` is a switch-on before the first sample (``running``):
+        the run begins with the motor on for ``-t_on`` seconds.
         """
         t_rest = max(t_on, 0.0)
+        if t_on < 0:
+            kw |= {"running": True, "t_preroll": -t_on}
         return cls(
             t_rest=t_rest,
             t_startup=0.0,
@@ -476,6 +485,8 @@ class Scenario:
                 raise ParameterError(f"{name}: must be a finite time >= 0 s, got {v!r}")
         if not math.isfinite(self.dalpha):
             raise ParameterError(f"dalpha: must be finite, got {self.dalpha!r}")
+        if self.running and (self.kind != "full" or self.t_rest > 0):
+            raise ParameterError("running: only for a full scenario with t_rest = 0")
 
 
 @dataclass(frozen=True)
@@ -681,19 +692,25 @@ def _plan(params: ModelParams, sc: Scenario, start: RunState | None = None):
     mode = CONTROL_MODES.index(sc.control)
     X0 = S.static_equilibrium(params) if start is None else start.X
     warnings: list[str] = []
-    if sc.kind == "nominal" and start is None:
+    if (sc.kind == "nominal" or sc.running) and start is None:
         n_pre = int(round(sc.t_preroll * fs)) + 1
         (xs, *_), _ = _integrate(
             P, X0, n_pre, n_sub, dt, 0, n_pre + 1, mode, sc.dalpha, False, False, sc
         )
         X0 = xs[-1].copy()
         X0[3] = math.remainder(X0[3], 2 * math.pi)
-        speed = xs[:, 6] + xs[:, 7]
-        last = speed[-int(fs) :]
-        drift = (last[-1] - last[0]) / max(abs(last.mean()), 1e-12)
+        # mean speeds over the last two quarter seconds, from the exciter angle: the
+        # speed ripples within each turn (the unbalanced mass's weight), by more
+        # than a settled start-up still drifts
+        h = max(int(round(0.25 * fs)), 1)
+        turn = xs[:, 2] + xs[:, 3]
+        drift = 0.0
+        if turn.size > 2 * h:
+            late, early = turn[-1] - turn[-1 - h], turn[-1 - h] - turn[-1 - 2 * h]
+            drift = (late - early) / max(abs(late), 1e-12) * fs / h
         if abs(drift) > 1e-3:
             warnings.append(
-                f"nominal scenario: exciter speed still drifting {drift:.2%} per "
+                f"{sc.kind} scenario: exciter speed still drifting {drift:.2%} per "
                 f"second after a {sc.t_preroll:g} s pre-roll; raise t_preroll"
             )
     if sc.kind == "nominal":
@@ -722,7 +739,7 @@ def _result(params, sc, arrays, i_base, i_on, i_off, i_stop, warnings) -> Simula
         damper_states=p,
         params=params,
         scenario=sc,
-        t_on=i_on * dt if full else None,
+        t_on=i_on * dt - (sc.t_preroll if sc.running else 0.0) if full else None,
         t_off=i_off * dt if full else None,
         t_stop=i_stop * dt if full and i_stop >= 0 else None,
         warnings=tuple(warnings),

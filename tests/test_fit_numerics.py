@@ -153,3 +153,42 @@ def test_frequency_response_settles_to_the_long_runs_value():
         fast = frequency_response(frequencies=f, control=control)
         full = frequency_response(frequencies=f, control=control, tol=0.0)
         assert np.allclose(fast.normalised, full.normalised, rtol=2e-3)
+
+
+def test_a_run_switched_on_before_its_first_sample_is_the_later_part_of_one_from_rest():
+    """``Scenario.switched`` with a negative switch-on (a log begun running): the
+    motor's start-up is simulated before the first sample, so the run is, sample
+    for sample, the same run from rest from its switch-on + |t_on| on."""
+    p = ModelParams()
+    late = simulate(p, Scenario.switched(-3.0, 4.0, 11.0))
+    rest = simulate(p, Scenario.switched(0.5, 7.5, 14.5))
+    assert late.t_on == -3.0 and late.t_off == 4.0
+    assert late.t_stop == pytest.approx(rest.t_stop - 3.5, abs=1e-9)
+    n = min(late.t.size, rest.t.size - 3500)
+    d = late.X[:n] - rest.X[3500 : 3500 + n]
+    d[:, 3] = np.remainder(d[:, 3] + math.pi, 2 * math.pi) - math.pi
+    assert np.abs(d).max() < 1e-9
+    assert not [w for w in late.warnings if "drifting" in w]
+
+
+def test_the_preroll_drift_test_sees_the_mean_speed_not_its_ripple():
+    """Within each turn the unbalanced mass's weight makes the exciter speed ripple
+    by more than a settled start-up still drifts: the default 3-s pre-roll of
+    Table 1's nominal scenario warned of a 0.36 %/s drift that its mean speed
+    does not have (0.03 %/s); one too short for the start-up still warns."""
+    p = ModelParams()
+    assert not simulate(p, Scenario(kind="nominal", t_nominal=0.2)).warnings
+    short = simulate(p, Scenario(kind="nominal", t_nominal=0.2, t_preroll=1.5)).warnings
+    assert any("drifting" in w for w in short)
+
+
+def test_the_envelope_of_a_log_begun_running_is_right_at_its_end():
+    """Unpadded, the analytic signal joins a record's end to its start: a record
+    begun at full amplitude put a share of it into the small envelope at its end."""
+    fs = 1000.0
+    t = np.arange(int(20 * fs)) / fs
+    amp = np.where(t < 12.0, 1.0, np.exp(-(t - 12.0) / 1.5))
+    x = amp * np.sin(2 * np.pi * 19.0 * t)
+    env = envelope(x, fs, smooth_s=0.05)
+    tail = (t > 17.0) & (t < 19.9)
+    assert np.abs(env[tail] / amp[tail] - 1).max() < 0.03
