@@ -13,7 +13,10 @@ the exciter *speed profile* instead, which carries no phase:
    linearly after switch-off (only friction acts): the kink of a hinge fit is
    t_off; t_on is the start-up ramp extrapolated back to zero speed. Both
    estimators are biased (the ramp is not linear, the run-down bends): the
-   bias is measured on the model's replay of the run and removed;
+   bias is measured on the model's replay of the run and removed. A log
+   begun after the start-up has no t_on to measure: the model is switched on
+   :data:`LATE_START_S` before the log's first sample, which only the exciter
+   phase (4.) then places;
 3. motor friction f_alpha_m: the simulated run-down (the model with this
    f_alpha_m, switched off at t_off) is matched to the measured speed where it
    is reliable (7 Hz to 1 Hz below nominal), by a bounded scalar search. The
@@ -39,6 +42,7 @@ from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
 from vscreen.model.params import ModelParams
+from vscreen.model.screen import static_equilibrium
 from vscreen.model.simulator import RunState, Scenario, SimulationResult, simulate
 
 __all__ = [
@@ -82,12 +86,20 @@ def model_speed(
     return ax, az, *exciter_speed(ax, az, params.fs)
 
 
+LATE_START_S = 8.0
+"""A log begun after the start-up: its model is switched on this long before the
+log's first sample [s]. Table 1's exciter speed settles within 0.03 % per second
+3 s after switch-on; the margin is for a heavier exciter or a weaker motor."""
+
+
 def switch_times(
     t: np.ndarray, f: np.ndarray, ok: np.ndarray, nominal: tuple[float, float]
-) -> tuple[float, float, float]:
+) -> tuple[float | None, float, float]:
     """Motor switch-on and switch-off times [s] and the nominal frequency [Hz].
 
-    ``nominal``: a window [s] inside the steady nominal phase.
+    ``nominal``: a window [s] inside the steady nominal phase. The switch-on time
+    is None for a log begun after the start-up: its first speed estimate, within
+    half a second of the first sample, already above 70 % of nominal.
     """
     sel = (t >= nominal[0]) & (t <= nominal[1]) & ok
     f_n = float(np.median(f[sel]))
@@ -102,6 +114,9 @@ def switch_times(
     # switch-on: the ramp between 40 % and 70 % of nominal, back to zero speed
     before = (t < nominal[0]) & ok & (f > 0.4 * f_n) & (f < 0.7 * f_n)
     if np.count_nonzero(before) < 10:
+        valid = np.flatnonzero(ok)
+        if valid.size and t[valid[0]] < t[0] + 0.5 and f[valid[0]] > 0.7 * f_n:
+            return None, float(t_off), f_n
         raise ValueError("no start-up found before the nominal window")
     s_on, i_on = np.polyfit(t[before], f[before], 1)
     return float(-i_on / s_on), float(t_off), f_n
@@ -115,10 +130,13 @@ class MotorFit:
     """Rotary dry friction at the motor [N m]."""
     f_alpha_m_stderr: float
     t_on: float
+    """Switch-on [s]; before the log's first sample where ``startup_in_log`` is
+    False (placed, not measured)."""
     t_off: float
     nominal_frequency_hz: float
     rms_speed_error_hz: float
     window_hz: tuple[float, float]
+    startup_in_log: bool = True
 
 
 RESUME_S = 3.0
@@ -146,6 +164,9 @@ def fit_motor_friction(
     friction): a smoother objective, at a third of the cost of replays from rest.
     """
     t_on0, t_off0, f_n = switch_times(t, f, ok, nominal)
+    late = t_on0 is None
+    if late:
+        t_on0 = float(t[0]) - LATE_START_S
     lo, hi = 7.0, f_n - 1.0
     sel = (t > t_off0) & ok & (f > lo) & (f < hi)
     t_sel, f_sel = t[sel], f[sel]
@@ -175,7 +196,8 @@ def fit_motor_friction(
     res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
     _, _, fm, okm = model_speed(params, res)
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
-    t_on, t_off = 2 * t_on0 - b_on, 2 * t_off0 - b_off
+    t_on = t_on0 if late else 2 * t_on0 - b_on
+    t_off = 2 * t_off0 - b_off
     fam, start = best(fam, t_on, t_off)
     # standard error from the curvature of the sum of squares (n_eff: the speed is
     # smoothed over 0.1 s, so about 10 independent values per second)
@@ -194,6 +216,7 @@ def fit_motor_friction(
         nominal_frequency_hz=f_n,
         rms_speed_error_hz=r0,
         window_hz=(lo, hi),
+        startup_in_log=not late,
     )
 
 
@@ -287,7 +310,7 @@ def locked_state(
         i=int(round(t_state * fs)),
         X=res.X[j] + r * slope,
         p=res.damper_states[j].copy(),
-        rest=res.X[0].copy(),
+        rest=static_equilibrium(params),  # not X[0]: a log begun running starts moving
     )
 
 

@@ -364,7 +364,9 @@ class ScreenFit(FitResult):
     """
 
     t_on: float
-    """Motor switch-on time the model replays [s]."""
+    """Motor switch-on time the model replays [s]: before the log's first sample
+    for a log begun after the start-up (placed by the exciter phase alone, and a
+    warning says so)."""
     t_off: float
     """Motor switch-off time [s]."""
     params: ModelParams
@@ -464,6 +466,11 @@ def fit_screen(
 
     search = min(fine, COARSE_SUBSTEPS) if coarse else fine
     t_from = t_off - PLATEAU_S[0] - CONDITION_MARGIN_S
+    if t_from < t[0]:
+        raise ValueError(
+            f"the log begins {t_off - t[0]:.1f} s before the switch-off; the fit normalises "
+            f"by the {PLATEAU_S[0]:g} s before it and needs {PLATEAU_S[0] + CONDITION_MARGIN_S:g} s"
+        )
     t_end = float(t[-1])
 
     def at(u, substeps):
@@ -542,7 +549,8 @@ def fit_screen(
         # the replays are phase-locked before switch-off and do not depend on
         # t_on; the identified model's replay from rest (the report's) does
         t_on = match_exciter_phase(with_u(ls.x), t, ax, az, t_on, t_off, nominal)
-        t_on = resolve_turn(with_u(ls.x), t, f, ok, t_on, t_off, nominal)
+        if mf.startup_in_log:
+            t_on = resolve_turn(with_u(ls.x), t, f, ok, t_on, t_off, nominal)
     vals = np.exp(ls.x)
     # envelopes smoothed over 50 ms and speed estimates are correlated over
     # about that: count 20 independent samples per second, and the 2 x n
@@ -565,6 +573,12 @@ def fit_screen(
     )
     if not ls.success:
         warnings.append(f"least squares did not converge ({ls.message})")
+    if not mf.startup_in_log and switch[0] is None:
+        warnings.append(
+            "its log begins after the start-up: the model is switched on "
+            f"{t[0] - t_on:.2f} s before the log's first sample (placed by the exciter "
+            "phase, not measured); the fit uses the run-down and free decay as for any run"
+        )
     target = np.concatenate([*measured, f[spd] / 2.0])
     return ScreenFit(
         parameters=fitted,

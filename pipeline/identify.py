@@ -799,7 +799,8 @@ def _fit_runs(
     store: Path, params: ModelParams, runs_data: dict, progress
 ) -> tuple[dict[str, ScreenFit], dict[str, str]]:
     """Fit the runs, then refit each from the others; returns the fits and, of several
-    runs, those that cannot be fitted (no start-up or run-down) with why.
+    runs, those that cannot be fitted (no run-down, or too short a nominal phase
+    before it) with why.
 
     One run after the other: each fit spreads its Jacobian's replays over the
     local cores (threads), which keeps every core busy whatever the number of
@@ -830,7 +831,7 @@ def _fit_runs(
         try:  # replayed at the run's own rate (a logger unlike Table 1's 1 kHz)
             out = fit_screen(at_sample_rate(start, fs), *data, **kw)
         except ValueError as exc:
-            why = f"run {h5_name(name)}: {exc} (needs start-up, nominal phase and run-down)"
+            why = f"run {h5_name(name)}: {exc} (needs a nominal phase and the run-down)"
             raise UnfittableRun(store, why) from None
         done += 1
         if progress:
@@ -844,8 +845,8 @@ def _fit_runs(
         try:
             first[n] = fit(n, params, coarse=True)
         except UnfittableRun as exc:
-            # a log stopped before the switch-off (or started after the start-up) has
-            # no run-down (start-up) to fit: the other runs identify the screen
+            # a log stopped before the switch-off has no run-down to fit: the other
+            # runs identify the screen
             skipped[n] = exc.why
             total -= 2
     if not first:

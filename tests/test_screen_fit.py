@@ -35,6 +35,18 @@ TOL = {
     "f_alpha_m": 0.05,
 }
 FREE = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi")
+# one run of the shipped twin, its whole log: k_sx +0.23 %, k_sz 0.0 %, c_xs +0.16 %,
+# c_zs +0.33 %, c_phi +1.0 %, f_phi -2.8 %, f_alpha_m 0.0 %; tolerances about three
+# standard errors of one run
+FITTED_TOL = {
+    "k_sx": 0.01,
+    "k_sz": 0.01,
+    "c_xs": 0.05,
+    "c_zs": 0.03,
+    "c_phi": 0.10,
+    "f_phi": 0.20,
+    "f_alpha_m": 0.01,
+}
 
 
 @pytest.fixture(scope="module")
@@ -185,3 +197,45 @@ def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path):
         assert res.parameters[name].value == pytest.approx(getattr(truth, name), rel=TOL[name])
     with h5py.File(store, "r") as h5:
         assert set(h5["identification/screen/runs"]) == {"run2", "run3"}
+
+
+def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
+    """A log begun with the screen already running (its rest window after the
+    run-down) has no start-up to time the switch-on by: the model is switched on
+    before the log and placed by the exciter phase, and the run-down identifies
+    the screen as from the whole log. Identify refused such a run."""
+    import gzip
+    import shutil
+
+    from vscreen.pipeline.identify import identify_screen
+
+    raw = tmp_path / "raw"
+    shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth", "run2*", "run3*"))
+    path = raw / "screen" / "run1.csv.gz"
+    lines = gzip.open(path, "rt").read().splitlines()
+    cut = 4000  # 4 s: the switch-on at 0.5 s, the exciter at speed by 2 s
+    kept = lines[7 + cut :]
+    lines[4] = f"Sample Count:  {len(kept)}"
+    with gzip.open(path, "wt") as fh:
+        fh.write("\n".join(lines[:7] + kept) + "\n")
+    man = raw / "campaign.toml"
+    end = (len(kept) - 1) / 1000.0
+    man.write_text(
+        man.read_text().split("[[screen_run]]")[0]
+        + '[[screen_run]]\nname = "run1"\nfile = "screen/run1.csv.gz"\n'
+        + f"rest_s = [{end - 0.5}, {end}]\n"
+    )
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    truth = ModelParams()
+    for name in FITTED_TOL:
+        assert res.parameters[name].value == pytest.approx(
+            fitted_value(truth, name), rel=FITTED_TOL[name]
+        ), name
+    fit = res.runs["run1"]
+    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
+        t_off = h5["screen_runs/run1"].attrs["t_off_s"] - cut / 1000.0
+    assert fit.t_off == pytest.approx(t_off, abs=5e-3)
+    assert fit.t_on < -5.0
+    assert [w for w in res.warnings if w.startswith("run run1: its log begins after the start-up")]
