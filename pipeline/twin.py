@@ -14,7 +14,9 @@ density, gravity and the riddle's specific force projected on the sensor's X/Y
 axes mounted on the side wall at about 18 deg, a few impulsive spikes from
 material, the evaluation board's first-order 50 Hz anti-aliasing filter (applied
 to the 4 kHz simulation before sampling), output rails, then the logger's ADC
-quantisation at 1 kHz. Same seed, same bytes (fixed clock, gzip mtime 0).
+quantisation at the parameters' ``fs`` (Table 1's 1 kHz; another rate simulated at
+the first multiple of it from 4 kHz on). The damper tests are sampled at 1 kHz, an
+instrument of their own. Same seed, same bytes (fixed clock, gzip mtime 0).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from scipy.signal import butter, lfilter, lfilter_zi
 from vscreen.identification.screen_fit import at_sensors
 from vscreen.model.boucwen import bw_response
 from vscreen.model.kinematics import point_position
-from vscreen.model.params import MACHINE_KEYS, ModelParams, get_dotted
+from vscreen.model.params import MACHINE_KEYS, ModelParams, ParameterError, get_dotted
 from vscreen.model.sensors import G0, SENSOR_MODELS
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.atomic import atomic_path, atomic_write_text
@@ -75,7 +77,10 @@ SUPPLY_V = 3.0
 ADC_RANGE = (0.0, 3.3)
 ADC_BITS = 16
 FS_SIM = 4000.0
-FS_LOG = 1000.0
+"""The twin simulates at this rate or the next multiple of its logger's [Hz]."""
+MIN_LOG_HZ = 200.0
+"""The lowest logger rate the twin writes [Hz]: four times the sensor boards' 50 Hz
+anti-aliasing filter, whose first order leaves more above the Nyquist frequency."""
 # (name, rest [s], nominal [s], motor times in the manifest?)
 TWIN_RUNS = (("run1", 0.5, 20.0, True), ("run2", 0.6, 20.0, True), ("run3", 0.7, 20.0, False))
 MTS_CASES = ((1.5, 15.0), (6.0, 5.0), (20.0, 2.0))  # (Hz, mm), Sec. 3.6
@@ -126,7 +131,7 @@ def _logger_csv(volts: np.ndarray, fs: float, start: datetime) -> str:
 
 
 def _sensor_volts(res, l, h, mount, sens, v0x, v0y, noise_v, rng, n_spikes):
-    """Sensor X/Y output [V] at FS_SIM before the anti-aliasing filter."""
+    """Sensor X/Y output [V] at the simulation's rate before the anti-aliasing filter."""
     ax, az = res.point_acceleration(l, h)
     fx, fz = ax, az + res.params.screen.g  # specific force: gravity counts
     ang = mount - res.X[:, 2]  # the sensor turns with the riddle
@@ -135,21 +140,35 @@ def _sensor_volts(res, l, h, mount, sens, v0x, v0y, noise_v, rng, n_spikes):
     f_y = -fx * s + fz * c
     vx = v0x + sens * f_x / G0 + rng.normal(0, noise_v, f_x.size)
     vy = v0y + sens * f_y / G0 + rng.normal(0, noise_v, f_y.size)
-    t = np.arange(vx.size) / FS_SIM
+    fs = res.params.fs
+    t = np.arange(vx.size) / fs
     for _ in range(n_spikes):  # material hitting the deck: a 400-Hz structural ring-down
         k = int(rng.integers(int(0.2 * vx.size), int(0.9 * vx.size)))
         target = vx if rng.random() < 0.5 else vy
-        tau = t[k : k + int(0.01 * FS_SIM)] - t[k]
+        tau = t[k : k + int(0.01 * fs)] - t[k]
         target[k : k + tau.size] += (
             rng.uniform(15, 30) * sens * np.sin(2 * math.pi * 400 * tau) * np.exp(-tau / 1.5e-3)
         )
     return vx, vy
 
 
+def logger_rates(params: ModelParams) -> tuple[float, float]:
+    """The twin's logger rate, the parameters' ``fs`` [Hz], and its simulation's: the
+    first multiple of it at or above :data:`FS_SIM` [Hz] (one RK4 step per sample)."""
+    fs = float(params.fs)
+    if fs < MIN_LOG_HZ:
+        raise ParameterError(
+            f"fs: the twin's logger samples at the parameters' fs, at least {MIN_LOG_HZ:g} Hz "
+            f"(four times the sensor boards' 50 Hz filter), got {fs:g}"
+        )
+    return fs, fs * max(1, math.ceil(FS_SIM / fs - 1e-9))
+
+
 def _screen_run(params, t_rest, t_nominal, sensors, rng):
-    p = dc.replace(params, fs=FS_SIM, numerics=dc.replace(params.numerics, substeps=1.0))
+    fs_log, fs_sim = logger_rates(params)
+    p = dc.replace(params, fs=fs_sim, numerics=dc.replace(params.numerics, substeps=1.0))
     res = simulate(p, Scenario(t_rest=t_rest, t_nominal=t_nominal))
-    b, a = butter(1, 50.0, fs=FS_SIM)  # evaluation board RC filter, bilinear transform
+    b, a = butter(1, 50.0, fs=fs_sim)  # evaluation board RC filter, bilinear transform
     lsb = (ADC_RANGE[1] - ADC_RANGE[0]) / 2**ADC_BITS
     chans = []
     for s in sensors:
@@ -167,10 +186,10 @@ def _screen_run(params, t_rest, t_nominal, sensors, rng):
         for v in (vx, vy):
             v = lfilter(b, a, v, zi=lfilter_zi(b, a) * v[0])[0]  # starts settled at rest
             v = np.clip(v, 0.05, s["supply_v"] - 0.05)  # output rails
-            v = v[:: int(FS_SIM / FS_LOG)]
+            v = v[:: int(round(fs_sim / fs_log))]
             v = np.clip(np.round((v - ADC_RANGE[0]) / lsb) * lsb + ADC_RANGE[0], *ADC_RANGE)
             chans.append(v)
-    step = int(FS_SIM / FS_LOG)
+    step = int(round(fs_sim / fs_log))
     truth = {"t": res.t[::step], "t_on": res.t_on, "t_off": res.t_off, "t_stop": res.t_stop}
     la, ha = params.l_a, params.h_a
     xa, za = point_position(la, ha, res.X[:, 0], res.X[:, 1], res.X[:, 2])
@@ -251,7 +270,7 @@ def _manifest(sensors, runs, params: ModelParams) -> str:
         # what a user knows of the machine: its masses, geometry and nameplate
         "machine": _machine(params),
         "logger": {
-            "sample_rate_hz": FS_LOG,
+            "sample_rate_hz": params.fs,
             "adc_range_v": list(ADC_RANGE),
             "adc_bits": ADC_BITS,
         },
@@ -374,6 +393,7 @@ def write_twin(
     if layout != TWIN_SENSORS:  # the averaged location is this layout's (Table 1's is Sec. 3.2's)
         params = at_sensors(params, [p.position_m for p in layout])
     out = Path(out_dir)
+    fs_log, fs_sim = logger_rates(params)
     rng = np.random.default_rng(seed)
     sensors = []
     for place in layout:
@@ -390,7 +410,7 @@ def write_twin(
                 "zero_g_y_v": SUPPLY_V / 2 + rng.normal(0, 0.04),
                 "declared_mount_deg": place.mount_angle_deg,
                 "mount_deg": place.mount_angle_deg + rng.normal(0, 0.3),
-                "noise_v": m.noise_ug_per_rthz * 1e-6 * math.sqrt(FS_SIM / 2) * sens,
+                "noise_v": m.noise_ug_per_rthz * 1e-6 * math.sqrt(fs_sim / 2) * sens,
             }
         )
     files: list[Path] = []
@@ -404,7 +424,7 @@ def write_twin(
         volts, truth = _screen_run(params, t_rest, t_nom, sensors, rng)
         path = out / "screen" / f"{name}.csv.gz"
         with atomic_path(path) as tmp:
-            tmp.write_bytes(_gzip_bytes(_logger_csv(volts, FS_LOG, start + timedelta(hours=k))))
+            tmp.write_bytes(_gzip_bytes(_logger_csv(volts, fs_log, start + timedelta(hours=k))))
         files.append(path)
         truth_runs[name] = truth
         run_rows.append((name, t_rest, t_nom, known, truth["t_on"], truth["t_off"]))

@@ -108,6 +108,30 @@ def test_shipped_twin_is_seed_0(tmp_path):
         assert filecmp.cmp(f, TWIN / rel, shallow=False), rel
 
 
+def test_the_twin_logs_at_the_parameters_fs(tmp_path):
+    """A parameter file's ``fs`` is the twin's logger rate (it wrote 1 kHz whatever
+    the file said): header, samples, manifest and truth at 500 Hz, which ingest
+    reads at that rate; a rate under the sensors' filter is refused."""
+    import dataclasses as dc
+    import gzip
+
+    from vscreen.model.params import ModelParams, ParameterError
+
+    res = write_twin(tmp_path / "t", seed=0, params=dc.replace(ModelParams(), fs=500.0))
+    head = gzip.open(tmp_path / "t" / "screen" / "run1.csv.gz", "rt").read().splitlines()
+    assert head[2:4] == ["Sampling Interval:  0.002", "Sampling Rate:  500"]
+    n_1k = int(gzip.open(TWIN / "screen" / "run1.csv.gz", "rt").read().splitlines()[4].split()[-1])
+    assert int(head[4].split()[-1]) == (n_1k + 1) // 2
+    assert "sample_rate_hz = 500.0" in (tmp_path / "t" / "campaign.toml").read_text()
+    with h5py.File(tmp_path / "t" / "truth" / "truth.h5", "r") as h5:
+        assert np.diff(h5["screen_runs/run1/t"][:3]) == pytest.approx([0.002, 0.002])
+    rec = run_ingest(res.out_dir, tmp_path / "s.h5").screen_records[0]
+    assert rec.fs == pytest.approx(500.0)
+    assert rec.summary.nominal_frequency_hz == pytest.approx(19.37, abs=0.02)
+    with pytest.raises(ParameterError, match="at least 200 Hz"):
+        write_twin(tmp_path / "u", params=dc.replace(ModelParams(), fs=100.0))
+
+
 def _copy(tmp_path, edit):
     root = tmp_path / "twin"
     shutil.copytree(TWIN, root, ignore=shutil.ignore_patterns("truth"))
