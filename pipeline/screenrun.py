@@ -238,6 +238,21 @@ def _sensor_volts(raw, run, manifest, s: Accelerometer, used: set, warnings, tak
     return chans
 
 
+REST_MOTION_G = 0.05
+"""Robust standard deviation [g] of a sensor channel within the rest window above which
+the screen is taken to be moving there: about ten times an ADXL325/326's noise after its 50 Hz
+filter (the twin's: 2-4 mg); the running screen shakes at 1-2 g RMS."""
+
+
+def _rest_motion(chans, s: Accelerometer, rest: slice | None) -> float:
+    """Largest robust standard deviation [g] of the sensor's two channels within the rest
+    window (the median absolute deviation, scaled: an impact on the deck does not count)."""
+    if rest is None:
+        return 0.0
+    mads = [np.median(np.abs(c[rest] - np.median(c[rest]))) for c in chans]
+    return 1.4826 * float(max(mads)) / s.sensitivity_v_per_g
+
+
 def _zero_levels(chans, s: Accelerometer, rest: slice | None, run, warnings):
     """Zero-g levels [V] of X and Y: from the rest window (gravity at the mount angle
     removed), else the manifest's zero_g_v, else the nominal supply/2 (warned)."""
@@ -496,8 +511,11 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     sums = _Sums([s.position_m for s in manifest.accelerometers])
     used: set[str] = set()
     sensors: list[SensorSignals] = []
+    moving: dict[str, float] = {}
     for s in manifest.accelerometers:
         chans = _sensor_volts(raw, run, manifest, s, used, warnings, take=sink is not None)
+        if (g_rms := _rest_motion(chans, s, rest)) > REST_MOTION_G:
+            moving[s.id] = g_rms
         _check_rest_gravity(chans, s, rest, run, manifest)
         zero = _zero_levels(chans, s, rest, run, warnings)
         ax, az = _accelerations(chans, s, zero, rest, run, warnings)
@@ -510,6 +528,17 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
             signals = dc.replace(signals, acc=None, disp=None)
         sensors.append(signals)
         del ax, az, dx, dz, signals
+    if moving:
+        # usable (the offsets it leaves are high-passed away), but not what the
+        # manifest says: a log begun with the screen running and rest_s copied from one
+        # begun at rest
+        shakes = ", ".join(f"{k} {v:.2f} g" for k, v in moving.items())
+        warnings.append(
+            f"{run.name}: rest_s {list(run.rest_s)} s: the screen is moving there "
+            f"({shakes}, robust standard deviation; at rest a few mg): the zero levels are "
+            "a moving screen's means; give a window at rest, before the start-up or after "
+            "the run-down"
+        )
     mounting = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
     acc_sum, disp_sum = sums.means()
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))

@@ -180,6 +180,20 @@ def test_bad_screen_manifests(tmp_path, edit, error, message):
         run_ingest(_copy(tmp_path, edit), tmp_path / "s.h5")
 
 
+def test_a_rest_window_where_the_screen_moves_is_flagged(tmp_path, ingested):
+    """rest_s over the nominal phase (a log begun running, its manifest copied from one
+    begun at rest): the zero levels are a moving screen's; said, with the sensors'
+    spread there, where ingest said nothing. The shipped twin's windows are at rest."""
+    root = _copy(
+        tmp_path, lambda t: t.replace("    0.0,\n    0.4,\n]", "    10.0,\n    10.4,\n]", 1)
+    )
+    res = run_ingest(root, tmp_path / "s.h5")
+    hits = [w for w in res.warnings if "the screen is moving there" in w]
+    assert len(hits) == 1 and hits[0].startswith("run1: rest_s [10.0, 10.4] s")
+    assert "(S1 " in hits[0] and " g, S2 " in hits[0]
+    assert not [w for w in ingested.warnings if "moving there" in w]
+
+
 def test_flipped_axis_is_flagged(tmp_path):
     root = _copy(
         tmp_path,
