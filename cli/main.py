@@ -437,11 +437,22 @@ def inspect(
             help='Names of a file without a line of names, e.g. "time (s),x (mm),force (N)".',
         ),
     ] = None,
+    kind: Annotated[
+        str,
+        typer.Option(
+            "--as",
+            help="The entry to propose: damper_test, screen_run, or auto (a screen run "
+            "for a logger's log of four channels or more, none named a force or a "
+            "displacement).",
+        ),
+    ] = "auto",
     as_json: JsonOpt = False,
 ) -> None:
     """Show what ingest reads in one raw file, and a manifest entry to start from."""
-    from vscreen.pipeline.inspection import inspect_file
+    from vscreen.pipeline.inspection import KINDS, inspect_file
 
+    if kind not in KINDS:
+        raise OptionError(f"--as {kind!r}: expected one of {', '.join(KINDS)}")
     named = tuple(c.strip() for c in columns.split(",")) if columns else ()
     res = inspect_file(
         file,
@@ -449,6 +460,7 @@ def inspect(
         sheet=sheet,
         time_column=time_column,
         sample_rate_hz=sample_rate_hz,
+        kind=kind,
     )
     if as_json:
         _emit_json(res.to_json())

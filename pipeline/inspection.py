@@ -2,8 +2,11 @@
 
 For the first file of a new rig: the format found, the time base, every column with
 its unit (as written, and whether vscreen converts it), its range and missing
-values, the reader's warnings, and a ``[[damper_test]]`` manifest entry to start
-from, its channels guessed from the column names and units.
+values, the reader's warnings, and a manifest entry to start from: a
+``[[damper_test]]``, its channels guessed from the column names and units, or, for a
+logger's accelerometer log (four channels or more, none named a force or a
+displacement; or ``kind="screen_run"``), a ``[[screen_run]]`` with the rest window
+found at the log's start or end and the ``[[accelerometer]]`` tables to fill in.
 """
 
 from __future__ import annotations
@@ -91,6 +94,10 @@ class FileInspection(JsonRecord):
     """A ``[[damper_test]]`` entry to start from."""
     temperature_channel: str = ""
     """The column in a temperature unit ('' when none; one named for it first)."""
+    kind: str = "damper_test"
+    """What the entry in ``manifest`` is: ``damper_test`` or ``screen_run``."""
+    rest_s: tuple[float, float] | None = None
+    """A screen run's rest window [s] from its first sample (None: none at either end)."""
 
 
 LEVEL_WORDS = ("current", "voltage", "volt", "level", "command", "coil", "strom", "corriente")
@@ -283,6 +290,97 @@ def _manifest(
     return "\n".join(lines) + "\n"
 
 
+REST_S = 0.4
+"""Length of the rest window a screen run's entry proposes [s] (the twin's)."""
+QUIET_SHARE = 0.02
+"""A window is at rest where every channel's robust spread there is below this share of
+its spread over the whole log (a running screen's: 1-2 g; its sensors' noise: a few mg,
+0.2-0.5 % of it)."""
+KINDS = ("auto", "damper_test", "screen_run")
+
+
+def _spread(x: np.ndarray) -> float:
+    """Robust standard deviation (the scaled median absolute deviation)."""
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
+
+
+def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None:
+    """A window of :data:`REST_S` at the log's start, else at its end, in which every
+    channel is at rest (:data:`QUIET_SHARE`), in seconds from the first sample."""
+    n = int(round(REST_S * fs))
+    if not names or raw.time.size < 4 * n:
+        return None
+    cols = [c[np.isfinite(c)] for c in (raw.columns[k] for k in names)]
+    whole = [max(_spread(c), 1e-12) for c in cols]
+    t = raw.time - raw.time[0]
+    lead = int(round(0.05 * fs))  # off the first and last samples: a logger's start
+    for sl in (slice(lead, lead + n), slice(t.size - lead - n, t.size - lead)):
+        if all(_spread(c[sl]) < QUIET_SHARE * w for c, w in zip(cols, whole, strict=True)):
+            return round(float(t[sl.start]), 3), round(float(t[sl.stop - 1]), 3)
+    return None
+
+
+def _screen_manifest(path: Path, raw, fs: float, rest) -> str:
+    """A screen_run entry for an accelerometer log, and the accelerometer tables."""
+    names = [c for c in raw.columns if raw.in_volts(c)] or list(raw.columns)
+    busiest = max(names, key=lambda c: _spread(raw.columns[c][np.isfinite(raw.columns[c])]))
+    x = raw.columns[busiest]
+    x = x[np.isfinite(x)]
+    x = x[x.size // 3 : 2 * x.size // 3]  # the nominal phase, not rest or run-down
+    with np.errstate(all="ignore"):
+        freq = dominant_frequency(x - x.mean(), fs)
+    lines = [
+        f"# a screen run: {len(names)} channels in volts about a sensor's mid-supply, none "
+        "named a force or a displacement (a bench record: --as damper_test)",
+        "[[screen_run]]",
+        f'name = "{path.name.split(".")[0]}"',
+        f'file = "{path.name}"',
+    ]
+    if rest is None:
+        lines.append(
+            "# no rest at the log's start or end: give each sensor's zero_g_v, or a rest_s"
+        )
+    else:
+        begun = rest[0] > 0.5 * float(np.ptp(raw.time))
+        note = (
+            "at rest after the run-down: the log begins with the screen running"
+            if begun
+            else "at rest before the start-up"
+        )
+        lines.append(f"rest_s = [{rest[0]:g}, {rest[1]:g}]  # {note}")
+    lines += [
+        "# motor_on_s, motor_off_s: optional, the nominal phase is found without them",
+        (
+            f"# the exciter runs at about {freq:.4g} Hz ({busiest}, the log's middle third)"
+            if math.isfinite(freq)
+            else None
+        ),
+        "",
+        "# one table per sensor, for the whole campaign: which channel is its X and its Y",
+        f"# (among {', '.join(names)}), its model and where it sits on the riddle",
+        "[[accelerometer]]",
+        'id = "S1"',
+        'model = "ADXL325"               # or ADXL326; or sensitivity_v_per_g',
+        "supply_v = 3.0",
+        "position_m = [0.0, 0.0]         # (l, h) on the riddle [m]: set it",
+        "mount_angle_deg = 18.0          # the side wall's inclination: set it",
+        f'channel_x = "{names[0]}"',
+        f'channel_y = "{names[1] if len(names) > 1 else "?"}"',
+    ]
+    return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+def _looks_like_screen(raw, force: str, disp: str) -> bool:
+    """A logger's log of four or more channels in volts, none named a force or a
+    displacement, each about the mid-supply level of a ratiometric sensor (0.3-3.3 V):
+    accelerometers. A bench record has two or three, or a load cell about 0 V and an
+    LVDT's offset."""
+    volts = [c for c in raw.columns if raw.in_volts(c)]
+    if raw.format != "logger_csv" or force or disp or len(volts) < 4:
+        return False
+    return all(0.3 < np.nanmedian(raw.columns[c]) < 3.3 for c in volts)
+
+
 def inspect_file(
     path: str | Path,
     fmt: str = "auto",
@@ -290,14 +388,20 @@ def inspect_file(
     sheet: str | None = None,
     time_column: str | None = None,
     sample_rate_hz: float | None = None,
+    kind: str = "auto",
 ) -> FileInspection:
     """Read one raw file as ingest does and describe it (see the module docstring).
+
+    ``kind``: the entry to propose, ``damper_test`` or ``screen_run``; ``auto``: a
+    screen run for an accelerometer log (:func:`_looks_like_screen`).
 
     Raises
     ------
     RawFormatError
         Where ingest would refuse the file, with the same one-line message.
     """
+    if kind not in KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
     path = Path(path)
     raw = read_raw(path, fmt, columns, None, sample_rate_hz, time_column, sheet)
     t = raw.time
@@ -308,6 +412,14 @@ def inspect_file(
     level = _guess(cols, LEVEL_WORDS, "A", LEVEL_SYMBOLS)
     level = "" if level in (force, disp) else level
     temperature = _temperature(raw)
+    screen = kind == "screen_run" or (kind == "auto" and _looks_like_screen(raw, force, disp))
+    rest = _rest_window(raw, [c.name for c in cols if not c.usable], fs) if screen else None
+    given = {
+        "columns": columns,
+        "sheet": sheet,
+        "time_column": time_column,
+        "sample_rate_hz": sample_rate_hz,
+    }
     return FileInspection(
         file=str(path),
         format=raw.format,
@@ -318,23 +430,15 @@ def inspect_file(
         header={k: v for k, v in raw.header.items() if k != "Started"},
         events=len(raw.events),
         columns=cols,
-        force_channel=force,
-        displacement_channel=disp,
+        force_channel="" if screen else force,
+        displacement_channel="" if screen else disp,
         warnings=tuple(raw.warnings),
-        manifest=_manifest(
-            path,
-            raw,
-            force,
-            disp,
-            fs,
-            {
-                "columns": columns,
-                "sheet": sheet,
-                "time_column": time_column,
-                "sample_rate_hz": sample_rate_hz,
-            },
-            level,
-            temperature,
+        manifest=(
+            _screen_manifest(path, raw, fs, rest)
+            if screen
+            else _manifest(path, raw, force, disp, fs, given, level, temperature)
         ),
         temperature_channel=temperature,
+        kind="screen_run" if screen else "damper_test",
+        rest_s=rest,
     )

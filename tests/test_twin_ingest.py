@@ -194,6 +194,38 @@ def test_a_rest_window_where_the_screen_moves_is_flagged(tmp_path, ingested):
     assert not [w for w in ingested.warnings if "moving there" in w]
 
 
+def test_inspect_proposes_a_screen_run_with_its_rest_window(tmp_path):
+    """``vscreen inspect`` on an accelerometer log proposed a damper test; now a screen
+    run, its rest window before the start-up, or after the run-down for a log begun
+    running, which ingests with the campaign's sensors and no rest-motion warning."""
+    import gzip
+
+    from vscreen.pipeline.inspection import inspect_file
+
+    got = inspect_file(TWIN / "screen" / "run1.csv.gz")
+    assert got.kind == "screen_run" and 0.0 <= got.rest_s[0] < got.rest_s[1] < 0.5
+    assert "at rest before the start-up" in got.manifest and "19.37 Hz" in got.manifest
+    bench = inspect_file(Path(__file__).parents[1] / "sample_data/mts_utfsm/raw/ME2mm5Hz.txt")
+    assert bench.kind == "damper_test"
+    assert inspect_file(TWIN / "screen" / "run1.csv.gz", kind="damper_test").kind == "damper_test"
+
+    root = _copy(tmp_path, lambda t: t)
+    path = root / "screen" / "run1.csv.gz"
+    lines = gzip.open(path, "rt").read().splitlines()
+    kept = lines[7 + 4000 :]  # begun 4 s in, the exciter at speed
+    lines[4] = f"Sample Count:  {len(kept)}"
+    with gzip.open(path, "wt") as fh:
+        fh.write("\n".join(lines[:7] + kept) + "\n")
+    late = inspect_file(path)
+    assert late.rest_s[0] > 20.0 and "the log begins with the screen running" in late.manifest
+    entry = late.manifest.split("\n\n")[0].replace('"run1.csv.gz"', '"screen/run1.csv.gz"')
+    man = root / "campaign.toml"
+    man.write_text(man.read_text().split("[[screen_run]]")[0] + entry + "\n")
+    res = run_ingest(root, tmp_path / "s.h5")
+    assert not [w for w in res.warnings if "moving there" in w or "no rest window" in w]
+    assert res.screen_records[0].summary.nominal_frequency_hz == pytest.approx(19.37, abs=0.01)
+
+
 def test_flipped_axis_is_flagged(tmp_path):
     root = _copy(
         tmp_path,
