@@ -1,4 +1,4 @@
-"""Physics-free numerics on sampled signals: amplitude, frequency, envelope.
+"""Physics-free numerics on sampled signals: amplitude, frequency, envelope, spread.
 
 Shared by the damper records, the screen runs and the screen estimator, so
 that every stage measures a signal the same way.
@@ -10,7 +10,15 @@ import numpy as np
 from scipy.fft import next_fast_len
 from scipy.signal import hilbert
 
-__all__ = ["amplitude", "dominant_frequency", "envelope"]
+__all__ = ["amplitude", "dominant_frequency", "envelope", "robust_std"]
+
+
+def robust_std(x: np.ndarray) -> float:
+    """Standard deviation from the median absolute deviation (x 1.4826, exact for
+    Gaussian noise) [unit of x]: a few spikes (an impact on the deck) do not count. Of
+    a sine of amplitude A it is 1.05 A."""
+    x = np.asarray(x, float)
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
 
 
 def amplitude(x: np.ndarray, period: int | None = None) -> float:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from vscreen.model.records import JsonRecord
-from vscreen.model.signals import band_share, dominant_frequency
+from vscreen.model.signals import band_share, dominant_frequency, robust_std
 from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share, segments_by_level
 from vscreen.pipeline.rawio import (
     is_temperature_unit,
@@ -299,11 +299,6 @@ its spread over the whole log (a running screen's: 1-2 g; its sensors' noise: a 
 KINDS = ("auto", "damper_test", "screen_run")
 
 
-def _spread(x: np.ndarray) -> float:
-    """Robust standard deviation (the scaled median absolute deviation)."""
-    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
-
-
 def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None:
     """A window of :data:`REST_S` at the log's start, else at its end, in which every
     channel is at rest (:data:`QUIET_SHARE`), in seconds from the first sample."""
@@ -311,11 +306,11 @@ def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None
     if not names or raw.time.size < 4 * n:
         return None
     cols = [c[np.isfinite(c)] for c in (raw.columns[k] for k in names)]
-    whole = [max(_spread(c), 1e-12) for c in cols]
+    whole = [max(robust_std(c), 1e-12) for c in cols]
     t = raw.time - raw.time[0]
     lead = int(round(0.05 * fs))  # off the first and last samples: a logger's start
     for sl in (slice(lead, lead + n), slice(t.size - lead - n, t.size - lead)):
-        if all(_spread(c[sl]) < QUIET_SHARE * w for c, w in zip(cols, whole, strict=True)):
+        if all(robust_std(c[sl]) < QUIET_SHARE * w for c, w in zip(cols, whole, strict=True)):
             return round(float(t[sl.start]), 3), round(float(t[sl.stop - 1]), 3)
     return None
 
@@ -323,7 +318,7 @@ def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None
 def _screen_manifest(path: Path, raw, fs: float, rest) -> str:
     """A screen_run entry for an accelerometer log, and the accelerometer tables."""
     names = [c for c in raw.columns if raw.in_volts(c)] or list(raw.columns)
-    busiest = max(names, key=lambda c: _spread(raw.columns[c][np.isfinite(raw.columns[c])]))
+    busiest = max(names, key=lambda c: robust_std(raw.columns[c][np.isfinite(raw.columns[c])]))
     x = raw.columns[busiest]
     x = x[np.isfinite(x)]
     x = x[x.size // 3 : 2 * x.size // 3]  # the nominal phase, not rest or run-down

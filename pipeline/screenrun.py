@@ -48,7 +48,7 @@ from vscreen.model.kinematics import phi_eq10, rigid_fit_matrix
 from vscreen.model.metrics import j_tl, trajectory_ellipse
 from vscreen.model.records import JsonRecord
 from vscreen.model.sensors import G0
-from vscreen.model.signals import amplitude, dominant_frequency
+from vscreen.model.signals import amplitude, dominant_frequency, robust_std
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
 from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_bad_samples
 
@@ -132,7 +132,7 @@ def _spike_times(ax: np.ndarray, az: np.ndarray, fs: float) -> np.ndarray:
     hit = np.zeros(ax.size, bool)
     for a in (ax, az):
         resid = a - lowpass(a, fs, 50.0)
-        mad = np.median(np.abs(resid - np.median(resid))) * 1.4826
+        mad = robust_std(resid)
         if mad > 0:
             hit |= np.abs(resid) > 8 * mad
     hits = np.flatnonzero(hit)
@@ -249,8 +249,7 @@ def _rest_motion(chans, s: Accelerometer, rest: slice | None) -> float:
     window (the median absolute deviation, scaled: an impact on the deck does not count)."""
     if rest is None:
         return 0.0
-    mads = [np.median(np.abs(c[rest] - np.median(c[rest]))) for c in chans]
-    return 1.4826 * float(max(mads)) / s.sensitivity_v_per_g
+    return max(robust_std(c[rest]) for c in chans) / s.sensitivity_v_per_g
 
 
 def _zero_levels(chans, s: Accelerometer, rest: slice | None, run, warnings):
@@ -301,8 +300,42 @@ def _accelerations(chans, s: Accelerometer, zero, rest: slice | None, run, warni
     return ax, az
 
 
-def _condition(ax, az, s: Accelerometer, fs: float, run, warnings):
-    """Spikes counted, the board's RC filter undone in-band, Eq. (8) at 4 Hz (step 3)."""
+EDGE_TAPER_S = 0.25
+"""A log that begins (ends) with the screen moving has its accelerations tapered in
+(out) over this long [s] (half a cosine) before Eq. (8)'s double integration. Its
+zero-phase filters ring after an abrupt start for about 0.75 s (up to 3 mm at x_a on
+the twin's run 1 begun 4 s in); tapered, x_a is within 0.05 mm of the truth from 0.25 s
+on, as everywhere else. The accelerations themselves are stored untapered."""
+
+
+def moving_edges(ax: np.ndarray, az: np.ndarray, fs: float) -> tuple[bool, bool]:
+    """Whether the screen moves over the first and the last :data:`EDGE_TAPER_S` of a
+    sensor's accelerations [m/s^2]: a robust spread above :data:`REST_MOTION_G`."""
+    n = max(int(round(EDGE_TAPER_S * fs)), 1)
+    lim = REST_MOTION_G * G0
+    return tuple(
+        max(robust_std(ax[sl]), robust_std(az[sl])) > lim for sl in (slice(n), slice(-n, None))
+    )
+
+
+def edge_taper(n_samples: int, fs: float, edges: tuple[bool, bool]) -> np.ndarray | None:
+    """Weights that taper a signal in at its start and out at its end where ``edges``
+    says it moves there (None where it moves at neither)."""
+    if not any(edges):
+        return None
+    n = min(max(int(round(EDGE_TAPER_S * fs)), 1), n_samples // 2)
+    ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(n) / n)
+    w = np.ones(n_samples)
+    if edges[0]:
+        w[:n] = ramp
+    if edges[1]:
+        w[n_samples - n :] = ramp[::-1]
+    return w
+
+
+def _condition(ax, az, s: Accelerometer, fs: float, run, warnings, taper):
+    """Spikes counted, the board's RC filter undone in-band, Eq. (8) at 4 Hz (step 3),
+    the accelerations tapered by ``taper`` (None: as they are) for the integration."""
     spikes = _spike_times(ax, az, fs)
     if spikes.size:
         warnings.append(
@@ -312,8 +345,9 @@ def _condition(ax, az, s: Accelerometer, fs: float, run, warnings):
     if s.aa_filter_hz is not None:
         ax = undo_first_order_lowpass(lowpass(ax, fs, 50.0), fs, s.aa_filter_hz)
         az = undo_first_order_lowpass(lowpass(az, fs, 50.0), fs, s.aa_filter_hz)
-    dx = double_integrate(ax, fs, TIME_DOMAIN)[2]
-    dz = double_integrate(az, fs, TIME_DOMAIN)[2]
+    w = 1.0 if taper is None else taper
+    dx = double_integrate(ax * w, fs, TIME_DOMAIN)[2]
+    dz = double_integrate(az * w, fs, TIME_DOMAIN)[2]
     return ax, az, dx, dz, spikes
 
 
@@ -512,6 +546,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     used: set[str] = set()
     sensors: list[SensorSignals] = []
     moving: dict[str, float] = {}
+    edges = taper = None
     for s in manifest.accelerometers:
         chans = _sensor_volts(raw, run, manifest, s, used, warnings, take=sink is not None)
         if (g_rms := _rest_motion(chans, s, rest)) > REST_MOTION_G:
@@ -520,7 +555,10 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
         zero = _zero_levels(chans, s, rest, run, warnings)
         ax, az = _accelerations(chans, s, zero, rest, run, warnings)
         del chans
-        ax, az, dx, dz, spikes = _condition(ax, az, s, fs, run, warnings)
+        if edges is None:  # one riddle: its first sensor tells whether it moves there
+            edges = moving_edges(ax, az, fs)
+            taper = edge_taper(ax.size, fs, edges)
+        ax, az, dx, dz, spikes = _condition(ax, az, s, fs, run, warnings, taper)
         sums.add(ax, az, dx, dz)
         signals = SensorSignals(sensor=s, zero_v=zero, acc=(ax, az), disp=(dx, dz), spikes=spikes)
         if sink is not None:
@@ -539,6 +577,14 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
             "a moving screen's means; give a window at rest, before the start-up or after "
             "the run-down"
         )
+    if taper is not None:
+        where = " and ".join(w for w, e in zip(("begins", "ends"), edges, strict=True) if e)
+        warnings.append(
+            f"{run.name}: the log {where} with the screen moving: its accelerations are "
+            f"tapered over {EDGE_TAPER_S:g} s there before the double integration (Eq. 8), "
+            "whose filters would ring for about 0.75 s; the displacements there are not "
+            "measured"
+        )
     mounting = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
     acc_sum, disp_sum = sums.means()
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
@@ -546,7 +592,8 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     window = _nominal_window(lp_a[0], fs, run)
     # the trajectory high-pass below the run's own frequency (the 4 Hz signal's)
     traj = trajectory_filter(dominant_frequency(disp_a[0][window[0] : window[1]], fs))
-    traj_a = tuple(double_integrate(acc_sum[k], fs, traj)[2] for k in range(2))
+    w = 1.0 if taper is None else taper
+    traj_a = tuple(double_integrate(acc_sum[k] * w, fs, traj)[2] for k in range(2))
     del acc_sum
     pos, front, rear = sums.pos, sums.front, sums.rear
     phi10 = phi_eq10(sums.x_ends[rear], sums.x_ends[front], *pos[rear], *pos[front])
