@@ -315,8 +315,9 @@ def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None
     return None
 
 
-def _screen_manifest(path: Path, raw, fs: float, rest) -> str:
-    """A screen_run entry for an accelerometer log, and the accelerometer tables."""
+def _screen_manifest(path: Path, raw, fs: float, rest, found: bool) -> str:
+    """A screen_run entry for an accelerometer log, and the accelerometer tables
+    (``found``: recognised as one, not asked for)."""
     names = [c for c in raw.columns if raw.in_volts(c)] or list(raw.columns)
     busiest = max(names, key=lambda c: robust_std(raw.columns[c][np.isfinite(raw.columns[c])]))
     x = raw.columns[busiest]
@@ -324,9 +325,14 @@ def _screen_manifest(path: Path, raw, fs: float, rest) -> str:
     x = x[x.size // 3 : 2 * x.size // 3]  # the nominal phase, not rest or run-down
     with np.errstate(all="ignore"):
         freq = dominant_frequency(x - x.mean(), fs)
+    why = (
+        f"{len(names)} channels in volts about a sensor's mid-supply, none named a force "
+        "or a displacement (a bench record: --as damper_test)"
+        if found
+        else "as asked (--as screen_run)"
+    )
     lines = [
-        f"# a screen run: {len(names)} channels in volts about a sensor's mid-supply, none "
-        "named a force or a displacement (a bench record: --as damper_test)",
+        f"# a screen run: {why}",
         "[[screen_run]]",
         f'name = "{path.name.split(".")[0]}"',
         f'file = "{path.name}"',
@@ -429,7 +435,7 @@ def inspect_file(
         displacement_channel="" if screen else disp,
         warnings=tuple(raw.warnings),
         manifest=(
-            _screen_manifest(path, raw, fs, rest)
+            _screen_manifest(path, raw, fs, rest, kind == "auto")
             if screen
             else _manifest(path, raw, force, disp, fs, given, level, temperature)
         ),
