@@ -578,7 +578,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
             "the run-down"
         )
     if taper is not None:
-        where = " and ".join(w for w, e in zip(("begins", "ends"), edges, strict=True) if e)
+        where = " and ".join(v for v, e in zip(("begins", "ends"), edges, strict=True) if e)
         warnings.append(
             f"{run.name}: the log {where} with the screen moving: its accelerations are "
             f"tapered over {EDGE_TAPER_S:g} s there before the double integration (Eq. 8), "
