@@ -299,6 +299,13 @@ its spread over the whole log (a running screen's: 1-2 g; its sensors' noise: a 
 KINDS = ("auto", "damper_test", "screen_run")
 
 
+def _sensor_channels(raw) -> list[str]:
+    """The columns a screen run's accelerometers may use: a logger's channels (volts),
+    else every usable column."""
+    usable = [c for c in raw.columns if not raw.why_unusable(c)]
+    return [c for c in usable if raw.in_volts(c)] or usable
+
+
 def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None:
     """A window of :data:`REST_S` at the log's start, else at its end, in which every
     channel is at rest (:data:`QUIET_SHARE`), in seconds from the first sample."""
@@ -315,10 +322,9 @@ def _rest_window(raw, names: list[str], fs: float) -> tuple[float, float] | None
     return None
 
 
-def _screen_manifest(path: Path, raw, fs: float, rest, found: bool) -> str:
-    """A screen_run entry for an accelerometer log, and the accelerometer tables
-    (``found``: recognised as one, not asked for)."""
-    names = [c for c in raw.columns if raw.in_volts(c)] or list(raw.columns)
+def _screen_manifest(path: Path, raw, fs: float, names: list[str], rest, found: bool) -> str:
+    """A screen_run entry for an accelerometer log whose sensors' channels are ``names``,
+    and the accelerometer tables (``found``: recognised as one, not asked for)."""
     busiest = max(names, key=lambda c: robust_std(raw.columns[c][np.isfinite(raw.columns[c])]))
     x = raw.columns[busiest]
     x = x[np.isfinite(x)]
@@ -371,15 +377,14 @@ def _screen_manifest(path: Path, raw, fs: float, rest, found: bool) -> str:
     return "\n".join(line for line in lines if line is not None) + "\n"
 
 
-def _looks_like_screen(raw, force: str, disp: str) -> bool:
-    """A logger's log of four or more channels in volts, none named a force or a
-    displacement, each about the mid-supply level of a ratiometric sensor (0.3-3.3 V):
-    accelerometers. A bench record has two or three, or a load cell about 0 V and an
-    LVDT's offset."""
-    volts = [c for c in raw.columns if raw.in_volts(c)]
-    if raw.format != "logger_csv" or force or disp or len(volts) < 4:
+def _looks_like_screen(raw, channels: list[str], force: str, disp: str) -> bool:
+    """A logger's log of four or more ``channels`` (:func:`_sensor_channels`), none named
+    a force or a displacement, each about the mid-supply level of a ratiometric sensor
+    (0.3-3.3 V): accelerometers. A bench record has two or three, or a load cell about
+    0 V and an LVDT's offset."""
+    if raw.format != "logger_csv" or force or disp or len(channels) < 4:
         return False
-    return all(0.3 < np.nanmedian(raw.columns[c]) < 3.3 for c in volts)
+    return all(0.3 < np.nanmedian(raw.columns[c]) < 3.3 for c in channels)
 
 
 def inspect_file(
@@ -413,8 +418,11 @@ def inspect_file(
     level = _guess(cols, LEVEL_WORDS, "A", LEVEL_SYMBOLS)
     level = "" if level in (force, disp) else level
     temperature = _temperature(raw)
-    screen = kind == "screen_run" or (kind == "auto" and _looks_like_screen(raw, force, disp))
-    rest = _rest_window(raw, [c.name for c in cols if not c.usable], fs) if screen else None
+    channels = _sensor_channels(raw)
+    screen = kind == "screen_run" or (
+        kind == "auto" and _looks_like_screen(raw, channels, force, disp)
+    )
+    rest = _rest_window(raw, channels, fs) if screen else None
     given = {
         "columns": columns,
         "sheet": sheet,
@@ -435,7 +443,7 @@ def inspect_file(
         displacement_channel="" if screen else disp,
         warnings=tuple(raw.warnings),
         manifest=(
-            _screen_manifest(path, raw, fs, rest, kind == "auto")
+            _screen_manifest(path, raw, fs, channels, rest, kind == "auto")
             if screen
             else _manifest(path, raw, force, disp, fs, given, level, temperature)
         ),

@@ -164,8 +164,8 @@ def logger_rates(params: ModelParams) -> tuple[float, float]:
     return fs, fs * max(1, math.ceil(FS_SIM / fs - 1e-9))
 
 
-def _screen_run(params, t_rest, t_nominal, sensors, rng):
-    fs_log, fs_sim = logger_rates(params)
+def _screen_run(params, t_rest, t_nominal, sensors, rng, rates: tuple[float, float]):
+    fs_log, fs_sim = rates  # logger_rates(params)
     p = dc.replace(params, fs=fs_sim, numerics=dc.replace(params.numerics, substeps=1.0))
     res = simulate(p, Scenario(t_rest=t_rest, t_nominal=t_nominal))
     b, a = butter(1, 50.0, fs=fs_sim)  # evaluation board RC filter, bilinear transform
@@ -421,7 +421,7 @@ def write_twin(
     if progress:
         progress(0, steps)
     for k, (name, t_rest, t_nom, known) in enumerate(TWIN_RUNS):
-        volts, truth = _screen_run(params, t_rest, t_nom, sensors, rng)
+        volts, truth = _screen_run(params, t_rest, t_nom, sensors, rng, (fs_log, fs_sim))
         path = out / "screen" / f"{name}.csv.gz"
         with atomic_path(path) as tmp:
             tmp.write_bytes(_gzip_bytes(_logger_csv(volts, fs_log, start + timedelta(hours=k))))
