@@ -60,7 +60,10 @@ def dominant_frequency(x: np.ndarray, fs: float) -> float:
 
 def band_share(x: np.ndarray, fs: float, f0: float, rel: float = 0.15) -> float:
     """Share of a signal's power (about its mean, Hann-windowed) within ``f0`` ± ``rel``
-    ``f0`` [-]: near 1 for one steady sine at ``f0``, small for a broadband motion."""
+    ``f0`` [-]: near 1 for one steady sine at ``f0``, small for a broadband motion.
+
+    The band is at least the Hann window's main lobe (± 2 frequency bins), where a few
+    periods' sine spreads its power."""
     x = np.asarray(x, float)
     x = x - x.mean()
     p = np.abs(np.fft.rfft(x * np.hanning(x.size))) ** 2
@@ -68,7 +71,7 @@ def band_share(x: np.ndarray, fs: float, f0: float, rel: float = 0.15) -> float:
     total = float(np.sum(p[1:]))
     if total <= 0.0 or not np.isfinite(f0):
         return 0.0
-    near = (f >= f0 * (1.0 - rel)) & (f <= f0 * (1.0 + rel))
+    near = np.abs(f - f0) <= max(rel * f0, 2.0 * fs / x.size)
     return float(np.sum(p[near]) / total)
 
 

@@ -179,7 +179,9 @@ def _column(raw: RawTable, name: str, test: DamperTest) -> np.ndarray:
     return raw.columns[key]
 
 
-def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
+def event_bounds(raw: RawTable) -> list[tuple[int, int]]:
+    """Row spans of a logger file from each DAQ Start/Resume to its Pause/Stop (the last
+    to the file's end where no Pause/Stop closes it)."""
     bounds = []
     start = 0
     for row, text in raw.events:
@@ -192,6 +194,11 @@ def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]
         "pause" in raw.events[-1][1].lower() or "stop" in raw.events[-1][1].lower()
     ):
         bounds.append((start, len(raw.time)))
+    return bounds
+
+
+def _segments_by_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int]]:
+    bounds = event_bounds(raw)
     if not bounds:
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: segmentation = 'events' "
@@ -274,7 +281,7 @@ MOTION_WINDOW_S = 0.2
 """Window of the moving velocity RMS that finds a sweep's or random test's motion [s]."""
 
 
-def _moving_window(v: np.ndarray, fs: float) -> tuple[int, int] | None:
+def moving_window(v: np.ndarray, fs: float) -> tuple[int, int] | None:
     """Sweep or random test: first to last sample of motion (rest trimmed)."""
     w = max(int(MOTION_WINDOW_S * fs), 5)
     if v.size < 2 * w:
@@ -539,7 +546,7 @@ def _segment(
         if b - a < short:
             raise RawFormatError(f"{where}: {b - a} samples, too short to find its motion")
         coarse = savgol_filter(disp[a:b], max(5, int(0.02 * fs) | 1), 3, deriv=1, delta=1 / fs)
-        w = _moving_window(coarse, fs)
+        w = moving_window(coarse, fs)
         if w is None:
             raise RawFormatError(
                 f"{where}: no motion of at least {MOTION_WINDOW_S:g} s above the rest's noise"

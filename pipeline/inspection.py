@@ -17,10 +17,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import savgol_filter
 
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import band_share, dominant_frequency, robust_std
-from vscreen.pipeline.damper import DISSIPATION_MIN, dissipated_share, segments_by_level
+from vscreen.pipeline.damper import (
+    DISSIPATION_MIN,
+    dissipated_share,
+    event_bounds,
+    moving_window,
+    segments_by_level,
+)
 from vscreen.pipeline.rawio import (
     is_temperature_unit,
     known_unit,
@@ -125,6 +132,62 @@ def _guess(
     return named[0].name if named else ""
 
 
+ROUGHER = 3.0
+"""Least ratio of roughnesses (:func:`roughness`) for inspect to tell, among channels no
+name or unit identifies, the displacement (smoother than every other moving channel by
+this) or the force (rougher by this) [-] (the UTFSM logger files: 3.8-80)."""
+
+
+def roughness(col: np.ndarray) -> float:
+    """RMS of a channel's second difference over its RMS about the median [-].
+
+    A sine's is (2 pi f / fs)^2; a damper's force follows the piston's velocity, sharply
+    at the reversals, and is rougher than its displacement by 4-80 on the UTFSM records
+    (a force as smooth as its stroke, a dashpot's, ties with it). Non-finite samples are
+    left out.
+    """
+    c = col[np.isfinite(col)]
+    dev = float(np.sqrt(np.mean((c - np.median(c)) ** 2))) if c.size > 2 else 0.0
+    return float(np.sqrt(np.mean(np.diff(c, 2) ** 2))) / dev if dev > 0 else math.nan
+
+
+def _by_signal(
+    raw, cols: tuple[ColumnSummary, ...], force: str, disp: str, others: tuple[str, ...]
+) -> tuple[str, str, dict[str, str]]:
+    """The force and displacement among the moving channels that no name identified (a
+    logger's CHANNEL0 and CHANNEL1: which is which differs from file to file), by their
+    :func:`roughness`, and a note on each guess (keys ``force``, ``displacement``)."""
+    taken = {force, disp, *others}
+    rough = {
+        c.name: r
+        for c in cols
+        if not c.usable and c.name not in taken and c.maximum > c.minimum
+        for r in [roughness(raw.columns[c.name])]
+        if math.isfinite(r)
+    }
+    ranked = sorted(rough, key=rough.get)
+    notes: dict[str, str] = {}
+    if not disp and ranked:
+        smooth = ranked[0]
+        rest = [rough[c] for c in ranked[1:]] + ([roughness(raw.columns[force])] if force else [])
+        if rest and min(rest) >= ROUGHER * rough[smooth]:
+            disp = smooth
+            notes["displacement"] = (
+                f"guessed: the smoothest channel ({min(rest) / rough[smooth]:.0f}x): check"
+            )
+        elif len(ranked) > 2:
+            alike = [c for c in ranked if rough[c] < ROUGHER * rough[smooth]]
+            notes["displacement"] = f"{' or '.join(alike)}: they move alike (one a command?)"
+    if not force and ranked and ranked[-1] != disp:
+        top = ranked[-1]
+        rest = [rough[c] for c in ranked[:-1]]
+        rest += [roughness(raw.columns[disp])] if disp and disp not in rough else []
+        if rest and rough[top] >= ROUGHER * max(rest):
+            force = top
+            notes["force"] = f"guessed: the roughest channel ({rough[top] / max(rest):.0f}x): check"
+    return force, disp, notes
+
+
 def _summary(raw, name: str) -> ColumnSummary:
     col = raw.columns[name]
     unit = raw.units.get(name, "")
@@ -162,6 +225,15 @@ to propose it as one steady sine (:func:`vscreen.model.signals.band_share`; a si
 rest and ramps: 0.9 or more, Dyke's white noise: 0.1) [-]."""
 
 
+M_PER_UNIT = 0.001
+"""The displacement scale an entry proposes for a channel not in a length unit [m per
+file unit] (the user sets the sensor's)."""
+
+SINE_PERIODS = 4
+"""Least periods of motion for inspect to propose a steady sine: ingest trims one at
+each end and needs two steady ones between."""
+
+
 def _level_lines(raw, name: str, fs: float) -> list[str]:
     """The manifest's segmentation by the level channel ``name``: its levels held for a
     second or more, or, where it switches faster, a level history."""
@@ -193,6 +265,38 @@ def _level_lines(raw, name: str, fs: float) -> list[str]:
     ]
 
 
+def _si(unit: str) -> str:
+    """The SI unit a column's unit converts to ('' for none or one vscreen does not know)."""
+    return si_affine(unit)[0] if unit and known_unit(unit) else ""
+
+
+def _per(raw, name: str, sensor: str) -> str:
+    """What a scale multiplies, and where to find it: the column's unit (a sensor's
+    calibration for volts), or the file's own units."""
+    unit = raw.units.get(name, "") or ("V" if raw.in_volts(name) else "")
+    if unit == "V":
+        return f"V: the {sensor}'s calibration"
+    if unit:
+        return unit
+    hint = " (0.001 for mm, 0.01 for cm)" if sensor == "LVDT" else ""
+    return f"file unit: the file gives none{hint}"
+
+
+def _motion(raw, disp: str, fs: float) -> np.ndarray:
+    """The displacement while it moves, in the file's longest DAQ segment (the whole
+    file where it has none): rest left out, whose noise about the median would be taken
+    for the motion's frequency."""
+    spans = event_bounds(raw) or [(0, raw.time.size)]
+    a, b = max(spans, key=lambda s: s[1] - s[0])
+    x = raw.columns[disp][a:b]
+    x = x[np.isfinite(x)]
+    window = max(5, int(0.02 * fs) | 1)
+    if x.size <= window:
+        return x
+    w = moving_window(savgol_filter(x, window, 3, deriv=1, delta=1 / fs), fs)
+    return x[w[0] : w[1]] if w else x
+
+
 def _temperature(raw) -> str:
     """The column in a temperature unit, one whose name says so first ('' when none)."""
     found = [c for c in raw.columns if is_temperature_unit(raw.units.get(c, ""))]
@@ -209,30 +313,26 @@ def _manifest(
     given: dict,
     level: str = "",
     temperature: str = "",
+    notes: dict[str, str] | None = None,
 ) -> str:
-    """A damper_test entry for the file, its nominal stroke and frequency estimated."""
-    lines = [
-        "[[damper_test]]",
-        f'name = "{path.stem}"',
-        f'file = "{path.name}"',
-        f'force_channel = "{force or "?"}"',
-        f'displacement_channel = "{disp or "?"}"',
-    ]
+    """A damper_test entry for the file, its nominal stroke and frequency estimated
+    (``notes``: a comment on the force's and the displacement's line)."""
+    notes = notes or {}
+    named = {
+        k: f'{k}_channel = "{v or "?"}"' for k, v in (("force", force), ("displacement", disp))
+    }
+    for k, note in notes.items():
+        named[k] += " " * max(1, 33 - len(named[k])) + f"# {note}"
+    lines = ["[[damper_test]]", f'name = "{path.stem}"', f'file = "{path.name}"', *named.values()]
     for k, v in given.items():
         if v:
             text = json.dumps(list(v)) if isinstance(v, tuple) else json.dumps(v)
             lines.append(f"{k} = {text}")
-    units = {c: raw.units.get(c, "") for c in (force, disp) if c}
-    if force and not units.get(force):
-        lines.append(
-            "force_scale = 1.0               # N per file unit: the file gives none "
-            "(N/V for a logger's volts)"
-        )
-    if disp and not units.get(disp):
-        lines.append(
-            "displacement_scale = 0.001      # m per file unit: the file gives none "
-            "(0.001 for mm, 0.01 for cm)"
-        )
+    si = {c: _si(raw.units.get(c, "")) for c in (force, disp) if c}
+    if force and si[force] != "N":
+        lines.append(f"force_scale = 1.0               # N per {_per(raw, force, 'load cell')}")
+    if disp and si[disp] != "m":
+        lines.append(f"displacement_scale = {M_PER_UNIT:g}      # m per {_per(raw, disp, 'LVDT')}")
     if force and disp:
         both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
         f, x = raw.columns[force][both], raw.columns[disp][both]
@@ -242,25 +342,33 @@ def _manifest(
                 "force_sign = -1                 # the file's force is along the piston's "
                 "velocity; vscreen's is against it"
             )
-    x = raw.columns[disp][np.isfinite(raw.columns[disp])] if disp else np.empty(0)
+    x = _motion(raw, disp, fs) if disp else np.empty(0)
     if x.size > 2 and np.ptp(x) > 0:
-        scale = 1e3 if units.get(disp) else 1.0  # SI m -> mm; file units left as they are
+        # in mm: SI metres converted, a file's own units at the proposed scale
+        scale = 1e3 if si[disp] == "m" else 1e3 * M_PER_UNIT
         with np.errstate(all="ignore"):
             freq = dominant_frequency(x, fs)
         share = band_share(x, fs, freq) if math.isfinite(freq) and freq > 0 else 0.0
-        if share >= SINE_SHARE:
+        periods = x.size * freq / fs if share else 0.0
+        if share >= SINE_SHARE and periods >= SINE_PERIODS:
             lines.append(
                 f"amplitude_mm = {0.5 * scale * float(np.ptp(x)):.3g}"
-                "          # half the peak-to-peak (check: with rest and ramps it is less)"
+                "          # half the peak-to-peak"
+                + ("" if si[disp] == "m" else ", at the displacement_scale above")
+                + " (with ramps it is less: check)"
             )
             lines.append(
                 f"frequency_hz = {freq:.3g}"
                 '          # or excitation = "sweep" / "random" without these two'
             )
         else:
+            why = (
+                f"{100 * share:.0f} % of the motion near {freq:.3g} Hz"
+                if share < SINE_SHARE
+                else f"{periods:.1f} periods of {freq:.3g} Hz, fewer than {SINE_PERIODS}"
+            )
             lines.append(
-                'excitation = "random"           # not one steady sine: '
-                f"{100 * share:.0f} % of the motion near {freq:.3g} Hz "
+                f'excitation = "random"           # not one steady sine: {why} '
                 '("sweep" if swept; several sines: a schedule and cases)'
             )
     elif disp:
@@ -422,6 +530,9 @@ def inspect_file(
     screen = kind == "screen_run" or (
         kind == "auto" and _looks_like_screen(raw, channels, force, disp)
     )
+    notes: dict[str, str] = {}
+    if not screen:
+        force, disp, notes = _by_signal(raw, cols, force, disp, (level, temperature))
     rest = _rest_window(raw, channels, fs) if screen else None
     given = {
         "columns": columns,
@@ -445,7 +556,7 @@ def inspect_file(
         manifest=(
             _screen_manifest(path, raw, fs, channels, rest, kind == "auto")
             if screen
-            else _manifest(path, raw, force, disp, fs, given, level, temperature)
+            else _manifest(path, raw, force, disp, fs, given, level, temperature, notes)
         ),
         temperature_channel=temperature,
         kind="screen_run" if screen else "damper_test",

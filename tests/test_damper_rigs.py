@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import codecs
 import json
+import math
 import subprocess
 import sys
 from datetime import datetime, timedelta
@@ -1551,3 +1552,47 @@ def test_a_second_rig_from_its_own_files_to_a_prediction_of_records_it_never_saw
     pred = predict_damper(tmp_path / "camp.h5", tmp_path / "held.h5")
     assert [r.level for r in pred.records] == [2.25, 3.0]
     assert max(r.nrmse for r in pred.records) < 0.04
+
+
+def _unnamed(path: Path, channels: dict[str, np.ndarray], fs: float = FS) -> None:
+    t = np.arange(next(iter(channels.values())).size) / fs
+    cols = np.column_stack([t, *channels.values()])
+    rows = "".join(",".join(f"{v:.6g}" for v in row) + "\n" for row in cols)
+    path.write_text("time," + ",".join(channels) + "\n" + rows)
+
+
+def test_roughness_of_a_sine_is_its_step_squared():
+    from vscreen.pipeline.inspection import roughness
+
+    t = np.arange(4000) / 1000.0
+    step = 2 * np.pi * 3.0 / 1000.0
+    assert roughness(np.sin(2 * np.pi * 3.0 * t)) == pytest.approx(step**2, rel=1e-3)
+    assert math.isnan(roughness(np.ones(100)))
+
+
+def test_inspect_tells_force_from_stroke_by_the_signals_and_only_where_they_differ(tmp_path):
+    """Unnamed channels: the force (rougher, its reversals) and the displacement; a
+    second smooth channel (a command) leaves the displacement to the user, and a
+    dashpot's force, as smooth as its stroke, leaves both."""
+    from vscreen.pipeline.inspection import inspect_file
+
+    t = np.arange(int(8 / 2.0 * FS)) / FS
+    x = 0.005 * np.sin(2 * np.pi * 2.0 * t)
+    f = _force(x, FS, 1.0)
+    _unnamed(tmp_path / "two.csv", {"ch0": f, "ch1": 1e3 * x})  # mm
+    got = inspect_file(tmp_path / "two.csv")
+    assert (got.force_channel, got.displacement_channel) == ("ch0", "ch1")
+    assert "frequency_hz = 2 " in got.manifest and "amplitude_mm = 4.99 " in got.manifest
+
+    command = 0.005 * np.sin(2 * np.pi * 2.0 * (t + 0.004))
+    _unnamed(tmp_path / "three.csv", {"ch0": x, "ch1": f, "ch2": command})
+    got = inspect_file(tmp_path / "three.csv")
+    assert (got.force_channel, got.displacement_channel) == ("ch1", "")
+    assert 'displacement_channel = "?"' in got.manifest
+    assert "ch0 or ch2: they move alike" in got.manifest or "ch2 or ch0" in got.manifest
+
+    v = np.gradient(x, 1 / FS)
+    _unnamed(tmp_path / "dashpot.csv", {"ch0": 2000.0 * v, "ch1": x})
+    got = inspect_file(tmp_path / "dashpot.csv")
+    assert (got.force_channel, got.displacement_channel) == ("", "")
+    assert "# name the force and displacement among: ch0, ch1" in got.manifest

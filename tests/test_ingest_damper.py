@@ -416,3 +416,45 @@ def test_cli_twin_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     rec = json.loads(proc.stdout)
     assert "campaign.toml" in rec["files"] and "truth/truth.toml" in rec["files"]
+
+
+def test_inspect_tells_the_logger_channels_apart_and_its_entry_ingests_as_shipped(tmp_path, real):
+    """The UTFSM logger files name their channels CHANNEL0 and CHANNEL1, force and
+    displacement one way in one file and the other way in the next: inspect tells
+    them apart by the signals, and its entry, its scales and currents set, ingests
+    each file as the shipped manifest does."""
+    from vscreen.pipeline.inspection import inspect_file
+
+    shipped = {r.test.file.name: r for r in real.damper_records}
+    for name, force, disp in [
+        ("ME2mm5Hz.txt", "CHANNEL0", "CHANNEL1"),
+        ("ME5mm3Hz.txt", "CHANNEL1", "CHANNEL0"),
+        ("ME10mm2Hz.txt", "CHANNEL1", "CHANNEL0"),
+    ]:
+        got = inspect_file(SAMPLE / "raw" / name)
+        assert (got.force_channel, got.displacement_channel) == (force, disp), name
+        assert "guessed: the roughest channel" in got.manifest
+        ref = shipped[name]
+        nominal = ref.test.nominal(0)
+        entry = (
+            got.manifest.replace("force_scale = 1.0", "force_scale = 980.665")
+            .replace("displacement_scale = 0.001", "displacement_scale = 0.010")
+            .replace("[0.0, 0.0, 0.0, 0.0, 0.0]", str(CURRENTS))
+        )
+        # proposed at the placeholder scale of 1 mm/V; the LVDT's is 10 mm/V
+        amp = float(entry.split("amplitude_mm = ")[1].split()[0])
+        freq = float(entry.split("frequency_hz = ")[1].split()[0])
+        assert 10 * amp == pytest.approx(1e3 * ref.segments[0].amplitude_m, rel=0.03), name
+        assert freq == pytest.approx(nominal[1], rel=0.03), name
+        # the nominal frequency sets the steady window's periods: the shipped one
+        entry = entry.replace(f"amplitude_mm = {amp:g}", f"amplitude_mm = {10 * amp:g}")
+        entry = entry.replace(f"frequency_hz = {freq:g}", f"frequency_hz = {nominal[1]:g}")
+        root = tmp_path / name
+        root.mkdir()
+        shutil.copy(SAMPLE / "raw" / name, root / name)
+        (root / "campaign.toml").write_text('[campaign]\nname = "new"\n\n' + entry)
+        (rec,) = run_ingest(root, tmp_path / f"{name}.h5").damper_records
+        for s, r in zip(rec.segments, ref.segments, strict=True):
+            assert s.level == r.level
+            np.testing.assert_array_equal(s.force, r.force)
+            np.testing.assert_array_equal(s.displacement, r.displacement)
