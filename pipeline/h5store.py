@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import glob
 import hashlib
+import importlib.util
 import io
 import json
 import shutil
@@ -32,6 +34,7 @@ from vscreen.pipeline.atomic import atomic_path
 
 __all__ = [
     "StoreError",
+    "code_digest",
     "damper_segments",
     "level_of",
     "file_sha256",
@@ -87,6 +90,24 @@ def damper_segments(h5: h5py.File):
         case = str(g.attrs["case"]) if "case" in g.attrs else h5_name(name)
         for seg in g["segments"].values():
             yield g, str(seg.attrs.get("case", case)), seg
+
+
+@functools.cache
+def code_digest() -> str:
+    """SHA-256 of the source of vscreen's model, identification and pipeline layers.
+
+    A development install (``pip install -e``) keeps one version string while its code
+    is edited or pulled: with this in a store's fingerprint, ingest rewrites a store
+    that an older build of the same version wrote, rather than keep its old results.
+    """
+    h = hashlib.sha256()
+    for layer in ("model", "identification", "pipeline"):
+        spec = importlib.util.find_spec(f"vscreen.{layer}")
+        for folder in spec.submodule_search_locations if spec else ():
+            for path in sorted(Path(folder).glob("*.py")):
+                h.update(f"{layer}/{path.name}\0".encode())
+                h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def vscreen_version() -> str:

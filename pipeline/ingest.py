@@ -1,8 +1,9 @@
 """The ``ingest`` stage: raw campaign folder -> one HDF5 campaign store.
 
 Layout of the store: ``docs/formats.md``, section "Campaign store". The write is
-atomic, and re-ingesting unchanged inputs with the same vscreen version leaves
-the store untouched (the fingerprint of manifest, inputs and version matches).
+atomic, and re-ingesting unchanged inputs with the same vscreen version and code leaves
+the store untouched (the fingerprint of manifest, inputs, version and the source's
+digest matches).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from vscreen.model.records import JsonRecord
 from vscreen.pipeline.damper import DamperRecord, DamperTestSummary, process_damper_test
 from vscreen.pipeline.h5store import (
     StoreError,
+    code_digest,
     file_sha256,
     h5_key,
     open_existing,
@@ -95,6 +97,7 @@ def _fingerprint(manifest: Manifest, inputs: dict[str, str]) -> str:
     h.update(manifest.text.encode())
     h.update(json.dumps(inputs, sort_keys=True).encode())
     h.update(vscreen_version().encode())
+    h.update(code_digest().encode())
     return h.hexdigest()
 
 
@@ -258,6 +261,7 @@ def _replaced(store: Path, inputs: dict[str, str]) -> dict[str, list[str]]:
                 return {}
             old = json.loads(h5.attrs.get("inputs_json", "{}"))
             version = str(h5.attrs.get("vscreen_version", ""))
+            code = str(h5.attrs.get("vscreen_code", ""))
             results = []
             for top in RESULT_GROUPS:
                 if top in h5:
@@ -270,7 +274,13 @@ def _replaced(store: Path, inputs: dict[str, str]) -> dict[str, list[str]]:
         "changed": sorted(k for k in inputs if k in old and old[k] != inputs[k]),
         "added": sorted(k for k in inputs if k not in old),
         "removed": sorted(k for k in old if k not in inputs),
-        "written_by": [version] if version != vscreen_version() else [],
+        "written_by": (
+            [version]
+            if version != vscreen_version()
+            else [f"{version} (another build of it)"]
+            if code != code_digest()
+            else []
+        ),
         "results_removed": results,
     }
     return {k: v for k, v in out.items() if v}
@@ -341,6 +351,7 @@ def run_ingest(
                     campaign=manifest.name,
                     description=manifest.description,
                     vscreen_version=vscreen_version(),
+                    vscreen_code=code_digest(),
                     created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     command=command,
                     manifest_toml=manifest.text,

@@ -109,6 +109,24 @@ def test_idempotent_and_atomic(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
 
 
+def test_a_store_of_another_build_of_the_same_version_is_rewritten(tmp_path, monkeypatch):
+    """A development install keeps its version string while its code changes: the store
+    an older build wrote is ingested again, not kept with that build's results."""
+    import vscreen.pipeline.ingest as ing
+
+    root = _campaign(tmp_path)
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    with h5py.File(store, "r") as h5:
+        assert h5.attrs["vscreen_code"] == ing.code_digest()
+    monkeypatch.setattr(ing, "code_digest", lambda: "0" * 64)
+    again = run_ingest(root, store)
+    assert not again.unchanged
+    assert again.replaced["written_by"] == [f"{ing.vscreen_version()} (another build of it)"]
+    assert "another build of it" in again.replaced_in_words()
+    assert run_ingest(root, store).unchanged
+
+
 def test_raw_files_untouched(tmp_path):
     root = _campaign(tmp_path)
     files = sorted((root / "raw").iterdir())
