@@ -351,10 +351,17 @@ def _csv(fh, sep: str, skip: int, names: list[str], **kw):
     )
 
 
+UNREADABLE = "unreadable data rows"
+"""What a bad row is called where no line and column can be named."""
+
+
 def _bad_value(path, skip, names, sep, numeric, decimal, where, exc) -> RawFormatError:
     """The error for rows pandas could not read, naming the first bad line and column."""
     found = _locate_bad_value(path, skip, names, sep, numeric, decimal)
-    return RawFormatError(f"{where}{found} ({exc.__class__.__name__})")
+    if found == UNREADABLE:  # the reader's own words are then all there is
+        said = str(exc).strip().splitlines()
+        found += f" ({quote(said[0], 80) if said else type(exc).__name__})"
+    return RawFormatError(f"{where}{found}")
 
 
 def _read_with_text(path, skip, names, sep, numeric, decimal, stamps, where):
@@ -403,7 +410,7 @@ def _locate_bad_value(
                     float(text.replace(",", ".") if decimal == "," else text)
                 except ValueError:
                     return f"line {lineno}: {names[i]!r} is not a number: {quote(text, 16)}"
-    return "unreadable data rows"
+    return UNREADABLE
 
 
 def _finish(
