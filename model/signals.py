@@ -58,6 +58,20 @@ def dominant_frequency(x: np.ndarray, fs: float) -> float:
     return float(k * fs / n)
 
 
+def roughness(x: np.ndarray) -> float:
+    """RMS of a signal's second difference over its RMS about its median [-].
+
+    A sine's is (2 pi f / fs)^2. A damper's force follows the piston's velocity, sharply
+    at the reversals, and is rougher than its displacement (4-80 times on the UTFSM
+    records; a dashpot's force, as smooth as its stroke, ties with it). Non-finite
+    samples are left out; NaN for a constant signal.
+    """
+    c = np.asarray(x, float)
+    c = c[np.isfinite(c)]
+    dev = float(np.sqrt(np.mean((c - np.median(c)) ** 2))) if c.size > 2 else 0.0
+    return float(np.sqrt(np.mean(np.diff(c, 2) ** 2))) / dev if dev > 0 else float("nan")
+
+
 def band_share(x: np.ndarray, fs: float, f0: float, rel: float = 0.15) -> float:
     """Share of a signal's power (about its mean, Hann-windowed) within ``f0`` ± ``rel``
     ``f0`` [-]: near 1 for one steady sine at ``f0``, small for a broadband motion.

@@ -36,7 +36,7 @@ from scipy.signal import periodogram, savgol_filter
 from vscreen.identification.level_fit import switching_levels
 from vscreen.model.errors import quote, quote_list
 from vscreen.model.records import JsonRecord
-from vscreen.model.signals import amplitude, dominant_frequency
+from vscreen.model.signals import amplitude, dominant_frequency, roughness
 from vscreen.pipeline.manifest import DamperTest, ManifestError
 from vscreen.pipeline.rawio import (
     RawFormatError,
@@ -438,8 +438,8 @@ def _level_history(raw: RawTable, test: DamperTest) -> tuple[np.ndarray, tuple[f
 
 
 def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
-    """Force [N] and displacement [m] of a record: bad samples repaired, clipping and
-    duplicates refused."""
+    """Force [N] and displacement [m] of a record (bad samples repaired, clipping and
+    duplicates refused), and why the two channels look swapped ('' where they do not)."""
     for name, si, what in (
         (test.force_channel, "N", "force"),
         (test.displacement_channel, "m", "displacement"),
@@ -467,7 +467,7 @@ def _scaled_channels(raw: RawTable, test: DamperTest, warnings: list[str]):
         check_clipping(col, name, raw, limits, si)
     force = test.force_sign * test.force_scale * (fraw - (test.force_offset or 0.0))
     disp = test.displacement_scale * (xraw - (test.displacement_offset or 0.0))
-    return force, disp
+    return force, disp, swapped_channels(test, fraw, xraw)
 
 
 FEW_SAMPLES = 16
@@ -483,6 +483,25 @@ channels swapped) a warning; below minus twice this (a force pushing the piston 
 its motion) the force sign is the other way round: an error [-]."""
 
 
+ROUGHER = 3.0
+"""Least ratio of two channels' roughnesses (:func:`vscreen.model.signals.roughness`)
+that tells a displacement (the smoother) from a damper's force: inspect's guess of
+unnamed channels, ingest's warning that the manifest's two look swapped [-] (the UTFSM
+files, named right: the force 3.8-80 times the rougher)."""
+
+
+def swapped_channels(test: DamperTest, fraw: np.ndarray, xraw: np.ndarray) -> str:
+    """Why the manifest's force and displacement channels look swapped ('' where they do
+    not): the force channel :data:`ROUGHER` times smoother than the displacement's."""
+    rf, rx = roughness(fraw), roughness(xraw)
+    if not (rf > 0 and rx >= ROUGHER * rf):
+        return ""
+    return (
+        f"force_channel {test.force_channel!r} moves {rx / rf:.0f}x more smoothly than "
+        f"displacement_channel {test.displacement_channel!r}"
+    )
+
+
 def dissipated_share(f: np.ndarray, v: np.ndarray) -> float:
     """-sum(F v) / sum(|F v|) [-]: 1 for a force wholly against the piston's velocity
     (vscreen's sign), -1 for one wholly along it, ~0 for one doing no work."""
@@ -490,18 +509,27 @@ def dissipated_share(f: np.ndarray, v: np.ndarray) -> float:
     return -float(np.sum(f * v)) / work if work > 0 else 1.0
 
 
-def _check_dissipation(f, v, test: DamperTest, where: str, name: str, warnings: list[str]):
+def _check_dissipation(
+    f, v, test: DamperTest, where: str, name: str, warnings: list[str], swapped: str = ""
+):
     """Refuse a force sign that makes the damper put energy in; warn where it does no work.
 
     vscreen's force is the damper's force on the piston, against its motion: F v < 0.
+    ``swapped``: why the channels look swapped (:func:`swapped_channels`), said first.
     """
     d = dissipated_share(f, v)
     if d < -2 * DISSIPATION_MIN:
+        fix = f"set force_sign = {-test.force_sign:g} for damper_test {test.name!r}"
         raise ManifestError(
             f"{where}: the force pushes the piston along its motion ({-d:.0%} of its work "
-            "puts energy in, which a damper cannot): the file's force is signed the other "
-            f"way round (set force_sign = {-test.force_sign:g} for damper_test "
-            f"{test.name!r}), or its force and displacement channels are swapped"
+            "puts energy in, which a damper cannot): "
+            + (
+                f"its force and displacement channels look swapped ({swapped}): swap them"
+                f" in damper_test {test.name!r} (else {fix})"
+                if swapped
+                else f"the file's force is signed the other way round ({fix}), or its "
+                "force and displacement channels are swapped"
+            )
         )
     if d < DISSIPATION_MIN:
         warnings.append(
@@ -521,9 +549,11 @@ def _segment(
     warnings: list[str],
     k: int = 0,
     history: tuple[np.ndarray, tuple[float, float]] | None = None,
+    swapped: str = "",
 ) -> DamperSegment:
     """Segment ``k``, at one control level (or along the level ``history`` of
-    :func:`_level_history`): window of motion, offsets, piston velocity, amplitudes."""
+    :func:`_level_history`): window of motion, offsets, piston velocity, amplitudes
+    (``swapped``: why the channels look swapped, for the dissipation's error)."""
     a, b, level = span
     case, frequency_hz, amplitude_mm = test.nominal(k)
     lines = raw.rows(a, b)
@@ -579,7 +609,7 @@ def _segment(
     f_amp = savgol_filter(f, window, 3)
     f_amp = amplitude(f_amp, period) if sine else 0.5 * float(np.ptp(f_amp))
     name = f"{raw.path.name}: {label} segment"
-    _check_dissipation(f, v, test, where, name, warnings)
+    _check_dissipation(f, v, test, where, name, warnings, swapped)
     one_way = float(np.mean(np.sign(v)))
     if not sine and test.force_offset is None and abs(one_way) > ONE_WAY:
         # an MR force is about F_y sign(v): its mean over the window is F_y times this
@@ -685,13 +715,21 @@ def process_damper_test(test: DamperTest) -> DamperRecord:
             f"{fs:g} Hz, the manifest says sample_rate_hz = "
             f"{test.sample_rate_hz:g}"
         )
-    force, disp = _scaled_channels(raw, test, warnings)
+    force, disp, swapped = _scaled_channels(raw, test, warnings)
     history = _level_history(raw, test) if test.segmentation == "level_history" else None
     temp = _temperature(raw, test)
     segments = tuple(
         _with_temperature(
-            _segment(raw, test, span, force, disp, fs, warnings, k, history), temp, raw, warnings
+            _segment(raw, test, span, force, disp, fs, warnings, k, history, swapped),
+            temp,
+            raw,
+            warnings,
         )
         for k, span in enumerate(_spans(raw, test, fs, warnings))
     )
+    if swapped:
+        warnings.append(
+            f"{test.file.name}: damper_test {test.name!r}: {swapped}, as a displacement "
+            "does (a damper's force turns sharply at the reversals): are the two swapped?"
+        )
     return DamperRecord(test=test, raw=raw, segments=segments, fs=fs, warnings=tuple(warnings))

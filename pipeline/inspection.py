@@ -20,9 +20,10 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from vscreen.model.records import JsonRecord
-from vscreen.model.signals import band_share, dominant_frequency, robust_std
+from vscreen.model.signals import band_share, dominant_frequency, robust_std, roughness
 from vscreen.pipeline.damper import (
     DISSIPATION_MIN,
+    ROUGHER,
     dissipated_share,
     event_bounds,
     moving_window,
@@ -130,25 +131,6 @@ def _guess(
     ]
     named.sort(key=lambda c: c.si_unit != si)
     return named[0].name if named else ""
-
-
-ROUGHER = 3.0
-"""Least ratio of roughnesses (:func:`roughness`) for inspect to tell, among channels no
-name or unit identifies, the displacement (smoother than every other moving channel by
-this) or the force (rougher by this) [-] (the UTFSM logger files: 3.8-80)."""
-
-
-def roughness(col: np.ndarray) -> float:
-    """RMS of a channel's second difference over its RMS about the median [-].
-
-    A sine's is (2 pi f / fs)^2; a damper's force follows the piston's velocity, sharply
-    at the reversals, and is rougher than its displacement by 4-80 on the UTFSM records
-    (a force as smooth as its stroke, a dashpot's, ties with it). Non-finite samples are
-    left out.
-    """
-    c = col[np.isfinite(col)]
-    dev = float(np.sqrt(np.mean((c - np.median(c)) ** 2))) if c.size > 2 else 0.0
-    return float(np.sqrt(np.mean(np.diff(c, 2) ** 2))) / dev if dev > 0 else math.nan
 
 
 def _by_signal(

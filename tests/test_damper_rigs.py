@@ -1562,7 +1562,7 @@ def _unnamed(path: Path, channels: dict[str, np.ndarray], fs: float = FS) -> Non
 
 
 def test_roughness_of_a_sine_is_its_step_squared():
-    from vscreen.pipeline.inspection import roughness
+    from vscreen.model.signals import roughness
 
     t = np.arange(4000) / 1000.0
     step = 2 * np.pi * 3.0 / 1000.0

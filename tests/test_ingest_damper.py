@@ -476,3 +476,35 @@ def test_inspect_tells_the_logger_channels_apart_and_its_entry_ingests_as_shippe
             assert s.level == r.level
             np.testing.assert_array_equal(s.force, r.force)
             np.testing.assert_array_equal(s.displacement, r.displacement)
+
+
+def _swapped(text: str, sign: int) -> str:
+    """The 2 mm / 5 Hz entry with its force and displacement channels swapped."""
+    head, _, rest = text.partition('name = "5mm_3Hz"')
+    head = head.replace('force_channel = "CHANNEL0"', 'force_channel = "X"')
+    head = head.replace('displacement_channel = "CHANNEL1"', 'displacement_channel = "CHANNEL0"')
+    head = head.replace('force_channel = "X"', 'force_channel = "CHANNEL1"')
+    return head.replace("force_sign = -1", f"force_sign = {sign}", 1) + _ + rest
+
+
+@pytest.mark.parametrize("sign", [-1, 1])
+def test_swapped_force_and_displacement_channels_are_said_to_be(tmp_path, sign):
+    """Named the wrong way round (the UTFSM files swap them from one file to the next),
+    the LVDT's smooth signal is read as the force: with the shipped sign it puts energy
+    in, and the error says to swap the channels before it offers the sign; with the
+    sign flipped it ingests, with a warning in the store."""
+    root = _campaign(tmp_path, manifest_edit=lambda t: _swapped(t, sign))
+    if sign == -1:
+        with pytest.raises(ManifestError, match="look swapped .*CHANNEL1.* 8x more") as err:
+            run_ingest(root, tmp_path / "c.h5")
+        assert "swap them in damper_test '2mm_5Hz' (else set force_sign = 1" in str(err.value)
+        return
+    res = run_ingest(root, tmp_path / "c.h5")
+    (said,) = [w for w in res.warnings if "swapped" in w]
+    assert "ME2mm5Hz.txt: damper_test '2mm_5Hz': force_channel 'CHANNEL1' moves 8x" in said
+    with h5py.File(tmp_path / "c.h5", "r") as h5:
+        assert said in h5.attrs["warnings_json"]
+
+
+def test_channels_named_right_are_not_said_to_be_swapped(real):
+    assert not [w for w in real.warnings if "swapped" in w]
