@@ -137,7 +137,13 @@ class MotorFit:
     rms_speed_error_hz: float
     window_hz: tuple[float, float]
     startup_in_log: bool = True
+    partial_ramp: bool = False
+    """The log begins partway up the start-up ramp (:func:`partial_ramp`)."""
 
+
+RAMP_SPAN_S = 3.0
+"""Longest time from switch-on to a log's first sample partway up the ramp [s] (the
+start-up reaches 70 % of nominal in about a second)."""
 
 RESUME_S = 3.0
 """A phase-locked run-down replay of the motor fit resumes this long before
@@ -198,6 +204,9 @@ def fit_motor_friction(
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
     t_on = t_on0 if late else 2 * t_on0 - b_on
     t_off = 2 * t_off0 - b_off
+    partial = not late and partial_ramp(t, f, ok, f_n)
+    if partial:
+        t_on = ramp_switch_on(with_fam(fam), t, f, ok, nominal)
     fam, start = best(fam, t_on, t_off)
     # standard error from the curvature of the sum of squares (n_eff: the speed is
     # smoothed over 0.1 s, so about 10 independent values per second)
@@ -217,7 +226,44 @@ def fit_motor_friction(
         rms_speed_error_hz=r0,
         window_hz=(lo, hi),
         startup_in_log=not late,
+        partial_ramp=partial,
     )
+
+
+def partial_ramp(t: np.ndarray, f: np.ndarray, ok: np.ndarray, f_n: float) -> bool:
+    """Whether the log begins partway up the start-up ramp: its first speed estimate
+    above the 40 % of nominal ``f_n`` [Hz] from which :func:`switch_times` draws its
+    line back to zero speed."""
+    return bool(f[np.flatnonzero(ok)[0]] > 0.4 * f_n)
+
+
+def ramp_switch_on(
+    params: ModelParams, t: np.ndarray, f: np.ndarray, ok: np.ndarray, nominal: tuple[float, float]
+) -> float:
+    """Switch-on time [s] of a log begun partway up the start-up ramp: the model's
+    start-up speed fitted to the measured one over the ramp's part in the log.
+
+    :func:`switch_times`' line through 40-70 % of nominal cannot place it from the
+    ramp's end (twin run 1 begun 0.8 s after switch-on: 155 ms late, and no switch-on
+    of the model gives the same line). The time from switch-on to the log's first
+    speed is the model's, through the suspension's resonances: as good as ``params``.
+    """
+    first = float(t[np.flatnonzero(ok)[0]])
+    window = ok & (t < nominal[0])
+    t_end = float(nominal[0]) + 0.5
+
+    def rms(t_on: float) -> float:
+        res = simulate(params, Scenario.switched(t_on, t_end, t_end))
+        _, _, fm, okm = model_speed(params, res)
+        both = window & (np.interp(t, res.t, okm.astype(float)) > 0.5)
+        if np.count_nonzero(both) < 10:
+            return math.inf
+        return float(np.sqrt(np.mean((np.interp(t[both], res.t, fm) - f[both]) ** 2)))
+
+    opt = minimize_scalar(
+        rms, bounds=(first - RAMP_SPAN_S, first - 0.05), method="bounded", options={"xatol": 1e-4}
+    )
+    return float(opt.x)
 
 
 def _phase_lead(params, res: SimulationResult, t, ax, az, sel) -> tuple[float, float]:

@@ -50,6 +50,7 @@ from vscreen.identification.motor_fit import (
     fit_motor_friction,
     locked_state,
     match_exciter_phase,
+    ramp_switch_on,
     resolve_turn,
 )
 from vscreen.model.filters import FilterSettings, double_integrate_fft
@@ -548,6 +549,10 @@ def fit_screen(
     if switch[0] is None:
         # the replays are phase-locked before switch-off and do not depend on
         # t_on; the identified model's replay from rest (the report's) does
+        if mf.partial_ramp:
+            # placed through the model's ramp below the log's first speed: again
+            # with the identified suspension, which the ramp passes the resonances of
+            t_on = ramp_switch_on(with_u(ls.x), t, f, ok, nominal)
         t_on = match_exciter_phase(with_u(ls.x), t, ax, az, t_on, t_off, nominal)
         if mf.startup_in_log:
             t_on = resolve_turn(with_u(ls.x), t, f, ok, t_on, t_off, nominal)

@@ -199,21 +199,16 @@ def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path):
         assert set(h5["identification/screen/runs"]) == {"run2", "run3"}
 
 
-def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
-    """A log begun with the screen already running (its rest window after the
-    run-down) has no start-up to time the switch-on by: the model is switched on
-    before the log and placed by the exciter phase, and the run-down identifies
-    the screen as from the whole log. Identify refused such a run."""
+def _run1_cut(tmp_path: Path, cut: int) -> Path:
+    """A store of the twin's run 1 alone, its log begun ``cut`` samples (ms) in, its
+    rest window after the run-down."""
     import gzip
     import shutil
-
-    from vscreen.pipeline.identify import identify_screen
 
     raw = tmp_path / "raw"
     shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth", "run2*", "run3*"))
     path = raw / "screen" / "run1.csv.gz"
     lines = gzip.open(path, "rt").read().splitlines()
-    cut = 4000  # 4 s: the switch-on at 0.5 s, the exciter at speed by 2 s
     kept = lines[7 + cut :]
     lines[4] = f"Sample Count:  {len(kept)}"
     with gzip.open(path, "wt") as fh:
@@ -227,15 +222,51 @@ def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
     )
     store = tmp_path / "c.h5"
     run_ingest(raw, store)
-    res = identify_screen(store)
+    return store
+
+
+def _truth_switches(cut: int) -> tuple[float, float]:
+    """Run 1's true switch-on and switch-off [s] in a log begun ``cut`` samples in."""
+    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
+        a = h5["screen_runs/run1"].attrs
+        return a["t_on_s"] - cut / 1000.0, a["t_off_s"] - cut / 1000.0
+
+
+def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
+    """A log begun with the screen already running (its rest window after the
+    run-down) has no start-up to time the switch-on by: the model is switched on
+    before the log and placed by the exciter phase, and the run-down identifies
+    the screen as from the whole log. Identify refused such a run."""
+    from vscreen.pipeline.identify import identify_screen
+
+    cut = 4000  # 4 s: the switch-on at 0.5 s, the exciter at speed by 2 s
+    res = identify_screen(_run1_cut(tmp_path, cut))
     truth = ModelParams()
     for name in FITTED_TOL:
         assert res.parameters[name].value == pytest.approx(
             fitted_value(truth, name), rel=FITTED_TOL[name]
         ), name
     fit = res.runs["run1"]
-    with h5py.File(TWIN / "truth" / "truth.h5", "r") as h5:
-        t_off = h5["screen_runs/run1"].attrs["t_off_s"] - cut / 1000.0
-    assert fit.t_off == pytest.approx(t_off, abs=5e-3)
+    assert fit.t_off == pytest.approx(_truth_switches(cut)[1], abs=5e-3)
     assert fit.t_on < -5.0
     assert [w for w in res.warnings if w.startswith("run run1: its log begins after the start-up")]
+
+
+def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path):
+    """A log begun 0.8 s after the switch-on (the exciter at 47 % of its speed) holds
+    the ramp's end only: the line through 40-70 % of nominal put the switch-on 155 ms
+    (three turns) late, which only the report's replay from rest used. The model's
+    start-up speed fitted to the ramp's part in the log places it."""
+    from vscreen.pipeline.identify import identify_screen
+
+    cut = 1300
+    res = identify_screen(_run1_cut(tmp_path, cut))
+    fit = res.runs["run1"]
+    t_on, t_off = _truth_switches(cut)
+    assert fit.t_on == pytest.approx(t_on, abs=2e-3)
+    assert fit.t_off == pytest.approx(t_off, abs=5e-3)
+    truth = ModelParams()
+    for name in FITTED_TOL:
+        assert res.parameters[name].value == pytest.approx(
+            fitted_value(truth, name), rel=FITTED_TOL[name]
+        ), name
