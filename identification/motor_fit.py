@@ -86,6 +86,11 @@ def model_speed(
     return ax, az, *exciter_speed(ax, az, params.fs)
 
 
+LATE_SHARE = 0.9
+"""A log whose first speed estimate is above this share of nominal begins after the
+start-up (its switch-on placed, not measured); between 40 % and this, partway up the
+ramp (its switch-on fitted to the ramp's end: :func:`ramp_switch_on`) [-]."""
+
 LATE_START_S = 8.0
 """A log begun after the start-up: its model is switched on this long before the
 log's first sample [s]. Table 1's exciter speed settles within 0.03 % per second
@@ -98,8 +103,10 @@ def switch_times(
     """Motor switch-on and switch-off times [s] and the nominal frequency [Hz].
 
     ``nominal``: a window [s] inside the steady nominal phase. The switch-on time
-    is None for a log begun after the start-up: its first speed estimate, within
-    half a second of the first sample, already above 70 % of nominal.
+    is None for a log begun after the start-up (its first speed estimate, within
+    half a second of the first sample, above :data:`LATE_SHARE` of nominal), NaN for
+    one begun partway up the start-up ramp (above the 40 % where the line back to
+    zero speed begins: :func:`ramp_switch_on` places it).
     """
     sel = (t >= nominal[0]) & (t <= nominal[1]) & ok
     f_n = float(np.median(f[sel]))
@@ -111,12 +118,12 @@ def switch_times(
     run = first[first < first[0] + int(3 * (1 / np.median(np.diff(t))))]
     slope, icpt = np.polyfit(t[run], f[run], 1)
     t_off = (f_n - icpt) / slope
+    valid = np.flatnonzero(ok)
+    if valid.size and t[valid[0]] < t[0] + 0.5 and f[valid[0]] > 0.4 * f_n:
+        return (None if f[valid[0]] > LATE_SHARE * f_n else math.nan), float(t_off), f_n
     # switch-on: the ramp between 40 % and 70 % of nominal, back to zero speed
     before = (t < nominal[0]) & ok & (f > 0.4 * f_n) & (f < 0.7 * f_n)
     if np.count_nonzero(before) < 10:
-        valid = np.flatnonzero(ok)
-        if valid.size and t[valid[0]] < t[0] + 0.5 and f[valid[0]] > 0.7 * f_n:
-            return None, float(t_off), f_n
         raise ValueError("no start-up found before the nominal window")
     s_on, i_on = np.polyfit(t[before], f[before], 1)
     return float(-i_on / s_on), float(t_off), f_n
@@ -138,7 +145,7 @@ class MotorFit:
     window_hz: tuple[float, float]
     startup_in_log: bool = True
     partial_ramp: bool = False
-    """The log begins partway up the start-up ramp (:func:`partial_ramp`)."""
+    """The log begins partway up the start-up ramp (:func:`switch_times`)."""
 
 
 RAMP_SPAN_S = 3.0
@@ -171,8 +178,11 @@ def fit_motor_friction(
     """
     t_on0, t_off0, f_n = switch_times(t, f, ok, nominal)
     late = t_on0 is None
+    partial = not late and math.isnan(t_on0)
     if late:
         t_on0 = float(t[0]) - LATE_START_S
+    elif partial:
+        t_on0 = ramp_switch_on(params, t, f, ok, nominal)
     lo, hi = 7.0, f_n - 1.0
     sel = (t > t_off0) & ok & (f > lo) & (f < hi)
     t_sel, f_sel = t[sel], f[sel]
@@ -202,11 +212,13 @@ def fit_motor_friction(
     res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
     _, _, fm, okm = model_speed(params, res)
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
-    t_on = t_on0 if late else 2 * t_on0 - b_on
     t_off = 2 * t_off0 - b_off
-    partial = not late and partial_ramp(t, f, ok, f_n)
-    if partial:
+    if late:
+        t_on = t_on0
+    elif partial:
         t_on = ramp_switch_on(with_fam(fam), t, f, ok, nominal)
+    else:
+        t_on = 2 * t_on0 - b_on
     fam, start = best(fam, t_on, t_off)
     # standard error from the curvature of the sum of squares (n_eff: the speed is
     # smoothed over 0.1 s, so about 10 independent values per second)
@@ -228,13 +240,6 @@ def fit_motor_friction(
         startup_in_log=not late,
         partial_ramp=partial,
     )
-
-
-def partial_ramp(t: np.ndarray, f: np.ndarray, ok: np.ndarray, f_n: float) -> bool:
-    """Whether the log begins partway up the start-up ramp: its first speed estimate
-    above the 40 % of nominal ``f_n`` [Hz] from which :func:`switch_times` draws its
-    line back to zero speed."""
-    return bool(f[np.flatnonzero(ok)[0]] > 0.4 * f_n)
 
 
 def ramp_switch_on(

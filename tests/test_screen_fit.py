@@ -252,14 +252,16 @@ def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
     assert [w for w in res.warnings if w.startswith("run run1: its log begins after the start-up")]
 
 
-def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path):
+@pytest.mark.parametrize("cut", [1300, 1700])
+def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, cut):
     """A log begun 0.8 s after the switch-on (the exciter at 47 % of its speed) holds
     the ramp's end only: the line through 40-70 % of nominal put the switch-on 155 ms
-    (three turns) late, which only the report's replay from rest used. The model's
-    start-up speed fitted to the ramp's part in the log places it."""
+    (three turns) late, which only the report's replay from rest used; begun 1.2 s
+    after it (83 %), the run was taken for one begun after the start-up, its switch-on
+    placed 8 s before the log. The model's start-up speed fitted to the ramp's part in
+    the log places both."""
     from vscreen.pipeline.identify import identify_screen
 
-    cut = 1300
     res = identify_screen(_run1_cut(tmp_path, cut))
     fit = res.runs["run1"]
     t_on, t_off = _truth_switches(cut)
