@@ -584,6 +584,12 @@ def fit_screen(
             f"{t[0] - t_on:.2f} s before the log's first sample (placed by the exciter "
             "phase, not measured); the fit uses the run-down and free decay as for any run"
         )
+    if mf.partial_ramp and switch[0] is None:
+        warnings.append(
+            "its log begins partway up the start-up: the switch-on is placed "
+            f"{t[0] - t_on:.2f} s before the log's first sample by the identified model's "
+            "start-up speed through the ramp's end (as good as the model's ramp below it)"
+        )
     target = np.concatenate([*measured, f[spd] / 2.0])
     return ScreenFit(
         parameters=fitted,

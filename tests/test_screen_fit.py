@@ -266,6 +266,8 @@ def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, cut)
     fit = res.runs["run1"]
     t_on, t_off = _truth_switches(cut)
     assert fit.t_on == pytest.approx(t_on, abs=2e-3)
+    (said,) = [w for w in res.warnings if "begins partway up the start-up" in w]
+    assert f"placed {-t_on:.2f} s before the log's first sample" in said
     assert fit.t_off == pytest.approx(t_off, abs=5e-3)
     truth = ModelParams()
     for name in FITTED_TOL:
