@@ -317,7 +317,8 @@ def _spans_from_events(raw: RawTable, test: DamperTest) -> list[tuple[int, int, 
         hint = (
             f" ({short[0]}: is the file cut short?)"
             if short and len(bounds) < len(test.levels)
-            else ""
+            else f"; vscreen inspect {test.file.name} lists them and where the piston moves"
+            " (a segment without a test: cut the file with segmentation = 'schedule')"
         )
         raise ManifestError(
             f"{test.file}: damper_test {test.name!r}: the file has "

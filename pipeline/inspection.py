@@ -363,14 +363,10 @@ def _manifest(
         lines.append(f"# name the force and displacement among: {', '.join(raw.columns)}")
         if raw.format == "logger_csv":
             lines.append("# logger channels are volts: force_scale [N/V], displacement_scale [m/V]")
-    stops = sum(any(w in e.lower() for w in ("pause", "stop")) for _, e in raw.events)
     if level:
         lines += _level_lines(raw, level, fs)
-    elif stops > 1:
-        lines += [
-            'segmentation = "events"          # a level from each DAQ Resume to its Pause',
-            f"currents_a = [{', '.join(['0.0'] * stops)}]  # one per segment ({stops}): set them",
-        ]
+    elif len(event_bounds(raw)) > 1:
+        lines += _event_lines(raw, disp)
     else:
         lines += [
             'segmentation = "file"            # one level in this file; "events", "schedule",',
@@ -378,6 +374,44 @@ def _manifest(
             'currents_a = [0.0]               # its level; or control = "voltage_v", voltages_v',
         ]
     return "\n".join(lines) + "\n"
+
+
+STILL_SHARE = 0.05
+"""A DAQ segment whose displacement's range (0.5th to 99.5th percentile: a test's rest
+before and after its motion kept in, a spike left out) is below this share of the most
+moving segment's does not move (a resume paused again at once) [-]."""
+
+
+def _event_lines(raw, disp: str) -> list[str]:
+    """The segmentation of a logger file cut by DAQ Pause/Resume: a level per segment,
+    the segments' times listed; where one does not move (:data:`STILL_SHARE`), a
+    schedule of the others, which ``events`` would give a level each."""
+    spans = event_bounds(raw)
+    t = raw.time - raw.time[0]
+    moves = [True] * len(spans)
+    if disp:
+        x = raw.columns[disp]
+        spread = [float(np.ptp(np.nanpercentile(x[a:b], [0.5, 99.5]))) for a, b in spans]
+        moves = [s > STILL_SHARE * max(spread) for s in spread]
+    windows = [(round(float(t[a]), 3), round(float(t[b - 1]), 3)) for a, b in spans]
+    if all(moves):
+        n = len(spans)
+        return [
+            'segmentation = "events"          # a level from each DAQ Resume to its Pause',
+            f"currents_a = [{', '.join(['0.0'] * n)}]  # one per segment ({n}): set them",
+            "# its segments [s from the first sample]: "
+            + ", ".join(f"{a:g}-{b:g}" for a, b in windows),
+        ]
+    pairs = list(zip(windows, moves, strict=True))
+    still = [f"{k + 1} ({a:g}-{b:g} s)" for k, ((a, b), m) in enumerate(pairs) if not m]
+    kept = [list(w) for w, m in pairs if m]
+    levels = ", ".join(["0.0"] * len(kept))
+    return [
+        'segmentation = "schedule"        # its DAQ segments by time, but for '
+        f"{', '.join(still)}, in which the piston does not move",
+        f"schedule_s = {json.dumps(kept)}",
+        f"currents_a = [{levels}]  # one per window ({len(kept)}): set them",
+    ]
 
 
 REST_S = 0.4

@@ -508,3 +508,52 @@ def test_swapped_force_and_displacement_channels_are_said_to_be(tmp_path, sign):
 
 def test_channels_named_right_are_not_said_to_be_swapped(real):
     assert not [w for w in real.warnings if "swapped" in w]
+
+
+def _with_a_still_segment(path: Path) -> None:
+    """ME2mm5Hz.txt with a DAQ Resume paused again a second later, the piston at rest,
+    after its first level: six segments for five levels."""
+    from datetime import datetime, timedelta
+
+    head, rows = path.read_text().splitlines()[:7], path.read_text().splitlines()[7:]
+    at = next(i for i, r in enumerate(rows) if r.endswith("DAQ Pause"))
+    n, stamp, *values = (v.strip() for v in rows[at].split(",")[:4])
+    when = datetime.strptime(stamp, "%m/%d/%Y %I:%M:%S.%f %p")
+    still = []
+    for k in range(200):
+        s = when + timedelta(seconds=5.0 + 0.005 * k)
+        text = s.strftime("%m/%d/%Y %I:%M:%S.") + f"{s.microsecond // 1000:03d} " + s.strftime("%p")
+        event = ", DAQ Resume" if k == 0 else ", DAQ Pause" if k == 199 else ""
+        still.append(f"0,   {text}, {values[0]}, {values[1]}{event}")
+    rows = rows[: at + 1] + still + rows[at + 1 :]
+    renumbered = [f"{k + 1:10d}," + r.split(",", 1)[1] for k, r in enumerate(rows)]
+    head[4] = f"Sample Count:  {len(rows)}"
+    path.write_text("\n".join(head + renumbered) + "\n")
+
+
+def test_a_daq_segment_without_motion_is_named_and_left_out_by_a_schedule(tmp_path, real):
+    """A Resume paused again at once gives the file a segment more than its levels:
+    ingest says how many and where to look; inspect lists the segments, finds the one
+    where the piston does not move, and proposes a schedule of the others, which
+    ingests as the shipped file does."""
+    from vscreen.pipeline.inspection import inspect_file
+
+    root = _campaign(tmp_path)
+    path = root / "raw" / "ME2mm5Hz.txt"
+    _with_a_still_segment(path)
+    with pytest.raises(ManifestError, match="6 segments between DAQ events, the manifest lists 5") as e:
+        run_ingest(root, tmp_path / "c.h5")
+    assert "vscreen inspect ME2mm5Hz.txt lists them" in str(e.value)
+    got = inspect_file(path)
+    assert "but for 2 (9.3-10.295 s), in which the piston does not move" in got.manifest
+    schedule = got.manifest.split("schedule_s = ")[1].splitlines()[0]
+    assert len(json.loads(schedule)) == 5
+    text = (root / "campaign.toml").read_text()
+    entry = f'segmentation = "schedule"\nschedule_s = {schedule}'
+    (root / "campaign.toml").write_text(text.replace('segmentation = "events"', entry, 1))
+    rec = run_ingest(root, tmp_path / "c.h5").damper_records[0]
+    ref = real.damper_records[0]
+    for s, r in zip(rec.segments, ref.segments, strict=True):
+        assert s.level == r.level
+        assert s.amplitude_m == pytest.approx(r.amplitude_m, rel=1e-3)
+        assert s.force_amplitude_n == pytest.approx(r.force_amplitude_n, rel=1e-3)
