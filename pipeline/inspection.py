@@ -385,7 +385,7 @@ moving segment's does not move (a resume paused again at once) [-]."""
 def _event_lines(raw, disp: str) -> list[str]:
     """The segmentation of a logger file cut by DAQ Pause/Resume: a level per segment,
     the segments' times listed; where one does not move (:data:`STILL_SHARE`), a
-    schedule of the others, which ``events`` would give a level each."""
+    schedule of the others (``events`` would give the still one a level too)."""
     spans = event_bounds(raw)
     t = raw.time - raw.time[0]
     moves = [True] * len(spans)
