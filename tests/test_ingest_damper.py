@@ -541,7 +541,8 @@ def test_a_daq_segment_without_motion_is_named_and_left_out_by_a_schedule(tmp_pa
     root = _campaign(tmp_path)
     path = root / "raw" / "ME2mm5Hz.txt"
     _with_a_still_segment(path)
-    with pytest.raises(ManifestError, match="6 segments between DAQ events, the manifest lists 5") as e:
+    counts = "6 segments between DAQ events, the manifest lists 5"
+    with pytest.raises(ManifestError, match=counts) as e:
         run_ingest(root, tmp_path / "c.h5")
     assert "vscreen inspect ME2mm5Hz.txt lists them" in str(e.value)
     got = inspect_file(path)
