@@ -133,12 +133,32 @@ def _guess(
     return named[0].name if named else ""
 
 
+SHARE_MARGIN = 0.05
+"""Least difference of dissipated shares (:func:`vscreen.pipeline.damper.dissipated_share`)
+by which inspect prefers one of two displacement-like channels, a displacement and its
+command, as the piston's [-] (a command 6 ms ahead at 9-12 Hz: 0.86-0.89 against 0.98)."""
+
+
+def _work_share(raw, force: str, disp: str, fs: float) -> float:
+    """How wholly the force opposes (or follows) the velocity of channel ``disp`` [-]."""
+    both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
+    f, x = raw.columns[force][both], raw.columns[disp][both]
+    return abs(dissipated_share(f - f.mean(), np.gradient(x, 1 / fs))) if x.size > 2 else 0.0
+
+
 def _by_signal(
-    raw, cols: tuple[ColumnSummary, ...], force: str, disp: str, others: tuple[str, ...]
+    raw,
+    cols: tuple[ColumnSummary, ...],
+    force: str,
+    disp: str,
+    others: tuple[str, ...],
+    fs: float,
 ) -> tuple[str, str, dict[str, str]]:
     """The force and displacement among the moving channels that no name identified (a
     logger's CHANNEL0 and CHANNEL1: which is which differs from file to file), by their
-    :func:`roughness`, and a note on each guess (keys ``force``, ``displacement``)."""
+    :func:`roughness`; of two that move alike (a displacement and its command), the one
+    whose velocity the force opposes most wholly, a command's being ahead of the
+    piston's. With a note on each guess (keys ``force``, ``displacement``)."""
     taken = {force, disp, *others}
     rough = {
         c.name: r
@@ -149,6 +169,7 @@ def _by_signal(
     }
     ranked = sorted(rough, key=rough.get)
     notes: dict[str, str] = {}
+    alike: list[str] = []
     if not disp and ranked:
         smooth = ranked[0]
         rest = [rough[c] for c in ranked[1:]] + ([roughness(raw.columns[force])] if force else [])
@@ -159,14 +180,25 @@ def _by_signal(
             )
         elif len(ranked) > 2:
             alike = [c for c in ranked if rough[c] < ROUGHER * rough[smooth]]
-            notes["displacement"] = f"{' or '.join(alike)}: they move alike (one a command?)"
-    if not force and ranked and ranked[-1] != disp:
+    if not force and ranked and ranked[-1] != disp and ranked[-1] not in alike:
         top = ranked[-1]
         rest = [rough[c] for c in ranked[:-1]]
         rest += [roughness(raw.columns[disp])] if disp and disp not in rough else []
         if rest and rough[top] >= ROUGHER * max(rest):
             force = top
             notes["force"] = f"guessed: the roughest channel ({rough[top] / max(rest):.0f}x): check"
+    if alike:
+        shares = sorted((_work_share(raw, force, c, fs) if force else 0.0, c) for c in alike)
+        best, second = shares[-1], shares[-2]
+        if force and best[0] - second[0] >= SHARE_MARGIN:
+            disp = best[1]
+            notes["displacement"] = (
+                f"guessed: of {' and '.join(alike)}, which move alike, the one whose velocity "
+                f"the force opposes most ({best[0]:.2f} of its work, {second[0]:.2f}; the "
+                "other a command ahead of it?): check"
+            )
+        else:
+            notes["displacement"] = f"{' or '.join(alike)}: they move alike (one a command?)"
     return force, disp, notes
 
 
@@ -548,7 +580,7 @@ def inspect_file(
     )
     notes: dict[str, str] = {}
     if not screen:
-        force, disp, notes = _by_signal(raw, cols, force, disp, (level, temperature))
+        force, disp, notes = _by_signal(raw, cols, force, disp, (level, temperature), fs)
     rest = _rest_window(raw, channels, fs) if screen else None
     given = {
         "columns": columns,

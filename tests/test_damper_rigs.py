@@ -1572,8 +1572,9 @@ def test_roughness_of_a_sine_is_its_step_squared():
 
 def test_inspect_tells_force_from_stroke_by_the_signals_and_only_where_they_differ(tmp_path):
     """Unnamed channels: the force (rougher, its reversals) and the displacement; a
-    second smooth channel (a command) leaves the displacement to the user, and a
-    dashpot's force, as smooth as its stroke, leaves both."""
+    second smooth channel (a command) leaves the displacement to the user unless the
+    force tells them apart, and a dashpot's force, as smooth as its stroke, leaves
+    both."""
     from vscreen.pipeline.inspection import inspect_file
 
     t = np.arange(int(8 / 2.0 * FS)) / FS
@@ -1590,6 +1591,24 @@ def test_inspect_tells_force_from_stroke_by_the_signals_and_only_where_they_diff
     assert (got.force_channel, got.displacement_channel) == ("ch1", "")
     assert 'displacement_channel = "?"' in got.manifest
     assert "ch0 or ch2: they move alike" in got.manifest or "ch2 or ch0" in got.manifest
+
+    # a real-time hybrid test's command runs ahead of the piston (the actuator's lag):
+    # the force opposes the piston's velocity more wholly than the command's
+    fs = 1000.0
+    t = np.arange(int(4 * fs)) / fs
+    piston = 0.0011 * np.sin(2 * np.pi * 10.5 * t)
+    _unnamed(
+        tmp_path / "rths.csv",
+        {
+            "ch0": 1e3 * piston,
+            "ch1": _force(piston, fs, 1.0),
+            "ch2": 0.2 + 0.5 * np.sin(2 * np.pi * 10.5 * (t + 0.006)),
+        },
+        fs,
+    )
+    got = inspect_file(tmp_path / "rths.csv")
+    assert (got.force_channel, got.displacement_channel) == ("ch1", "ch0")
+    assert "the one whose velocity the force opposes most" in got.manifest
 
     v = np.gradient(x, 1 / FS)
     _unnamed(tmp_path / "dashpot.csv", {"ch0": 2000.0 * v, "ch1": x})
