@@ -27,6 +27,25 @@ def run(kind: str = "full", control: str = "none", dalpha: float = 0.0, t_nomina
     return result, steady_state(result)
 
 
+def _crop_log(path: Path, start: int = 0, stop: int | None = None) -> int:
+    """A gzipped logger export at ``path`` cut to its data rows ``start:stop`` (a log
+    begun late or stopped early), its header's Sample Count to match; the rows kept."""
+    import gzip
+
+    lines = gzip.open(path, "rt").read().splitlines()
+    kept = lines[7:][start:stop]
+    lines[4] = f"Sample Count:  {len(kept)}"
+    with gzip.open(path, "wt") as fh:
+        fh.write("\n".join(lines[:7] + kept) + "\n")
+    return len(kept)
+
+
+@pytest.fixture(scope="session")
+def crop_log():
+    """``crop_log(path, start, stop)``: a logger export cut to those data rows."""
+    return _crop_log
+
+
 @pytest.fixture(scope="session")
 def sim():
     """The memoised simulation runner ``sim(kind, control, dalpha, t_nominal)``."""

@@ -166,23 +166,17 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path):
+def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path, crop_log):
     """A run whose log ends in the nominal phase has no run-down to fit: the screen is
     identified from the other runs, with a warning naming it, where identify refused
     the campaign."""
-    import gzip
     import shutil
 
     from vscreen.pipeline.identify import identify_screen
 
     raw = tmp_path / "raw"
     shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth"))
-    path = raw / "screen" / "run1.csv.gz"
-    lines = gzip.open(path, "rt").read().splitlines()
-    kept = lines[7 : 7 + 17000]  # 17 s: the switch-off is at 22 s
-    lines[4] = f"Sample Count:  {len(kept)}"
-    with gzip.open(path, "wt") as fh:
-        fh.write("\n".join(lines[:7] + kept) + "\n")
+    crop_log(raw / "screen" / "run1.csv.gz", 0, 17000)  # 17 s: the switch-off is at 22 s
     man = raw / "campaign.toml"
     text = man.read_text().split("[[damper_test]]")[0]
     man.write_text(text.replace("motor_off_s = 22.0\n", "", 1))
@@ -199,22 +193,16 @@ def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path):
         assert set(h5["identification/screen/runs"]) == {"run2", "run3"}
 
 
-def _run1_cut(tmp_path: Path, cut: int) -> Path:
+def _run1_cut(tmp_path: Path, crop_log, cut: int) -> Path:
     """A store of the twin's run 1 alone, its log begun ``cut`` samples (ms) in, its
     rest window after the run-down."""
-    import gzip
     import shutil
 
     raw = tmp_path / "raw"
     shutil.copytree(TWIN, raw, ignore=shutil.ignore_patterns("damper", "truth", "run2*", "run3*"))
-    path = raw / "screen" / "run1.csv.gz"
-    lines = gzip.open(path, "rt").read().splitlines()
-    kept = lines[7 + cut :]
-    lines[4] = f"Sample Count:  {len(kept)}"
-    with gzip.open(path, "wt") as fh:
-        fh.write("\n".join(lines[:7] + kept) + "\n")
+    rows = crop_log(raw / "screen" / "run1.csv.gz", cut)
     man = raw / "campaign.toml"
-    end = (len(kept) - 1) / 1000.0
+    end = (rows - 1) / 1000.0
     man.write_text(
         man.read_text().split("[[screen_run]]")[0]
         + '[[screen_run]]\nname = "run1"\nfile = "screen/run1.csv.gz"\n'
@@ -232,7 +220,7 @@ def _truth_switches(cut: int) -> tuple[float, float]:
         return a["t_on_s"] - cut / 1000.0, a["t_off_s"] - cut / 1000.0
 
 
-def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
+def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path, crop_log):
     """A log begun with the screen already running (its rest window after the
     run-down) has no start-up to time the switch-on by: the model is switched on
     before the log and placed by the exciter phase, and the run-down identifies
@@ -240,7 +228,7 @@ def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
     from vscreen.pipeline.identify import identify_screen
 
     cut = 4000  # 4 s: the switch-on at 0.5 s, the exciter at speed by 2 s
-    res = identify_screen(_run1_cut(tmp_path, cut))
+    res = identify_screen(_run1_cut(tmp_path, crop_log, cut))
     truth = ModelParams()
     for name in FITTED_TOL:
         assert res.parameters[name].value == pytest.approx(
@@ -253,7 +241,7 @@ def test_a_log_begun_after_the_start_up_is_fitted_from_its_run_down(tmp_path):
 
 
 @pytest.mark.parametrize("cut", [1300, 1700])
-def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, cut):
+def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, crop_log, cut):
     """A log begun 0.8 s after the switch-on (the exciter at 47 % of its speed) holds
     the ramp's end only: the line through 40-70 % of nominal put the switch-on 155 ms
     (three turns) late, which only the report's replay from rest used; begun 1.2 s
@@ -262,7 +250,7 @@ def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, cut)
     the log places both."""
     from vscreen.pipeline.identify import identify_screen
 
-    res = identify_screen(_run1_cut(tmp_path, cut))
+    res = identify_screen(_run1_cut(tmp_path, crop_log, cut))
     fit = res.runs["run1"]
     t_on, t_off = _truth_switches(cut)
     assert fit.t_on == pytest.approx(t_on, abs=2e-3)

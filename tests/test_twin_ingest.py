@@ -194,21 +194,15 @@ def test_a_rest_window_where_the_screen_moves_is_flagged(tmp_path, ingested):
     assert not [w for w in ingested.warnings if "moving there" in w]
 
 
-def _begin_running(root: Path, cut: int = 4000) -> Path:
+def _begin_running(root: Path, crop_log, cut: int = 4000) -> Path:
     """Run 1 of the campaign at ``root`` as a log begun ``cut`` samples in (4 s: the
     exciter at speed since 2 s); its path."""
-    import gzip
-
     path = root / "screen" / "run1.csv.gz"
-    lines = gzip.open(path, "rt").read().splitlines()
-    kept = lines[7 + cut :]
-    lines[4] = f"Sample Count:  {len(kept)}"
-    with gzip.open(path, "wt") as fh:
-        fh.write("\n".join(lines[:7] + kept) + "\n")
+    crop_log(path, cut)
     return path
 
 
-def test_a_log_begun_running_is_tapered_in_before_the_integration(tmp_path, ingested):
+def test_a_log_begun_running_is_tapered_in_before_the_integration(tmp_path, ingested, crop_log):
     """The Eq. (8) filters ring after an abrupt start: x_a 3 mm off the truth in the
     first quarter second, 0.7 mm in the next, 0.16 mm in the third. Tapered in over
     0.25 s (and said), x_a is as near the truth from 0.25 s on as in the nominal phase;
@@ -216,7 +210,7 @@ def test_a_log_begun_running_is_tapered_in_before_the_integration(tmp_path, inge
     root = _copy(
         tmp_path, lambda t: t.replace("    0.0,\n    0.4,\n]", "    24.8,\n    25.3,\n]", 1)
     )
-    _begin_running(root)
+    _begin_running(root, crop_log)
     res = run_ingest(root, tmp_path / "s.h5")
     rec = res.screen_records[0]
     hits = [w for w in res.warnings if "with the screen moving" in w]
@@ -227,7 +221,7 @@ def test_a_log_begun_running_is_tapered_in_before_the_integration(tmp_path, inge
     assert not [w for w in ingested.warnings if "with the screen moving" in w]
 
 
-def test_inspect_proposes_a_screen_run_with_its_rest_window(tmp_path):
+def test_inspect_proposes_a_screen_run_with_its_rest_window(tmp_path, crop_log):
     """``vscreen inspect`` on an accelerometer log proposed a damper test; now a screen
     run, its rest window before the start-up, or after the run-down for a log begun
     running, which ingests with the campaign's sensors and no rest-motion warning."""
@@ -241,7 +235,7 @@ def test_inspect_proposes_a_screen_run_with_its_rest_window(tmp_path):
     assert inspect_file(TWIN / "screen" / "run1.csv.gz", kind="damper_test").kind == "damper_test"
 
     root = _copy(tmp_path, lambda t: t)
-    path = _begin_running(root)
+    path = _begin_running(root, crop_log)
     late = inspect_file(path)
     assert late.rest_s[0] > 20.0 and "the log begins with the screen running" in late.manifest
     entry = late.manifest.split("\n\n")[0].replace('"run1.csv.gz"', '"screen/run1.csv.gz"')
