@@ -140,10 +140,12 @@ command, as the piston's [-] (a command 6 ms ahead at 9-12 Hz: 0.86-0.89 against
 
 
 def _work_share(raw, force: str, disp: str, fs: float) -> float:
-    """How wholly the force opposes (or follows) the velocity of channel ``disp`` [-]."""
+    """:func:`vscreen.pipeline.damper.dissipated_share` of channel ``force`` along the
+    velocity of channel ``disp``, as the file signs them [-] (1 for fewer than three
+    samples where both are finite)."""
     both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
     f, x = raw.columns[force][both], raw.columns[disp][both]
-    return abs(dissipated_share(f - f.mean(), np.gradient(x, 1 / fs))) if x.size > 2 else 0.0
+    return dissipated_share(f - f.mean(), np.gradient(x, 1 / fs)) if x.size > 2 else 1.0
 
 
 def _by_signal(
@@ -188,7 +190,8 @@ def _by_signal(
             force = top
             notes["force"] = f"guessed: the roughest channel ({rough[top] / max(rest):.0f}x): check"
     if alike:
-        shares = sorted((_work_share(raw, force, c, fs) if force else 0.0, c) for c in alike)
+        # the file's force sign is not known yet: how wholly, either way
+        shares = sorted((abs(_work_share(raw, force, c, fs)) if force else 0.0, c) for c in alike)
         best, second = shares[-1], shares[-2]
         if force and best[0] - second[0] >= SHARE_MARGIN:
             disp = best[1]
@@ -348,10 +351,7 @@ def _manifest(
     if disp and si[disp] != "m":
         lines.append(f"displacement_scale = {M_PER_UNIT:g}      # m per {_per(raw, disp, 'LVDT')}")
     if force and disp:
-        both = np.isfinite(raw.columns[force]) & np.isfinite(raw.columns[disp])
-        f, x = raw.columns[force][both], raw.columns[disp][both]
-        share = dissipated_share(f - f.mean(), np.gradient(x, 1 / fs)) if x.size > 2 else 1.0
-        if share < -2 * DISSIPATION_MIN:
+        if _work_share(raw, force, disp, fs) < -2 * DISSIPATION_MIN:
             lines.append(
                 "force_sign = -1                 # the file's force is along the piston's "
                 "velocity; vscreen's is against it"
