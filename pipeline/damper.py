@@ -281,7 +281,16 @@ MOTION_WINDOW_S = 0.2
 """Window of the moving velocity RMS that finds a sweep's or random test's motion [s]."""
 
 
-def moving_window(v: np.ndarray, fs: float) -> tuple[int, int] | None:
+def motion_window(x: np.ndarray, fs: float) -> tuple[int, int] | None:
+    """Sweep or random test: first to last sample of motion of the displacement ``x``
+    (rest trimmed), from its coarse velocity; None without such motion."""
+    window = max(5, int(0.02 * fs) | 1)
+    if x.size <= window:
+        return None
+    return _moving_window(savgol_filter(x, window, 3, deriv=1, delta=1 / fs), fs)
+
+
+def _moving_window(v: np.ndarray, fs: float) -> tuple[int, int] | None:
     """Sweep or random test: first to last sample of motion (rest trimmed)."""
     w = max(int(MOTION_WINDOW_S * fs), 5)
     if v.size < 2 * w:
@@ -576,8 +585,7 @@ def _segment(
         short = max(5, int(0.02 * fs) | 1, 2 * int(MOTION_WINDOW_S * fs))
         if b - a < short:
             raise RawFormatError(f"{where}: {b - a} samples, too short to find its motion")
-        coarse = savgol_filter(disp[a:b], max(5, int(0.02 * fs) | 1), 3, deriv=1, delta=1 / fs)
-        w = moving_window(coarse, fs)
+        w = motion_window(disp[a:b], fs)
         if w is None:
             raise RawFormatError(
                 f"{where}: no motion of at least {MOTION_WINDOW_S:g} s above the rest's noise"

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from vscreen.model.records import JsonRecord
 from vscreen.model.signals import band_share, dominant_frequency, robust_std, roughness
@@ -26,7 +25,7 @@ from vscreen.pipeline.damper import (
     ROUGHER,
     dissipated_share,
     event_bounds,
-    moving_window,
+    motion_window,
     segments_by_level,
 )
 from vscreen.pipeline.rawio import (
@@ -307,10 +306,7 @@ def _motion(raw, disp: str, fs: float) -> np.ndarray:
     a, b = max(spans, key=lambda s: s[1] - s[0])
     x = raw.columns[disp][a:b]
     x = x[np.isfinite(x)]
-    window = max(5, int(0.02 * fs) | 1)
-    if x.size <= window:
-        return x
-    w = moving_window(savgol_filter(x, window, 3, deriv=1, delta=1 / fs), fs)
+    w = motion_window(x, fs)
     return x[w[0] : w[1]] if w else x
 
 
