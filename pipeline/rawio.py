@@ -1574,6 +1574,25 @@ CLIP_APPROACH = 0.25
 sample-to-sample change), above which a flat run at a rail is saturation [-]."""
 
 
+def _heading_past(x3: np.ndarray, value: float, side: float) -> float:
+    """How far past ``value`` (the channel's maximum, ``side`` +1, or its minimum,
+    -1) [the file's unit] a signal arriving through the three samples ``x3`` (the
+    last nearest it) was heading: the vertex of the parabola through them, less
+    ``value``; infinite where it did not slow down.
+
+    A rounded peak that quantises to a few equal samples has slowed onto its top
+    (the vertex there); a signal cut at a rail was heading well beyond it.
+    """
+    z0, z1, z2 = side * (np.asarray(x3, float) - value)
+    slope = (3.0 * z2 - 4.0 * z1 + z0) / 2.0  # toward the value: positive
+    curve = z2 - 2.0 * z1 + z0
+    if slope <= 0.0:
+        return -math.inf
+    if curve >= 0.0:
+        return math.inf
+    return float(z2 + slope**2 / (-2.0 * curve))
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) of the runs of True in ``mask``."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
@@ -1605,10 +1624,14 @@ def check_clipping(
     Saturation is a sample at a declared range limit (``limits``, in the
     file's unit), or a run of at least :data:`CLIP_RUN` samples at the
     channel's maximum or minimum that the signal reaches moving fast toward it
-    (its change over the two samples before the run, or after it, is at least
-    :data:`CLIP_APPROACH` of the channel's fast slope). A piston resting at
-    one end of its stroke, or a slow rounded reversal that sits a few samples
-    on one quantisation step, arrives slowly and is not saturation. ``si``
+    and still heading beyond it (its change over the two samples before the run,
+    or after it, and how far past the run the parabola through those three
+    samples peaks, :func:`_heading_past`, are each at least :data:`CLIP_APPROACH`
+    of the channel's fast slope). A piston resting at one end of its stroke, or
+    a slow rounded reversal that sits a few samples on one quantisation step,
+    arrives slowly; a sharp peak (an impact's ringing on an accelerometer logged
+    at 2 kHz, four digits: three samples at 1.7990 V) slows onto its top; neither
+    is saturation. ``si``
     (scale, unit) adds the limit in SI to the message.
     """
     if x.size and x.max() == x.min():
@@ -1634,15 +1657,20 @@ def check_clipping(
                 )
     step = np.abs(np.diff(x))
     fast = float(np.percentile(step, 99)) if step.size else 0.0
-    for value, side in ((x.max(), "upper"), (x.min(), "lower")):
+    for value, side, sign in ((x.max(), "upper", 1.0), (x.min(), "lower", -1.0)):
         at = x == value
         clipped = []
         for a, b in _runs(at):
             if b - a < CLIP_RUN:
                 continue
-            before = abs(float(x[a - 1] - x[a - 3])) / 2 if a >= 3 else 0.0
-            after = abs(float(x[b + 2] - x[b])) / 2 if b + 2 < x.size else 0.0
-            if max(before, after) >= CLIP_APPROACH * fast > 0:
+            # the run's approach (or departure), in time order toward the run
+            ends = [x[a - 3 : a]] if a >= 3 else []
+            ends += [x[b : b + 3][::-1]] if b + 3 <= x.size else []
+            if any(
+                abs(float(e[-1] - e[0])) / 2 >= CLIP_APPROACH * fast > 0
+                and _heading_past(e, value, sign) >= CLIP_APPROACH * fast
+                for e in ends
+            ):
                 clipped.append((a, b))
         if clipped:
             a = clipped[0][0]

@@ -100,6 +100,32 @@ def test_true_saturation_is_still_refused_with_its_unit(tmp_path):
         run_ingest(root, tmp_path / "c.h5")
 
 
+def test_a_sharp_peak_quantised_flat_is_not_clipping(tmp_path):
+    """An accelerometer logged at 2 kHz to four digits: an impact's ringing on a 29 Hz
+    vibration peaks sharply at the channel's maximum, three samples at 1.7990 V (the
+    twin's screen E, seed 31), reached from 7 mV a sample (a quarter of the fast slope)
+    but already slowing onto its top; refused as clipped before. The same vibration
+    cut at a rail below its crest still is."""
+    from vscreen.pipeline.rawio import check_clipping
+
+    fs = 2000.0
+    t = np.arange(int(fs)) / fs
+    v = np.round(1.5 + 0.26 * np.sin(2 * np.pi * 29 * t), 4)
+    i = 1000 + int(np.argmax(v[1000:1070]))  # a crest, where the logged peak goes
+    v[i - 7 : i] = [1.7656, 1.7737, 1.7696, 1.7726, 1.7840, 1.7944, 1.7985]
+    v[i : i + 7] = [1.7990, 1.7990, 1.7990, 1.7972, 1.7924, 1.7853, 1.7765]
+    for name, x in (("peak", v), ("rail", np.minimum(v, 1.75))):
+        path = tmp_path / f"{name}.csv"
+        rows = "".join(f"{a:.4f},{b:.4f}\n" for a, b in zip(t, x, strict=True))
+        path.write_text("time,acc\n" + rows)
+        raw = read_raw(path)
+        if name == "peak":
+            check_clipping(raw.columns["acc"], "acc", raw)
+        else:
+            with pytest.raises(RawFormatError, match="'acc' is clipped at its upper limit 1.75"):
+                check_clipping(raw.columns["acc"], "acc", raw)
+
+
 def test_declared_range_limit(tmp_path):
     t = np.arange(int(8 * FS)) / FS
     x = 0.005 * np.sin(2 * np.pi * 2 * t)
