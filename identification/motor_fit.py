@@ -146,6 +146,9 @@ class MotorFit:
     startup_in_log: bool = True
     partial_ramp: bool = False
     """The log begins partway up the start-up ramp (:func:`switch_times`)."""
+    run_down_s: float | None = None
+    """The model's run-down with the fitted friction, switch-off to standstill [s]
+    (None: still turning at the log's end)."""
 
 
 RAMP_SPAN_S = 3.0
@@ -210,6 +213,7 @@ def fit_motor_friction(
 
     fam, _ = best(params.motor.f_alpha_m, t_on0, t_off0)
     res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
+    run_down = None if res.t_stop is None else res.t_stop - res.t_off
     _, _, fm, okm = model_speed(params, res)
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
     t_off = 2 * t_off0 - b_off
@@ -239,6 +243,7 @@ def fit_motor_friction(
         window_hz=(lo, hi),
         startup_in_log=not late,
         partial_ramp=partial,
+        run_down_s=run_down,
     )
 
 

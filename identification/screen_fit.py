@@ -54,6 +54,7 @@ from vscreen.identification.motor_fit import (
     resolve_turn,
 )
 from vscreen.model.filters import FilterSettings, double_integrate_fft
+from vscreen.model.frequency import linear_modes
 from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams, field_info
 from vscreen.model.screen import static_equilibrium
@@ -77,8 +78,12 @@ motor's ``f_alpha_m``."""
 _GROUP = {"f_alpha_m": "motor"}  # the others are fields of ModelParams.screen
 BOUND_FACTOR = 3.0
 """Each fitted parameter is searched within [start / 3, start * 3]."""
-MAX_PASSES = 3
-"""Least-squares passes of :func:`fit_screen` at most (each from the last one's end)."""
+MAX_PASSES = 8
+"""Least-squares passes of :func:`fit_screen` at most (each from the last one's end,
+while the last lowered the objective by 1e-3 of it). Most fits end after two or
+three; screen E of benchmarks/screens (seed 77, run 1 alone, from its passage
+start) took six, the first three ending at objectives 159, 158 and 97 with the
+stiffnesses 10-15 % off, the fourth at 10.7, in the truth's basin."""
 ROBUST_SCALE = 0.005
 """Residual [plateau, half-Hz] beyond which the fit's soft-L1 loss grows linearly.
 A material impact on the deck rings for 10 ms and, double-integrated, lifts its
@@ -212,18 +217,44 @@ def sensor_frame(ax, az, c, s, g: float):
     return ax * c - (az + g) * s, ax * s + (az + g) * c - g
 
 
-def passage_speeds(t, f, ok, disp, t_off: float, fs: float, t_disp=None) -> dict[str, float]:
+RUNDOWN_S = 7.0
+"""Shortest window after switch-off that the fit matches [s]: Table 1's run-down
+(about 5 s, Sec. 3.4) and :data:`FREE_DECAY_S` of free decay."""
+FREE_DECAY_S = 2.0
+"""Free decay after the exciter stops that the window keeps [s]: a suspension mode
+of 3 Hz damped at 4 % decays by e in 1.3 s."""
+
+
+def rundown_span(motor: MotorFit) -> float:
+    """Length of the window after switch-off [s] that the fit matches: the run-down
+    of the motor-only fit's model and :data:`FREE_DECAY_S`, at least
+    :data:`RUNDOWN_S`; unbounded (to the log's end) where the model still turns
+    there.
+
+    A heavier exciter, or less friction, runs down for longer than Table 1's 5 s
+    and passes the suspension's modes later: 11 s after switch-off on a 29 Hz
+    exciter of 0.3 kg m^2 (a window of 7 s left them out, and the stiffnesses came
+    out 16-23 % high).
+    """
+    if motor.run_down_s is None:
+        return math.inf
+    return max(RUNDOWN_S, motor.run_down_s + FREE_DECAY_S)
+
+
+def passage_speeds(
+    t, f, ok, disp, t_off: float, fs: float, t_disp=None, span: float = RUNDOWN_S
+) -> dict[str, float]:
     """Exciter speed [Hz] at the x and z resonance passages of the run-down.
 
     ``disp``: each sensor's x and z displacements, alternating, at the times
     ``t_disp`` [s] (default: ``t``, the speed's). The passage is the largest
-    normalised envelope of the sensors' mean x (z) in the 7 s after switch-off;
-    a signal without a clear passage (peak under 1.5 times its nominal plateau)
-    is left out.
+    normalised envelope of the sensors' mean x (z) in the ``span`` [s] after
+    switch-off; a signal without a clear passage (peak under 1.5 times its nominal
+    plateau) is left out.
     """
     out = {}
     td = t if t_disp is None else t_disp
-    sel = (td > t_off) & (td < t_off + 7.0)
+    sel = (td > t_off) & (td < t_off + span)
     good = ok & (f > 0)
     for k, dof in enumerate(("x", "z")):
         mean = np.mean(disp[k::2], axis=0)
@@ -234,7 +265,14 @@ def passage_speeds(t, f, ok, disp, t_off: float, fs: float, t_disp=None) -> dict
     return out
 
 
-def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelParams:
+PASSAGE_REPLAYS = 3
+"""Most replays :func:`passage_start` makes: one, unless a mode shows no clear
+passage in the model's run-down and is first placed by the linear modes."""
+
+
+def passage_start(
+    params: ModelParams, t, f, ok, sensors, t_on, t_off, span: float = RUNDOWN_S
+) -> ModelParams:
     """``params`` with k_sx, k_sz scaled so that the model's x and z envelope peaks in
     the run-down come at the measured exciter speeds: a start for a machine
     unlike the parameter file's.
@@ -244,26 +282,38 @@ def passage_start(params: ModelParams, t, f, ok, sensors, t_on, t_off) -> ModelP
     mode's frequency goes with sqrt(k), hence the square of the speed ratio
     (clipped to a factor 2.5 either way). Where the pitch passage dominates a
     mean (a pitch mode above the x mode), the scale is the pitch's; the joint
-    fit then starts from there.
+    fit then starts from there. Where the replay shows no clear passage of a mode
+    the measurement has (Table 1's stiffness on a riddle of 240 kg: its modes at
+    2.6-3.7 Hz, under the 4 Hz high-pass), that mode's linear natural frequency
+    stands in for it and the replay is repeated from the stiffness so scaled (the
+    estimator's peak lies above the natural frequency: 6.2 Hz for a 4.2 Hz mode
+    there, so this first scale overshoots and the next replay takes it back).
     """
     fs = params.fs
-    measured = passage_speeds(t, f, ok, [d for s in sensors for d in s[2:4]], t_off, fs)
-    res, (ts, fm, okm), tw, disp = _simulated_run(
-        params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
-    )
-    model = passage_speeds(ts, fm, okm, disp, res.t_off, fs, tw)
-    scale = {
-        dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5))
-        for dof in ("x", "z")
-        if dof in measured and dof in model
-    }
-    return with_fitted(
-        params,
-        {
-            "k_sx": fitted_value(params, "k_sx") * scale.get("x", 1.0),
-            "k_sz": fitted_value(params, "k_sz") * scale.get("z", 1.0),
-        },
-    )
+    disp = [d for s in sensors for d in s[2:4]]
+    measured = passage_speeds(t, f, ok, disp, t_off, fs, span=span)
+    for _ in range(PASSAGE_REPLAYS):
+        res, (ts, fm, okm), tw, dm = _simulated_run(
+            params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
+        )
+        model = passage_speeds(ts, fm, okm, dm, res.t_off, fs, tw, span)
+        missing = [dof for dof in measured if dof not in model]
+        if missing:
+            modes = linear_modes(params)
+            model |= {dof: modes[dof].natural_frequency_hz for dof in missing}
+        scale = {
+            dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5)) for dof in measured
+        }
+        params = with_fitted(
+            params,
+            {
+                "k_sx": fitted_value(params, "k_sx") * scale.get("x", 1.0),
+                "k_sz": fitted_value(params, "k_sz") * scale.get("z", 1.0),
+            },
+        )
+        if not missing:
+            break
+    return params
 
 
 PLATEAU_S = (5.0, 0.5)
@@ -446,7 +496,8 @@ def fit_screen(
         motor = fit_motor_friction(replay, t, f, ok, nominal, acc=(ax, az))
     mf = motor
     t_off = mf.t_off if switch[1] is None else switch[1]
-    sel = (t > t_off) & (t < t_off + 7.0)
+    span = rundown_span(mf)
+    sel = (t > t_off) & (t < t_off + span)
     spd = (t > t_off) & ok & (f > mf.window_hz[0]) & (f < mf.window_hz[1])
     positions = [(s[0], s[1]) for s in sensors]
     # a material impact, double-integrated, lifts its sensor's envelopes for a few
@@ -460,7 +511,9 @@ def fit_screen(
     ]
     t_on = mf.t_on if switch[0] is None else switch[0]
     if not restart:
-        params = passage_start(params, t, f, ok, sensors, t_on, t_off)
+        # the run-down the passages are timed on is the fitted friction's
+        params = with_fitted(params, {"f_alpha_m": mf.f_alpha_m})
+        params = passage_start(params, t, f, ok, sensors, t_on, t_off, span)
 
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
@@ -503,8 +556,6 @@ def fit_screen(
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
     start = {k: fitted_value(params, k) for k in FITTED}
-    if not restart:
-        start["f_alpha_m"] = mf.f_alpha_m
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
     u = u0

@@ -166,6 +166,40 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_heavy_screen_with_a_long_run_down_and_close_modes(tmp_path):
+    """Screen E of benchmarks/screens (logged at 1 kHz here, 2 kHz there): 240 kg on
+    110 and 160 kN/m, its x, z and pitch modes at 4.2, 5.3 and 6.0 Hz, a 29 Hz
+    exciter that runs down for 14 s and passes them 11 s after switch-off. The fit
+    matched the 7 s after switch-off, which left the passages out: k_sx +22 %.
+    From Table 1's suspension, one run: issue 12's tolerances."""
+    import tomli_w
+
+    from vscreen.pipeline.identify import identify_screen
+    from vscreen.pipeline.paramfile import load_params
+
+    doc = tomllib.loads((SCREENS / "e.toml").read_text()) | {"fs": 1000.0}
+    (tmp_path / "e.toml").write_text(tomli_w.dumps(doc))
+    raw = tmp_path / "raw"
+    proc = subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", "twin", str(raw), "--seed", "8",
+         "--params", str(tmp_path / "e.toml"), "--sensors", str(SCREENS / "e_sensors.toml")],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    truth = load_params(tmp_path / "e.toml")
+    man = tomllib.loads((raw / "campaign.toml").read_text())
+    man["screen_run"] = [r for r in man["screen_run"] if r["name"] == "run1"]
+    (raw / "campaign.toml").write_text(tomli_w.dumps(man))
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    tol = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
+    tol |= {"f_phi": 0.15, "f_alpha_m": 0.02}
+    for name, rel in tol.items():
+        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+
+
+@pytest.mark.slow
 def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path, crop_log):
     """A run whose log ends in the nominal phase has no run-down to fit: the screen is
     identified from the other runs, with a warning naming it, where identify refused
