@@ -39,10 +39,12 @@ from vscreen.identification.bw_fit import (
 from vscreen.identification.fitrecord import FitParameter, nrmse, with_case_stderr
 from vscreen.identification.level_fit import fit_level_history, split_levels
 from vscreen.identification.screen_fit import (
+    FITTED,
     ScreenFit,
     at_sensors,
     combine_runs,
     fit_screen,
+    fitted_value,
     with_fitted,
 )
 from vscreen.model.dampers import MODEL_CLASSES
@@ -795,6 +797,15 @@ class UnfittableRun(StoreError):
         self.why = why
 
 
+def _table1_start(params: ModelParams) -> ModelParams | None:
+    """``params`` with Table 1's values of the fitted parameters; None where they are
+    Table 1's already."""
+    table1 = {k: fitted_value(ModelParams(), k) for k in FITTED}
+    if all(fitted_value(params, k) == v for k, v in table1.items()):
+        return None
+    return with_fitted(params, table1)
+
+
 def _fit_runs(
     store: Path, params: ModelParams, runs_data: dict, progress
 ) -> tuple[dict[str, ScreenFit], dict[str, str]]:
@@ -817,10 +828,16 @@ def _fit_runs(
     where it ends more than 1 % below, a warning says the run's result came from the
     others' start (the coarse search stops early, so its own basin, finished, may be
     the same one: on screen B of benchmarks/screens, two of three runs).
+
+    A start whose fitted values are not Table 1's (a parameter file's) is a second
+    start beside Table 1's suspension: each run's first fit is made from both, and
+    the lower objective (by more than 1 %) goes on, with a warning where Table 1's
+    won. Every run of screen E from 1.3 x its truth ended in one wrong minimum.
     """
     names = list(runs_data)
     several = len(names) > 1
-    total = len(names) * (2 if several else 1)
+    table1 = _table1_start(params)
+    total = len(names) * (2 if several else 1) + (len(names) if table1 is not None else 0)
     done = 0
     if progress:
         progress(0, total)
@@ -838,17 +855,38 @@ def _fit_runs(
             progress(done, total)
         return out
 
+    notes: dict[str, tuple[str, ...]] = {}
+
+    def either_start(name: str, **kw) -> ScreenFit:
+        # a start far from the screen (a parameter file's, 30 % off) can lead every
+        # run into one wrong minimum (screen E from 1.3 x truth: objective 17.5
+        # against 9.9, c_xs +43 %); Table 1's suspension is tried beside it
+        given = fit(name, params, **kw)
+        if table1 is None:
+            return given
+        other = fit(name, table1, **kw)
+        if other.cost >= given.cost * (1 - 0.01):
+            return given
+        notes[name] = (
+            f"fitted from Table 1's suspension as a start: from the given one its fit "
+            f"ended {100 * (given.cost / other.cost - 1):.0f} % above it",
+        )
+        return other
+
     if not several:
-        return {name: fit(name, params) for name in names}, {}
+        fits = {name: either_start(name) for name in names}
+        return {
+            n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()
+        }, {}
     first, skipped = {}, {}
     for n in names:
         try:
-            first[n] = fit(n, params, coarse=True)
+            first[n] = either_start(n, coarse=True)
         except UnfittableRun as exc:
             # a log stopped before the switch-off has no run-down to fit: the other
             # runs identify the screen
             skipped[n] = exc.why
-            total -= 2
+            total -= 3 if table1 is not None else 2
     if not first:
         raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
     if len(first) == 1:  # no others to refit it from: fitted in full
@@ -870,6 +908,7 @@ def _fit_runs(
             total += 1
             own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
             fits[n] = fit(n, own, restart=True, motor=first[n].motor)
+    fits = {n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()}
     return fits, skipped
 
 

@@ -296,3 +296,34 @@ def test_a_log_begun_partway_up_the_start_up_places_its_switch_on(tmp_path, crop
         assert res.parameters[name].value == pytest.approx(
             fitted_value(truth, name), rel=FITTED_TOL[name]
         ), name
+
+
+@pytest.mark.parametrize("given_better", [False, True])
+def test_a_given_start_is_tried_beside_table1s(monkeypatch, given_better):
+    """A start that is not Table 1's (a parameter file's) and Table 1's suspension are
+    both fitted; the lower objective goes on, with a warning where Table 1's won.
+    Table 1's start alone is fitted once. The fit is a stub: this is the plumbing."""
+    import vscreen.pipeline.identify as ident
+
+    @dc.dataclass(frozen=True)
+    class Stub:
+        cost: float
+        warnings: tuple = ()
+
+    table1_k = ModelParams().screen.k_sx
+    calls = []
+
+    def stub_fit(params, *data, **kw):
+        calls.append(params.screen.k_sx)
+        at_table1 = params.screen.k_sx == table1_k
+        return Stub(cost=2.0 if at_table1 == given_better else 1.0)
+
+    monkeypatch.setattr(ident, "fit_screen", stub_fit)
+    runs = {"run1": (None,) * 6 + (1000.0,)}
+    fits, _ = ident._fit_runs(Path("c.h5"), ModelParams(), runs, None)
+    assert len(calls) == 1 and fits["run1"].warnings == ()
+    given = dc.replace(ModelParams(), screen=dc.replace(ModelParams().screen, k_sx=1.3 * table1_k))
+    fits, _ = ident._fit_runs(Path("c.h5"), given, runs, None)
+    assert len(calls) == 3 and fits["run1"].cost == 1.0
+    noted = [w for w in fits["run1"].warnings if "Table 1's suspension as a start" in w]
+    assert len(noted) == (0 if given_better else 1)
