@@ -118,6 +118,24 @@ def test_declared_switch_times_are_used(run1, monkeypatch):
 
 
 SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
+ISSUE12_TOL = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
+ISSUE12_TOL |= {"f_phi": 0.15, "f_alpha_m": 0.02}
+
+
+def _unlike_twin(raw: Path, seed: int, params: Path, sensors: Path, runs) -> None:
+    """A twin campaign of another screen, as ``vscreen twin --params --sensors`` writes
+    it, its manifest cut to the screen runs ``runs``."""
+    import tomli_w
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "vscreen.cli.main", "twin", str(raw), "--seed", str(seed),
+         "--params", str(params), "--sensors", str(sensors)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = tomllib.loads((raw / "campaign.toml").read_text())
+    doc["screen_run"] = [r for r in doc["screen_run"] if r["name"] in runs]
+    (raw / "campaign.toml").write_text(tomli_w.dumps(doc))
 
 
 @pytest.mark.slow
@@ -128,24 +146,15 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
     ``vscreen twin --params --sensors`` (its machine in the manifest), identified
     from Table 1's suspension: issue 12's tolerances, switch times within 5 ms
     (run3's are not declared)."""
-    import tomli_w
 
     from vscreen.pipeline.identify import identify_screen
     from vscreen.pipeline.paramfile import load_params
 
     raw = tmp_path / "raw"
-    proc = subprocess.run(
-        [sys.executable, "-m", "vscreen.cli.main", "twin", str(raw), "--seed", "5",
-         "--params", str(SCREENS / "b.toml"), "--sensors", str(SCREENS / "b_sensors.toml")],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    truth = load_params(SCREENS / "b.toml")
     # run1 (times declared) and run3 (not): one fit each, in parallel on two cores
-    doc = tomllib.loads((raw / "campaign.toml").read_text())
-    doc["screen_run"] = [r for r in doc["screen_run"] if r["name"] != "run2"]
-    (raw / "campaign.toml").write_text(tomli_w.dumps(doc))
+    _unlike_twin(raw, 5, SCREENS / "b.toml", SCREENS / "b_sensors.toml", ("run1", "run3"))
     (raw / "screen" / "run2.csv.gz").unlink()
+    truth = load_params(SCREENS / "b.toml")
     store = tmp_path / "c.h5"
     ingested = run_ingest(raw, store)
     # angled sensors, turning with the riddle: no mounting or gravity complaint
@@ -156,9 +165,7 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
         assert abs(passage - g["phi_s"][0]).max() > math.radians(0.9)
         times = {n: (r.attrs["t_on_s"], r.attrs["t_off_s"]) for n, r in h5["screen_runs"].items()}
     res = identify_screen(store)  # the store's machine; Table 1's suspension as start
-    tol = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
-    tol |= {"f_phi": 0.15, "f_alpha_m": 0.02}
-    for name, rel in tol.items():
+    for name, rel in ISSUE12_TOL.items():
         assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
     for name, fit in res.runs.items():
         assert fit.t_on == pytest.approx(times[name][0], abs=5e-3), name
@@ -180,22 +187,12 @@ def test_a_heavy_screen_with_a_long_run_down_and_close_modes(tmp_path):
     doc = tomllib.loads((SCREENS / "e.toml").read_text()) | {"fs": 1000.0}
     (tmp_path / "e.toml").write_text(tomli_w.dumps(doc))
     raw = tmp_path / "raw"
-    proc = subprocess.run(
-        [sys.executable, "-m", "vscreen.cli.main", "twin", str(raw), "--seed", "8",
-         "--params", str(tmp_path / "e.toml"), "--sensors", str(SCREENS / "e_sensors.toml")],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    _unlike_twin(raw, 8, tmp_path / "e.toml", SCREENS / "e_sensors.toml", ("run1",))
     truth = load_params(tmp_path / "e.toml")
-    man = tomllib.loads((raw / "campaign.toml").read_text())
-    man["screen_run"] = [r for r in man["screen_run"] if r["name"] == "run1"]
-    (raw / "campaign.toml").write_text(tomli_w.dumps(man))
     store = tmp_path / "c.h5"
     run_ingest(raw, store)
     res = identify_screen(store)
-    tol = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
-    tol |= {"f_phi": 0.15, "f_alpha_m": 0.02}
-    for name, rel in tol.items():
+    for name, rel in ISSUE12_TOL.items():
         assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
 
 
