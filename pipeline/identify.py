@@ -873,11 +873,11 @@ def _fit_runs(
         )
         return other
 
+    def noted(fits: dict[str, ScreenFit]) -> dict[str, ScreenFit]:
+        return {n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()}
+
     if not several:
-        fits = {name: either_start(name) for name in names}
-        return {
-            n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()
-        }, {}
+        return noted({name: either_start(name) for name in names}), {}
     first, skipped = {}, {}
     for n in names:
         try:
@@ -891,7 +891,8 @@ def _fit_runs(
         raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
     if len(first) == 1:  # no others to refit it from: fitted in full
         (n,) = first
-        return {n: fit(n, params)}, skipped
+        total += table1 is not None
+        return noted({n: either_start(n)}), skipped
     fits = {}
     for n in first:
         refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=first[n].motor)
@@ -908,8 +909,7 @@ def _fit_runs(
             total += 1
             own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
             fits[n] = fit(n, own, restart=True, motor=first[n].motor)
-    fits = {n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()}
-    return fits, skipped
+    return noted(fits), skipped
 
 
 def _write_screen(
