@@ -147,8 +147,9 @@ class MotorFit:
     partial_ramp: bool = False
     """The log begins partway up the start-up ramp (:func:`switch_times`)."""
     run_down_s: float | None = None
-    """The model's run-down with the fitted friction, switch-off to standstill [s]
-    (None: still turning at the log's end)."""
+    """The model's run-down, switch-off to standstill [s], with the first search's
+    friction (the replay that measures the switch times' bias, not the second
+    search's); None: still turning at the log's end."""
 
 
 RAMP_SPAN_S = 3.0

@@ -1631,8 +1631,7 @@ def check_clipping(
     a slow rounded reversal that sits a few samples on one quantisation step,
     arrives slowly; a sharp peak (an impact's ringing on an accelerometer logged
     at 2 kHz, four digits: three samples at 1.7990 V) slows onto its top; neither
-    is saturation. ``si``
-    (scale, unit) adds the limit in SI to the message.
+    is saturation. ``si`` (scale, unit) adds the limit in SI to the message.
     """
     if x.size and x.max() == x.min():
         raise RawFormatError(
