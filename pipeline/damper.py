@@ -486,6 +486,13 @@ the velocity is a quintic Savitzky-Golay derivative over 7 samples instead of a 
 one over an eighth of a period (at least 5) [-]."""
 
 
+UNIT_RATIO = 5.0
+"""A segment's measured amplitude this many times the manifest's amplitude_mm, or
+less than its inverse, is refused as a unit error (mm for m is 1000, cm 10, inches
+25.4); a smaller difference, beyond 20 %, is a warning (a machine that delivered 1.62
+of a nominal 2 mm, a stroke given for an amplitude) [-]."""
+
+
 DISSIPATION_MIN = 0.1
 """A damper's record dissipates: -integral(F v) / integral(|F v|) over its window is
 0.96-1 on every shipped record. Below this (a spring's force, force and displacement
@@ -634,7 +641,24 @@ def _segment(
         warnings.append(
             f"{name} oscillates at {freq:.3g} Hz, the manifest says {frequency_hz:g} Hz"
         )
-    if amplitude_mm is not None and abs(amp - 1e-3 * amplitude_mm) > 2e-4 * amplitude_mm:
+    ratio = amp / (1e-3 * amplitude_mm) if amplitude_mm is not None else 1.0
+    if not 1 / UNIT_RATIO < ratio < UNIT_RATIO:
+        fix = (
+            f"fix displacement_scale (now {test.displacement_scale:g} m per file unit; "
+            f"{test.displacement_scale / ratio:.3g} would give {amplitude_mm:g} mm) or "
+            f"amplitude_mm of damper_test {test.name!r}"
+        )
+        raise ManifestError(
+            f"{where}: amplitude {1e3 * amp:.3g} mm, {ratio:.3g} times the manifest's "
+            f"{amplitude_mm:g} mm: "
+            + (
+                f"its force and displacement channels look swapped ({swapped}): swap them "
+                f"(else {fix})"
+                if swapped
+                else f"a unit error: {fix}"
+            )
+        )
+    if abs(ratio - 1) > 0.2:
         warnings.append(
             f"{name} has amplitude {1e3 * amp:.3g} mm, the manifest says "
             f"{amplitude_mm:g} mm (check displacement_scale)"

@@ -47,7 +47,7 @@ from vscreen.model.filters import (
 from vscreen.model.kinematics import phi_eq10, rigid_fit_matrix
 from vscreen.model.metrics import j_tl, trajectory_ellipse
 from vscreen.model.records import JsonRecord
-from vscreen.model.sensors import G0
+from vscreen.model.sensors import G0, SENSOR_MODELS
 from vscreen.model.signals import amplitude, dominant_frequency, robust_std
 from vscreen.pipeline.manifest import Accelerometer, Manifest, ManifestError, ScreenRun
 from vscreen.pipeline.rawio import RawFormatError, check_clipping, read_raw, repair_bad_samples
@@ -105,6 +105,10 @@ class RunSummary(JsonRecord):
     """Per sensor: rotation [deg] that best aligns its vibration with the rigid-body
     motion the other sensors measure (:func:`mounting_check`); ~0 when the
     manifest's mount angle is right."""
+    sensor_gain: dict[str, float] = field(default_factory=dict)
+    """Per sensor (three or more): its vibration as a multiple of the rigid-body motion
+    the other sensors measure (:func:`gain_check`); ~1 when its sensitivity is right
+    (the twins' sensors, whose parts differ by up to 6 %: 0.96-1.08)."""
 
 
 @dataclass(frozen=True)
@@ -353,6 +357,12 @@ def _condition(ax, az, s: Accelerometer, fs: float, run, warnings, taper):
 
 MOUNT_TOLERANCE_DEG = 5.0
 """Largest disagreement [deg] between a sensor's declared mounting and what it measures."""
+GAIN_WARNING = 1.25
+"""A sensor reading the other sensors' rigid motion this many times over or under is
+warned of [-] (the twins' sensors: within 1.06)."""
+GAIN_ERROR = 1.5
+"""... and refused as a sensitivity error beyond this [-] (an ADXL325 declared as an
+ADXL326 reads 3.05 times over, a 5 V supply declared as 3 V 1.67 times)."""
 _DECIMATE = 4  # the check uses the 50 Hz low-passed accelerations at fs / 4
 
 
@@ -366,6 +376,50 @@ def _procrustes(q: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
     r = u @ vt
     resid = float(np.linalg.norm(q @ r - p) / max(np.linalg.norm(p), 1e-300))
     return math.degrees(math.atan2(r[0, 1], r[0, 0])), float(np.linalg.det(r)), resid
+
+
+def _rigid_prediction(acc: list[np.ndarray], positions, i: int) -> tuple[np.ndarray, float]:
+    """Sensor ``i``'s acceleration as the rigid-body motion ``a_o + alpha x r`` that
+    the other sensors (two or more) measure, and those sensors' own residual about
+    that motion (|fit - measured| / |measured|)."""
+    pos = np.asarray(positions, float)
+    others = [j for j in range(len(acc)) if j != i]
+    M = np.concatenate([np.stack([acc[j][:, k] for j in others]) for k in (0, 1)])
+    c = rigid_fit_matrix(pos[others]) @ M
+
+    def at(l_h):
+        return np.stack([c[0] + l_h[1] * c[2], c[1] - l_h[0] * c[2]], axis=1)
+
+    miss = sum(float(np.sum((at(pos[j]) - acc[j]) ** 2)) for j in others)
+    fit = math.sqrt(miss) / max(float(np.linalg.norm(M)), 1e-300)
+    return at(pos[i]), fit
+
+
+def gain_check(acc: list[np.ndarray], positions) -> list[tuple[float, float, float]]:
+    """Each sensor's vibration as a multiple of the rigid-body motion of the others.
+
+    A wrong sensitivity (an ADXL326's 57 mV/g declared for an ADXL325's 174) scales
+    one sensor's motion and leaves its direction: the others then agree with one
+    rigid riddle among themselves, and its own reading is that motion times a gain.
+
+    Parameters
+    ----------
+    acc : per sensor (three or more), (n, 2) accelerations (a_x, a_z) [m/s^2], mean
+        removed, turned by the declared mount angles
+    positions : per sensor (l, h) [m]
+
+    Returns
+    -------
+    Per sensor: (gain [-], its residual about gain x prediction, the other sensors'
+    residual about their own rigid fit), residuals relative to the motion.
+    """
+    out = []
+    for i in range(len(acc)):
+        p, others = _rigid_prediction(acc, positions, i)
+        gain = float(np.sum(acc[i] * p) / max(float(np.sum(p * p)), 1e-300))
+        resid = float(np.linalg.norm(acc[i] - gain * p) / max(np.linalg.norm(gain * p), 1e-300))
+        out.append((gain, resid, others))
+    return out
 
 
 def mounting_check(acc: list[np.ndarray], positions) -> list[tuple[float, float, float, float]]:
@@ -388,32 +442,21 @@ def mounting_check(acc: list[np.ndarray], positions) -> list[tuple[float, float,
     Per sensor: (angle [deg], det, residual after the best rotation, residual as
     declared). With two sensors the reference is the other sensor (no rotation term).
     """
-    pos = np.asarray(positions, float)
     out = []
     for i in range(len(acc)):
-        others = [j for j in range(len(acc)) if j != i]
-        if len(others) >= 2:
-            A = np.zeros((2 * len(others), 3))
-            A[: len(others), 0] = 1.0
-            A[: len(others), 2] = pos[others, 1]
-            A[len(others) :, 1] = 1.0
-            A[len(others) :, 2] = -pos[others, 0]
-            M = np.concatenate([np.stack([acc[j][:, k] for j in others]) for k in (0, 1)])
-            c = np.linalg.lstsq(A, M, rcond=None)[0]
-            p = np.stack([c[0] + pos[i, 1] * c[2], c[1] - pos[i, 0] * c[2]], axis=1)
-        else:
-            p = acc[others[0]]
+        p = _rigid_prediction(acc, positions, i)[0] if len(acc) > 2 else acc[1 - i]
         ang, det, resid = _procrustes(acc[i], p)
         resid0 = float(np.linalg.norm(acc[i] - p) / max(np.linalg.norm(p), 1e-300))
         out.append((ang, det, resid, resid0))
     return out
 
 
-def _check_mounting(acc, sensors, run, manifest, warnings) -> dict[str, float]:
-    """Refuse a sensor whose motion is turned or mirrored against the others'."""
+def _check_mounting(acc, sensors, run, manifest, warnings) -> tuple[dict, dict]:
+    """Refuse a sensor whose motion is turned or mirrored against the others', or
+    scaled (:func:`_check_gains`); per sensor its deviation [deg] and gain [-]."""
     if len(sensors) < 2:
         warnings.append(f"{run.name}: one accelerometer: its mounting cannot be cross-checked")
-        return {}
+        return {}, {}
     res = mounting_check([a - a.mean(axis=0) for a in acc], [s.position_m for s in sensors])
     # The culprit is the sensor whose correction explains most of the disagreement.
     k = int(np.argmax([r0 - r for _, _, r, r0 in res]))
@@ -433,13 +476,48 @@ def _check_mounting(acc, sensors, run, manifest, warnings) -> dict[str, float]:
             f"from the riddle's motion: the mount angle looks like "
             f"{s.mount_angle_deg + ang:.1f} deg, the manifest says {s.mount_angle_deg:g} deg"
         )
+    gains = _check_gains(acc, sensors, run, manifest, warnings) if len(sensors) > 2 else {}
     worst = max(r for _, _, r, _ in res)
     if worst > 0.3:
         warnings.append(
             f"{run.name}: the sensors disagree with a rigid riddle by up to {100 * worst:.0f} % "
             "of the motion: check positions, channels and calibration"
         )
-    return {s.id: round(r[0], 3) for s, r in zip(sensors, res, strict=True)}
+    return {s.id: round(r[0], 3) for s, r in zip(sensors, res, strict=True)}, gains
+
+
+def _check_gains(acc, sensors, run, manifest, warnings) -> dict[str, float]:
+    """Refuse a sensor that reads the others' rigid motion GAIN_ERROR times over (or
+    under): a sensitivity not the sensor's; warn beyond GAIN_WARNING. Per sensor its
+    gain."""
+    res = gain_check([a - a.mean(axis=0) for a in acc], [s.position_m for s in sensors])
+    gains = {s.id: round(r[0], 4) for s, r in zip(sensors, res, strict=True)}
+    # the culprit is the sensor without which the others agree best, and by far
+    k = int(np.argmin([others for _, _, others in res]))
+    gain, resid, others = res[k]
+    rest = min(o for i, (_, _, o) in enumerate(res) if i != k)
+    if not (others < 0.5 * rest and resid < 0.25 and max(gain, 1 / gain) > GAIN_WARNING):
+        return gains
+    s = sensors[k]
+    where = f"{manifest.path}: accelerometer[{manifest.accelerometers.index(s)}]"
+    nominal = SENSOR_MODELS[s.model].sensitivity_at(s.supply_v)
+    given = not math.isclose(s.sensitivity_v_per_g, nominal, rel_tol=1e-9)
+    source = "its sensitivity_v_per_g" if given else f"{s.model} at {s.supply_v:g} V"
+    said = (
+        f"in run {run.name!r} sensor {s.id!r} reads {gain:.3g} times the motion the other "
+        f"sensors measure at its position (they agree within {100 * others:.1f} % without "
+        f"it, it within {100 * resid:.1f} % after that gain): its sensitivity looks like "
+        f"{1e3 * gain * s.sensitivity_v_per_g:.3g} mV/g, the manifest gives "
+        f"{1e3 * s.sensitivity_v_per_g:.3g} mV/g ({source})"
+    )
+    for name, model in SENSOR_MODELS.items():
+        typical = model.sensitivity_at(s.supply_v)
+        if name != s.model and abs(typical / (gain * s.sensitivity_v_per_g) - 1) < 0.15:
+            said += f"; an {name} gives {1e3 * typical:.3g} mV/g"
+    if max(gain, 1 / gain) > GAIN_ERROR:
+        raise ManifestError(f"{where}: {said}: check model, supply_v and sensitivity_v_per_g")
+    warnings.append(f"{run.name}: {said}: check its calibration and mounting")
+    return gains
 
 
 def _check_rest_gravity(chans, s: Accelerometer, rest: slice | None, run, manifest) -> None:
@@ -500,7 +578,7 @@ class _Sums:
 
 
 def _summary(
-    run, raw, fs, window, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting
+    run, raw, fs, window, lp_a, disp_a, traj_a, phi_fit, phi10, warnings, mounting, gains
 ) -> RunSummary:
     a, b, how = window
     sl = slice(a, b)
@@ -521,6 +599,7 @@ def _summary(
         j_tl=j_tl(traj_a[0][sl], traj_a[1][sl], fs, f0),
         warnings=tuple(warnings + [f"{run.name}: nominal window {how}"]),
         mounting_deviation_deg=mounting,
+        sensor_gain=gains,
     )
 
 
@@ -585,7 +664,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
             "whose filters would ring for about 0.75 s; the displacements there are not "
             "measured"
         )
-    mounting = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
+    mounting, gains = _check_mounting(sums.check, manifest.accelerometers, run, manifest, warnings)
     acc_sum, disp_sum = sums.means()
     lp_a = tuple(lowpass(acc_sum[k], fs, 50.0) for k in range(2))
     disp_a = tuple(disp_sum)
@@ -598,7 +677,7 @@ def process_screen_run(run: ScreenRun, manifest: Manifest, sink=None) -> ScreenR
     pos, front, rear = sums.pos, sums.front, sums.rear
     phi10 = phi_eq10(sums.x_ends[rear], sums.x_ends[front], *pos[rear], *pos[front])
     summary = _summary(
-        run, raw, fs, window, lp_a, disp_a, traj_a, sums.phi, phi10, warnings, mounting
+        run, raw, fs, window, lp_a, disp_a, traj_a, sums.phi, phi10, warnings, mounting, gains
     )
     return ScreenRecord(
         run=run,

@@ -594,8 +594,9 @@ def test_inspect_guesses_a_nees_exports_symbols_and_its_force_sign(tmp_path):
     got = inspect_file(root / "c0v.csv")
     assert (got.force_channel, got.displacement_channel) == ("F", "D")
     assert "force_sign = -1 " in got.manifest
-    # as proposed, but in cm (the file does not say so)
+    # as proposed, but in cm (the file does not say so): its amplitude at that scale too
     entry = got.manifest.replace("displacement_scale = 0.001", "displacement_scale = 0.01")
+    entry = entry.replace("amplitude_mm = 1.5 ", "amplitude_mm = 15 ")
     (root / "campaign.toml").write_text(entry)
     (rec,) = run_ingest(root, tmp_path / "c.h5").damper_records
     assert rec.segments[0].frequency_hz == pytest.approx(2.5, rel=1e-3)

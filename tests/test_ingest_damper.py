@@ -492,18 +492,16 @@ def test_swapped_force_and_displacement_channels_are_said_to_be(tmp_path, sign):
     """Named the wrong way round (the UTFSM files swap them from one file to the next),
     the LVDT's smooth signal is read as the force: with the shipped sign it puts energy
     in, and the error says to swap the channels before it offers the sign; with the
-    sign flipped it ingests, with a warning in the store."""
+    sign flipped the force read as a stroke is 5.7 times the manifest's at 0.75 A, and
+    that error says to swap them too."""
     root = _campaign(tmp_path, manifest_edit=lambda t: _swapped(t, sign))
+    with pytest.raises(ManifestError, match="look swapped .*CHANNEL1.* 8x more") as err:
+        run_ingest(root, tmp_path / "c.h5")
     if sign == -1:
-        with pytest.raises(ManifestError, match="look swapped .*CHANNEL1.* 8x more") as err:
-            run_ingest(root, tmp_path / "c.h5")
         assert "swap them in damper_test '2mm_5Hz' (else set force_sign = 1" in str(err.value)
-        return
-    res = run_ingest(root, tmp_path / "c.h5")
-    (said,) = [w for w in res.warnings if "swapped" in w]
-    assert "ME2mm5Hz.txt: damper_test '2mm_5Hz': force_channel 'CHANNEL1' moves 8x" in said
-    with h5py.File(tmp_path / "c.h5", "r") as h5:
-        assert said in h5.attrs["warnings_json"]
+    else:
+        assert "0.75 A segment: amplitude 11.5 mm, 5.73 times the manifest's 2 mm" in str(err.value)
+        assert "swap them (else fix displacement_scale" in str(err.value)
 
 
 def test_channels_named_right_are_not_said_to_be_swapped(real):

@@ -406,6 +406,14 @@ def test_infinity_is_treated_like_nan(tmp_path, value):
         ("force_scale = 980.665", "force_scale = -980.665", "force_sign = -1"),
         ("displacement_scale = 0.010", "displacement_scale = -0.01", "displacement_scale"),
         ("sample_rate_hz = 200", "sample_rate_hz = 0", "sample_rate_hz: must be > 0"),
+        # 10 mm/V written as 10 m/V: the stroke comes out at 1.6 m
+        (
+            "displacement_scale = 0.010",
+            "displacement_scale = 10",
+            r"0 A segment: amplitude 1.64e\+03 mm, 821 times the manifest's 2 mm: a unit "
+            r"error: fix displacement_scale \(now 10 m per file unit; 0.0122 would give 2 mm\)",
+        ),
+        ("amplitude_mm = 2.0", "amplitude_mm = 20", "0.0821 times the manifest's 20 mm"),
     ],
 )
 def test_nonsense_damper_calibration_is_refused(tmp_path, old, new, message):
@@ -589,6 +597,8 @@ def test_the_right_mounting_passes_and_is_recorded(tmp_path, twin1):
     dev = res.runs[0].mounting_deviation_deg
     assert set(dev) == {"S1", "S2", "S3", "S4"}
     assert max(abs(v) for v in dev.values()) < 1.0
+    # the sensors' true sensitivities given: each reads what the others measure
+    assert all(abs(v - 1) < 0.03 for v in res.runs[0].sensor_gain.values())
 
 
 def test_all_sensors_turned_the_same_way_are_found_by_calibrated_gravity(tmp_path, twin1):
@@ -967,3 +977,37 @@ def test_fuzzed_headerless_and_plain_csv_fail_cleanly_or_ingest(
     heldout_base, tmp_path_factory, target, op, pos, junk
 ):
     _ingest_mutated(heldout_base, tmp_path_factory.mktemp("case"), _mutating(target, op, pos, junk))
+
+
+@pytest.mark.parametrize(
+    ("sensor", "declared", "reads", "like"),
+    [(1, "ADXL326", r"3\.\d+", "an ADXL325 gives 174 mV/g"), (0, "ADXL325", r"0\.3\d+", "57 mV/g")],
+)
+def test_a_sensor_declared_as_the_other_model_is_found(
+    tmp_path, twin1, sensor, declared, reads, like
+):
+    """An ADXL325 (174 mV/g) declared as an ADXL326 (57 mV/g) reads its motion three
+    times over: the other three sensors agree on a rigid riddle without it."""
+    root = twin1(tmp_path, lambda d: d["accelerometer"][sensor].update(model=declared))
+    with pytest.raises(ManifestError) as err:
+        run_ingest(root, tmp_path / "c.h5")
+    msg = str(err.value)
+    assert re.search(
+        rf"accelerometer\[{sensor}\]: in run 'run1' sensor 'S{sensor + 1}' reads {reads} times "
+        "the motion the other sensors measure at its position",
+        msg,
+    ), msg
+    assert like in msg and msg.endswith("check model, supply_v and sensitivity_v_per_g")
+
+
+def test_a_sensitivity_a_quarter_off_is_warned_of_and_every_gain_recorded(tmp_path, twin1):
+    def edit(d):
+        # without its zero-g levels, whose gravity at rest would show it too
+        d["accelerometer"][2].pop("zero_g_v")
+        d["accelerometer"][2]["sensitivity_v_per_g"] *= 0.75
+
+    res = run_ingest(twin1(tmp_path, edit, calibrated=True), tmp_path / "c.h5")
+    (said,) = [w for w in res.warnings if "times the motion" in w]
+    assert "run1: in run 'run1' sensor 'S3' reads 1.3" in said
+    assert said.endswith("(its sensitivity_v_per_g): check its calibration and mounting")
+    assert res.runs[0].sensor_gain["S3"] == pytest.approx(1 / 0.75, rel=0.03)
