@@ -1,14 +1,15 @@
 """Screens unlike Table 1: recovery of the suspension, motor friction and switch times.
 
-Each screen of ``benchmarks/screens`` (``a.toml``, ``b.toml``, ``e.toml``: the machine and its
-true suspension; ``*_sensors.toml``: its own sensor layout, mounted at angles) is
+Each screen of ``benchmarks/screens`` (``a.toml``, ``b.toml``, ``e.toml``,
+``f.toml``: the machine and its true suspension; ``*_sensors.toml``: its own
+sensor layout, mounted at angles) is
 written as a twin campaign (``write_twin``, as ``vscreen twin --params --sensors``
 does), ingested, and identified from three starts: Table 1's suspension, and all
 seven fitted parameters at 0.7 and 1.3 times the truth. Prints each parameter's
 error beside issue 12's tolerance and its stated standard error, the switch
 times' worst error (run3's are not declared) and the pitch passage's amplitude.
 
-Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b|e ...]
+Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b|e|f ...]
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ TOL = {"k_sx": 1, "k_sz": 1, "c_xs": 5, "c_zs": 5, "c_phi": 10, "f_phi": 15, "f_
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=31)
-    ap.add_argument("--screen", nargs="*", default=["a", "b", "e"])
+    ap.add_argument("--screen", nargs="*", default=["a", "b", "e", "f"])
     args = ap.parse_args()
     for name in args.screen:
         truth = load_params(SCREENS / f"{name}.toml")

@@ -19,7 +19,9 @@ the exciter *speed profile* instead, which carries no phase:
    phase (4.) then places;
 3. motor friction f_alpha_m: the simulated run-down (the model with this
    f_alpha_m, switched off at t_off) is matched to the measured speed where it
-   is reliable (7 Hz to 1 Hz below nominal), by a bounded scalar search. The
+   is reliable (from 7 Hz, or above the speed where the riddle's ringing after a
+   mode's passage takes over the estimate: :func:`reliable_floor`, to 1 Hz below
+   nominal), by a bounded scalar search. The
    model's speed goes through the same estimator (1.) as the measurement's,
    so that the estimator's errors near the resonances cancel;
 4. exciter phase: the run-down through the resonances depends on the
@@ -52,6 +54,7 @@ __all__ = [
     "locked_state",
     "match_exciter_phase",
     "model_speed",
+    "reliable_floor",
     "resolve_turn",
     "switch_times",
 ]
@@ -143,6 +146,8 @@ class MotorFit:
     nominal_frequency_hz: float
     rms_speed_error_hz: float
     window_hz: tuple[float, float]
+    """The measured speeds [Hz] the run-down is matched over: from
+    :func:`reliable_floor` to 1 Hz below nominal."""
     startup_in_log: bool = True
     partial_ramp: bool = False
     """The log begins partway up the start-up ramp (:func:`switch_times`)."""
@@ -155,6 +160,49 @@ class MotorFit:
 RAMP_SPAN_S = 3.0
 """Longest time from switch-on to a log's first sample partway up the ramp [s] (the
 start-up reaches 70 % of nominal in about a second)."""
+
+FLOOR_HZ = 7.0
+"""Lowest exciter speed [Hz] the run-down's speed is matched at (Table 1's modes
+lie at 4.2-5 Hz, under it)."""
+RING_BACKOFF_S = 0.2
+"""The run-down's speed is trusted to this long [s] before the estimate first breaks
+from a steady fall (:func:`reliable_floor`) ..."""
+RING_MARGIN = 1.1
+"""... and above this many times the speed there [-]: a model whose modes lie 20 %
+stiffer than the screen's rings at 10 % higher speeds."""
+
+
+def reliable_floor(t: np.ndarray, f: np.ndarray, ok: np.ndarray, t_off: float) -> float:
+    """Lowest measured speed [Hz] at which the run-down's estimate is the exciter's.
+
+    The rotation rate of the acceleration vector is the exciter's while the forced
+    vibration dominates. Once the exciter has run down through a mode, the riddle
+    rings at the mode's own frequency, as strongly as it is forced on a light screen
+    (40 kg, a 1 mm unbalance at 10 Hz): the estimate then jumps about (10.2, 9.3, 3.6,
+    6.9 Hz within 0.15 s) where the exciter's speed falls steadily. The estimate is
+    trusted to :data:`RING_BACKOFF_S` before it first rises by more than 0.25 Hz +
+    2 % above its running minimum or falls ten times faster than it did in the first
+    second after switch-off, above :data:`RING_MARGIN` times the speed there, and never
+    below :data:`FLOOR_HZ` (where Table 1's run-down meets its modes: 5.2 Hz).
+    """
+    sel = (t > t_off + 0.2) & ok
+    ts, fv = t[sel], f[sel]
+    if ts.size < 3:
+        return FLOOR_HZ
+    low = np.minimum.accumulate(fv)
+    fall = -np.gradient(fv, ts)
+    first = ts < t_off + 1.0
+    typical = max(float(np.median(fall[first] if first.any() else fall)), 0.1)
+    broken = np.flatnonzero((fv > low + 0.25 + 0.02 * low) | (fall > 10.0 * typical))
+    if not broken.size:
+        return FLOOR_HZ
+    trusted = float(np.interp(ts[broken[0]] - RING_BACKOFF_S, ts, fv))
+    return max(FLOOR_HZ, RING_MARGIN * trusted)
+
+
+FRICTION_GRID = 9
+"""Frictions of the grid, geometric over the search's bounds, that brackets each
+search of :func:`fit_motor_friction` [-] (0.2-10 N m: 1.63 apart)."""
 
 RESUME_S = 3.0
 """A phase-locked run-down replay of the motor fit resumes this long before
@@ -187,7 +235,7 @@ def fit_motor_friction(
         t_on0 = float(t[0]) - LATE_START_S
     elif partial:
         t_on0 = ramp_switch_on(params, t, f, ok, nominal)
-    lo, hi = 7.0, f_n - 1.0
+    lo, hi = reliable_floor(t, f, ok, t_off0), f_n - 1.0
     sel = (t > t_off0) & ok & (f > lo) & (f < hi)
     t_sel, f_sel = t[sel], f[sel]
 
@@ -204,9 +252,19 @@ def fit_motor_friction(
         start = None
         if acc is not None:
             start = locked_state(with_fam(fam0), t, *acc, t_on, t_off, t_off - RESUME_S)
+
+        def rms(v: float) -> float:
+            return speed_rms(v, t_on, t_off, start)[0]
+
+        # a grid first: a friction that stops the model early makes it ring in the
+        # window too, and the objective has local minima there (a 40 kg screen: 8.1 Hz
+        # RMS at 1.65 N m, where 0.5 N m gives 0.002), in which a search begun in the
+        # middle of the bounds ended
+        grid = np.geomspace(*bounds, FRICTION_GRID)
+        k = int(np.argmin([rms(v) for v in grid]))
         opt = minimize_scalar(
-            lambda v: speed_rms(v, t_on, t_off, start)[0],
-            bounds=bounds,
+            rms,
+            bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]),
             method="bounded",
             options={"xatol": 1e-4},
         )

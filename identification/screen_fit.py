@@ -77,7 +77,8 @@ FITTED = ("k_sx", "k_sz", "c_xs", "c_zs", "c_phi", "f_phi", "f_alpha_m")
 motor's ``f_alpha_m``."""
 _GROUP = {"f_alpha_m": "motor"}  # the others are fields of ModelParams.screen
 BOUND_FACTOR = 3.0
-"""Each fitted parameter is searched within [start / 3, start * 3]."""
+"""Each fitted parameter is searched within [start / 3, start * 3], that box moved
+to a parameter a pass ends at a bound of (:func:`_recentred`)."""
 MAX_PASSES = 8
 """Least-squares passes of :func:`fit_screen` at most (each from the last one's end,
 while the last lowered the objective by 1e-3 of it). Most fits end after two or
@@ -241,27 +242,22 @@ def rundown_span(motor: MotorFit) -> float:
     return max(RUNDOWN_S, motor.run_down_s + FREE_DECAY_S)
 
 
-def passage_speeds(
-    t, f, ok, disp, t_off: float, fs: float, t_disp=None, span: float = RUNDOWN_S
-) -> dict[str, float]:
-    """Exciter speed [Hz] at the x and z resonance passages of the run-down.
+def passage_times(disp, t_disp, t_off: float, fs: float, span: float = RUNDOWN_S) -> dict:
+    """Times [s after switch-off] of the x and z resonance passages of the run-down.
 
     ``disp``: each sensor's x and z displacements, alternating, at the times
-    ``t_disp`` [s] (default: ``t``, the speed's). The passage is the largest
-    normalised envelope of the sensors' mean x (z) in the ``span`` [s] after
-    switch-off; a signal without a clear passage (peak under 1.5 times its nominal
-    plateau) is left out.
+    ``t_disp`` [s]. The passage is the largest normalised envelope of the sensors'
+    mean x (z) in the ``span`` [s] after switch-off; a signal without a clear passage
+    (peak under 1.5 times its nominal plateau) is left out.
     """
     out = {}
-    td = t if t_disp is None else t_disp
-    sel = (td > t_off) & (td < t_off + span)
-    good = ok & (f > 0)
+    sel = (t_disp > t_off) & (t_disp < t_off + span)
     for k, dof in enumerate(("x", "z")):
         mean = np.mean(disp[k::2], axis=0)
-        env = _normalised_envelope(td, mean, fs, t_off)
+        env = _normalised_envelope(t_disp, mean, fs, t_off)
         i = np.flatnonzero(sel)[int(np.argmax(env[sel]))]
-        if env[i] > 1.5 and good.any():
-            out[dof] = float(np.interp(td[i], t[good], f[good]))
+        if env[i] > 1.5:
+            out[dof] = float(t_disp[i] - t_off)
     return out
 
 
@@ -271,39 +267,44 @@ passage in the model's run-down and is first placed by the linear modes."""
 
 
 def passage_start(
-    params: ModelParams, t, f, ok, sensors, t_on, t_off, span: float = RUNDOWN_S
+    params: ModelParams, t, sensors, t_on, t_off, span: float = RUNDOWN_S
 ) -> ModelParams:
     """``params`` with k_sx, k_sz scaled so that the model's x and z envelope peaks in
     the run-down come at the measured exciter speeds: a start for a machine
     unlike the parameter file's.
 
-    The model's replay goes through the same estimator (:func:`passage_speeds`),
-    so the estimator's lag in a sweeping run-down cancels to first order; a
-    mode's frequency goes with sqrt(k), hence the square of the speed ratio
-    (clipped to a factor 2.5 either way). Where the pitch passage dominates a
-    mean (a pitch mode above the x mode), the scale is the pitch's; the joint
-    fit then starts from there. Where the replay shows no clear passage of a mode
-    the measurement has (Table 1's stiffness on a riddle of 240 kg: its modes at
-    2.6-3.7 Hz, under the 4 Hz high-pass), that mode's linear natural frequency
-    stands in for it and the replay is repeated from the stiffness so scaled (the
-    estimator's peak lies above the natural frequency: 6.2 Hz for a 4.2 Hz mode
-    there, so this first scale overshoots and the next replay takes it back).
+    A passage's speed is the model's exciter speed at the passage's time after
+    switch-off, for the measured passage as for the model's: ``params`` carries the
+    friction the run-down's speed was fitted with, and at a passage the speed
+    estimate is the riddle's ringing, not the exciter's
+    (:func:`vscreen.identification.motor_fit.reliable_floor`:
+    on a 40 kg screen 0.27 Hz at its z passage, 9.3 Hz at its x passage). Both
+    peaks are the same estimator's (:func:`passage_times`), so its lag in a
+    sweeping run-down cancels to first order; a mode's frequency goes with
+    sqrt(k), hence the square of the speed ratio (clipped to a factor 2.5 either
+    way). Where the pitch passage dominates a mean (a pitch mode above the x
+    mode), the scale is the pitch's; the joint fit then starts from there. Where
+    the replay shows no clear passage of a mode the measurement has (Table 1's
+    stiffness on a riddle of 240 kg: its modes at 2.6-3.7 Hz, under the 4 Hz
+    high-pass), that mode's linear natural frequency stands in for it and the
+    replay is repeated from the stiffness so scaled (the estimator's peak lies
+    above the natural frequency: 6.2 Hz for a 4.2 Hz mode there, so this first
+    scale overshoots and the next replay takes it back).
     """
     fs = params.fs
     disp = [d for s in sensors for d in s[2:4]]
-    measured = passage_speeds(t, f, ok, disp, t_off, fs, span=span)
+    measured = passage_times(np.asarray(disp), t, t_off, fs, span)
     for _ in range(PASSAGE_REPLAYS):
-        res, (ts, fm, okm), tw, dm = _simulated_run(
-            params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors]
-        )
-        model = passage_speeds(ts, fm, okm, dm, res.t_off, fs, tw, span)
+        res, _, tw, dm = _simulated_run(params, t_on, t_off, float(t[-1]), [s[:2] for s in sensors])
+        model = passage_times(dm, tw, res.t_off, fs, span)
+        speed = np.abs(res.X[:, 7]) / (2 * math.pi)
+        after = {dof: np.interp(res.t_off + v, res.t, speed) for dof, v in measured.items()}
         missing = [dof for dof in measured if dof not in model]
+        passed = {dof: np.interp(res.t_off + v, res.t, speed) for dof, v in model.items()}
         if missing:
             modes = linear_modes(params)
-            model |= {dof: modes[dof].natural_frequency_hz for dof in missing}
-        scale = {
-            dof: float(np.clip((measured[dof] / model[dof]) ** 2, 0.4, 2.5)) for dof in measured
-        }
+            passed |= {dof: modes[dof].natural_frequency_hz for dof in missing}
+        scale = {dof: float(np.clip((after[dof] / passed[dof]) ** 2, 0.4, 2.5)) for dof in measured}
         params = with_fitted(
             params,
             {
@@ -429,6 +430,16 @@ class ScreenFit(FitResult):
     """The motor-only fit the joint fit started from (not stored)."""
 
 
+def _recentred(u: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]):
+    """The search box (log values), each parameter at a bound re-centred on it,
+    :data:`BOUND_FACTOR` either way."""
+    lower, upper = (b.copy() for b in bounds)
+    edge = np.isclose(u, lower, rtol=0.0, atol=1e-6) | np.isclose(u, upper, rtol=0.0, atol=1e-6)
+    lower[edge] = u[edge] - math.log(BOUND_FACTOR)
+    upper[edge] = u[edge] + math.log(BOUND_FACTOR)
+    return lower, upper
+
+
 def fit_screen(
     params: ModelParams,
     t: np.ndarray,
@@ -513,7 +524,7 @@ def fit_screen(
     if not restart:
         # the run-down the passages are timed on is the fitted friction's
         params = with_fitted(params, {"f_alpha_m": mf.f_alpha_m})
-        params = passage_start(params, t, f, ok, sensors, t_on, t_off, span)
+        params = passage_start(params, t, sensors, t_on, t_off, span)
 
     def with_u(u):
         return with_fitted(params, dict(zip(FITTED, np.exp(u), strict=True)))
@@ -573,11 +584,11 @@ def fit_screen(
             trial = least_squares(
                 residuals,
                 u,
-                jac=lambda x, state: _jacobian(
+                jac=lambda x, state, box=bounds: _jacobian(
                     lambda v: _residuals(v, state),
                     x,
                     residuals(x, state),
-                    *bounds,
+                    *box,
                     pool,
                     not coarse,
                 ),  # fmt: skip
@@ -595,6 +606,10 @@ def fit_screen(
                 ls, u, cost = trial, trial.x, trial.cost
             if k >= 1 and not improved:
                 break
+            # a start unlike the screen can put its truth outside the box about it
+            # (Table 1's c_phi 31 on a screen of 8 N m s/rad: the box ends at 10.3): a
+            # parameter the pass left at a bound has the box moved to it for the next
+            bounds = _recentred(u, bounds)
     if coarse:  # its objective as a fine one measures it: comparable with a refit's
         cost = _soft_l1_cost(_residuals(ls.x, replay_start(ls.x, fine), fine))
     if switch[0] is None:

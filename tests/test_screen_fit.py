@@ -197,6 +197,29 @@ def test_a_heavy_screen_with_a_long_run_down_and_close_modes(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_light_screen_that_rings_after_each_passage(tmp_path):
+    """Screen F of benchmarks/screens: 40 kg on stiff springs, modes at 7.9, 9.2 and
+    11.1 Hz, a 24 Hz exciter through a 2:1 belt, three sensors. Once the exciter has
+    run down through a mode the riddle rings as strongly as it is forced and the
+    speed estimate reads its ringing (0.3-10 Hz) where the exciter turns at 10 Hz: the
+    friction was fitted to that too and the passages timed on it, and Table 1's
+    c_phi and f_phi start the search in a box whose lower bounds lie above the
+    truth's: this run came back k_sx -12 %, k_sz -14 %, f_alpha_m +8 %, its cost 53
+    times the truth's. From Table 1's suspension, one run: issue 12's tolerances."""
+    from vscreen.pipeline.identify import identify_screen
+    from vscreen.pipeline.paramfile import load_params
+
+    raw = tmp_path / "raw"
+    _unlike_twin(raw, 4, SCREENS / "f.toml", SCREENS / "f_sensors.toml", ("run1",))
+    truth = load_params(SCREENS / "f.toml")
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    for name, rel in ISSUE12_TOL.items():
+        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+
+
+@pytest.mark.slow
 def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path, crop_log):
     """A run whose log ends in the nominal phase has no run-down to fit: the screen is
     identified from the other runs, with a warning naming it, where identify refused
