@@ -167,6 +167,9 @@ lie at 4.2-5 Hz, under it)."""
 RING_BACKOFF_S = 0.2
 """The run-down's speed is trusted to this long [s] before the estimate first breaks
 from a steady fall (:func:`reliable_floor`) ..."""
+RING_TRANSIENT_S = 0.15
+"""A break in the run-down's estimate that is back on its line this long after [s]
+is a transient (a material impact), not the ringing (:func:`reliable_floor`)."""
 RING_MARGIN = 1.1
 """... and above this many times the speed there [-]: a model whose modes lie 20 %
 stiffer than the screen's rings at 10 % higher speeds."""
@@ -182,22 +185,42 @@ def reliable_floor(t: np.ndarray, f: np.ndarray, ok: np.ndarray, t_off: float) -
     6.9 Hz within 0.15 s) where the exciter's speed falls steadily. The estimate is
     trusted to :data:`RING_BACKOFF_S` before it first rises by more than 0.25 Hz +
     2 % above its running minimum or falls ten times faster than it did in the first
-    second after switch-off, above :data:`RING_MARGIN` times the speed there, and never
-    below :data:`FLOOR_HZ` (where Table 1's run-down meets its modes: 5.2 Hz).
+    second after switch-off, and stays off the line of its last half second after
+    that (a material impact disturbs it for its smoothing's 0.1 s, then it is back:
+    -0.6 / +0.6 Hz for a 10 g impact at 12 Hz), above :data:`RING_MARGIN` times the
+    speed there, and never below :data:`FLOOR_HZ` (where Table 1's run-down meets
+    its modes: 5.2 Hz).
     """
     sel = (t > t_off + 0.2) & ok
     ts, fv = t[sel], f[sel]
     if ts.size < 3:
         return FLOOR_HZ
-    low = np.minimum.accumulate(fv)
     fall = -np.gradient(fv, ts)
     first = ts < t_off + 1.0
     typical = max(float(np.median(fall[first] if first.any() else fall)), 0.1)
-    broken = np.flatnonzero((fv > low + 0.25 + 0.02 * low) | (fall > 10.0 * typical))
-    if not broken.size:
-        return FLOOR_HZ
-    trusted = float(np.interp(ts[broken[0]] - RING_BACKOFF_S, ts, fv))
-    return max(FLOOR_HZ, RING_MARGIN * trusted)
+
+    def off_line(i: int) -> bool:
+        before = (ts > ts[i] - 0.5) & (ts < ts[i] - 0.05)
+        after = (ts > ts[i] + RING_TRANSIENT_S) & (ts < ts[i] + 0.4)
+        if np.count_nonzero(before) < 10 or np.count_nonzero(after) < 10:
+            return True
+        line = np.polyfit(ts[before], fv[before], 1)
+        miss = float(np.median(np.abs(fv[after] - np.polyval(line, ts[after]))))
+        return miss > 0.25 + 0.02 * fv[i]
+
+    start = 0
+    while start < ts.size:
+        low = np.minimum.accumulate(fv[start:])
+        rest = fv[start:]
+        broken = np.flatnonzero((rest > low + 0.25 + 0.02 * low) | (fall[start:] > 10.0 * typical))
+        if not broken.size:
+            return FLOOR_HZ
+        i = start + int(broken[0])
+        if off_line(i):
+            trusted = float(np.interp(ts[i] - RING_BACKOFF_S, ts, fv))
+            return max(FLOOR_HZ, RING_MARGIN * trusted)
+        start = int(np.searchsorted(ts, ts[i] + RING_TRANSIENT_S))
+    return FLOOR_HZ
 
 
 FRICTION_GRID = 9

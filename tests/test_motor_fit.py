@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from vscreen.identification.motor_fit import exciter_speed, fit_motor_friction
@@ -40,3 +41,32 @@ def test_motor_friction_and_switch_times(store, start):
             assert 0 < fit.f_alpha_m_stderr < 0.05 * fit.f_alpha_m
             assert fit.t_off == pytest.approx(tr["t_off_s"], abs=0.02)
             assert fit.t_on == pytest.approx(tr["t_on_s"], abs=0.1)
+
+
+def _run_down(ring_below: float | None = None, spike_at: float | None = None):
+    """A speed estimate [Hz] at 1 kHz: 20 Hz, switched off at 1 s, falling 5 Hz/s;
+    below ``ring_below`` the riddle's ringing (a 6-9 Hz wander), at ``spike_at`` a
+    10 g impact's disturbance of the estimate (-0.6 Hz, then +0.6 Hz, over 0.11 s:
+    one added to the twin's accelerations at 12 Hz)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 6.0, 1e-3)
+    f = np.where(t < 1.0, 20.0, 20.0 - 5.0 * (t - 1.0))
+    if ring_below is not None:
+        ring = f < ring_below
+        f = np.where(ring, 7.5 + 1.5 * np.sin(2 * np.pi * 3.0 * t + rng.uniform(0, 6)), f)
+    if spike_at is not None:
+        f = f - 0.6 * ((t > spike_at) & (t < spike_at + 0.055))
+        f = f + 0.6 * ((t >= spike_at + 0.055) & (t < spike_at + 0.11))
+    return t, np.clip(f, 0.0, None), np.ones_like(t, bool)
+
+
+def test_the_run_down_is_trusted_above_where_the_ringing_takes_over():
+    """Tier 3: a steady fall is trusted down to 7 Hz; once the estimate reads the
+    riddle's ringing (below 10 Hz here) only above 1.1 times the speed 0.2 s before
+    it breaks; a material impact's short disturbance does not end it."""
+    from vscreen.identification.motor_fit import FLOOR_HZ, reliable_floor
+
+    assert reliable_floor(*_run_down(), 1.0) == FLOOR_HZ
+    assert reliable_floor(*_run_down(spike_at=3.0), 1.0) == FLOOR_HZ
+    # the fall reaches 10 Hz at 3 s; trusted to 2.8 s (11 Hz), matched above 12.1 Hz
+    assert reliable_floor(*_run_down(ring_below=10.0), 1.0) == pytest.approx(12.1, abs=0.3)
