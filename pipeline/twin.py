@@ -261,11 +261,19 @@ def _machine(params: ModelParams) -> dict:
     return doc
 
 
+def _which(params: ModelParams) -> str:
+    """Whose screen the twin is, for its campaign's description."""
+    table1 = ModelParams()
+    if (params.screen, params.motor, params.damper) == (table1.screen, table1.motor, table1.damper):
+        return "Table 1"
+    return "a screen unlike Table 1's: its machine below, its truth in truth/"
+
+
 def _manifest(sensors, runs, params: ModelParams) -> str:
     doc = {
         "campaign": {
             "name": "twin",
-            "description": "Simulated screen runs (Table 1) and MTS damper tests",
+            "description": f"Simulated screen runs ({_which(params)}) and MTS damper tests",
         },
         # what a user knows of the machine: its masses, geometry and nameplate
         "machine": _machine(params),
