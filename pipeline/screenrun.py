@@ -108,7 +108,7 @@ class RunSummary(JsonRecord):
     sensor_gain: dict[str, float] = field(default_factory=dict)
     """Per sensor (three or more): its vibration as a multiple of the rigid-body motion
     the other sensors measure (:func:`gain_check`); ~1 when its sensitivity is right
-    (the twins' sensors, whose parts differ by up to 6 %: 0.96-1.08)."""
+    (the twins' sensors, whose parts differ by up to 6 %: 0.94-1.08)."""
 
 
 @dataclass(frozen=True)
@@ -359,10 +359,11 @@ MOUNT_TOLERANCE_DEG = 5.0
 """Largest disagreement [deg] between a sensor's declared mounting and what it measures."""
 GAIN_WARNING = 1.25
 """A sensor reading the other sensors' rigid motion this many times over or under is
-warned of [-] (the twins' sensors: within 1.06)."""
+warned of [-] (the twins' sensors: 0.94-1.08)."""
 GAIN_ERROR = 1.5
 """... and refused as a sensitivity error beyond this [-] (an ADXL325 declared as an
-ADXL326 reads 3.05 times over, a 5 V supply declared as 3 V 1.67 times)."""
+ADXL326 reads 3.05 times over; a 3.3 V supply declared as 3 V, 1.1 times, is under
+both)."""
 _DECIMATE = 4  # the check uses the 50 Hz low-passed accelerations at fs / 4
 
 
@@ -457,7 +458,8 @@ def _check_mounting(acc, sensors, run, manifest, warnings) -> tuple[dict, dict]:
     if len(sensors) < 2:
         warnings.append(f"{run.name}: one accelerometer: its mounting cannot be cross-checked")
         return {}, {}
-    res = mounting_check([a - a.mean(axis=0) for a in acc], [s.position_m for s in sensors])
+    acc = [a - a.mean(axis=0) for a in acc]
+    res = mounting_check(acc, [s.position_m for s in sensors])
     # The culprit is the sensor whose correction explains most of the disagreement.
     k = int(np.argmax([r0 - r for _, _, r, r0 in res]))
     ang, det, resid, resid0 = res[k]
@@ -489,8 +491,8 @@ def _check_mounting(acc, sensors, run, manifest, warnings) -> tuple[dict, dict]:
 def _check_gains(acc, sensors, run, manifest, warnings) -> dict[str, float]:
     """Refuse a sensor that reads the others' rigid motion GAIN_ERROR times over (or
     under): a sensitivity not the sensor's; warn beyond GAIN_WARNING. Per sensor its
-    gain."""
-    res = gain_check([a - a.mean(axis=0) for a in acc], [s.position_m for s in sensors])
+    gain. ``acc``: the sensors' accelerations, means removed."""
+    res = gain_check(acc, [s.position_m for s in sensors])
     gains = {s.id: round(r[0], 4) for s, r in zip(sensors, res, strict=True)}
     # the culprit is the sensor without which the others agree best, and by far
     k = int(np.argmin([others for _, _, others in res]))
