@@ -789,6 +789,21 @@ def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
     return {k: p.value for k, p in combined.items()}
 
 
+def _disagree(a: ScreenFit, b: ScreenFit) -> bool:
+    """Two runs' fits in different minima: a parameter more than
+    :data:`DISAGREE_SE` combined standard errors apart."""
+    for k, p in a.parameters.items():
+        q = b.parameters[k]
+        if abs(p.value - q.value) > DISAGREE_SE * math.hypot(p.stderr, q.stderr):
+            return True
+    return False
+
+
+DISAGREE_SE = 3.0
+"""Runs of one screen whose values lie this many combined standard errors apart in
+a parameter ended in different minima; each is then refitted from the other's [-]."""
+
+
 class UnfittableRun(StoreError):
     """A screen run the fit cannot use (``why``: which, and what it lacks)."""
 
@@ -833,6 +848,9 @@ def _fit_runs(
     start beside Table 1's suspension: each run's first fit is made from both, and
     the lower objective (by more than 1 %) goes on, with a warning where Table 1's
     won. Every run of screen E from 1.3 x its truth ended in one wrong minimum.
+
+    Last, runs whose values disagree (:func:`_disagree`) are each refitted from the
+    other's, the lower objective kept, with a warning where the other's won.
     """
     names = list(runs_data)
     several = len(names) > 1
@@ -856,6 +874,7 @@ def _fit_runs(
         return out
 
     notes: dict[str, tuple[str, ...]] = {}
+    spare: dict[str, ScreenFit] = {}  # each run's coarse fit from the start that lost
 
     def either_start(name: str, **kw) -> ScreenFit:
         # a start far from the screen (a parameter file's, 30 % off) can lead every
@@ -866,7 +885,9 @@ def _fit_runs(
             return given
         other = fit(name, table1, **kw)
         if other.cost >= given.cost * (1 - 0.01):
+            spare[name] = other
             return given
+        spare[name] = given
         notes[name] = (
             f"fitted from Table 1's suspension as a start: from the given one its fit "
             f"ended {100 * (given.cost / other.cost - 1):.0f} % above it",
@@ -909,6 +930,36 @@ def _fit_runs(
             total += 1
             own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
             fits[n] = fit(n, own, restart=True, motor=first[n].motor)
+    # Runs of one screen share its parameters: where two runs' fits disagree, one of
+    # them (or both) ended in another minimum of its envelope match (screen E, seed
+    # 31, from Table 1: two runs at c_xs -26 %, objectives 14.8 and 15.1, one at -4 %,
+    # 9.9). Each run is refitted from every distinct solution it disagrees with, and
+    # keeps the lower objective. With two starts, the coarse fits from the one that
+    # lost are such solutions too (screen E from 0.7 x its truth: every run in the
+    # minimum at c_xs -25 %, objective 15, which Table 1's start avoids).
+    ended = dict(fits)
+    solutions = [(f"run {h5_name(m)}'s values", f) for m, f in ended.items()]
+    solutions += [(f"run {h5_name(m)}'s fit from the other start", f) for m, f in spare.items()]
+    for n in ended:
+        tried: list[ScreenFit] = []
+        for source, other in solutions:
+            if (
+                other is ended[n]
+                or not _disagree(ended[n], other)
+                or any(not _disagree(other, t) for t in tried)
+            ):
+                continue
+            tried.append(other)
+            total += 1
+            values = {k: p.value for k, p in other.parameters.items()}
+            trial = fit(n, with_fitted(params, values), restart=True, motor=first[n].motor)
+            if trial.cost < fits[n].cost * (1 - 0.01):
+                note = (
+                    f"refitted from {source}, which end "
+                    f"{100 * (1 - trial.cost / fits[n].cost):.0f} % below its own fit's "
+                    "objective (another minimum)"
+                )
+                fits[n] = dc.replace(trial, warnings=trial.warnings + (note,))
     return noted(fits), skipped
 
 

@@ -347,3 +347,47 @@ def test_a_given_start_is_tried_beside_table1s(monkeypatch, given_better):
     assert len(calls) == 3 and fits["run1"].cost == 1.0
     noted = [w for w in fits["run1"].warnings if "Table 1's suspension as a start" in w]
     assert len(noted) == (0 if given_better else 1)
+
+
+def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
+    """Runs 1 and 3 end in another minimum (c_xs 700 against 1000: screen E, seed 31,
+    from Table 1), their refits from the others' combination too; run 2 finds the
+    true one. Each disagreeing run is refitted from the other solution and keeps the
+    lower objective, with a warning: runs 1 and 3 come back at 1000, run 2 stays.
+    The fit is a stub: this is the plumbing."""
+    import vscreen.pipeline.identify as ident
+    from vscreen.identification.fitrecord import FitParameter
+    from vscreen.identification.screen_fit import FITTED
+
+    @dc.dataclass(frozen=True)
+    class Stub:
+        parameters: dict
+        cost: float
+        warnings: tuple = ()
+        motor: object = None
+
+    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
+        good = abs(params.screen.c_xs / 1000.0 - 1) < 0.05 if restart else name == "run2"
+        c_xs = 1000.0 if good else 700.0
+        cost = 1.0 if good else (2.0 if name == "run2" else 1.5)
+        values = {k: fitted_value(params, k) for k in FITTED} | {"c_xs": c_xs}
+        pars = {
+            k: FitParameter(
+                k, v, 10.0 if k == "c_xs" else 0.01 * v, "", v / 3, 3 * v, v, False, True
+            )
+            for k, v in values.items()
+        }
+        return Stub(pars, cost + (0.1 if coarse else 0.0))
+
+    monkeypatch.setattr(ident, "fit_screen", stub_fit)
+    runs = {n: (n,) + (None,) * 5 + (1000.0,) for n in ("run1", "run2", "run3")}
+    fits, _ = ident._fit_runs(Path("c.h5"), ModelParams(), runs, None)
+    assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == {
+        "run1": 1000.0,
+        "run2": 1000.0,
+        "run3": 1000.0,
+    }
+    for n in ("run1", "run3"):
+        (said,) = [w for w in fits[n].warnings if "another minimum" in w]
+        assert said.startswith("refitted from run run2's values, which end 33 % below")
+    assert not [w for w in fits["run2"].warnings if "another minimum" in w]
