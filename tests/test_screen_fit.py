@@ -172,6 +172,22 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
         assert fit.t_off == pytest.approx(times[name][1], abs=5e-3), name
 
 
+def _recovered_from_one_run(tmp_path: Path, seed: int, params: Path, sensors: Path) -> None:
+    """Another screen's twin, its run 1 alone identified from Table 1's suspension:
+    issue 12's tolerances."""
+    from vscreen.pipeline.identify import identify_screen
+    from vscreen.pipeline.paramfile import load_params
+
+    raw = tmp_path / "raw"
+    _unlike_twin(raw, seed, params, sensors, ("run1",))
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    truth = load_params(params)
+    for name, rel in ISSUE12_TOL.items():
+        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+
+
 @pytest.mark.slow
 def test_a_heavy_screen_with_a_long_run_down_and_close_modes(tmp_path):
     """Screen E of benchmarks/screens (logged at 1 kHz here, 2 kHz there): 240 kg on
@@ -181,19 +197,9 @@ def test_a_heavy_screen_with_a_long_run_down_and_close_modes(tmp_path):
     From Table 1's suspension, one run: issue 12's tolerances."""
     import tomli_w
 
-    from vscreen.pipeline.identify import identify_screen
-    from vscreen.pipeline.paramfile import load_params
-
     doc = tomllib.loads((SCREENS / "e.toml").read_text()) | {"fs": 1000.0}
     (tmp_path / "e.toml").write_text(tomli_w.dumps(doc))
-    raw = tmp_path / "raw"
-    _unlike_twin(raw, 8, tmp_path / "e.toml", SCREENS / "e_sensors.toml", ("run1",))
-    truth = load_params(tmp_path / "e.toml")
-    store = tmp_path / "c.h5"
-    run_ingest(raw, store)
-    res = identify_screen(store)
-    for name, rel in ISSUE12_TOL.items():
-        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+    _recovered_from_one_run(tmp_path, 8, tmp_path / "e.toml", SCREENS / "e_sensors.toml")
 
 
 @pytest.mark.slow
@@ -206,17 +212,7 @@ def test_a_light_screen_that_rings_after_each_passage(tmp_path):
     c_phi and f_phi start the search in a box whose lower bounds lie above the
     truth's: this run came back k_sx -12 %, k_sz -14 %, f_alpha_m +8 %, its cost 53
     times the truth's. From Table 1's suspension, one run: issue 12's tolerances."""
-    from vscreen.pipeline.identify import identify_screen
-    from vscreen.pipeline.paramfile import load_params
-
-    raw = tmp_path / "raw"
-    _unlike_twin(raw, 4, SCREENS / "f.toml", SCREENS / "f_sensors.toml", ("run1",))
-    truth = load_params(SCREENS / "f.toml")
-    store = tmp_path / "c.h5"
-    run_ingest(raw, store)
-    res = identify_screen(store)
-    for name, rel in ISSUE12_TOL.items():
-        assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
+    _recovered_from_one_run(tmp_path, 4, SCREENS / "f.toml", SCREENS / "f_sensors.toml")
 
 
 @pytest.mark.slow
