@@ -783,10 +783,15 @@ def read_screen_runs(store: Path) -> dict[str, tuple]:
     return runs
 
 
+def _values(parameters: dict[str, FitParameter]) -> dict[str, float]:
+    """The fitted values of a fit's (or a combination's) parameters."""
+    return {k: p.value for k, p in parameters.items()}
+
+
 def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
     """The combined values of every run's fit but ``name``'s."""
     combined, _ = combine_runs({n: f for n, f in fits.items() if n != name})
-    return {k: p.value for k, p in combined.items()}
+    return _values(combined)
 
 
 def _disagree(a: ScreenFit, b: ScreenFit) -> bool:
@@ -928,7 +933,7 @@ def _fit_runs(
             fits[n] = dc.replace(refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ()))
         else:
             total += 1
-            own = with_fitted(params, {k: p.value for k, p in first[n].parameters.items()})
+            own = with_fitted(params, _values(first[n].parameters))
             fits[n] = fit(n, own, restart=True, motor=first[n].motor)
     # Runs of one screen share its parameters: where two runs' fits disagree, one of
     # them (or both) ended in another minimum of its envelope match (screen E, seed
@@ -951,8 +956,8 @@ def _fit_runs(
                 continue
             tried.append(other)
             total += 1
-            values = {k: p.value for k, p in other.parameters.items()}
-            trial = fit(n, with_fitted(params, values), restart=True, motor=first[n].motor)
+            start = with_fitted(params, _values(other.parameters))
+            trial = fit(n, start, restart=True, motor=first[n].motor)
             if trial.cost < fits[n].cost * (1 - 0.01):
                 note = (
                     f"refitted from {source}, which end "
@@ -1009,7 +1014,7 @@ def identify_screen(
     warnings += [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
     combined, cw = combine_runs(fits)
     sensors = next(iter(runs_data.values()))[3]
-    identified = with_fitted(at_sensors(params, sensors), {k: p.value for k, p in combined.items()})
+    identified = with_fitted(at_sensors(params, sensors), _values(combined))
     result = ScreenIdentification(
         store=store,
         runs={h5_name(n): f for n, f in fits.items()},
