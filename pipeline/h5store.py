@@ -35,6 +35,7 @@ from vscreen.pipeline.atomic import atomic_path
 __all__ = [
     "StoreError",
     "code_digest",
+    "content_digest",
     "damper_segments",
     "level_of",
     "file_sha256",
@@ -150,6 +151,37 @@ def append_dataset(group: h5py.Group, name: str, data, unit: str, doc: str) -> h
     ds.resize((n + data.shape[0],))
     ds[n:] = data
     return ds
+
+
+def content_digest(h5: h5py.File, groups=(), attrs=()) -> str:
+    """SHA-256 of what ``groups`` hold (every dataset's values, dtype and shape, every
+    attribute, by sorted name) and of the root's ``attrs``: equal for two stores whose
+    ingested data for a stage is the same, however the files were compressed or chunked."""
+    h = hashlib.sha256()
+
+    def put_attrs(name, obj):
+        for k in sorted(obj.attrs):
+            h.update(f"{name}@{k}={np.asarray(obj.attrs[k]).tolist()!r};".encode())
+
+    def put(name, obj):
+        put_attrs(name, obj)
+        if isinstance(obj, h5py.Dataset):
+            data = obj[...]
+            h.update(f"{name}:{data.dtype.str}{data.shape};".encode())
+            h.update(np.ascontiguousarray(data).tobytes())
+
+    for g in groups:
+        if g not in h5:
+            h.update(f"{g}:absent;".encode())
+            continue
+        put(g, h5[g])
+        names: list[str] = []
+        h5[g].visit(names.append)
+        for name in sorted(names):
+            put(f"{g}/{name}", h5[g][name])
+    for k in attrs:
+        h.update(f"@{k}={np.asarray(h5.attrs.get(k, '')).tolist()!r};".encode())
+    return h.hexdigest()
 
 
 def file_sha256(path: Path) -> str:

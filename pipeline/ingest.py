@@ -23,6 +23,7 @@ from vscreen.pipeline.damper import DamperRecord, DamperTestSummary, process_dam
 from vscreen.pipeline.h5store import (
     StoreError,
     code_digest,
+    content_digest,
     file_sha256,
     h5_key,
     open_existing,
@@ -68,9 +69,10 @@ class IngestResult(JsonRecord):
     replaced: dict[str, list[str]] = field(default_factory=dict)
     """A campaign store of other inputs rewritten: the campaign folder's files that
     ``changed``, were ``added`` or ``removed`` since its ingest, the vscreen version
-    that wrote it if another (``written_by``), and the stages' results it held
-    (``results_removed``: ``identification/damper``, ``validation``, …), which
-    described the old data. Empty for a new or unchanged store."""
+    that wrote it if another (``written_by``), the stages' results it held that
+    described the old data (``results_removed``: ``identification/damper``,
+    ``validation``, …) and those whose data is the same and were carried over
+    (``results_kept``). Empty for a new or unchanged store."""
     manifest: Manifest | None = field(default=None, metadata={"json": False})
     damper_records: tuple[DamperRecord, ...] = field(default=(), metadata={"json": False})
     screen_records: tuple[ScreenRecord, ...] = field(default=(), metadata={"json": False})
@@ -84,6 +86,8 @@ class IngestResult(JsonRecord):
         if not why:
             return ""
         text = f"rewritten: {'; '.join(why)} since its last ingest"
+        if "results_kept" in r:
+            text += f"; kept {', '.join(r['results_kept'])}, whose data did not change"
         if "results_removed" in r:
             text += (
                 f"; removed {', '.join(r['results_removed'])}, computed from the old data:"
@@ -250,6 +254,49 @@ RESULT_GROUPS = ("identification", "prediction", "validation")
 """The stages' groups of a campaign store: they describe the data they were computed
 from, so a re-ingest of other data does not carry them over."""
 
+STAGE_DATA = {
+    "damper": (("damper_tests",), ()),
+    "screen": (("screen_runs",), ("machine_toml", "machine_given_json")),
+}
+"""Per kind of record, the store's groups and root attributes its stages read
+(:func:`content_digest`)."""
+
+RESULT_DATA = {
+    "identification/damper": ("damper",),
+    "prediction/damper": ("damper",),
+    "identification/screen": ("screen",),
+    "validation": ("damper", "screen"),
+}
+"""The data each stage's result was computed from: a re-ingest by the same vscreen
+build that leaves it the same keeps the result (a screen log edited does not cost the
+damper fit); any other result group goes."""
+
+
+def _data_digests(h5: h5py.File) -> dict[str, str]:
+    return {kind: content_digest(h5, *where) for kind, where in STAGE_DATA.items()}
+
+
+def _carry_results(store: Path, h5: h5py.File, new: dict[str, str], replaced) -> None:
+    """Copy into the new store ``h5`` (whose :func:`_data_digests` are ``new``) the old
+    store's results whose data is unchanged, moving their names in ``replaced`` from
+    ``results_removed`` to ``results_kept``."""
+    results = replaced.get("results_removed", [])
+    if not results or "written_by" in replaced:
+        return
+    with h5py.File(store, "r") as old:
+        before = json.loads(old.attrs.get("data_digest_json", "{}"))
+        kept = [
+            r
+            for r in results
+            if r in RESULT_DATA and all(before.get(k) == new[k] for k in RESULT_DATA[r])
+        ]
+        for r in kept:
+            parent, _, name = r.rpartition("/")
+            old.copy(old[r], h5.require_group(parent) if parent else h5, name=name)
+    removed = [r for r in results if r not in kept]
+    replaced.pop("results_removed")
+    replaced.update({k: v for k, v in (("results_kept", kept), ("results_removed", removed)) if v})
+
 
 def _replaced(store: Path, inputs: dict[str, str]) -> dict[str, list[str]]:
     """What a rewrite of the campaign store at ``store`` replaces (``IngestResult.replaced``)."""
@@ -364,7 +411,9 @@ def run_ingest(
                     machine_toml=dumps(manifest.machine_params),
                     machine_given_json=json.dumps(manifest.machine),
                     skipped_json=json.dumps(skipped),
+                    data_digest_json=json.dumps(digests := _data_digests(h5)),
                 )
+                _carry_results(store, h5, digests, replaced)
     return IngestResult(
         store=store,
         campaign=manifest.name,

@@ -137,6 +137,65 @@ def test_a_reingest_of_edited_files_says_which_and_what_results_it_removed(tmp_p
     assert run_ingest(root, store).replaced == {}  # unchanged now
 
 
+def test_a_reingest_keeps_the_results_whose_data_did_not_change(tmp_path, twin1):
+    """An edited screen log costs the screen's results, not the damper fit; an edited
+    damper record costs the damper fit and the validation built on it."""
+    import tomllib
+
+    from vscreen.pipeline.identify import identify_damper
+
+    def with_damper(d):
+        d["damper_test"] = tomllib.loads((TWIN / "campaign.toml").read_text())["damper_test"][:1]
+
+    root = twin1(tmp_path, with_damper)
+    shutil.copytree(TWIN / "damper", root / "damper")
+    store = tmp_path / "c.h5"
+    run_ingest(root, store)
+    fit = identify_damper(store)
+    with rewrite_group(store, "identification/screen", fit, "a screen fit"):
+        pass  # stands for the screen's fit: only whether it is kept is looked at
+    with rewrite_group(store, "validation", fit, "a validation"):
+        pass
+    with h5py.File(store, "r") as h5:
+        damper_json = h5["identification/damper"].attrs["json"]
+
+    f = root / "screen" / "run1.csv.gz"
+    text = gzip.decompress(f.read_bytes()).decode()
+    f.write_bytes(
+        gzip.compress(
+            re.sub(r"(?m)^(\s+100,[^,]+,\s+)[0-9.]+", r"\g<1>1.2345", text, count=1).encode()
+        )
+    )
+    again = run_ingest(root, store)
+    assert again.replaced == {
+        "changed": ["screen/run1.csv.gz"],
+        "results_kept": ["identification/damper"],
+        "results_removed": ["identification/screen", "validation"],
+    }
+    assert "kept identification/damper, whose data did not change" in again.replaced_in_words()
+    with h5py.File(store, "r") as h5:
+        # byte for byte: a prediction made with it elsewhere stays current
+        assert h5["identification/damper"].attrs["json"] == damper_json
+        assert "identification/screen" not in h5 and "validation" not in h5
+
+    m = root / "campaign.toml"
+    m.write_text(m.read_text() + "\n# a comment: the same data\n")
+    assert run_ingest(root, store).replaced["results_kept"] == ["identification/damper"]
+
+    f = root / "damper" / "15mm_1p5Hz.txt"
+    lines = f.read_text().splitlines(keepends=True)
+    row = next(i for i, line in enumerate(lines) if i > 20 and line[:1].strip().isdigit())
+    cells = lines[row].split("\t")
+    cells[2] = f"{float(cells[2]) + 1e-4:.6f}"  # 0.1 N in a force column in kN
+    lines[row] = "\t".join(cells)
+    f.write_text("".join(lines))
+    last = run_ingest(root, store)
+    assert last.replaced["results_removed"] == ["identification/damper"]
+    assert "results_kept" not in last.replaced
+    with h5py.File(store, "r") as h5:
+        assert "identification" not in h5
+
+
 def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
     from vscreen.pipeline.identify import identify_damper
     from vscreen.pipeline.predict import predict_damper
