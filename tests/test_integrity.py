@@ -24,9 +24,9 @@ import numpy as np
 import pytest
 
 if sys.version_info >= (3, 11):
-    pass
+    import tomllib
 else:  # pragma: no cover
-    pass
+    import tomli as tomllib
 
 from vscreen.model.errors import ResourceError, SimulationError, VscreenError
 from vscreen.model.simulator import Scenario, simulate
@@ -140,8 +140,6 @@ def test_a_reingest_of_edited_files_says_which_and_what_results_it_removed(tmp_p
 def test_a_reingest_keeps_the_results_whose_data_did_not_change(tmp_path, twin1):
     """An edited screen log costs the screen's results, not the damper fit; an edited
     damper record costs the damper fit and the validation built on it."""
-    import tomllib
-
     from vscreen.pipeline.identify import identify_damper
 
     def with_damper(d):
