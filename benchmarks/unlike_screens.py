@@ -1,7 +1,7 @@
 """Screens unlike Table 1: recovery of the suspension, motor friction and switch times.
 
 Each screen of ``benchmarks/screens`` (``a.toml``, ``b.toml``, ``e.toml``,
-``f.toml``: the machine and its true suspension; ``*_sensors.toml``: its own
+``f.toml``, ``g.toml``: the machine and its true suspension; ``*_sensors.toml``: its own
 sensor layout, mounted at angles) is
 written as a twin campaign (``write_twin``, as ``vscreen twin --params --sensors``
 does), ingested, and identified from three starts: Table 1's suspension, and all
@@ -9,7 +9,7 @@ seven fitted parameters at 0.7 and 1.3 times the truth. Prints each parameter's
 error beside issue 12's tolerance and its stated standard error, the switch
 times' worst error (run3's are not declared) and the pitch passage's amplitude.
 
-Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b|e|f ...]
+Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b|e|f|g ...]
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ TOL = {"k_sx": 1, "k_sz": 1, "c_xs": 5, "c_zs": 5, "c_phi": 10, "f_phi": 15, "f_
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=31)
-    ap.add_argument("--screen", nargs="*", default=["a", "b", "e", "f"])
+    ap.add_argument("--screen", nargs="*", default=["a", "b", "e", "f", "g"])
     args = ap.parse_args()
     for name in args.screen:
         truth = load_params(SCREENS / f"{name}.toml")

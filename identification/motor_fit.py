@@ -100,12 +100,23 @@ log's first sample [s]. Table 1's exciter speed settles within 0.03 % per second
 3 s after switch-on; the margin is for a heavier exciter or a weaker motor."""
 
 
+RUNDOWN_LINE_HZ = 6.0
+"""How far below nominal the line that times the switch-off reaches at most [Hz]."""
+
+
 def switch_times(
-    t: np.ndarray, f: np.ndarray, ok: np.ndarray, nominal: tuple[float, float]
+    t: np.ndarray,
+    f: np.ndarray,
+    ok: np.ndarray,
+    nominal: tuple[float, float],
+    floor: float | None = None,
 ) -> tuple[float | None, float, float]:
     """Motor switch-on and switch-off times [s] and the nominal frequency [Hz].
 
-    ``nominal``: a window [s] inside the steady nominal phase. The switch-on time
+    ``nominal``: a window [s] inside the steady nominal phase. The switch-off time
+    is where a line through the early run-down, from 1 Hz below nominal down to
+    :data:`RUNDOWN_LINE_HZ` below it or to ``floor`` [Hz] if that is higher (where
+    the estimate stops being the exciter's: :func:`reliable_floor`), meets it. The switch-on time
     is None for a log begun after the start-up (its first speed estimate, within
     half a second of the first sample, above :data:`LATE_SHARE` of nominal), NaN for
     one begun partway up the start-up ramp (above the 40 % where the line back to
@@ -113,8 +124,9 @@ def switch_times(
     """
     sel = (t >= nominal[0]) & (t <= nominal[1]) & ok
     f_n = float(np.median(f[sel]))
-    # switch-off: a line through the early run-down (1-6 Hz below nominal) meets f_n
-    after = (t > nominal[1]) & ok & (f < f_n - 1.0) & (f > f_n - 6.0)
+    # switch-off: a line through the early run-down meets f_n
+    lowest = f_n - RUNDOWN_LINE_HZ if floor is None else max(f_n - RUNDOWN_LINE_HZ, floor)
+    after = (t > nominal[1]) & ok & (f < f_n - 1.0) & (f > lowest)
     first = np.flatnonzero(after)
     if first.size < 10:
         raise ValueError("no run-down found after the nominal window")
@@ -252,13 +264,20 @@ def fit_motor_friction(
     friction): a smoother objective, at a third of the cost of replays from rest.
     """
     t_on0, t_off0, f_n = switch_times(t, f, ok, nominal)
+    lo, hi = reliable_floor(t, f, ok, t_off0), f_n - 1.0
+    # A screen slow for its modes (12 Hz, a pitch mode at 7.6 Hz: floor 8.7-9.6 Hz)
+    # rings within the line's 6 Hz: the line bends there, and the bias the model's
+    # replay measures of it depends on the start's suspension (one run's switch-off
+    # came back 22 to 145 ms off with two starts). The line then stops at the floor.
+    line_floor = lo if lo > f_n - RUNDOWN_LINE_HZ else None
+    if line_floor is not None:
+        t_on0, t_off0, f_n = switch_times(t, f, ok, nominal, line_floor)
     late = t_on0 is None
     partial = not late and math.isnan(t_on0)
     if late:
         t_on0 = float(t[0]) - LATE_START_S
     elif partial:
         t_on0 = ramp_switch_on(params, t, f, ok, nominal)
-    lo, hi = reliable_floor(t, f, ok, t_off0), f_n - 1.0
     sel = (t > t_off0) & ok & (f > lo) & (f < hi)
     t_sel, f_sel = t[sel], f[sel]
 
@@ -297,7 +316,7 @@ def fit_motor_friction(
     res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
     run_down = None if res.t_stop is None else res.t_stop - res.t_off
     _, _, fm, okm = model_speed(params, res)
-    b_on, b_off, _ = switch_times(res.t, fm, okm, nominal)
+    b_on, b_off, _ = switch_times(res.t, fm, okm, nominal, line_floor)
     t_off = 2 * t_off0 - b_off
     if late:
         t_on = t_on0

@@ -114,6 +114,40 @@ def with_fitted(params: ModelParams, values: dict[str, float]) -> ModelParams:
     )
 
 
+DAMPED_DOFS = {"x": "c_xs", "z": "c_zs", "phi": "c_phi"}
+"""Each linear mode and the damping coefficient that mostly sets its damping ratio."""
+
+
+def table1_suspension(params: ModelParams) -> ModelParams:
+    """``params`` with Table 1's suspension as the start for a machine unlike Table 1's:
+    its k_sx, k_sz, f_phi and f_alpha_m, and the c_xs, c_zs, c_phi that give this
+    machine's linear modes Table 1's damping ratios (x 0.113, z 0.102, phi 0.040).
+
+    Table 1's damping coefficients themselves damp a heavier or wider riddle's
+    modes less: on 600 kg with springs 1.8 m apart (benchmarks/screens/g.toml) the
+    pitch at 0.005 for a truth of 0.044, so the start's pitch passage dwarfed the
+    measured one, and each run's fit from there ended in another minimum (one run
+    alone: k_sz -82 %, c_phi -77 %, objective 18 against 0.11 at the truth). On
+    Table 1's machine this is Table 1's suspension exactly.
+    """
+    table1 = ModelParams()
+    p = with_fitted(params, {k: fitted_value(table1, k) for k in FITTED})
+    target = linear_modes(table1)
+    for _ in range(8):  # each c mostly sets one mode's ratio: a few rounds converge
+        now = linear_modes(p)
+        scale = {d: target[d].damping_ratio / now[d].damping_ratio for d in DAMPED_DOFS}
+        if all(abs(v - 1.0) < 1e-3 for v in scale.values()):
+            break
+        p = with_fitted(
+            p,
+            {
+                c: fitted_value(p, c) * float(np.clip(scale[d], 0.2, 5.0))
+                for d, c in DAMPED_DOFS.items()
+            },
+        )
+    return p
+
+
 def at_sensors(params: ModelParams, sensors) -> ModelParams:
     """``params`` with the averaged location (l_a, h_a) at the mean of the sensors'
     positions ``[(l, h, ...), ...]`` [m], where the averaged accelerations that give

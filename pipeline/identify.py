@@ -45,6 +45,7 @@ from vscreen.identification.screen_fit import (
     combine_runs,
     fit_screen,
     fitted_value,
+    table1_suspension,
     with_fitted,
 )
 from vscreen.model.dampers import MODEL_CLASSES
@@ -817,13 +818,18 @@ class UnfittableRun(StoreError):
         self.why = why
 
 
-def _table1_start(params: ModelParams) -> ModelParams | None:
-    """``params`` with Table 1's values of the fitted parameters; None where they are
-    Table 1's already."""
-    table1 = {k: fitted_value(ModelParams(), k) for k in FITTED}
-    if all(fitted_value(params, k) == v for k, v in table1.items()):
-        return None
-    return with_fitted(params, table1)
+def _starts(params: ModelParams) -> tuple[ModelParams, ModelParams | None]:
+    """The start of each run's first fit, and a second start beside it (None: none).
+
+    A start of Table 1's suspension (the default) is :func:`table1_suspension`'s
+    on this machine; one given otherwise (a parameter file's) is kept as it is,
+    with that one as the second.
+    """
+    table1 = table1_suspension(params)
+    table1_values = {k: fitted_value(ModelParams(), k) for k in FITTED}
+    if all(fitted_value(params, k) == v for k, v in table1_values.items()):
+        return table1, None
+    return params, table1
 
 
 def _fit_runs(
@@ -859,7 +865,7 @@ def _fit_runs(
     """
     names = list(runs_data)
     several = len(names) > 1
-    table1 = _table1_start(params)
+    params, table1 = _starts(params)
     total = len(names) * (2 if several else 1) + (len(names) if table1 is not None else 0)
     done = 0
     if progress:

@@ -70,3 +70,18 @@ def test_the_run_down_is_trusted_above_where_the_ringing_takes_over():
     assert reliable_floor(*_run_down(spike_at=3.0), 1.0) == FLOOR_HZ
     # the fall reaches 10 Hz at 3 s; trusted to 2.8 s (11 Hz), matched above 12.1 Hz
     assert reliable_floor(*_run_down(ring_below=10.0), 1.0) == pytest.approx(12.1, abs=0.3)
+
+
+def test_the_switch_off_line_stops_where_the_estimate_stops_being_the_exciters():
+    """Tier 3: a 12.3 Hz screen switched off at 1 s, falling 3.7 Hz/s, whose estimate
+    bends below 9.5 Hz (a mode's passage loads the exciter, then the riddle rings):
+    the line from 1 to 6 Hz below nominal reaches into the bend and times the
+    switch-off 0.15 s late; stopped at the floor it is exact."""
+    from vscreen.identification.motor_fit import switch_times
+
+    t = np.arange(0.0, 5.0, 2e-3)
+    f = np.where(t < 1.0, 12.3, 12.3 - 3.7 * (t - 1.0))
+    f = np.where(f < 9.5, f - 0.8 * (9.5 - f), f)
+    ok = f > 0.5
+    assert abs(switch_times(t, f, ok, (0.2, 0.9))[1] - 1.0) > 0.1
+    assert switch_times(t, f, ok, (0.2, 0.9), floor=9.6)[1] == pytest.approx(1.0, abs=2e-3)

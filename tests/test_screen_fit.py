@@ -216,6 +216,36 @@ def test_a_light_screen_that_rings_after_each_passage(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
+    """Screen G of benchmarks/screens: 600 kg on springs 1.8 m apart, x and z modes
+    at 2.6 and 3.1 Hz (under the 4 Hz high-pass), pitch at 7.6 Hz, a 12.3 Hz exciter,
+    four sensors at 500 Hz; run 3 alone, whose switch times are not declared. Table 1's
+    damping coefficients damp this riddle's pitch at 0.005 (truth 0.044) and the fit
+    from there ended at k_sz -82 %, c_phi -77 %; the switch-off line reached into the
+    pitch passage's bend (-71 ms). From Table 1's suspension (its damping ratios):
+    the well-determined parameters within issue 12's tolerances, every one within
+    three standard errors, the switch-off within 20 ms."""
+    from vscreen.pipeline.identify import identify_screen
+    from vscreen.pipeline.paramfile import load_params
+
+    raw = tmp_path / "raw"
+    _unlike_twin(raw, 9, SCREENS / "g.toml", SCREENS / "g_sensors.toml", ("run3",))
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    res = identify_screen(store)
+    truth = load_params(SCREENS / "g.toml")
+    for name in ("k_sz", "c_phi", "f_alpha_m"):
+        assert res.parameters[name].value == pytest.approx(
+            fitted_value(truth, name), rel=ISSUE12_TOL[name]
+        )
+    for name, p in res.parameters.items():
+        assert abs(p.value - fitted_value(truth, name)) < 3 * p.stderr, name
+    with h5py.File(raw / "truth" / "truth.h5", "r") as h5:
+        t_off = h5["screen_runs/run3"].attrs["t_off_s"]
+    assert res.runs["run3"].t_off == pytest.approx(t_off, abs=0.02)
+
+
+@pytest.mark.slow
 def test_a_log_stopped_before_the_switch_off_leaves_that_run_out(tmp_path, crop_log):
     """A run whose log ends in the nominal phase has no run-down to fit: the screen is
     identified from the other runs, with a warning naming it, where identify refused
