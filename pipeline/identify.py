@@ -810,6 +810,30 @@ DISAGREE_SE = 3.0
 a parameter ended in different minima; each is then refitted from the other's [-]."""
 
 
+def _still_disagree(fits: dict[str, ScreenFit]) -> list[str]:
+    """A warning for each pair of runs whose fits still disagree (:func:`_disagree`)
+    after the refits: naming the parameter furthest apart, in combined standard errors."""
+    out = []
+    names = list(fits)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            if not _disagree(fits[a], fits[b]):
+                continue
+            pa, pb = fits[a].parameters, fits[b].parameters
+            apart = {
+                k: abs(p.value - pb[k].value) / math.hypot(p.stderr, pb[k].stderr)
+                for k, p in pa.items()
+            }
+            k = max(apart, key=apart.__getitem__)
+            out.append(
+                f"runs {h5_name(a)} and {h5_name(b)} disagree on {k} ({pa[k].value:.4g} and "
+                f"{pb[k].value:.4g} {pa[k].unit}, {apart[k]:.1f} combined standard errors apart) "
+                "after refitting each from the other: one may have ended in another minimum of "
+                "its envelope match; the combined standard error includes their scatter"
+            )
+    return out
+
+
 class UnfittableRun(StoreError):
     """A screen run the fit cannot use (``why``: which, and what it lacks)."""
 
@@ -1018,6 +1042,7 @@ def identify_screen(
         for why in skipped.values()
     ]
     warnings += [f"run {h5_name(n)}: {w}" for n, f in fits.items() for w in f.warnings]
+    warnings += _still_disagree(fits)
     combined, cw = combine_runs(fits)
     sensors = next(iter(runs_data.values()))[3]
     identified = with_fitted(at_sensors(params, sensors), _values(combined))

@@ -417,3 +417,35 @@ def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
         (said,) = [w for w in fits[n].warnings if "another minimum" in w]
         assert said.startswith("refitted from run run2's values, which end 33 % below")
     assert not [w for w in fits["run2"].warnings if "another minimum" in w]
+
+
+def test_runs_that_still_disagree_after_the_refits_are_named():
+    """Runs whose values stay more than three combined standard errors apart (one
+    left in another minimum) get one warning per pair, naming the parameter
+    furthest apart; runs that agree get none."""
+    import vscreen.pipeline.identify as ident
+    from vscreen.identification.fitrecord import FitParameter
+    from vscreen.identification.screen_fit import FITTED
+
+    @dc.dataclass(frozen=True)
+    class Stub:
+        parameters: dict
+
+    def fit(c_xs: float, k_sx: float = 45000.0):
+        values = {k: fitted_value(ModelParams(), k) for k in FITTED} | {"c_xs": c_xs, "k_sx": k_sx}
+        unit = {"c_xs": "N s/m", "k_sx": "N/m"}
+        return Stub(
+            {
+                k: FitParameter(k, v, 0.02 * v, unit.get(k, ""), v / 3, 3 * v, v, False, True)
+                for k, v in values.items()
+            }
+        )
+
+    fits = {"run1": fit(800.0), "run2": fit(810.0, 45500.0), "run3": fit(600.0, 46000.0)}
+    said = ident._still_disagree(fits)
+    assert len(said) == 2
+    assert said[0].startswith(
+        "runs run1 and run3 disagree on c_xs (800 and 600 N s/m, 10.0 combined"
+    )
+    assert said[1].startswith("runs run2 and run3 disagree on c_xs (810 and 600 N s/m,")
+    assert ident._still_disagree({"run1": fit(800.0), "run2": fit(810.0)}) == []
