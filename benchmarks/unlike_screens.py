@@ -10,6 +10,7 @@ error beside issue 12's tolerance and its stated standard error, the switch
 times' worst error (run3's are not declared) and the pitch passage's amplitude.
 
 Usage: python benchmarks/unlike_screens.py [--seed N] [--screen a|b|e|f|g ...]
+       [--start table1|0.7|1.3 ...]
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=31)
     ap.add_argument("--screen", nargs="*", default=["a", "b", "e", "f", "g"])
+    ap.add_argument("--start", nargs="*", default=["table1", "0.7", "1.3"])
     args = ap.parse_args()
     for name in args.screen:
         truth = load_params(SCREENS / f"{name}.toml")
@@ -56,7 +58,8 @@ def main() -> None:
             print(f"{'start':8s}" + "".join(f"{k:>11s}" for k in FITTED) + "  switch [ms]   time")
             print(f"{'tol %':8s}" + "".join(f"{TOL[k]:>11g}" for k in FITTED) + "      5")
             machine = store_machine(store)[0]
-            for label, factor in (("Table 1", None), ("0.7", 0.7), ("1.3", 1.3)):
+            starts = {"table1": ("Table 1", None), "0.7": ("0.7", 0.7), "1.3": ("1.3", 1.3)}
+            for label, factor in (starts[s] for s in args.start):
                 start = machine
                 if factor is not None:
                     start = with_fitted(

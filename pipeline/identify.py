@@ -805,6 +805,10 @@ def _disagree(a: ScreenFit, b: ScreenFit) -> bool:
     return False
 
 
+REFIT_ROUNDS = 2
+"""Rounds of refits of runs in different minima (:func:`_fit_runs`): the second
+offers the solutions the first found."""
+
 DISAGREE_SE = 3.0
 """Runs of one screen whose values lie this many combined standard errors apart in
 a parameter ended in different minima; each is then refitted from the other's [-]."""
@@ -842,18 +846,23 @@ class UnfittableRun(StoreError):
         self.why = why
 
 
-def _starts(params: ModelParams) -> tuple[ModelParams, ModelParams | None]:
-    """The start of each run's first fit, and a second start beside it (None: none).
+def _starts(params: ModelParams) -> tuple[ModelParams | None, str | None]:
+    """A second start for each run's first fit beside ``params`` (None: none), and
+    the warning's name for it where it wins (None: no warning).
 
-    A start of Table 1's suspension (the default) is :func:`table1_suspension`'s
-    on this machine; one given otherwise (a parameter file's) is kept as it is,
-    with that one as the second.
+    Beside a start of Table 1's suspension (the default), :func:`table1_suspension`
+    on this machine: Table 1's damping ratios rather than its coefficients, where
+    they differ (not on Table 1's machine). Each wins on some screens: the ratios
+    on screen G (600 kg: from the coefficients every run ended elsewhere), the
+    coefficients on screen E seed 31 (from the ratios every run ended at c_xs
+    -24 %, from the coefficients -3.6 %). Beside a start given otherwise (a
+    parameter file's), the same.
     """
-    table1 = table1_suspension(params)
+    similar = table1_suspension(params)
     table1_values = {k: fitted_value(ModelParams(), k) for k in FITTED}
     if all(fitted_value(params, k) == v for k, v in table1_values.items()):
-        return table1, None
-    return params, table1
+        return (None if similar == params else similar), None
+    return similar, "Table 1's suspension (its damping ratios on this machine)"
 
 
 def _fit_runs(
@@ -879,17 +888,18 @@ def _fit_runs(
     others' start (the coarse search stops early, so its own basin, finished, may be
     the same one: on screen B of benchmarks/screens, two of three runs).
 
-    A start whose fitted values are not Table 1's (a parameter file's) is a second
-    start beside Table 1's suspension: each run's first fit is made from both, and
-    the lower objective (by more than 1 %) goes on, with a warning where Table 1's
-    won. Every run of screen E from 1.3 x its truth ended in one wrong minimum.
+    Beside the given start, a second (:func:`_starts`: Table 1's damping ratios on
+    this machine): each run's first fit is made from both, and the lower objective
+    (by more than 1 %) goes on, with a warning where it beat a parameter file's.
+    Every run of screen E from 1.3 x its truth ended in one wrong minimum.
 
     Last, runs whose values disagree (:func:`_disagree`) are each refitted from the
-    other's, the lower objective kept, with a warning where the other's won.
+    other's, the lower objective kept, with a warning where the other's won; then
+    from what those refits found (:data:`REFIT_ROUNDS`).
     """
     names = list(runs_data)
     several = len(names) > 1
-    params, table1 = _starts(params)
+    table1, second_name = _starts(params)
     total = len(names) * (2 if several else 1) + (len(names) if table1 is not None else 0)
     done = 0
     if progress:
@@ -914,7 +924,7 @@ def _fit_runs(
     def either_start(name: str, **kw) -> ScreenFit:
         # a start far from the screen (a parameter file's, 30 % off) can lead every
         # run into one wrong minimum (screen E from 1.3 x truth: objective 17.5
-        # against 9.9, c_xs +43 %); Table 1's suspension is tried beside it
+        # against 9.9, c_xs +43 %); a second start is tried beside it (_starts)
         given = fit(name, params, **kw)
         if table1 is None:
             return given
@@ -923,10 +933,11 @@ def _fit_runs(
             spare[name] = other
             return given
         spare[name] = given
-        notes[name] = (
-            f"fitted from Table 1's suspension as a start: from the given one its fit "
-            f"ended {100 * (given.cost / other.cost - 1):.0f} % above it",
-        )
+        if second_name:
+            notes[name] = (
+                f"fitted from {second_name} as a start: from the given one its fit "
+                f"ended {100 * (given.cost / other.cost - 1):.0f} % above it",
+            )
         return other
 
     def noted(fits: dict[str, ScreenFit]) -> dict[str, ScreenFit]:
@@ -935,6 +946,16 @@ def _fit_runs(
     if not several:
         return noted({name: either_start(name) for name in names}), {}
     first, skipped = {}, {}
+
+    def motor(name: str):
+        # A refit reuses the run's motor-only fit where the manifest declares its
+        # switch times. Where it does not, the estimates' bias is measured on the
+        # model's replay, so they are only as good as the suspension replayed:
+        # screen E's run 3 (seed 77, from 0.7 x truth) kept a switch-off 2.5 ms early
+        # from its start and every refit of it stalled at objective 15.4 (c_xs -28
+        # %); the motor-only fit redone from the refit's start gave 0.2 ms and 9.97.
+        return first[name].motor if None not in runs_data[name][5] else None
+
     for n in names:
         try:
             first[n] = either_start(n, coarse=True)
@@ -951,7 +972,7 @@ def _fit_runs(
         return noted({n: either_start(n)}), skipped
     fits = {}
     for n in first:
-        refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=first[n].motor)
+        refit = fit(n, with_fitted(params, _others(first, n)), restart=True, motor=motor(n))
         if refit.cost <= first[n].cost:
             gain = 1.0 - refit.cost / first[n].cost
             # the coarse search stops early: a lower cost here may be its own basin
@@ -964,7 +985,7 @@ def _fit_runs(
         else:
             total += 1
             own = with_fitted(params, _values(first[n].parameters))
-            fits[n] = fit(n, own, restart=True, motor=first[n].motor)
+            fits[n] = fit(n, own, restart=True, motor=motor(n))
     # Runs of one screen share its parameters: where two runs' fits disagree, one of
     # them (or both) ended in another minimum of its envelope match (screen E, seed
     # 31, from Table 1: two runs at c_xs -26 %, objectives 14.8 and 15.1, one at -4 %,
@@ -972,29 +993,37 @@ def _fit_runs(
     # keeps the lower objective. With two starts, the coarse fits from the one that
     # lost are such solutions too (screen E from 0.7 x its truth: every run in the
     # minimum at c_xs -25 %, objective 15, which Table 1's start avoids).
-    ended = dict(fits)
-    solutions = [(f"run {h5_name(m)}'s values", f) for m, f in ended.items()]
+    # A run that leaves its minimum this way is offered to the others once more
+    # (E, seed 77, from 0.7 x: runs 1 and 2 found the truth's basin from run 1's
+    # other start, run 3 had only been offered their values from before: c_xs -25 %).
+    solutions = [(f"run {h5_name(m)}'s values", f) for m, f in fits.items()]
     solutions += [(f"run {h5_name(m)}'s fit from the other start", f) for m, f in spare.items()]
-    for n in ended:
-        tried: list[ScreenFit] = []
-        for source, other in solutions:
-            if (
-                other is ended[n]
-                or not _disagree(ended[n], other)
-                or any(not _disagree(other, t) for t in tried)
-            ):
-                continue
-            tried.append(other)
-            total += 1
-            start = with_fitted(params, _values(other.parameters))
-            trial = fit(n, start, restart=True, motor=first[n].motor)
-            if trial.cost < fits[n].cost * (1 - 0.01):
-                note = (
-                    f"refitted from {source}, which end "
-                    f"{100 * (1 - trial.cost / fits[n].cost):.0f} % below its own fit's "
-                    "objective (another minimum)"
-                )
-                fits[n] = dc.replace(trial, warnings=trial.warnings + (note,))
+    for _ in range(REFIT_ROUNDS):
+        moved = {}
+        for n in list(fits):
+            tried: list[ScreenFit] = []
+            for source, other in solutions:
+                own = fits[n]
+                if (
+                    other is own
+                    or not _disagree(own, other)
+                    or any(not _disagree(other, t) for t in tried)
+                ):
+                    continue
+                tried.append(other)
+                total += 1
+                start = with_fitted(params, _values(other.parameters))
+                trial = fit(n, start, restart=True, motor=motor(n))
+                if trial.cost < own.cost * (1 - 0.01):
+                    note = (
+                        f"refitted from {source}, which end "
+                        f"{100 * (1 - trial.cost / own.cost):.0f} % below its own fit's "
+                        "objective (another minimum)"
+                    )
+                    fits[n] = moved[n] = dc.replace(trial, warnings=trial.warnings + (note,))
+        if not moved:
+            break
+        solutions = [(f"run {h5_name(m)}'s refitted values", f) for m, f in moved.items()]
     return noted(fits), skipped
 
 

@@ -222,7 +222,7 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
     four sensors at 500 Hz; run 3 alone, whose switch times are not declared. Table 1's
     damping coefficients damp this riddle's pitch at 0.005 (truth 0.044) and the fit
     from there ended at k_sz -82 %, c_phi -77 %; the switch-off line reached into the
-    pitch passage's bend (-71 ms). From Table 1's suspension (its damping ratios):
+    pitch passage's bend (-71 ms). From Table 1's suspension and its damping ratios:
     the well-determined parameters within issue 12's tolerances, every one within
     three standard errors, the switch-off within 20 ms."""
     from vscreen.pipeline.identify import identify_screen
@@ -371,7 +371,11 @@ def test_a_given_start_is_tried_beside_table1s(monkeypatch, given_better):
     given = dc.replace(ModelParams(), screen=dc.replace(ModelParams().screen, k_sx=1.3 * table1_k))
     fits, _ = ident._fit_runs(Path("c.h5"), given, runs, None)
     assert len(calls) == 3 and fits["run1"].cost == 1.0
-    noted = [w for w in fits["run1"].warnings if "Table 1's suspension as a start" in w]
+    noted = [
+        w
+        for w in fits["run1"].warnings
+        if "Table 1's suspension (its damping ratios on this machine) as a start" in w
+    ]
     assert len(noted) == (0 if given_better else 1)
 
 
@@ -406,7 +410,8 @@ def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
         return Stub(pars, cost + (0.1 if coarse else 0.0))
 
     monkeypatch.setattr(ident, "fit_screen", stub_fit)
-    runs = {n: (n,) + (None,) * 5 + (1000.0,) for n in ("run1", "run2", "run3")}
+    # (name, ..., declared switch times, sample rate): the stub reads the name
+    runs = {n: (n,) + (None,) * 4 + ((0.5, 22.0), 1000.0) for n in ("run1", "run2", "run3")}
     fits, _ = ident._fit_runs(Path("c.h5"), ModelParams(), runs, None)
     assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == {
         "run1": 1000.0,
@@ -417,6 +422,52 @@ def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
         (said,) = [w for w in fits[n].warnings if "another minimum" in w]
         assert said.startswith("refitted from run run2's values, which end 33 % below")
     assert not [w for w in fits["run2"].warnings if "another minimum" in w]
+
+
+def test_a_minimum_one_run_finds_in_the_refits_is_offered_to_the_others(monkeypatch):
+    """Run 1's coarse fit from the other start lies in the true minimum's basin for
+    run 1 alone; the others reach it only from run 1's refitted values, which the
+    first round of refits finds: the second offers them (screen E, seed 77, from
+    0.7 x truth: run 3 stayed at c_xs -25 %). The fit is a stub: the plumbing."""
+    import vscreen.pipeline.identify as ident
+    from vscreen.identification.fitrecord import FitParameter
+    from vscreen.identification.screen_fit import FITTED
+
+    @dc.dataclass(frozen=True)
+    class Stub:
+        parameters: dict
+        cost: float
+        warnings: tuple = ()
+        motor: object = None
+
+    table1_k = ModelParams().screen.k_sx
+
+    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
+        c = params.screen.c_xs
+        if coarse:
+            c_xs, cost = (
+                (960.0, 1.2) if name == "run1" and params.screen.k_sx == table1_k else (700.0, 1.1)
+            )
+        else:
+            good = abs(c / 1000.0 - 1) < 0.01 or (name == "run1" and abs(c / 960.0 - 1) < 0.01)
+            c_xs, cost = (1000.0, 1.0) if good else (700.0, 1.5)
+        values = {k: fitted_value(params, k) for k in FITTED} | {"c_xs": c_xs}
+        pars = {
+            k: FitParameter(
+                k, v, 10.0 if k == "c_xs" else 0.01 * v, "", v / 3, 3 * v, v, False, True
+            )
+            for k, v in values.items()
+        }
+        return Stub(pars, cost)
+
+    monkeypatch.setattr(ident, "fit_screen", stub_fit)
+    given = dc.replace(ModelParams(), screen=dc.replace(ModelParams().screen, k_sx=1.3 * table1_k))
+    runs = {n: (n,) + (None,) * 4 + ((0.5, 22.0), 1000.0) for n in ("run1", "run2", "run3")}
+    fits, _ = ident._fit_runs(Path("c.h5"), given, runs, None)
+    assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == dict.fromkeys(fits, 1000.0)
+    for n in ("run2", "run3"):
+        (said,) = [w for w in fits[n].warnings if "another minimum" in w]
+        assert said.startswith("refitted from run run1's refitted values")
 
 
 def test_runs_that_still_disagree_after_the_refits_are_named():
