@@ -379,6 +379,34 @@ def test_a_given_start_is_tried_beside_table1s(monkeypatch, given_better):
     assert len(noted) == (0 if given_better else 1)
 
 
+@dc.dataclass(frozen=True)
+class _StubFit:
+    """What identify's run refits read of a ScreenFit."""
+
+    parameters: dict
+    cost: float = 0.0
+    warnings: tuple = ()
+    motor: object = None
+
+
+def _stub_fit(params: ModelParams, cost: float = 0.0, **values) -> _StubFit:
+    """A stub fit at ``params``'s fitted values but ``values``, each with a 1 %
+    standard error (c_xs 10 N s/m), in its unit."""
+    from vscreen.identification.fitrecord import FitParameter
+    from vscreen.identification.screen_fit import FITTED, fitted_unit
+
+    pars = {}
+    for k in FITTED:
+        v = values.get(k, fitted_value(params, k))
+        se = 10.0 if k == "c_xs" else 0.01 * v
+        pars[k] = FitParameter(k, v, se, fitted_unit(k), v / 3, 3 * v, v, False, True)
+    return _StubFit(pars, cost)
+
+
+# (name, ..., declared switch times, sample rate): the stub fits read the name
+STUB_RUNS = {n: (n,) + (None,) * 4 + ((0.5, 22.0), 1000.0) for n in ("run1", "run2", "run3")}
+
+
 def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
     """Runs 1 and 3 end in another minimum (c_xs 700 against 1000: screen E, seed 31,
     from Table 1), their refits from the others' combination too; run 2 finds the
@@ -386,38 +414,15 @@ def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
     lower objective, with a warning: runs 1 and 3 come back at 1000, run 2 stays.
     The fit is a stub: this is the plumbing."""
     import vscreen.pipeline.identify as ident
-    from vscreen.identification.fitrecord import FitParameter
-    from vscreen.identification.screen_fit import FITTED
-
-    @dc.dataclass(frozen=True)
-    class Stub:
-        parameters: dict
-        cost: float
-        warnings: tuple = ()
-        motor: object = None
 
     def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
         good = abs(params.screen.c_xs / 1000.0 - 1) < 0.05 if restart else name == "run2"
-        c_xs = 1000.0 if good else 700.0
         cost = 1.0 if good else (2.0 if name == "run2" else 1.5)
-        values = {k: fitted_value(params, k) for k in FITTED} | {"c_xs": c_xs}
-        pars = {
-            k: FitParameter(
-                k, v, 10.0 if k == "c_xs" else 0.01 * v, "", v / 3, 3 * v, v, False, True
-            )
-            for k, v in values.items()
-        }
-        return Stub(pars, cost + (0.1 if coarse else 0.0))
+        return _stub_fit(params, cost + (0.1 if coarse else 0.0), c_xs=1000.0 if good else 700.0)
 
     monkeypatch.setattr(ident, "fit_screen", stub_fit)
-    # (name, ..., declared switch times, sample rate): the stub reads the name
-    runs = {n: (n,) + (None,) * 4 + ((0.5, 22.0), 1000.0) for n in ("run1", "run2", "run3")}
-    fits, _ = ident._fit_runs(Path("c.h5"), ModelParams(), runs, None)
-    assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == {
-        "run1": 1000.0,
-        "run2": 1000.0,
-        "run3": 1000.0,
-    }
+    fits, _ = ident._fit_runs(Path("c.h5"), ModelParams(), STUB_RUNS, None)
+    assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == dict.fromkeys(fits, 1000.0)
     for n in ("run1", "run3"):
         (said,) = [w for w in fits[n].warnings if "another minimum" in w]
         assert said.startswith("refitted from run run2's values, which end 33 % below")
@@ -430,40 +435,22 @@ def test_a_minimum_one_run_finds_in_the_refits_is_offered_to_the_others(monkeypa
     first round of refits finds: the second offers them (screen E, seed 77, from
     0.7 x truth: run 3 stayed at c_xs -25 %). The fit is a stub: the plumbing."""
     import vscreen.pipeline.identify as ident
-    from vscreen.identification.fitrecord import FitParameter
-    from vscreen.identification.screen_fit import FITTED
-
-    @dc.dataclass(frozen=True)
-    class Stub:
-        parameters: dict
-        cost: float
-        warnings: tuple = ()
-        motor: object = None
 
     table1_k = ModelParams().screen.k_sx
 
     def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
         c = params.screen.c_xs
         if coarse:
-            c_xs, cost = (
-                (960.0, 1.2) if name == "run1" and params.screen.k_sx == table1_k else (700.0, 1.1)
-            )
+            other_start = name == "run1" and params.screen.k_sx == table1_k
+            c_xs, cost = (960.0, 1.2) if other_start else (700.0, 1.1)
         else:
             good = abs(c / 1000.0 - 1) < 0.01 or (name == "run1" and abs(c / 960.0 - 1) < 0.01)
             c_xs, cost = (1000.0, 1.0) if good else (700.0, 1.5)
-        values = {k: fitted_value(params, k) for k in FITTED} | {"c_xs": c_xs}
-        pars = {
-            k: FitParameter(
-                k, v, 10.0 if k == "c_xs" else 0.01 * v, "", v / 3, 3 * v, v, False, True
-            )
-            for k, v in values.items()
-        }
-        return Stub(pars, cost)
+        return _stub_fit(params, cost, c_xs=c_xs)
 
     monkeypatch.setattr(ident, "fit_screen", stub_fit)
     given = dc.replace(ModelParams(), screen=dc.replace(ModelParams().screen, k_sx=1.3 * table1_k))
-    runs = {n: (n,) + (None,) * 4 + ((0.5, 22.0), 1000.0) for n in ("run1", "run2", "run3")}
-    fits, _ = ident._fit_runs(Path("c.h5"), given, runs, None)
+    fits, _ = ident._fit_runs(Path("c.h5"), given, STUB_RUNS, None)
     assert {n: f.parameters["c_xs"].value for n, f in fits.items()} == dict.fromkeys(fits, 1000.0)
     for n in ("run2", "run3"):
         (said,) = [w for w in fits[n].warnings if "another minimum" in w]
@@ -475,28 +462,15 @@ def test_runs_that_still_disagree_after_the_refits_are_named():
     left in another minimum) get one warning per pair, naming the parameter
     furthest apart; runs that agree get none."""
     import vscreen.pipeline.identify as ident
-    from vscreen.identification.fitrecord import FitParameter
-    from vscreen.identification.screen_fit import FITTED
-
-    @dc.dataclass(frozen=True)
-    class Stub:
-        parameters: dict
 
     def fit(c_xs: float, k_sx: float = 45000.0):
-        values = {k: fitted_value(ModelParams(), k) for k in FITTED} | {"c_xs": c_xs, "k_sx": k_sx}
-        unit = {"c_xs": "N s/m", "k_sx": "N/m"}
-        return Stub(
-            {
-                k: FitParameter(k, v, 0.02 * v, unit.get(k, ""), v / 3, 3 * v, v, False, True)
-                for k, v in values.items()
-            }
-        )
+        return _stub_fit(ModelParams(), c_xs=c_xs, k_sx=k_sx)
 
     fits = {"run1": fit(800.0), "run2": fit(810.0, 45500.0), "run3": fit(600.0, 46000.0)}
     said = ident._still_disagree(fits)
     assert len(said) == 2
     assert said[0].startswith(
-        "runs run1 and run3 disagree on c_xs (800 and 600 N s/m, 10.0 combined"
+        "runs run1 and run3 disagree on c_xs (800 and 600 N s/m, 14.1 combined"
     )
     assert said[1].startswith("runs run2 and run3 disagree on c_xs (810 and 600 N s/m,")
     assert ident._still_disagree({"run1": fit(800.0), "run2": fit(810.0)}) == []
