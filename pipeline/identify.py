@@ -899,8 +899,8 @@ def _fit_runs(
     """
     names = list(runs_data)
     several = len(names) > 1
-    table1, second_name = _starts(params)
-    total = len(names) * (2 if several else 1) + (len(names) if table1 is not None else 0)
+    second, second_name = _starts(params)
+    total = len(names) * (2 if several else 1) + (len(names) if second is not None else 0)
     done = 0
     if progress:
         progress(0, total)
@@ -926,9 +926,9 @@ def _fit_runs(
         # run into one wrong minimum (screen E from 1.3 x truth: objective 17.5
         # against 9.9, c_xs +43 %); a second start is tried beside it (_starts)
         given = fit(name, params, **kw)
-        if table1 is None:
+        if second is None:
             return given
-        other = fit(name, table1, **kw)
+        other = fit(name, second, **kw)
         if other.cost >= given.cost * (1 - 0.01):
             spare[name] = other
             return given
@@ -953,7 +953,7 @@ def _fit_runs(
         # model's replay, so they are only as good as the suspension replayed:
         # screen E's run 3 (seed 77, from 0.7 x truth) kept a switch-off 2.5 ms early
         # from its start and every refit of it stalled at objective 15.4 (c_xs -28
-        # %); the motor-only fit redone from the refit's start gave 0.2 ms and 9.97.
+        # %); redone from run 1's values the motor-only fit gave 0.05 ms, the fit 9.91.
         return first[name].motor if None not in runs_data[name][5] else None
 
     for n in names:
@@ -963,12 +963,12 @@ def _fit_runs(
             # a log stopped before the switch-off has no run-down to fit: the other
             # runs identify the screen
             skipped[n] = exc.why
-            total -= 3 if table1 is not None else 2
+            total -= 3 if second is not None else 2
     if not first:
         raise StoreError(f"{store}: no screen run can be fitted: {'; '.join(skipped.values())}")
     if len(first) == 1:  # no others to refit it from: fitted in full
         (n,) = first
-        total += table1 is not None
+        total += second is not None
         return noted({n: either_start(n)}), skipped
     fits = {}
     for n in first:
