@@ -795,14 +795,20 @@ def _others(fits: dict[str, ScreenFit], name: str) -> dict[str, float]:
     return _values(combined)
 
 
+def _apart(a: ScreenFit, b: ScreenFit) -> dict[str, float]:
+    """How far apart two runs' fits are in each parameter, in combined standard errors."""
+    out = {}
+    for k, p in a.parameters.items():
+        q = b.parameters[k]
+        d, se = abs(p.value - q.value), math.hypot(p.stderr, q.stderr)
+        out[k] = d / se if se > 0 else (math.inf if d > 0 else 0.0)
+    return out
+
+
 def _disagree(a: ScreenFit, b: ScreenFit) -> bool:
     """Two runs' fits in different minima: a parameter more than
     :data:`DISAGREE_SE` combined standard errors apart."""
-    for k, p in a.parameters.items():
-        q = b.parameters[k]
-        if abs(p.value - q.value) > DISAGREE_SE * math.hypot(p.stderr, q.stderr):
-            return True
-    return False
+    return any(v > DISAGREE_SE for v in _apart(a, b).values())
 
 
 REFIT_ROUNDS = 2
@@ -824,10 +830,7 @@ def _still_disagree(fits: dict[str, ScreenFit]) -> list[str]:
             if not _disagree(fits[a], fits[b]):
                 continue
             pa, pb = fits[a].parameters, fits[b].parameters
-            apart = {
-                k: abs(p.value - pb[k].value) / math.hypot(p.stderr, pb[k].stderr)
-                for k, p in pa.items()
-            }
+            apart = _apart(fits[a], fits[b])
             k = max(apart, key=apart.__getitem__)
             out.append(
                 f"runs {h5_name(a)} and {h5_name(b)} disagree on {k} ({pa[k].value:.4g} and "

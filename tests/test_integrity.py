@@ -87,15 +87,19 @@ def _set_value(text: str, row: int, value: str, column: int = 0) -> str:
 # -- 1. every raw file and the manifest are fingerprinted ----------------------------
 
 
+def _edit_screen_sample(path: Path) -> None:
+    """A gzipped screen log with its sample 100's first channel set to 1.2345 V."""
+    text = gzip.decompress(path.read_bytes()).decode()
+    text = re.sub(r"(?m)^(\s+100,[^,]+,\s+)[0-9.]+", r"\g<1>1.2345", text, count=1)
+    path.write_bytes(gzip.compress(text.encode()))
+
+
 def test_edited_screen_file_is_ingested_again(tmp_path, twin1):
     root = twin1(tmp_path)
     store = tmp_path / "c.h5"
     first = run_ingest(root, store)
     assert set(first.inputs) == {"campaign.toml", "screen/run1.csv.gz"}
-    f = root / "screen" / "run1.csv.gz"
-    text = gzip.decompress(f.read_bytes()).decode()
-    text = re.sub(r"(?m)^(\s+100,[^,]+,\s+)[0-9.]+", r"\g<1>1.2345", text, count=1)
-    f.write_bytes(gzip.compress(text.encode()))
+    _edit_screen_sample(root / "screen" / "run1.csv.gz")
     second = run_ingest(root, store)
     assert not second.unchanged
     assert second.inputs["screen/run1.csv.gz"] != first.inputs["screen/run1.csv.gz"]
@@ -157,13 +161,7 @@ def test_a_reingest_keeps_the_results_whose_data_did_not_change(tmp_path, twin1)
     with h5py.File(store, "r") as h5:
         damper_json = h5["identification/damper"].attrs["json"]
 
-    f = root / "screen" / "run1.csv.gz"
-    text = gzip.decompress(f.read_bytes()).decode()
-    f.write_bytes(
-        gzip.compress(
-            re.sub(r"(?m)^(\s+100,[^,]+,\s+)[0-9.]+", r"\g<1>1.2345", text, count=1).encode()
-        )
-    )
+    _edit_screen_sample(root / "screen" / "run1.csv.gz")
     again = run_ingest(root, store)
     assert again.replaced == {
         "changed": ["screen/run1.csv.gz"],

@@ -172,17 +172,24 @@ def test_a_screen_unlike_table1_from_table1_starts(tmp_path):
         assert fit.t_off == pytest.approx(times[name][1], abs=5e-3), name
 
 
+def _one_run_alone(tmp_path: Path, seed: int, params: Path, sensors: Path, run: str = "run1"):
+    """Another screen's twin, one run alone identified from Table 1's suspension: the
+    identification and the twin's folder."""
+    from vscreen.pipeline.identify import identify_screen
+
+    raw = tmp_path / "raw"
+    _unlike_twin(raw, seed, params, sensors, (run,))
+    store = tmp_path / "c.h5"
+    run_ingest(raw, store)
+    return identify_screen(store), raw
+
+
 def _recovered_from_one_run(tmp_path: Path, seed: int, params: Path, sensors: Path) -> None:
     """Another screen's twin, its run 1 alone identified from Table 1's suspension:
     issue 12's tolerances."""
-    from vscreen.pipeline.identify import identify_screen
     from vscreen.pipeline.paramfile import load_params
 
-    raw = tmp_path / "raw"
-    _unlike_twin(raw, seed, params, sensors, ("run1",))
-    store = tmp_path / "c.h5"
-    run_ingest(raw, store)
-    res = identify_screen(store)
+    res, _ = _one_run_alone(tmp_path, seed, params, sensors)
     truth = load_params(params)
     for name, rel in ISSUE12_TOL.items():
         assert res.parameters[name].value == pytest.approx(fitted_value(truth, name), rel=rel)
@@ -227,14 +234,9 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
     within three standard errors, the switch-off within 20 ms. (f_alpha_m's standard
     error leaves out the estimated switch-off's: 16 ms off here, f_alpha_m -1.2 %,
     3.3 of its standard errors; within issue 12's 2 %.)"""
-    from vscreen.pipeline.identify import identify_screen
     from vscreen.pipeline.paramfile import load_params
 
-    raw = tmp_path / "raw"
-    _unlike_twin(raw, 9, SCREENS / "g.toml", SCREENS / "g_sensors.toml", ("run3",))
-    store = tmp_path / "c.h5"
-    run_ingest(raw, store)
-    res = identify_screen(store)
+    res, raw = _one_run_alone(tmp_path, 9, SCREENS / "g.toml", SCREENS / "g_sensors.toml", "run3")
     truth = load_params(SCREENS / "g.toml")
     for name in ("k_sz", "c_phi", "f_alpha_m"):
         assert res.parameters[name].value == pytest.approx(
