@@ -43,6 +43,8 @@ __all__ = [
     "h5_name",
     "input_warnings",
     "inputs_changed",
+    "INPUTS_CHANGED",
+    "current_warnings",
     "open_campaign",
     "machine_of",
     "open_existing",
@@ -193,6 +195,18 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+INPUTS_CHANGED = "the campaign's files changed after this store was ingested"
+"""How :func:`inputs_changed`'s warning begins: a stage's record keeps the warning of
+the files' state when it ran, which a later ingest or a reverted edit outdates."""
+
+
+def current_warnings(warnings, now: str) -> list[str]:
+    """A stored record's ``warnings`` without the :data:`INPUTS_CHANGED` ones that
+    :func:`inputs_changed` of the store no longer gives (``now``): a result kept by a
+    re-ingest, or made before an edit was reverted, no longer asks for an ingest."""
+    return [w for w in warnings if INPUTS_CHANGED not in w or (now and now in w)]
+
+
 def inputs_changed(h5: h5py.File) -> str:
     """A warning when the files a campaign store was ingested from have changed since
     ('' when they have not, or the store does not say where they are, or they have
@@ -211,7 +225,7 @@ def inputs_changed(h5: h5py.File) -> str:
     if not changed:
         return ""
     return (
-        f"the campaign's files changed after this store was ingested ({', '.join(changed)}, "
+        f"{INPUTS_CHANGED} ({', '.join(changed)}, "
         f"in {root}): these results are of the data as ingested; run vscreen ingest "
         f"{root} --store {h5.filename} again to use the files as they are"
     )

@@ -7,6 +7,7 @@ text. Figures are PNGs embedded as data URIs: the file is viewable offline.
 
 from __future__ import annotations
 
+import dataclasses as dc
 import json
 import os
 import sys
@@ -32,6 +33,7 @@ from vscreen.model.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.h5store import (
     StoreError,
+    current_warnings,
     h5_name,
     inputs_changed,
     machine_of,
@@ -295,11 +297,12 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     sensors = sorted({h5_name(s) for r in runs for s in h5[f"screen_runs/{r}/sensors"]})
     warnings = {"ingest": json.loads(h5.attrs.get("warnings_json", "[]"))}
     machine = machine_of(h5) if runs else None
+    # the files' state now; a stage run after the edit has said so already, and one run
+    # before an ingest that kept its result (or before an edit was reverted) is outdated
+    stale = inputs_changed(h5)
     for name, rec in (("identify damper", damper), ("identify screen", screen), ("validate", val)):
         if rec is not None:
-            warnings[name] = list(rec.warnings)
-    # the files' state now; a stage run after the edit has said so already
-    stale = inputs_changed(h5)
+            warnings[name] = current_warnings(rec.warnings, stale)
     report = [stale if not any(stale in w for ws in warnings.values() for w in ws) else ""]
     if "damper_tests" in h5 and damper is None and "prediction/damper" not in h5:
         # a re-ingest of changed files removes the old data's results: say what is missing
@@ -358,6 +361,9 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     ]
     candidates = _candidates(damper) if damper else []
     prediction = read_record(h5, "prediction/damper", DamperPrediction)
+    if prediction is not None:
+        now = current_warnings(prediction.warnings, inputs_changed(h5))
+        prediction = dc.replace(prediction, warnings=tuple(now))
     screen_fit = [
         {
             "name": name,

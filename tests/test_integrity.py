@@ -32,7 +32,10 @@ from vscreen.model.errors import ResourceError, SimulationError, VscreenError
 from vscreen.model.simulator import Scenario, simulate
 from vscreen.pipeline.h5store import (
     StoreError,
+    current_warnings,
+    inputs_changed,
     open_campaign,
+    read_record,
     read_state,
     rewrite_group,
 )
@@ -144,7 +147,7 @@ def test_a_reingest_of_edited_files_says_which_and_what_results_it_removed(tmp_p
 def test_a_reingest_keeps_the_results_whose_data_did_not_change(tmp_path, twin1):
     """An edited screen log costs the screen's results, not the damper fit; an edited
     damper record costs the damper fit and the validation built on it."""
-    from vscreen.pipeline.identify import identify_damper
+    from vscreen.pipeline.identify import DamperIdentification, identify_damper
 
     def with_damper(d):
         d["damper_test"] = tomllib.loads((TWIN / "campaign.toml").read_text())["damper_test"][:1]
@@ -176,7 +179,14 @@ def test_a_reingest_keeps_the_results_whose_data_did_not_change(tmp_path, twin1)
 
     m = root / "campaign.toml"
     m.write_text(m.read_text() + "\n# a comment: the same data\n")
+    assert any("campaign.toml changed" in w for w in identify_damper(store).warnings)
     assert run_ingest(root, store).replaced["results_kept"] == ["identification/damper"]
+    # kept byte for byte, its warning of the edit is outdated by the ingest it asked
+    # for: the report (which needs a validation here) leaves it out
+    with open_campaign(store) as h5:
+        kept = read_record(h5, "identification/damper", DamperIdentification).warnings
+        assert any("campaign.toml changed" in w for w in kept)
+        assert not any("changed after" in w for w in current_warnings(kept, inputs_changed(h5)))
 
     f = root / "damper" / "15mm_1p5Hz.txt"
     lines = f.read_text().splitlines(keepends=True)
@@ -202,7 +212,8 @@ def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
     run_ingest(root, store)
     assert not any("changed after" in w for w in identify_damper(store).warnings)
     f = root / "raw" / "ME2mm5Hz.txt"
-    f.write_text(LOGGER_ROW.sub(r"\g<1>0.0300\4\5", f.read_text(), count=1))
+    original = f.read_bytes()
+    f.write_text(LOGGER_ROW.sub(r"\g<1>0.0300\4\5", original.decode(), count=1))
     stale = f"(raw/ME2mm5Hz.txt changed, in {root.resolve()}): these results are of the data"
     assert any(stale in w for w in identify_damper(store).warnings)
     assert any(stale in w for w in predict_damper(store, store).warnings)
@@ -215,6 +226,10 @@ def test_stages_on_a_store_whose_files_changed_since_ingest_say_so(tmp_path):
         )
     rep = write_report(store, tmp_path / "r.html").warnings
     assert any(stale in w for w in rep["report"])
+    f.write_bytes(original)  # the edit reverted: the prediction's warning is outdated
+    out = write_report(store, tmp_path / "r.html")
+    assert not any("changed after" in w for ws in out.warnings.values() for w in ws)
+    assert "changed after" not in (tmp_path / "r.html").read_text()
     (root / "campaign.toml").unlink()
     assert any("campaign.toml removed" in w for w in identify_damper(store).warnings)
     shutil.rmtree(root)  # moved or deleted: nothing to compare with, no warning
