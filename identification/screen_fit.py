@@ -85,6 +85,10 @@ while the last lowered the objective by 1e-3 of it). Most fits end after two or
 three; screen E of benchmarks/screens (seed 77, run 1 alone, from its passage
 start) took six, the first three ending at objectives 159, 158 and 97 with the
 stiffnesses 10-15 % off, the fourth at 10.7, in the truth's basin."""
+SWITCH_STEP_S = 0.005
+"""Step [s] of the central difference in an estimated switch-off that its column in
+the covariance is taken with (the envelopes are smoothed over 50 ms)."""
+
 ROBUST_SCALE = 0.005
 """Residual [plateau, half-Hz] beyond which the fit's soft-L1 loss grows linearly.
 A material impact on the deck rings for 10 ms and, double-integrated, lifts its
@@ -455,6 +459,10 @@ class ScreenFit(FitResult):
     warning says so)."""
     t_off: float
     """Motor switch-off time [s]."""
+    t_off_stderr: float | None = None
+    """Standard error [s] of a switch-off estimated from the speed (None: declared) as
+    the envelopes determine it; held fixed in the fit, and taken into the parameters'
+    standard errors."""
     params: ModelParams
     """The model with the identified values."""
     cost: float
@@ -590,13 +598,19 @@ def fit_screen(
             last[:] = u.tobytes(), start, _residuals(u, start)
         return last[2].copy()
 
-    def _residuals(u, start, substeps=search):
+    def _residuals(u, start, substeps=search, off=None):
+        # off: the model's switch-off moved from t_off, for its column in the
+        # covariance; the replay switches off at a sample, up to half a sample from
+        # `off`, and its envelopes' times are moved by that so they move smoothly
         p = at(u, substeps)
         res, (ts, f_sim, _), tw, disp = _simulated_run(
-            p, t_on, t_off, t_end, positions, t_from, start
+            p, t_on, t_off if off is None else off, t_end, positions, t_from, start
         )
+        q = 0.0 if off is None else res.t_off - off
         envs = _normalised_envelope(tw, disp, fs, t_off)
-        parts = [np.interp(tk, tw, e) - m for e, m, tk in zip(envs, measured, t_kept, strict=True)]
+        parts = [
+            np.interp(tk + q, tw, e) - m for e, m, tk in zip(envs, measured, t_kept, strict=True)
+        ]
         f_sim = np.interp(t[spd] - t_off + res.t_off, ts, f_sim)
         return np.concatenate([*parts, (f_sim - f[spd]) / 2.0])
 
@@ -637,7 +651,7 @@ def fit_screen(
             nfev += trial.nfev
             improved = trial.cost < cost * (1 - 1e-3)
             if k == 0 or trial.cost < cost:
-                ls, u, cost = trial, trial.x, trial.cost
+                ls, u, cost, ls_start = trial, trial.x, trial.cost, state
             if k >= 1 and not improved:
                 break
             # a start unlike the screen can put its truth outside the box about it
@@ -665,7 +679,18 @@ def fit_screen(
     # weights of the soft-L1 loss (those of ls.jac): a spike's residuals count less
     w = (1.0 + (ls.fun / ROBUST_SCALE) ** 2) ** -0.5
     s2 = float(np.sum(w * ls.fun**2)) / (n_eff - k)
-    _, se, corr = covariance(ls.jac / vals, s2, ls.fun.size, n_eff)
+    jac = ls.jac / vals
+    if switch[1] is None:
+        # an estimated switch-off is held where the speed's kink put it, which can
+        # be biased (screen G's run 3: 16 ms early, f_alpha_m -1.2 % at 3.3 of its
+        # standard errors without this): its column (the model's switch-off moved
+        # by SWITCH_STEP_S either way, the measured windows kept; robust weights as
+        # in ls.jac) takes into the standard errors what the envelopes leave free
+        r = [_residuals(ls.x, ls_start, search, t_off + d) for d in (SWITCH_STEP_S, -SWITCH_STEP_S)]
+        jac = np.column_stack([jac, (r[0] - r[1]) / (2 * SWITCH_STEP_S) * w**1.5])
+    _, se, corr = covariance(jac, s2, ls.fun.size, n_eff)
+    t_off_se = float(se[k]) if switch[1] is None else None
+    se, corr = se[:k], corr[:k, :k]
     lower, upper = np.exp(bounds[0]), np.exp(bounds[1])
     fitted, warnings = fit_parameters(
         FITTED,
@@ -701,6 +726,7 @@ def fit_screen(
         warnings=tuple(warnings),
         t_on=t_on,
         t_off=t_off,
+        t_off_stderr=t_off_se,
         params=with_u(ls.x),
         cost=cost,
         motor=mf,

@@ -369,6 +369,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
             "name": name,
             "t_on": f.t_on,
             "t_off": f.t_off,
+            "t_off_se": f.t_off_stderr,
             "cells": [_fmt(f.parameters[k].value) for k in FITTED],
             "rms": _fmt(f.rms, 3),
             "converged": "yes" if f.success else "NO",

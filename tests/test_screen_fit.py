@@ -117,6 +117,35 @@ def test_declared_switch_times_are_used(run1, monkeypatch):
     assert (fit.t_on, fit.t_off) == declared
 
 
+@pytest.mark.parametrize("off_ms", [-20.0, 15.0])
+def test_an_estimated_switch_offs_freedom_is_in_the_standard_errors(run1, monkeypatch, off_ms):
+    """A switch-off the campaign does not declare is estimated from the speed's kink
+    and held there, and that estimate can be biased (screen G of benchmarks/screens:
+    16 ms early, f_alpha_m -1.2 % at 3.3 of its standard errors): its column in the
+    covariance takes it into the standard errors. The twin's run 1, its estimate
+    moved ``off_ms`` from the truth: every parameter within three standard errors
+    (f_alpha_m +0.78 %, 3.5 of them with the switch-off held as declared, 2.7 with
+    its column), and the switch-off's own standard error covers the move."""
+    import vscreen.identification.screen_fit as sf
+
+    real = sf.fit_motor_friction
+    truth = run1["truth"][1]
+
+    def moved(*a, **kw):
+        return dc.replace(real(*a, **kw), t_off=truth + off_ms / 1000)
+
+    monkeypatch.setattr(sf, "fit_motor_friction", moved)
+    fit = _fit(ModelParams(), run1, switch=(run1["declared"][0], None))
+    # the same fit with that switch-off declared: the same values, its own errors
+    declared = _fit(ModelParams(), run1, switch=(run1["declared"][0], truth + off_ms / 1000))
+    true = ModelParams()
+    assert declared.t_off_stderr is None
+    assert abs(off_ms / 1000) < 3 * fit.t_off_stderr
+    for name, p in fit.parameters.items():
+        assert abs(p.value - fitted_value(true, name)) < 3 * p.stderr, name
+        assert p.stderr >= declared.parameters[name].stderr, name
+
+
 SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
 ISSUE12_TOL = {"k_sx": 0.01, "k_sz": 0.01, "c_xs": 0.05, "c_zs": 0.05, "c_phi": 0.10}
 ISSUE12_TOL |= {"f_phi": 0.15, "f_alpha_m": 0.02}
@@ -230,10 +259,10 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
     damping coefficients damp this riddle's pitch at 0.005 (truth 0.044) and the fit
     from there ended at k_sz -82 %, c_phi -77 %; the switch-off line reached into the
     pitch passage's bend (-71 ms). From Table 1's suspension and its damping ratios:
-    the well-determined parameters within issue 12's tolerances, the suspension's
-    within three standard errors, the switch-off within 20 ms. (f_alpha_m's standard
-    error leaves out the estimated switch-off's: 16 ms off here, f_alpha_m -1.2 %,
-    3.3 of its standard errors; within issue 12's 2 %.)"""
+    the well-determined parameters within issue 12's tolerances, all seven within
+    three standard errors, the switch-off within 20 ms and three of its standard
+    errors (16 ms early: f_alpha_m -1.2 %, 3.3 of its standard errors until the
+    switch-off's freedom was taken into them, 2.1 since)."""
     from vscreen.pipeline.paramfile import load_params
 
     res, raw = _one_run_alone(tmp_path, 9, SCREENS / "g.toml", SCREENS / "g_sensors.toml", "run3")
@@ -243,11 +272,12 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
             fitted_value(truth, name), rel=ISSUE12_TOL[name]
         )
     for name, p in res.parameters.items():
-        if name != "f_alpha_m":
-            assert abs(p.value - fitted_value(truth, name)) < 3 * p.stderr, name
+        assert abs(p.value - fitted_value(truth, name)) < 3 * p.stderr, name
     with h5py.File(raw / "truth" / "truth.h5", "r") as h5:
         t_off = h5["screen_runs/run3"].attrs["t_off_s"]
-    assert res.runs["run3"].t_off == pytest.approx(t_off, abs=0.02)
+    fit = res.runs["run3"]
+    assert fit.t_off == pytest.approx(t_off, abs=0.02)
+    assert abs(fit.t_off - t_off) < 3 * fit.t_off_stderr
 
 
 @pytest.mark.slow
