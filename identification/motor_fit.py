@@ -50,6 +50,7 @@ from vscreen.model.simulator import RunState, Scenario, SimulationResult, simula
 __all__ = [
     "MotorFit",
     "exciter_speed",
+    "debiased_switch_off",
     "fit_motor_friction",
     "locked_state",
     "match_exciter_phase",
@@ -167,6 +168,11 @@ class MotorFit:
     """The model's run-down, switch-off to standstill [s], with the first search's
     friction (the replay that measures the switch times' bias, not the second
     search's); None: still turning at the log's end."""
+    kink_off: float | None = None
+    """The switch-off the speed's kink gives before its bias is removed [s]
+    (:func:`switch_times`; None where not kept)."""
+    line_floor: float | None = None
+    """The speed [Hz] the switch-off line stops at (``switch_times``' ``floor``)."""
 
 
 RAMP_SPAN_S = 3.0
@@ -317,7 +323,7 @@ def fit_motor_friction(
     run_down = None if res.t_stop is None else res.t_stop - res.t_off
     _, _, fm, okm = model_speed(params, res)
     b_on, b_off, _ = switch_times(res.t, fm, okm, nominal, line_floor)
-    t_off = 2 * t_off0 - b_off
+    t_off = 2 * t_off0 - b_off  # the estimator's bias on the model's replay, removed
     if late:
         t_on = t_on0
     elif partial:
@@ -345,7 +351,22 @@ def fit_motor_friction(
         startup_in_log=not late,
         partial_ramp=partial,
         run_down_s=run_down,
+        kink_off=t_off0,
+        line_floor=line_floor,
     )
+
+
+def debiased_switch_off(
+    params: ModelParams, motor: MotorFit, t_on: float, t_end: float, nominal: tuple[float, float]
+) -> float:
+    """The switch-off [s] the speed's kink gives (``motor.kink_off``), its bias measured
+    on the replay of ``params`` (switched on at ``t_on``, to ``t_end`` [s]) as
+    :func:`fit_motor_friction` measures it on its start's: the bias of a line that
+    bends in a passage depends on the suspension replayed."""
+    res = simulate(params, Scenario.switched(t_on, motor.kink_off, t_end))
+    _, _, fm, okm = model_speed(params, res)
+    _, b_off, _ = switch_times(res.t, fm, okm, nominal, motor.line_floor)
+    return 2 * motor.kink_off - b_off
 
 
 def ramp_switch_on(

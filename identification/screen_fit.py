@@ -46,6 +46,7 @@ from vscreen.identification.fitrecord import (
 )
 from vscreen.identification.motor_fit import (
     MotorFit,
+    debiased_switch_off,
     exciter_speed,
     fit_motor_friction,
     locked_state,
@@ -67,6 +68,7 @@ __all__ = [
     "at_sensors",
     "combine_runs",
     "fit_screen",
+    "rebias_switch_off",
     "fitted_unit",
     "fitted_value",
     "with_fitted",
@@ -85,6 +87,10 @@ while the last lowered the objective by 1e-3 of it). Most fits end after two or
 three; screen E of benchmarks/screens (seed 77, run 1 alone, from its passage
 start) took six, the first three ending at objectives 159, 158 and 97 with the
 stiffnesses 10-15 % off, the fourth at 10.7, in the truth's basin."""
+REBIAS_S = 0.002
+"""A switch-off estimate that the kink's bias measured on the identified suspension
+moves by more than this [s] is refitted at the moved one (:func:`fit_screen`)."""
+
 SWITCH_STEP_S = 0.005
 """Step [s] of the central difference in an estimated switch-off that its column in
 the covariance is taken with (the envelopes are smoothed over 50 ms)."""
@@ -494,6 +500,7 @@ def fit_screen(
     threads: int | None = None,
     coarse: bool = False,
     motor: MotorFit | None = None,
+    rebias: bool = True,
 ) -> ScreenFit:
     """Joint fit of f_alpha_m and the suspension to speed and envelopes.
 
@@ -539,6 +546,8 @@ def fit_screen(
     motor
         The run's motor-only fit (switch times, the start of f_alpha_m) from an
         earlier fit of it (``ScreenFit.motor``), instead of fitting it again.
+    rebias
+        Finish with :func:`rebias_switch_off` (not for a coarse fit).
     """
     params = at_sensors(params, sensors)
     fs = params.fs
@@ -690,7 +699,6 @@ def fit_screen(
         jac = np.column_stack([jac, (r[0] - r[1]) / (2 * SWITCH_STEP_S) * w**1.5])
     _, se, corr = covariance(jac, s2, ls.fun.size, n_eff)
     t_off_se = float(se[k]) if switch[1] is None else None
-    se, corr = se[:k], corr[:k, :k]
     lower, upper = np.exp(bounds[0]), np.exp(bounds[1])
     fitted, warnings = fit_parameters(
         FITTED,
@@ -716,7 +724,7 @@ def fit_screen(
             "start-up speed through the ramp's end (as good as the model's ramp below it)"
         )
     target = np.concatenate([*measured, f[spd] / 2.0])
-    return ScreenFit(
+    fit = ScreenFit(
         parameters=fitted,
         correlation=corr,
         **residual_statistics(ls.fun, ls.fun, target, n_eff, k),
@@ -731,6 +739,43 @@ def fit_screen(
         cost=cost,
         motor=mf,
     )
+    if rebias and not coarse:
+        return rebias_switch_off(fit, t, ax, az, sensors, nominal, switch, threads)
+    return fit
+
+
+def rebias_switch_off(
+    fit: ScreenFit, t, ax, az, sensors, nominal, switch, threads: int | None = None
+) -> ScreenFit:
+    """``fit`` with its estimated switch-off's bias measured again on its own replay.
+
+    The speed kink's bias is measured on the replay of the start's suspension
+    (:func:`fit_motor_friction`), and a start unlike the screen biases it: screen G's
+    run 3 alone (seed 9) came back 16.4 ms early, 2.1 ms when measured on the
+    identified suspension's replay (the twin's run 3: 0.5 ms either way). Where that
+    moves the switch-off by more than :data:`REBIAS_S`, the fit is finished from its
+    end at the moved one. Arguments as :func:`fit_screen`'s; a declared switch-off
+    is returned as it is.
+    """
+    if fit.motor is None or switch[1] is not None:
+        return fit
+    p = fit.params
+    replay = dc.replace(
+        p, numerics=dc.replace(p.numerics, substeps=min(p.numerics.substeps, REPLAY_SUBSTEPS))
+    )
+    moved = debiased_switch_off(replay, fit.motor, fit.t_on, float(t[-1]), nominal)
+    if abs(moved - fit.t_off) <= REBIAS_S:
+        return fit
+    out = fit_screen(
+        p, t, ax, az, sensors, nominal, switch, restart=True, threads=threads,
+        motor=dc.replace(fit.motor, t_off=moved), rebias=False,
+    )  # fmt: skip
+    note = (
+        "its switch-off (estimated from the speed) moved "
+        f"{1000 * (moved - fit.t_off):+.1f} ms when its bias was measured on the identified "
+        "suspension's replay instead of the start's; the fit was finished there"
+    )
+    return dc.replace(out, warnings=out.warnings + (note,))
 
 
 def combine_runs(fits: dict[str, ScreenFit]) -> tuple[dict[str, FitParameter], list[str]]:

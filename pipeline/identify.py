@@ -45,6 +45,7 @@ from vscreen.identification.screen_fit import (
     combine_runs,
     fit_screen,
     fitted_value,
+    rebias_switch_off,
     table1_suspension,
     with_fitted,
 )
@@ -912,7 +913,9 @@ def _fit_runs(
         nonlocal done
         *data, fs = runs_data[name]
         try:  # replayed at the run's own rate (a logger unlike Table 1's 1 kHz)
-            out = fit_screen(at_sample_rate(start, fs), *data, **kw)
+            # an estimated switch-off's bias is measured again once, on each run's
+            # final fit (rebiased)
+            out = fit_screen(at_sample_rate(start, fs), *data, **{"rebias": False, **kw})
         except ValueError as exc:
             why = f"run {h5_name(name)}: {exc} (needs a nominal phase and the run-down)"
             raise UnfittableRun(store, why) from None
@@ -921,30 +924,40 @@ def _fit_runs(
             progress(done, total)
         return out
 
-    notes: dict[str, tuple[str, ...]] = {}
+    notes: dict[str, tuple[str, ...]] = {}  # which start won
+    refit_notes: dict[str, tuple[str, ...]] = {}  # what the latest refit came from
     spare: dict[str, ScreenFit] = {}  # each run's coarse fit from the start that lost
 
-    def either_start(name: str, **kw) -> ScreenFit:
+    def rebiased(name: str, f: ScreenFit) -> ScreenFit:
+        *data, _ = runs_data[name]
+        try:
+            return rebias_switch_off(f, *data)
+        except ValueError as exc:
+            raise UnfittableRun(store, f"run {h5_name(name)}: {exc}") from None
+
+    def either_start(name: str, coarse: bool = False) -> ScreenFit:
         # a start far from the screen (a parameter file's, 30 % off) can lead every
         # run into one wrong minimum (screen E from 1.3 x truth: objective 17.5
         # against 9.9, c_xs +43 %); a second start is tried beside it (_starts)
-        given = fit(name, params, **kw)
+        given = fit(name, params, coarse=coarse)
         if second is None:
             return given
-        other = fit(name, second, **kw)
-        if other.cost >= given.cost * (1 - 0.01):
-            spare[name] = other
-            return given
-        spare[name] = given
-        if second_name:
+        other = fit(name, second, coarse=coarse)
+        won = given if other.cost >= given.cost * (1 - 0.01) else other
+        spare[name] = other if won is given else given
+        if won is other and second_name:
             notes[name] = (
                 f"fitted from {second_name} as a start: from the given one its fit "
                 f"ended {100 * (given.cost / other.cost - 1):.0f} % above it",
             )
-        return other
+        return won
 
     def noted(fits: dict[str, ScreenFit]) -> dict[str, ScreenFit]:
-        return {n: dc.replace(f, warnings=f.warnings + notes.get(n, ())) for n, f in fits.items()}
+        # each run's final fit, its switch-off's bias measured again, with the notes
+        return {
+            n: dc.replace(f, warnings=f.warnings + notes.get(n, ()) + refit_notes.get(n, ()))
+            for n, f in ((n, rebiased(n, f)) for n, f in fits.items())
+        }
 
     if not several:
         return noted({name: either_start(name) for name in names}), {}
@@ -984,7 +997,7 @@ def _fit_runs(
                 f"fitted from the other runs' values, which end {100 * gain:.1f} % below "
                 "its own coarse search's objective: not an independent check of them"
             )
-            fits[n] = dc.replace(refit, warnings=refit.warnings + ((note,) if gain > 0.01 else ()))
+            fits[n], refit_notes[n] = refit, ((note,) if gain > 0.01 else ())
         else:
             total += 1
             own = with_fitted(params, _values(first[n].parameters))
@@ -1023,7 +1036,8 @@ def _fit_runs(
                         f"{100 * (1 - trial.cost / own.cost):.0f} % below its own fit's "
                         "objective (another minimum)"
                     )
-                    fits[n] = moved[n] = dc.replace(trial, warnings=trial.warnings + (note,))
+                    fits[n] = moved[n] = trial
+                    refit_notes[n] = (note,)
         if not moved:
             break
         solutions = [(f"run {h5_name(m)}'s refitted values", f) for m, f in moved.items()]

@@ -117,33 +117,52 @@ def test_declared_switch_times_are_used(run1, monkeypatch):
     assert (fit.t_on, fit.t_off) == declared
 
 
+def _moved_switch_off(monkeypatch, run1, off_ms: float) -> float:
+    """The motor-only fit's switch-off moved ``off_ms`` from the truth, as a start's
+    replay unlike the screen biases it (the kink itself left where it is): the
+    moved time [s]."""
+    import vscreen.identification.screen_fit as sf
+
+    real = sf.fit_motor_friction
+    moved = run1["truth"][1] + off_ms / 1000
+    monkeypatch.setattr(
+        sf, "fit_motor_friction", lambda *a, **kw: dc.replace(real(*a, **kw), t_off=moved)
+    )
+    return moved
+
+
 @pytest.mark.parametrize("off_ms", [-20.0, 15.0])
 def test_an_estimated_switch_offs_freedom_is_in_the_standard_errors(run1, monkeypatch, off_ms):
     """A switch-off the campaign does not declare is estimated from the speed's kink
     and held there, and that estimate can be biased (screen G of benchmarks/screens:
     16 ms early, f_alpha_m -1.2 % at 3.3 of its standard errors): its column in the
     covariance takes it into the standard errors. The twin's run 1, its estimate
-    moved ``off_ms`` from the truth: every parameter within three standard errors
-    (f_alpha_m +0.78 %, 3.5 of them with the switch-off held as declared, 2.7 with
-    its column), and the switch-off's own standard error covers the move."""
-    import vscreen.identification.screen_fit as sf
-
-    real = sf.fit_motor_friction
-    truth = run1["truth"][1]
-
-    def moved(*a, **kw):
-        return dc.replace(real(*a, **kw), t_off=truth + off_ms / 1000)
-
-    monkeypatch.setattr(sf, "fit_motor_friction", moved)
-    fit = _fit(ModelParams(), run1, switch=(run1["declared"][0], None))
+    moved ``off_ms`` from the truth and held (no second bias measurement): every
+    parameter within three standard errors (f_alpha_m +0.78 %, 3.5 of them with the
+    switch-off declared there, 2.7 with its column), and the switch-off's own
+    standard error covers the move."""
+    moved = _moved_switch_off(monkeypatch, run1, off_ms)
+    fit = _fit(ModelParams(), run1, switch=(run1["declared"][0], None), rebias=False)
+    assert fit.t_off == moved
     # the same fit with that switch-off declared: the same values, its own errors
-    declared = _fit(ModelParams(), run1, switch=(run1["declared"][0], truth + off_ms / 1000))
+    declared = _fit(ModelParams(), run1, switch=(run1["declared"][0], moved))
     true = ModelParams()
     assert declared.t_off_stderr is None
     assert abs(off_ms / 1000) < 3 * fit.t_off_stderr
     for name, p in fit.parameters.items():
         assert abs(p.value - fitted_value(true, name)) < 3 * p.stderr, name
         assert p.stderr >= declared.parameters[name].stderr, name
+
+
+def test_a_switch_off_biased_by_the_start_is_measured_again_on_the_fit(run1, monkeypatch):
+    """The kink's bias is measured on the replay of the start's suspension, and a
+    start unlike the screen biases it (screen G's run 3: 16 ms early). Measured
+    again on the identified suspension, the switch-off comes back, and the fit is
+    finished there: the twin's run 1, its estimate moved 20 ms early."""
+    _moved_switch_off(monkeypatch, run1, -20.0)
+    fit = _fit(ModelParams(), run1, switch=(run1["declared"][0], None))
+    assert fit.t_off == pytest.approx(run1["truth"][1], abs=2e-3)
+    assert fit.values["f_alpha_m"] == pytest.approx(ModelParams().motor.f_alpha_m, rel=0.005)
 
 
 SCREENS = Path(__file__).resolve().parents[1] / "benchmarks" / "screens"
@@ -260,9 +279,10 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
     from there ended at k_sz -82 %, c_phi -77 %; the switch-off line reached into the
     pitch passage's bend (-71 ms). From Table 1's suspension and its damping ratios:
     the well-determined parameters within issue 12's tolerances, all seven within
-    three standard errors, the switch-off within 20 ms and three of its standard
-    errors (16 ms early: f_alpha_m -1.2 %, 3.3 of its standard errors until the
-    switch-off's freedom was taken into them, 2.1 since)."""
+    three standard errors, the switch-off within issue 12's 5 ms and three of its
+    standard errors (its bias measured on the start's replay put it 16 ms early,
+    f_alpha_m -1.2 % at 3.3 of its standard errors; measured again on the identified
+    suspension's, -2.1 ms, f_alpha_m -0.27 %)."""
     from vscreen.pipeline.paramfile import load_params
 
     res, raw = _one_run_alone(tmp_path, 9, SCREENS / "g.toml", SCREENS / "g_sensors.toml", "run3")
@@ -276,7 +296,7 @@ def test_a_heavy_slow_screen_whose_modes_lie_under_the_high_pass(tmp_path):
     with h5py.File(raw / "truth" / "truth.h5", "r") as h5:
         t_off = h5["screen_runs/run3"].attrs["t_off_s"]
     fit = res.runs["run3"]
-    assert fit.t_off == pytest.approx(t_off, abs=0.02)
+    assert fit.t_off == pytest.approx(t_off, abs=5e-3)
     assert abs(fit.t_off - t_off) < 3 * fit.t_off_stderr
 
 
@@ -390,6 +410,7 @@ def test_a_given_start_is_tried_beside_table1s(monkeypatch, given_better):
     class Stub:
         cost: float
         warnings: tuple = ()
+        motor: object = None  # no motor-only fit: no switch-off to measure again
 
     table1_k = ModelParams().screen.k_sx
     calls = []
@@ -450,7 +471,7 @@ def test_runs_in_different_minima_are_refitted_from_each_other(monkeypatch):
     The fit is a stub: this is the plumbing."""
     import vscreen.pipeline.identify as ident
 
-    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
+    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None, rebias=True):
         good = abs(params.screen.c_xs / 1000.0 - 1) < 0.05 if restart else name == "run2"
         cost = 1.0 if good else (2.0 if name == "run2" else 1.5)
         return _stub_fit(params, cost + (0.1 if coarse else 0.0), c_xs=1000.0 if good else 700.0)
@@ -473,7 +494,7 @@ def test_a_minimum_one_run_finds_in_the_refits_is_offered_to_the_others(monkeypa
 
     table1_k = ModelParams().screen.k_sx
 
-    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None):
+    def stub_fit(params, name, *data, restart=False, coarse=False, motor=None, rebias=True):
         c = params.screen.c_xs
         if coarse:
             other_start = name == "run1" and params.screen.k_sx == table1_k
