@@ -89,7 +89,7 @@ start) took six, the first three ending at objectives 159, 158 and 97 with the
 stiffnesses 10-15 % off, the fourth at 10.7, in the truth's basin."""
 REBIAS_S = 0.002
 """A switch-off estimate that the kink's bias measured on the identified suspension
-moves by more than this [s] is refitted at the moved one (:func:`fit_screen`)."""
+moves by more than this [s] is refitted at the moved one (:func:`rebias_switch_off`)."""
 
 SWITCH_STEP_S = 0.005
 """Step [s] of the central difference in an estimated switch-off that its column in
@@ -752,7 +752,7 @@ def rebias_switch_off(
     The speed kink's bias is measured on the replay of the start's suspension
     (:func:`fit_motor_friction`), and a start unlike the screen biases it: screen G's
     run 3 alone (seed 9) came back 16.4 ms early, 2.1 ms when measured on the
-    identified suspension's replay (the twin's run 3: 0.5 ms either way). Where that
+    identified suspension's replay (the twin's run 3 moves 0.5 ms). Where that
     moves the switch-off by more than :data:`REBIAS_S`, the fit is finished from its
     end at the moved one. Arguments as :func:`fit_screen`'s; a declared switch-off
     is returned as it is.
