@@ -319,10 +319,10 @@ def fit_motor_friction(
         return float(opt.x), start
 
     fam, _ = best(params.motor.f_alpha_m, t_on0, t_off0)
-    res = simulate(with_fam(fam), Scenario.switched(t_on0, t_off0, float(t[-1])))
+    res, b_on, b_off = _replayed_switch_times(
+        with_fam(fam), t_on0, t_off0, float(t[-1]), nominal, line_floor
+    )
     run_down = None if res.t_stop is None else res.t_stop - res.t_off
-    _, _, fm, okm = model_speed(params, res)
-    b_on, b_off, _ = switch_times(res.t, fm, okm, nominal, line_floor)
     t_off = 2 * t_off0 - b_off  # the estimator's bias on the model's replay, removed
     if late:
         t_on = t_on0
@@ -356,6 +356,18 @@ def fit_motor_friction(
     )
 
 
+def _replayed_switch_times(
+    params: ModelParams, t_on: float, t_off: float, t_end: float, nominal, floor
+) -> tuple[SimulationResult, float | None, float]:
+    """The model's replay switched at ``t_on``, ``t_off`` to ``t_end`` [s], and the
+    switch-on and switch-off times [s] :func:`switch_times` gives of its speed (line
+    ``floor`` [Hz]): what the estimator's bias is measured on."""
+    res = simulate(params, Scenario.switched(t_on, t_off, t_end))
+    _, _, fm, okm = model_speed(params, res)
+    b_on, b_off, _ = switch_times(res.t, fm, okm, nominal, floor)
+    return res, b_on, b_off
+
+
 def debiased_switch_off(
     params: ModelParams, motor: MotorFit, t_on: float, t_end: float, nominal: tuple[float, float]
 ) -> float:
@@ -363,9 +375,9 @@ def debiased_switch_off(
     on the replay of ``params`` (switched on at ``t_on``, to ``t_end`` [s]) as
     :func:`fit_motor_friction` measures it on its start's: the bias of a line that
     bends in a passage depends on the suspension replayed."""
-    res = simulate(params, Scenario.switched(t_on, motor.kink_off, t_end))
-    _, _, fm, okm = model_speed(params, res)
-    _, b_off, _ = switch_times(res.t, fm, okm, nominal, motor.line_floor)
+    _, _, b_off = _replayed_switch_times(
+        params, t_on, motor.kink_off, t_end, nominal, motor.line_floor
+    )
     return 2 * motor.kink_off - b_off
 
 

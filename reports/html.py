@@ -362,7 +362,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
     candidates = _candidates(damper) if damper else []
     prediction = read_record(h5, "prediction/damper", DamperPrediction)
     if prediction is not None:
-        now = current_warnings(prediction.warnings, inputs_changed(h5))
+        now = current_warnings(prediction.warnings, stale)
         prediction = dc.replace(prediction, warnings=tuple(now))
     screen_fit = [
         {
