@@ -32,6 +32,7 @@ import contextlib
 import dataclasses as dc
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -745,7 +746,15 @@ def fit_screen(
 
 
 def rebias_switch_off(
-    fit: ScreenFit, t, ax, az, sensors, nominal, switch, threads: int | None = None
+    fit: ScreenFit,
+    t,
+    ax,
+    az,
+    sensors,
+    nominal,
+    switch,
+    threads: int | None = None,
+    refit: Callable[..., ScreenFit] | None = None,
 ) -> ScreenFit:
     """``fit`` with its estimated switch-off's bias measured again on its own replay.
 
@@ -755,7 +764,8 @@ def rebias_switch_off(
     identified suspension's replay (the twin's run 3 moves 0.5 ms). Where that
     moves the switch-off by more than :data:`REBIAS_S`, the fit is finished from its
     end at the moved one. Arguments as :func:`fit_screen`'s; a declared switch-off
-    is returned as it is.
+    is returned as it is. ``refit(start, **options)`` finishes the fit where given
+    (a caller that counts its fits); :func:`fit_screen` on these data otherwise.
     """
     if fit.motor is None or switch[1] is not None:
         return fit
@@ -766,10 +776,11 @@ def rebias_switch_off(
     moved = debiased_switch_off(replay, fit.motor, fit.t_on, float(t[-1]), nominal)
     if abs(moved - fit.t_off) <= REBIAS_S:
         return fit
-    out = fit_screen(
-        p, t, ax, az, sensors, nominal, switch, restart=True, threads=threads,
-        motor=dc.replace(fit.motor, t_off=moved), rebias=False,
-    )  # fmt: skip
+    options = dict(restart=True, motor=dc.replace(fit.motor, t_off=moved), rebias=False)
+    if refit is None:
+        out = fit_screen(p, t, ax, az, sensors, nominal, switch, threads=threads, **options)
+    else:
+        out = refit(p, **options)
     note = (
         "its switch-off (estimated from the speed) moved "
         f"{1000 * (moved - fit.t_off):+.1f} ms when its bias was measured on the identified "

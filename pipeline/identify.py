@@ -929,11 +929,12 @@ def _fit_runs(
     spare: dict[str, ScreenFit] = {}  # each run's coarse fit from the start that lost
 
     def rebiased(name: str, f: ScreenFit) -> ScreenFit:
-        *data, _ = runs_data[name]
-        try:
-            return rebias_switch_off(f, *data)
-        except ValueError as exc:
-            raise UnfittableRun(store, f"run {h5_name(name)}: {exc}") from None
+        def refit(start: ModelParams, **kw) -> ScreenFit:
+            nonlocal total  # known only once the bias is measured again
+            total += 1
+            return fit(name, start, **kw)
+
+        return rebias_switch_off(f, *runs_data[name][:-1], refit=refit)
 
     def either_start(name: str, coarse: bool = False) -> ScreenFit:
         # a start far from the screen (a parameter file's, 30 % off) can lead every

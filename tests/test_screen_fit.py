@@ -513,6 +513,33 @@ def test_a_minimum_one_run_finds_in_the_refits_is_offered_to_the_others(monkeypa
         assert said.startswith("refitted from run run1's refitted values")
 
 
+def test_the_progress_counts_every_fit_the_refit_of_a_moved_switch_off_too(monkeypatch):
+    """Each fit is counted once, and the progress ends at its total; where measuring
+    the switch-off's bias again moves it (run 2 here), the fit finished there is a
+    fit of its own in the count. The fit and the new measurement are stubs."""
+    import vscreen.pipeline.identify as ident
+
+    calls = []
+
+    def stub_fit(params, name, *data, **kw):
+        calls.append(name)
+        return _stub_fit(params, 1.0)
+
+    def stub_rebias(fit, name, *data, refit):
+        return refit(ModelParams(), restart=True) if name == "run2" else fit
+
+    monkeypatch.setattr(ident, "fit_screen", stub_fit)
+    monkeypatch.setattr(ident, "rebias_switch_off", stub_rebias)
+    told = []
+    for runs, run2_fits in ((STUB_RUNS, 1 + 2), ({"run2": STUB_RUNS["run2"]}, 1 + 1)):
+        calls.clear()
+        told.clear()
+        ident._fit_runs(Path("c.h5"), ModelParams(), runs, lambda *c: told.append(c))
+        assert all(done <= total for done, total in told)
+        assert told[-1] == (len(calls), len(calls))
+        assert calls.count("run2") == run2_fits  # its fits before, and the one after
+
+
 def test_runs_that_still_disagree_after_the_refits_are_named():
     """Runs whose values stay more than three combined standard errors apart (one
     left in another minimum) get one warning per pair, naming the parameter
