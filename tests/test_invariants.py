@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
+from scipy.integrate import solve_ivp, trapezoid
 
 from vscreen.model import screen as S
 from vscreen.model.boucwen import bw_advance, bw_path, bw_rate, bw_response
@@ -82,9 +82,9 @@ def test_bouc_wen_loop_dissipates(bw, f, a):
     x, v = a * np.sin(w * t), a * w * np.cos(w * t)
     force, _ = bw_response(bw, x, v, 1 / fs)
     last = t >= t[-1] - 1 / f
-    work = np.trapezoid(force[last] * v[last], t[last])
+    work = trapezoid(force[last] * v[last], t[last])
     assert work < 0
-    hyst = np.trapezoid(-(force[last] + bw.c * v[last]) * v[last], t[last])
+    hyst = trapezoid(-(force[last] + bw.c * v[last]) * v[last], t[last])
     assert hyst > 0  # the hysteretic part dissipates on its own
 
 

@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import sys
 
 import pytest
-import tomllib
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
