@@ -28,6 +28,42 @@ app = typer.Typer(
 )
 
 
+def _print_version(asked: bool) -> None:
+    """vscreen's version and source digest, and what it runs on: for a bug report."""
+    if not asked:
+        return
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    from vscreen.pipeline.h5store import build_label, code_digest, vscreen_version
+
+    def of(name: str) -> str:
+        try:
+            return f"{name} {version(name)}"
+        except PackageNotFoundError:
+            return f"{name} (not installed)"
+
+    typer.echo(f"vscreen {build_label(vscreen_version(), code_digest())}")
+    libraries = ("numpy", "scipy", "numba", "pandas", "h5py", "control", "matplotlib", "typer")
+    typer.echo(f"Python {platform.python_version()}; " + ", ".join(map(of, libraries)))
+    raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    show_version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            help="Print vscreen's version and source digest, and what it runs on; then exit.",
+            callback=_print_version,
+            is_eager=True,
+        ),
+    ] = False,
+) -> None:
+    pass
+
+
 class OptionError(VscreenError, ValueError):
     """A command-line option's value cannot be read; the message names the option."""
 
@@ -170,7 +206,7 @@ ParamsOpt = Annotated[
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON record on stdout.")]
 
 
-@app.command()
+@app.command(short_help="Simulate the screen and summarise its nominal phase.")
 @user_errors
 def simulate(
     params: ParamsOpt = None,

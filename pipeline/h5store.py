@@ -56,6 +56,7 @@ __all__ = [
     "store_state",
     "vscreen_version",
     "append_dataset",
+    "build_label",
     "write_dataset",
     "write_store",
 ]
@@ -119,6 +120,13 @@ def vscreen_version() -> str:
         return version("vscreen")
     except PackageNotFoundError:  # pragma: no cover
         return "unknown"
+
+
+def build_label(version: str, code: str = "") -> str:
+    """A build as ``vscreen --version`` and the report name it: '0.1.0 (source
+    a085fd8948db)', the first 12 digits of :func:`code_digest`; the version alone
+    where no digest was stored (stores written before it was)."""
+    return f"{version} (source {code[:12]})" if code else version
 
 
 _STORAGE = dict(compression="gzip", compression_opts=4, shuffle=True, fletcher32=True)
@@ -465,6 +473,7 @@ def rewrite_group(store: Path, group: str, result, command: str, read: dict | No
             g = h5.require_group(group)
             g.attrs.update(
                 vscreen_version=vscreen_version(),
+                vscreen_code=code_digest(),
                 command=command,
                 json=json.dumps(result.to_json()),
                 warnings_json=json.dumps(list(result.warnings)),

@@ -33,6 +33,8 @@ from vscreen.model.screen import DAMPER_NAMES
 from vscreen.pipeline.atomic import atomic_path
 from vscreen.pipeline.h5store import (
     StoreError,
+    build_label,
+    code_digest,
     current_warnings,
     h5_name,
     inputs_changed,
@@ -100,6 +102,11 @@ def _err(value, truth) -> str:
     if value is None or truth is None or not truth:
         return "—"
     return f"{100 * (value / truth - 1):+.1f} %"
+
+
+def _build(attrs) -> str:
+    """The build that wrote a store or a stage, from its attributes."""
+    return build_label(str(attrs.get("vscreen_version", "")), str(attrs.get("vscreen_code", "")))
 
 
 def _source(p: FitParameter) -> str:
@@ -380,13 +387,13 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         {
             "name": "ingest",
             "command": h5.attrs.get("command", ""),
-            "version": h5.attrs.get("vscreen_version", ""),
+            "version": _build(h5.attrs),
         }
     ] + [
         {
             "name": name,
             "command": h5[g].attrs.get("command", ""),
-            "version": h5[g].attrs.get("vscreen_version", ""),
+            "version": _build(h5[g].attrs),
         }
         for name, g in (
             ("identify damper", "identification/damper"),
@@ -406,7 +413,7 @@ def _context(h5: h5py.File, store: Path, truth: ModelParams | None) -> dict:
         },
         "store": os.fspath(store),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "version": vscreen_version(),
+        "version": build_label(vscreen_version(), code_digest()),
         "warnings": warnings,
         "table1": _table1(screen, damper, truth, machine),
         "table2": table2,

@@ -132,6 +132,31 @@ def test_user_errors_are_one_line(args, message):
     assert proc.stdout == ""
 
 
+def test_every_commands_help_renders():
+    """Each command's --help (where typer and click releases that do not fit together
+    fail first: typer before 0.16 under click 8.2), and the overview's one-line
+    summaries are whole or cut to the width with '...' (click ends one at its first
+    full stop: 'Simulate the screen (Sec.')."""
+    from vscreen.cli.main import app
+
+    overview = cli("--help").stdout
+    commands = [c.name or c.callback.__name__.replace("_", "-") for c in app.registered_commands]
+    listed = overview.split("Commands:")[1].splitlines()
+    for name in commands:
+        (line,) = [x for x in listed if x.split()[:1] == [name]]
+        assert line.endswith("...") or line.count("(") == line.count(")"), line
+        proc = cli(name, "--help")
+        assert proc.stdout.startswith("Usage: ") and f" {name} [OPTIONS]" in proc.stdout
+
+
+def test_version_names_the_build_and_what_it_runs_on():
+    from vscreen.pipeline.h5store import code_digest, vscreen_version
+
+    first, second = cli("--version").stdout.splitlines()
+    assert first == f"vscreen {vscreen_version()} (source {code_digest()[:12]})"
+    assert second.startswith(f"Python {sys.version.split()[0]}; numpy {np.__version__}")
+
+
 def test_bad_parameter_file_is_one_line(tmp_path):
     params = tmp_path / "p.toml"
     params.write_text("[screen]\nm_s = -3\n")

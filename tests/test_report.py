@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vscreen.pipeline.h5store import h5_key, h5_name
+from vscreen.pipeline.h5store import code_digest, h5_key, h5_name, vscreen_version
 from vscreen.pipeline.ingest import run_ingest
 from vscreen.pipeline.validate import run_validation
 from vscreen.reports.html import write_report
@@ -122,6 +122,9 @@ def test_report_renders_in_chromium(campaign, tmp_path):
     for text in ("Table 1 equivalent", "Table 2 equivalent", "Fig. 26", "Fig. 4", "SHA-256"):
         assert text in seen["text"]
     assert "not identified: Table 1" not in seen["text"]  # the twin identifies every parameter
+    # the build of each stage, as vscreen --version names it
+    build = f"{vscreen_version()} (source {code_digest()[:12]})"
+    assert seen["text"].count(build) >= 1 + 4  # the report's own line, then each stage's
     assert shot.stat().st_size > 100_000
     # self-contained: no external resource
     src = html.read_text()
