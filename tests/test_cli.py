@@ -133,10 +133,10 @@ def test_user_errors_are_one_line(args, message):
 
 
 def test_every_commands_help_renders():
-    """Each command's --help (where typer and click releases that do not fit together
-    fail first: typer before 0.16 under click 8.2), and the overview's one-line
-    summaries are whole or cut to the width with '...' (click ends one at its first
-    full stop: 'Simulate the screen (Sec.')."""
+    """Each command's --help (where typer releases that do not fit their click and rich
+    fail first: typer before 0.16 under click 8.2, 0.17 under rich 15), and the
+    overview's one-line summaries are whole or cut to the width with '...' (click ends
+    one at its first full stop: 'Simulate the screen (Sec.')."""
     from vscreen.cli.main import app
 
     overview = cli("--help").stdout
@@ -147,6 +147,8 @@ def test_every_commands_help_renders():
         assert line.endswith("...") or line.count("(") == line.count(")"), line
         proc = cli(name, "--help")
         assert proc.stdout.startswith("Usage: ") and f" {name} [OPTIONS]" in proc.stdout
+    # an argument's help is shown (typer before 0.26 leaves it out without rich markup)
+    assert "Folder with campaign.toml and the raw files." in cli("ingest", "--help").stdout
 
 
 def test_version_names_the_build_and_what_it_runs_on():
