@@ -3,9 +3,17 @@
 A ``concurrent.futures.ProcessPoolExecutor`` worker waits on its call queue
 forever once its parent is killed (SIGKILL, the OOM killer, a closed
 terminal): measured, two workers of a killed ``vscreen identify`` were still
-there half an hour later. Workers made here exit with their parent: on Linux
-the kernel sends them SIGKILL when it dies (``PR_SET_PDEATHSIG``); elsewhere a
-daemon thread notices the parent is gone within a second.
+there half an hour later. Workers made here exit with the command: on Linux
+the kernel sends them SIGKILL when their parent dies (``PR_SET_PDEATHSIG``); a
+daemon thread also notices within a second that the command or their parent is
+gone (elsewhere, it alone).
+
+They start from a fork server where the platform has one, as Python 3.14 does by
+default on Linux (their parent is then that server, which exits with the
+command), and are spawned elsewhere: forking the command, whose BLAS and numba
+threads run, may deadlock a child (Python 3.12 and later warn). It costs the
+server's start: ``vscreen validate`` on the twin 12.9 -> 16.0 s (medians of 3),
+``vscreen identify --target damper`` on the UTFSM campaign unchanged at 11 s.
 
 Each worker's BLAS runs one thread: the pool already fills the cores, and two
 workers' least-squares fits (their Jacobians' QR and SVD) with two OpenBLAS
@@ -18,6 +26,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import ctypes
 import ctypes.util
+import multiprocessing
 import os
 import signal
 import sys
@@ -29,37 +38,60 @@ __all__ = ["process_pool"]
 _PR_SET_PDEATHSIG = 1
 
 
-def _watch(parent: int) -> None:
+def _init_worker(main: int) -> None:
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+    _die_with_parent(main)
+
+
+def _alive(pid: int) -> bool:
+    if os.name == "nt":  # there os.kill(pid, 0) terminates it; a spawned worker's parent is it
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _watch(parent: int, main: int) -> None:
     while True:
-        if os.getppid() != parent:
+        if os.getppid() != parent or not _alive(main):
             os._exit(1)
         time.sleep(1.0)
 
 
-def _init_worker(parent: int) -> None:
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1)
-    _die_with_parent(parent)
-
-
-def _die_with_parent(parent: int) -> None:
+def _die_with_parent(main: int) -> None:
+    parent = os.getppid()  # the command, or the fork server
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
         except OSError:
             pass
-    # the parent may have died before prctl took effect; and for other systems
-    if os.getppid() != parent:
+    # the command may have died before prctl took effect
+    if not _alive(main):
         os._exit(1)
-    threading.Thread(target=_watch, args=(parent,), daemon=True).start()
+    threading.Thread(target=_watch, args=(parent, main), daemon=True).start()
+
+
+def _context():
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    # the server imports what the workers run once; each worker is a fork of it
+    ctx.set_forkserver_preload(["vscreen.pipeline.identify", "vscreen.pipeline.validate"])
+    return ctx
 
 
 def process_pool(max_workers: int | None = None) -> cf.ProcessPoolExecutor:
     """A process pool whose workers exit when this process does (killed or not)."""
     return cf.ProcessPoolExecutor(
         max_workers=max_workers or os.cpu_count() or 1,
+        mp_context=_context(),
         initializer=_init_worker,
         initargs=(os.getpid(),),
     )
