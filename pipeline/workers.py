@@ -12,8 +12,9 @@ They start from a fork server where the platform has one, as Python 3.14 does by
 default on Linux (their parent is then that server, which exits with the
 command), and are spawned elsewhere: forking the command, whose BLAS and numba
 threads run, may deadlock a child (Python 3.12 and later warn). It costs the
-server's start: ``vscreen validate`` on the twin 12.9 -> 16.0 s (medians of 3),
-``vscreen identify --target damper`` on the UTFSM campaign unchanged at 11 s.
+server's start: ``vscreen validate`` on the twin 12.9 -> 16.0 s (medians of 3);
+``vscreen identify --target damper`` on the UTFSM campaign unchanged at 11 s, with
+``--model auto`` 26.8 -> 28.7 s (one run each).
 
 Each worker's BLAS runs one thread: the pool already fills the cores, and two
 workers' least-squares fits (their Jacobians' QR and SVD) with two OpenBLAS
