@@ -61,7 +61,11 @@ def _main(
         ),
     ] = False,
 ) -> None:
-    pass
+    # before matplotlib or numba look for their caches: a container's user may
+    # have no writable home, where each would complain or fail on every run
+    from vscreen.model.localdirs import caches_beside_an_unwritable_home
+
+    caches_beside_an_unwritable_home()
 
 
 class OptionError(VscreenError, ValueError):

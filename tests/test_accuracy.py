@@ -76,3 +76,79 @@ def test_kernel_cache_is_dropped_when_any_model_source_changes(tmp_path):
     (tmp_path / "dampers.py").write_text("A = 2\n")
     _drop_stale_cache(tmp_path)
     assert not kernel.exists() and (cache / "numba-sources.sha256").is_file()
+
+
+def _add_one(x):
+    return x + 1.0
+
+
+def test_the_fallback_kernel_cache_is_private_and_named_after_the_sources(tmp_path):
+    from vscreen.model._jit import _fallback_cache
+
+    first = _fallback_cache(tmp_path, "a" * 64)
+    assert first == tmp_path / f"vscreen-{os.getuid()}" / ("numba-" + "a" * 16)
+    assert first.stat().st_mode & 0o777 == 0o700 and first.parent.stat().st_mode & 0o777 == 0o700
+    (first / "kernel.nbi").write_text("compiled")
+    # edited sources get a folder of their own; the old kernels go
+    second = _fallback_cache(tmp_path, "b" * 64)
+    assert second.is_dir() and not first.exists()
+    # numba loads pickled code from it: never from a folder another user can write
+    first.parent.chmod(0o777)
+    assert _fallback_cache(tmp_path, "b" * 64) is None
+
+
+@pytest.mark.parametrize("writable_tmp", [True, False])
+def test_kernels_compile_where_numba_has_no_cache_location(tmp_path, monkeypatch, writable_tmp):
+    """A read-only install run by a user without a writable home (a container's
+    user): numba finds no cache location and refuses ``cache=True`` ("cannot cache
+    function ...: no locator available"), which crashed every command at import."""
+    from numba import config
+
+    from vscreen.model import _jit
+
+    real = _jit._njit
+
+    def no_location(**opts):
+        def decorate(func):
+            if opts.get("cache") and not config.CACHE_DIR:
+                raise RuntimeError(f"cannot cache function {func.__name__!r}: no locator available")
+            return real(**opts)(func)
+
+        return decorate
+
+    monkeypatch.setattr(_jit, "_njit", no_location)
+    monkeypatch.setattr(_jit, "_cache_state", {})
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    monkeypatch.setattr(_jit.tempfile, "tempdir", str(tmp_path))
+    if not writable_tmp:
+        monkeypatch.setattr(_jit, "_fallback_cache", lambda: None)
+        with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR"):
+            kernel = _jit.njit(_add_one)
+    else:
+        kernel = _jit.njit(_add_one)
+        assert config.CACHE_DIR.startswith(str(tmp_path / f"vscreen-{os.getuid()}" / "numba-"))
+    assert kernel(1.0) == 2.0
+    cached = list(tmp_path.rglob("*.nbi"))
+    assert len(cached) == (1 if writable_tmp else 0)
+
+
+def test_caches_move_to_private_folders_only_where_the_home_cannot_be_written(
+    tmp_path, monkeypatch
+):
+    from vscreen.model import localdirs
+
+    monkeypatch.setattr(localdirs.tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    home = tmp_path / "home"
+    home.mkdir()
+    assert localdirs.caches_beside_an_unwritable_home({"HOME": str(home)}) == {}
+    assert not (home / ".cache").exists()  # judged, not made
+    # a home that cannot hold folders (a file here: root writes any folder)
+    no_home = tmp_path / "not-a-folder"
+    no_home.write_text("")
+    env = {"HOME": str(no_home), "MPLCONFIGDIR": "/given"}
+    private = tmp_path / "tmp" / f"vscreen-{os.getuid()}"
+    assert localdirs.caches_beside_an_unwritable_home(env) == {
+        "XDG_CACHE_HOME": str(private / "cache")
+    }
+    assert env["MPLCONFIGDIR"] == "/given" and private.stat().st_mode & 0o777 == 0o700
