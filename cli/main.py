@@ -63,7 +63,7 @@ def _main(
 ) -> None:
     # before matplotlib or numba look for their caches: a container's user may
     # have no writable home, where each would complain or fail on every run
-    from vscreen.model.localdirs import caches_beside_an_unwritable_home
+    from vscreen.model.host import caches_beside_an_unwritable_home
 
     caches_beside_an_unwritable_home()
 

@@ -31,7 +31,6 @@ import concurrent.futures as cf
 import contextlib
 import dataclasses as dc
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -57,6 +56,7 @@ from vscreen.identification.motor_fit import (
 )
 from vscreen.model.filters import FilterSettings, double_integrate_fft
 from vscreen.model.frequency import linear_modes
+from vscreen.model.host import usable_cpus
 from vscreen.model.kinematics import point_acceleration
 from vscreen.model.params import ModelParams, field_info
 from vscreen.model.screen import static_equilibrium
@@ -537,7 +537,7 @@ def fit_screen(
         fit): a refit from the other runs' result
         (:func:`vscreen.pipeline.identify.identify_screen` does that).
     threads
-        Threads for the Jacobian's replays (default: the machine's cores).
+        Threads for the Jacobian's replays (default: the CPUs this process may use).
     coarse
         Only find the basin: replays at :data:`COARSE_SUBSTEPS`, forward
         differences, passes ended at :data:`COARSE_FTOL`, for a start that a full
@@ -634,7 +634,7 @@ def fit_screen(
     # valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh trust region (and
     # a fresh phase lock) leaves it.
     nfev, cost = 0, math.inf
-    n_threads = threads or os.cpu_count() or 1
+    n_threads = threads or usable_cpus()
     pool_cm = cf.ThreadPoolExecutor(n_threads) if n_threads > 1 else contextlib.nullcontext()
     with pool_cm as pool:
         for k in range(MAX_PASSES):

@@ -23,7 +23,7 @@ from pathlib import Path
 from numba import config as _numba_config
 from numba import njit as _njit
 
-from vscreen.model.localdirs import private_temp_folder
+from vscreen.model.host import private_temp_folder
 
 
 def _drop_stale_cache(here: Path = Path(__file__).parent) -> None:
@@ -70,7 +70,7 @@ def _fallback_cache(tmp: Path | None = None, digest: str | None = None) -> Path 
     """A private temporary folder for numba's cache; ``None`` where none can be made.
 
     Called where numba has no writable cache location for the kernels. The folder
-    (:func:`~vscreen.model.localdirs.private_temp_folder`) is named after the model
+    (:func:`~vscreen.model.host.private_temp_folder`) is named after the model
     sources, ``numba-<digest>``, so an edited source never meets kernels compiled
     from the old one; the folders of other digests are removed.
     """

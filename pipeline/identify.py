@@ -15,7 +15,6 @@ import contextlib
 import dataclasses as dc
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +50,7 @@ from vscreen.identification.screen_fit import (
 )
 from vscreen.model.dampers import MODEL_CLASSES
 from vscreen.model.frequency import LinearMode, linear_modes
+from vscreen.model.host import usable_cpus
 from vscreen.model.levels import LevelDependentModel
 from vscreen.model.params import ModelParams, at_sample_rate
 from vscreen.model.records import JsonRecord
@@ -573,7 +573,7 @@ def _identify_history(
     # Eq. (11) first: the other classes start from it, eq11play from eq11tanh; the
     # classes of a stage in parallel (each worker's BLAS on one thread, workers.py)
     stages = [["eq11"], ["eq11tanh", "spencer"], ["eq11play"]]
-    n_workers = min(workers or os.cpu_count() or 1, 2)
+    n_workers = min(workers or usable_cpus(), 2)
     with process_pool(n_workers) if n_workers > 1 else contextlib.nullcontext() as pool:
         run = pool.map if pool else map
         for stage in stages:
@@ -660,7 +660,7 @@ def identify_damper(
         simpler)
     holdout : damper cases (a test's ``case``, by default its name) left out of every
         fit and predicted (NRMSE)
-    workers : processes for the levels (default: the machine's cores, at most the levels)
+    workers : processes for the levels (default: the CPUs this process may use, at most the levels)
     progress : optional callable(done, total), once per level
     """
     store = Path(store)
@@ -716,7 +716,7 @@ def identify_damper(
     if progress:
         progress(0, len(jobs))
     candidates = {}
-    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
+    n_workers = min(workers or usable_cpus(), len(jobs))
     with process_pool(n_workers) if n_workers > 1 else contextlib.nullcontext() as pool:
         results = (pool.map if pool else map)(_fit_level, jobs)
         for k, (job, res) in enumerate(zip(jobs, results, strict=True)):

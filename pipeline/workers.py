@@ -34,6 +34,8 @@ import sys
 import threading
 import time
 
+from vscreen.model.host import usable_cpus
+
 __all__ = ["process_pool"]
 
 _PR_SET_PDEATHSIG = 1
@@ -89,9 +91,12 @@ def _context():
 
 
 def process_pool(max_workers: int | None = None) -> cf.ProcessPoolExecutor:
-    """A process pool whose workers exit when this process does (killed or not)."""
+    """A process pool whose workers exit when this process does (killed or not).
+
+    ``max_workers`` defaults to the CPUs this process may use (:func:`usable_cpus`).
+    """
     return cf.ProcessPoolExecutor(
-        max_workers=max_workers or os.cpu_count() or 1,
+        max_workers=max_workers or usable_cpus(),
         mp_context=_context(),
         initializer=_init_worker,
         initargs=(os.getpid(),),

@@ -135,20 +135,41 @@ def test_kernels_compile_where_numba_has_no_cache_location(tmp_path, monkeypatch
 def test_caches_move_to_private_folders_only_where_the_home_cannot_be_written(
     tmp_path, monkeypatch
 ):
-    from vscreen.model import localdirs
+    from vscreen.model import host
 
-    monkeypatch.setattr(localdirs.tempfile, "tempdir", str(tmp_path / "tmp"))
+    monkeypatch.setattr(host.tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     home = tmp_path / "home"
     home.mkdir()
-    assert localdirs.caches_beside_an_unwritable_home({"HOME": str(home)}) == {}
+    assert host.caches_beside_an_unwritable_home({"HOME": str(home)}) == {}
     assert not (home / ".cache").exists()  # judged, not made
     # a home that cannot hold folders (a file here: root writes any folder)
     no_home = tmp_path / "not-a-folder"
     no_home.write_text("")
     env = {"HOME": str(no_home), "MPLCONFIGDIR": "/given"}
     private = tmp_path / "tmp" / f"vscreen-{os.getuid()}"
-    assert localdirs.caches_beside_an_unwritable_home(env) == {
-        "XDG_CACHE_HOME": str(private / "cache")
-    }
+    assert host.caches_beside_an_unwritable_home(env) == {"XDG_CACHE_HOME": str(private / "cache")}
     assert env["MPLCONFIGDIR"] == "/given" and private.stat().st_mode & 0o777 == 0o700
+
+
+def test_usable_cpus_follow_the_affinity_and_the_cgroup_quota(tmp_path, monkeypatch):
+    """A Slurm job or taskset on a few CPUs of a large machine, a container run with
+    ``--cpus``: the pools were sized by ``os.cpu_count()``, the whole machine."""
+    from vscreen.model import host
+
+    monkeypatch.setattr(host.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert host.usable_cpus(tmp_path) == 4  # no cgroup files: the affinity
+    (tmp_path / "cpu.max").write_text("max 100000\n")
+    assert host.usable_cpus(tmp_path) == 4
+    (tmp_path / "cpu.max").write_text("150000 100000\n")  # --cpus 1.5
+    assert host.usable_cpus(tmp_path) == 2
+    (tmp_path / "cpu.max").unlink()
+    v1 = tmp_path / "cpu,cpuacct"
+    v1.mkdir()
+    (v1 / "cpu.cfs_quota_us").write_text("-1\n")
+    (v1 / "cpu.cfs_period_us").write_text("100000\n")
+    assert host.usable_cpus(tmp_path) == 4
+    (v1 / "cpu.cfs_quota_us").write_text("50000\n")
+    assert host.usable_cpus(tmp_path) == 1
+    monkeypatch.undo()  # and on this machine: what the process may run on
+    assert 1 <= host.usable_cpus() <= (os.cpu_count() or 1)

@@ -1,17 +1,53 @@
-"""Private folders of the temporary directory, where a user's own cannot be written.
+"""What the machine lets vscreen use: its CPUs, and folders it can write.
+
+A batch job or a container may run vscreen on fewer CPUs than the machine has
+(Slurm's and taskset's CPU affinity, a container's CPU quota): a pool sized by
+``os.cpu_count()`` then runs many times more workers than CPUs, each with its
+memory. :func:`usable_cpus` counts what this process may use.
 
 A read-only install run by a user whose home cannot be written (a container's
 user, a service account) has nowhere for numba's compiled kernels, matplotlib's
 font cache or fontconfig's: numba then refuses to compile a cached kernel, and
-matplotlib and fontconfig complain on every run. These folders stand in.
+matplotlib and fontconfig complain on every run. Private folders of the
+temporary directory stand in.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 import tempfile
 from pathlib import Path
+
+
+def _cgroup_quota(root: Path = Path("/sys/fs/cgroup")) -> float | None:
+    """The CPUs a cgroup's quota allows (a container's ``--cpus``); ``None`` if unlimited."""
+    try:  # cgroup v2: "max 100000" or "<quota> <period>" [us]
+        quota, period = (root / "cpu.max").read_text().split()[:2]
+        return None if quota == "max" else int(quota) / int(period)
+    except (OSError, ValueError):
+        pass
+    for folder in ("cpu", "cpu,cpuacct"):  # cgroup v1: quota -1 is unlimited
+        try:
+            quota = int((root / folder / "cpu.cfs_quota_us").read_text())
+            period = int((root / folder / "cpu.cfs_period_us").read_text())
+        except (OSError, ValueError):
+            continue
+        return None if quota <= 0 or period <= 0 else quota / period
+    return None
+
+
+def usable_cpus(root: Path = Path("/sys/fs/cgroup")) -> int:
+    """The CPUs this process may run on: its affinity, within its cgroup's quota; at least 1."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on macOS and Windows
+        n = os.cpu_count() or 1
+    quota = _cgroup_quota(root)
+    if quota is not None:
+        n = min(n, math.ceil(quota))
+    return max(1, n)
 
 
 def _private(path: Path) -> bool:
