@@ -148,23 +148,49 @@ def _base(params: Path | None):
     return _model(params) if params else None
 
 
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether ``exc`` is an interrupt, or an error it caused."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def user_errors(func):
     """Turn the errors a user can fix into one line on stderr and exit code 2.
 
     Those are the project's own error types (:class:`VscreenError`: parameter,
     manifest, raw-format and store errors) and the operating system's errors
-    about files and disks. Anything else is a bug and keeps its traceback.
+    about files and disks. Anything else is a bug and keeps its traceback. An
+    interrupt (Ctrl-C) is one line too, and exit code 130 as a shell gives it.
     """
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
+        from vscreen.pipeline.h5store import interrupts_outside_callbacks
+
         try:
-            return func(*args, **kwargs)
+            with interrupts_outside_callbacks():
+                return func(*args, **kwargs)
         except VscreenError as exc:
             typer.echo(f"error: {exc}", err=True)
         except OSError as exc:
             where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
             typer.echo(f"error: {exc.strerror or exc}{where}", err=True)
+        except (KeyboardInterrupt, SystemError) as exc:
+            # numba calls Python back from compiled code, where an interrupt
+            # becomes "SystemError: ... returned a result with an exception set"
+            if not _interrupted(exc):
+                raise
+            typer.echo(
+                "interrupted: a file being written is left as it was (each is replaced "
+                "only when complete)",
+                err=True,
+            )
+            raise typer.Exit(130) from None
         raise typer.Exit(2)
 
     return wrapper

@@ -25,6 +25,7 @@ against 67 s for ``vscreen identify --model auto`` on the UTFSM campaign).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import ctypes
 import ctypes.util
 import multiprocessing
@@ -33,6 +34,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 
 from vscreen.model.host import usable_cpus
 
@@ -90,14 +92,38 @@ def _context():
     return ctx
 
 
-def process_pool(max_workers: int | None = None) -> cf.ProcessPoolExecutor:
+@contextlib.contextmanager
+def process_pool(max_workers: int | None = None) -> Iterator[cf.ProcessPoolExecutor]:
     """A process pool whose workers exit when this process does (killed or not).
 
     ``max_workers`` defaults to the CPUs this process may use (:func:`usable_cpus`).
+    Left by an exception (an interrupt: Ctrl-C, or a case's error), the pool drops
+    the work not yet started and ends its workers at once (they compute, and only
+    this process writes the store) instead of finishing the work first: an
+    interrupted ``vscreen validate`` went on for 11 s on the twin.
     """
-    return cf.ProcessPoolExecutor(
+    pool = cf.ProcessPoolExecutor(
         max_workers=max_workers or usable_cpus(),
         mp_context=_context(),
         initializer=_init_worker,
         initargs=(os.getpid(),),
     )
+    try:
+        yield pool
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool: cf.ProcessPoolExecutor) -> None:
+    """Drop the pool's queued work and end its workers now."""
+    if hasattr(pool, "terminate_workers"):  # Python 3.14
+        pool.terminate_workers()
+        return
+    workers = list((pool._processes or {}).values())  # shutdown forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        with contextlib.suppress(ValueError, OSError):  # already closed or gone
+            if proc.is_alive():
+                proc.terminate()

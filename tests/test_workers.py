@@ -69,3 +69,91 @@ def test_workers_die_with_the_command_that_started_them():
         assert all(map(_gone, pids)), [p for p in pids if not _gone(p)]
     finally:
         proc.kill()
+
+
+# a command whose pool has 20 cases of 3 s queued for its two workers
+QUEUED = """
+import time
+from vscreen.pipeline.workers import process_pool
+with process_pool(2) as pool:
+    futures = [pool.submit(time.sleep, 3.0) for _ in range(20)]
+    print("running", flush=True)
+    for f in futures:
+        f.result()
+"""
+
+
+def _interruptible(args: list[str], **kw) -> subprocess.Popen:
+    # a test run in a background job inherits SIGINT ignored: give the child the default
+    return subprocess.Popen(
+        args,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        **kw,
+    )
+
+
+@pytest.mark.skipif(os.name == "nt", reason="SIGINT to a child process")
+def test_an_interrupted_pool_stops_at_once_not_after_its_queued_work():
+    """Ctrl-C: the pool ends its workers and drops the queued cases, where it went on
+    with all of them first (here 30 s; ``vscreen validate`` on the twin 11 s)."""
+    proc = _interruptible([sys.executable, "-c", QUEUED], stdout=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline().strip() == "running"
+        time.sleep(0.5)
+        start = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(40)
+        assert time.monotonic() - start < 2.5  # less than one running case
+        assert proc.returncode != 0
+    finally:
+        proc.kill()
+
+
+@pytest.mark.skipif(os.name == "nt", reason="SIGINT to a child process")
+def test_ctrl_c_is_one_line_and_leaves_no_file(tmp_path):
+    out = tmp_path / "run.h5"
+    vscreen = [sys.executable, "-m", "vscreen.cli.main"]
+    proc = _interruptible(
+        [*vscreen, "simulate", "--t-nominal", "600", "-o", str(out)],
+        stderr=subprocess.PIPE,
+        cwd=tmp_path,
+    )
+    try:
+        assert proc.stderr.readline().startswith("simulating:")
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130
+    lines = [line for line in err.splitlines() if line.strip() and line.strip() != "simulate"]
+    assert lines == [
+        "interrupted: a file being written is left as it was (each is replaced only when complete)"
+    ], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupt_inside_an_hdf5_callback_is_raised_after_it(tmp_path):
+    """HDF5 writes a store through a Python file object; an interrupt raised in its
+    methods unwinds through HDF5's C code, which crashed (exit 139) or lost it."""
+    from vscreen.pipeline import h5store
+
+    class Interrupting:
+        def write(self, data):
+            signal.raise_signal(signal.SIGINT)  # Ctrl-C while HDF5 calls back
+            return len(data)
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    guard = h5store._SpaceGuard(tmp_path / "f.h5", "w+b")
+    real, guard._file = guard._file, Interrupting()
+    try:
+        with h5store.interrupts_outside_callbacks():
+            assert guard.write(b"abc") == 3  # the callback completes
+            with pytest.raises(KeyboardInterrupt):
+                time.sleep(2.0)  # and the interrupt follows, outside it
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        guard._file = real
+        guard.close()
+        signal.signal(signal.SIGINT, previous)
