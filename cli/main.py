@@ -148,15 +148,15 @@ def _base(params: Path | None):
     return _model(params) if params else None
 
 
-def _interrupted(exc: BaseException | None) -> bool:
-    """Whether ``exc`` is an interrupt, or an error it caused."""
+def _interrupt(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The interrupt that ``exc`` is, or that caused it; else ``None``."""
     seen = set()
     while exc is not None and id(exc) not in seen:
         if isinstance(exc, KeyboardInterrupt):
-            return True
+            return exc
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
-    return False
+    return None
 
 
 def user_errors(func):
@@ -165,15 +165,16 @@ def user_errors(func):
     Those are the project's own error types (:class:`VscreenError`: parameter,
     manifest, raw-format and store errors) and the operating system's errors
     about files and disks. Anything else is a bug and keeps its traceback. An
-    interrupt (Ctrl-C) is one line too, and exit code 130 as a shell gives it.
+    interrupt (Ctrl-C) is one line too, and exit code 130 as a shell gives it; SIGTERM
+    likewise, 143.
     """
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        from vscreen.pipeline.h5store import interrupts_outside_callbacks
+        from vscreen.pipeline.interrupts import Terminated, interrupts_outside_callbacks
 
         try:
-            with interrupts_outside_callbacks():
+            with interrupts_outside_callbacks(terminate=True):
                 return func(*args, **kwargs)
         except VscreenError as exc:
             typer.echo(f"error: {exc}", err=True)
@@ -183,14 +184,15 @@ def user_errors(func):
         except (KeyboardInterrupt, SystemError) as exc:
             # numba calls Python back from compiled code, where an interrupt
             # becomes "SystemError: ... returned a result with an exception set"
-            if not _interrupted(exc):
+            if (interrupt := _interrupt(exc)) is None:
                 raise
+            term = isinstance(interrupt, Terminated)
             typer.echo(
-                "interrupted: a file being written is left as it was (each is replaced "
-                "only when complete)",
+                f"{'terminated (SIGTERM)' if term else 'interrupted'}: a file being written "
+                "is left as it was (each is replaced only when complete)",
                 err=True,
             )
-            raise typer.Exit(130) from None
+            raise typer.Exit(143 if term else 130) from None
         raise typer.Exit(2)
 
     return wrapper

@@ -14,7 +14,6 @@ killed runs left behind.
 
 from __future__ import annotations
 
-import _weakrefset
 import contextlib
 import errno
 import functools
@@ -23,11 +22,7 @@ import hashlib
 import importlib.util
 import io
 import json
-import os
 import shutil
-import signal
-import threading
-import weakref
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -36,6 +31,7 @@ import numpy as np
 
 from vscreen.model.errors import VscreenError, quote
 from vscreen.pipeline.atomic import atomic_path
+from vscreen.pipeline.interrupts import defer_interrupts_in, interrupts_outside_callbacks
 
 __all__ = [
     "StoreError",
@@ -64,7 +60,6 @@ __all__ = [
     "build_label",
     "write_dataset",
     "write_store",
-    "interrupts_outside_callbacks",
 ]
 
 
@@ -391,67 +386,13 @@ class _SpaceGuard(io.RawIOBase):
         super().close()
 
 
-# Python code that HDF5 calls back into (the guard's methods): an interrupt raised
-# there unwinds through HDF5's C code, which then crashes (SIGSEGV) or loses it
-_GUARD_CODES = frozenset(
+# HDF5 calls these back (the guard's methods): an interrupt raised there unwinds
+# through HDF5's C code, which then crashes the interpreter (SIGSEGV) or loses it
+defer_interrupts_in(
     f.__code__
     for name, f in vars(_SpaceGuard).items()
     if callable(f) and hasattr(f, "__code__") and name != "__init__"
 )
-# and where Python ignores it: weak-reference callbacks (h5py frees its objects'
-# identifiers through them, often), run from wherever an object dies
-_IGNORING_FILES = frozenset({weakref.__file__, _weakrefset.__file__})
-_deferring = {"depth": 0, "previous": None}
-
-
-def _defer_interrupt(signum, frame) -> None:
-    """SIGINT's handler while a store is written: raise, unless HDF5 is on the stack.
-
-    Inside a guard method (HDF5 calling back), or a weak reference's callback, where
-    Python would print the interrupt and go on, the signal is sent again 10 ms later,
-    until it lands in Python code of vscreen's or h5py's own, where
-    ``KeyboardInterrupt`` unwinds as anywhere else (the file is closed and the
-    temporary removed).
-    """
-    f = frame
-    while f is not None:
-        if f.f_code in _GUARD_CODES or f.f_code.co_filename in _IGNORING_FILES:
-            timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
-            timer.daemon = True
-            timer.start()
-            return
-        f = f.f_back
-    previous = _deferring["previous"]
-    if callable(previous):
-        previous(signum, frame)
-    else:
-        raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
-def interrupts_outside_callbacks():
-    """While the block runs, Ctrl-C never interrupts HDF5 inside its callbacks.
-
-    Every store is written so (:func:`write_store`), and each vscreen command runs
-    so. Only in the main thread (the one that gets signals), and only where SIGINT
-    raises ``KeyboardInterrupt`` (not where it is ignored, as in a background job).
-    """
-    main = threading.current_thread() is threading.main_thread()
-    current = signal.getsignal(signal.SIGINT) if main else None
-    if not main or not (callable(current) or _deferring["depth"]):
-        yield
-        return
-    if _deferring["depth"] == 0:
-        _deferring["previous"] = current
-        signal.signal(signal.SIGINT, _defer_interrupt)
-    _deferring["depth"] += 1
-    try:
-        yield
-    finally:
-        _deferring["depth"] -= 1
-        if _deferring["depth"] == 0:
-            signal.signal(signal.SIGINT, _deferring["previous"])
-            _deferring["previous"] = None
 
 
 def _disk_full(target: Path, written: int) -> StoreError:

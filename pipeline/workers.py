@@ -89,7 +89,29 @@ def _context():
     ctx = multiprocessing.get_context("forkserver")
     # the server imports what the workers run once; each worker is a fork of it
     ctx.set_forkserver_preload(["vscreen.pipeline.identify", "vscreen.pipeline.validate"])
+    _start_forkserver()
     return ctx
+
+
+def _start_forkserver() -> None:
+    """Start the fork server (and the resource tracker) with SIGINT ignored.
+
+    A terminal's Ctrl-C goes to its whole process group: the server, importing its
+    preload for seconds, died with a traceback, the pool then failed (EOFError,
+    click's "Aborted!"), and each worker printed a traceback of its own. SIGINT
+    ignored stays ignored across exec, in the server and in the workers it forks:
+    the command alone takes the interrupt, and ends them (:func:`process_pool`).
+    """
+    import multiprocessing.forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        multiprocessing.forkserver.ensure_running()
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -127,3 +149,8 @@ def _stop(pool: cf.ProcessPoolExecutor) -> None:
         with contextlib.suppress(ValueError, OSError):  # already closed or gone
             if proc.is_alive():
                 proc.terminate()
+    # until they are gone: one still starting reads the pool's semaphores, which
+    # this process removes as it exits (a traceback on the terminal)
+    for proc in workers:
+        with contextlib.suppress(ValueError, OSError, AssertionError):
+            proc.join(1.0)

@@ -110,8 +110,15 @@ def test_an_interrupted_pool_stops_at_once_not_after_its_queued_work():
         proc.kill()
 
 
-@pytest.mark.skipif(os.name == "nt", reason="SIGINT to a child process")
-def test_ctrl_c_is_one_line_and_leaves_no_file(tmp_path):
+@pytest.mark.skipif(os.name == "nt", reason="signals to a child process")
+@pytest.mark.parametrize(
+    ("sig", "rc", "said"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated (SIGTERM)")],
+)
+def test_ctrl_c_or_sigterm_is_one_line_and_leaves_no_file(tmp_path, sig, rc, said):
+    """Ctrl-C, or SIGTERM (a batch job cancelled, ``docker stop``, ``timeout``), while
+    ``simulate -o`` streams its file: SIGTERM left its temporary file (54 MB after
+    6 s), Ctrl-C crashed it (SIGSEGV) or was lost and the file written."""
     out = tmp_path / "run.h5"
     vscreen = [sys.executable, "-m", "vscreen.cli.main"]
     proc = _interruptible(
@@ -122,14 +129,14 @@ def test_ctrl_c_is_one_line_and_leaves_no_file(tmp_path):
     try:
         assert proc.stderr.readline().startswith("simulating:")
         time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=30)
     finally:
         proc.kill()
-    assert proc.returncode == 130
+    assert proc.returncode == rc
     lines = [line for line in err.splitlines() if line.strip() and line.strip() != "simulate"]
     assert lines == [
-        "interrupted: a file being written is left as it was (each is replaced only when complete)"
+        f"{said}: a file being written is left as it was (each is replaced only when complete)"
     ], err
     assert list(tmp_path.iterdir()) == []
 
@@ -138,6 +145,7 @@ def test_an_interrupt_inside_an_hdf5_callback_is_raised_after_it(tmp_path):
     """HDF5 writes a store through a Python file object; an interrupt raised in its
     methods unwinds through HDF5's C code, which crashed (exit 139) or lost it."""
     from vscreen.pipeline import h5store
+    from vscreen.pipeline.interrupts import interrupts_outside_callbacks
 
     class Interrupting:
         def write(self, data):
@@ -148,7 +156,7 @@ def test_an_interrupt_inside_an_hdf5_callback_is_raised_after_it(tmp_path):
     guard = h5store._SpaceGuard(tmp_path / "f.h5", "w+b")
     real, guard._file = guard._file, Interrupting()
     try:
-        with h5store.interrupts_outside_callbacks():
+        with interrupts_outside_callbacks():
             assert guard.write(b"abc") == 3  # the callback completes
             with pytest.raises(KeyboardInterrupt):
                 time.sleep(2.0)  # and the interrupt follows, outside it
