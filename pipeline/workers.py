@@ -6,7 +6,9 @@ terminal): measured, two workers of a killed ``vscreen identify`` were still
 there half an hour later. Workers made here exit with the command: on Linux
 the kernel sends them SIGKILL when their parent dies (``PR_SET_PDEATHSIG``); a
 daemon thread also notices within a second that the command or their parent is
-gone (elsewhere, it alone).
+gone (elsewhere, it alone). They ignore SIGINT: a terminal's Ctrl-C reaches every
+process of its group, and the command alone takes it and ends them
+(:func:`process_pool`).
 
 They start from a fork server where the platform has one, as Python 3.14 does by
 default on Linux (their parent is then that server, which exits with the
@@ -46,6 +48,9 @@ _PR_SET_PDEATHSIG = 1
 def _init_worker(main: int) -> None:
     from threadpoolctl import threadpool_limits
 
+    # the command takes Ctrl-C and ends its workers; a spawned worker (macOS,
+    # Windows) would print a traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     threadpool_limits(limits=1)
     _die_with_parent(main)
 
