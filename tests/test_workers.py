@@ -127,14 +127,16 @@ def test_ctrl_c_or_sigterm_is_one_line_and_leaves_no_file(tmp_path, sig, rc, sai
         cwd=tmp_path,
     )
     try:
-        assert proc.stderr.readline().startswith("simulating:")
+        # after "compiling the simulator, once" where the kernel cache is empty
+        while not (line := proc.stderr.readline()).startswith("simulating:"):
+            assert line, "the command ended before simulating"
         time.sleep(1.0)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=30)
     finally:
         proc.kill()
     assert proc.returncode == rc
-    lines = [line for line in err.splitlines() if line.strip() and line.strip() != "simulate"]
+    lines = [ln for ln in err.splitlines() if ln.strip() and ln.strip() != "simulate"]
     assert lines == [
         f"{said}: a file being written is left as it was (each is replaced only when complete)"
     ], err
