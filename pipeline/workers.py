@@ -145,15 +145,15 @@ def process_pool(max_workers: int | None = None) -> Iterator[cf.ProcessPoolExecu
 
 def _stop(pool: cf.ProcessPoolExecutor) -> None:
     """Drop the pool's queued work and end its workers now."""
+    workers = list((pool._processes or {}).values())  # shutdown forgets them
     if hasattr(pool, "terminate_workers"):  # Python 3.14
         pool.terminate_workers()
-        return
-    workers = list((pool._processes or {}).values())  # shutdown forgets them
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in workers:
-        with contextlib.suppress(ValueError, OSError):  # already closed or gone
-            if proc.is_alive():
-                proc.terminate()
+    else:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in workers:
+            with contextlib.suppress(ValueError, OSError):  # already closed or gone
+                if proc.is_alive():
+                    proc.terminate()
     # until they are gone: one still starting reads the pool's semaphores, which
     # this process removes as it exits (a traceback on the terminal)
     for proc in workers:
