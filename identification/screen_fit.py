@@ -84,10 +84,11 @@ BOUND_FACTOR = 3.0
 to a parameter a pass ends at a bound of (:func:`_recentred`)."""
 MAX_PASSES = 8
 """Least-squares passes of :func:`fit_screen` at most (each from the last one's end,
-while the last lowered the objective by 1e-3 of it). Most fits end after two or
-three; screen E of benchmarks/screens (seed 77, run 1 alone, from its passage
-start) took six, the first three ending at objectives 159, 158 and 97 with the
-stiffnesses 10-15 % off, the fourth at 10.7, in the truth's basin."""
+while the last lowered the objective by 1e-3 of it; one left as a crawl counts).
+Most fits end after two or three; screen E of benchmarks/screens (seed 77, run 1
+alone, from its passage start) took six, the first three ending at objectives 159,
+158 and 97 with the stiffnesses 10-15 % off, the fourth at 10.7, in the truth's
+basin."""
 REBIAS_S = 0.002
 """A switch-off estimate that the kink's bias measured on the identified suspension
 moves by more than this [s] is refitted at the moved one (:func:`rebias_switch_off`)."""
@@ -452,6 +453,77 @@ def _jacobian(fun, u, f0, lower, upper, pool, central: bool = True) -> np.ndarra
     return J
 
 
+CRAWL_STEPS = 3
+"""Consecutive step-length ratios that, alike, make a pass's steps a crawl
+(:class:`_CrawlWatch`)."""
+CRAWL_RATIO = (0.6, 0.92)
+"""Step-length ratio [-] of a crawl: below, the pass converges on its own within a
+few steps; above, the limit the geometric series extrapolates to is too uncertain."""
+CRAWL_LEFT = 6
+"""Steps a crawl must have left before its pass's ``ftol`` ends it (its objective's
+drops shrinking by their own ratio) to be left for its limit: the passes after the
+limit of the twin's run-3 refit took three Jacobians."""
+
+
+class _Crawl(Exception):
+    """Raised from the Jacobian's call to leave a pass that crawls: ``x`` is where
+    the pass has got to, ``limit`` where its steps lead."""
+
+    def __init__(self, x: np.ndarray, limit: np.ndarray):
+        super().__init__()
+        self.x, self.limit = x, limit
+
+
+class _CrawlWatch:
+    """Watches the points a pass asks the Jacobian at (its accepted iterates).
+
+    Where the objective's valley is much flatter along one direction than the
+    Gauss-Newton model has it (the pitch's dry friction, f_phi, against the
+    dampings: on the twin's run 3 the steps kept one direction to a cosine of
+    0.99 and each was 0.83-0.87 of the one before), each step covers a small share
+    of the way, and the pass crawls to ``FTOL`` (43 Jacobians, 10 s, on that
+    run). Steps in one direction with lengths in a constant ratio ``r`` form a
+    geometric series whose limit is the last point plus ``r / (1 - r)`` times the
+    last step: after :data:`CRAWL_STEPS` such ratios, with :data:`CRAWL_LEFT`
+    steps or more still to go before ``ftol`` ends the pass, :class:`_Crawl` is
+    raised with it, once per pass.
+    """
+
+    def __init__(self, bounds: tuple[np.ndarray, np.ndarray], ftol: float, active: bool):
+        self.points: list[np.ndarray] = []
+        self.costs: list[float] = []
+        self.bounds, self.ftol, self.active = bounds, ftol, active
+
+    def __call__(self, x: np.ndarray, cost: float) -> None:
+        """``x``: a point the pass asks the Jacobian at; ``cost``: its objective."""
+        if not self.active:
+            return
+        if not self.points or np.any(x != self.points[-1]):
+            self.points.append(x.copy())
+            self.costs.append(cost)
+        steps = np.diff(self.points[-(CRAWL_STEPS + 2) :], axis=0)
+        if len(steps) < CRAWL_STEPS + 1:
+            return
+        norms = np.linalg.norm(steps, axis=1)
+        ratios = norms[1:] / norms[:-1]
+        cosines = np.sum(steps[1:] * steps[:-1], axis=1) / (norms[1:] * norms[:-1])
+        r = float(np.median(ratios))
+        drops = -np.diff(self.costs[-(CRAWL_STEPS + 2) :])
+        if np.any(drops <= 0.0):  # accepted steps lower it; not a pass's points
+            return
+        q, end = float(np.median(drops[1:] / drops[:-1])), self.ftol * cost
+        left = math.inf if q >= 1.0 else math.log(end / drops[-1]) / math.log(q)
+        if (
+            CRAWL_RATIO[0] <= r <= CRAWL_RATIO[1]
+            and np.ptp(ratios) < 0.1
+            and np.all(cosines > 0.98)
+            and left >= CRAWL_LEFT
+        ):
+            self.active = False
+            limit = np.clip(x + steps[-1] * r / (1.0 - r), *self.bounds)
+            raise _Crawl(x.copy(), limit)
+
+
 @dataclass(frozen=True, kw_only=True)
 class ScreenFit(FitResult):
     """Motor friction, switch times and suspension parameters of one run.
@@ -487,6 +559,86 @@ def _recentred(u: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]):
     lower[edge] = u[edge] - math.log(BOUND_FACTOR)
     upper[edge] = u[edge] + math.log(BOUND_FACTOR)
     return lower, upper
+
+
+def _minimise(residuals, jacobian, u, bounds, ftol: float, lock, passes: int = MAX_PASSES):
+    """Least-squares passes of the soft-L1 objective from ``u``, each from the last
+    one's end, while the last lowered the objective by 1e-3 of it.
+
+    From 30 % off, a first pass can stall in the damping valley (c_zs -26 %, f_phi
+    -25 % on screen A) and a fresh trust region (and a fresh phase lock) leaves
+    it. A pass that crawls (:class:`_CrawlWatch`) is left for the next from its
+    steps' limit, where that is lower; the last pass always ends on its own, so
+    the result's Jacobian and residuals are a pass's.
+
+    Parameters
+    ----------
+    residuals
+        ``residuals(u, state)``: the residual vector at ``u`` with the pass's state.
+    jacobian
+        ``jacobian(u, state, bounds)``: its Jacobian, within the box ``bounds``.
+    u, bounds
+        Start and box (lower, upper arrays).
+    ftol
+        Relative objective change that ends a pass.
+    lock
+        ``lock(u)``: the state a pass started at ``u`` evaluates with (the replays'
+        phase-locked start).
+    passes
+        Passes at most.
+
+    Returns
+    -------
+    the last pass's ``OptimizeResult``, the best objective, the state it was
+    reached with, the residual evaluations in all, and the box.
+    """
+    calls = [0]
+
+    def counted(x, state):
+        calls[0] += 1
+        return residuals(x, state)
+
+    ls, ls_state, cost, resumed = None, None, math.inf, False
+    for k in range(passes):
+        state = lock(u)
+        watch = _CrawlWatch(bounds, ftol, active=k < passes - 1)
+
+        def jac(x, state, box=bounds, watch=watch):
+            watch(x, _soft_l1_cost(residuals(x, state)))
+            return jacobian(x, state, box)
+
+        try:
+            trial = least_squares(
+                counted,
+                u,
+                jac=jac,
+                bounds=bounds,
+                args=(state,),
+                loss="soft_l1",
+                f_scale=ROBUST_SCALE,
+                xtol=1e-8,
+                ftol=ftol,
+                max_nfev=100,
+            )
+        except _Crawl as crawl:
+            at_x = _soft_l1_cost(counted(crawl.x, state))
+            at_limit = _soft_l1_cost(counted(crawl.limit, state))
+            u = crawl.limit if at_limit < at_x else crawl.x
+            cost, resumed = min(at_x, at_limit, cost), True
+            continue
+        improved = trial.cost < cost * (1 - 1e-3)
+        # a pass resumed from a crawl's end is the fit from there on, whatever its
+        # own phase lock makes of the objective
+        if ls is None or resumed or trial.cost < cost:
+            ls, u, cost, ls_state = trial, trial.x, trial.cost, state
+        resumed = False
+        if k >= 1 and not improved:
+            break
+        # a start unlike the screen can put its truth outside the box about it
+        # (Table 1's c_phi 31 on a screen of 8 N m s/rad: the box ends at 10.3): a
+        # parameter the pass left at a bound has the box moved to it for the next
+        bounds = _recentred(u, bounds)
+    return ls, cost, ls_state, calls[0], bounds
 
 
 def fit_screen(
@@ -627,47 +779,21 @@ def fit_screen(
     start = {k: fitted_value(params, k) for k in FITTED}
     u0 = np.log([start[k] for k in FITTED])
     bounds = (u0 - math.log(BOUND_FACTOR), u0 + math.log(BOUND_FACTOR))
-    u = u0
-    # Each pass resumes its replays from the state at t_from of its starting
-    # point, locked to the measured exciter phase. The fit is restarted until it
-    # stops improving: from 30 % off, a first pass can stall in the damping
-    # valley (c_zs -26 %, f_phi -25 % on screen A) and a fresh trust region (and
-    # a fresh phase lock) leaves it.
-    nfev, cost = 0, math.inf
     n_threads = threads or usable_cpus()
     pool_cm = cf.ThreadPoolExecutor(n_threads) if n_threads > 1 else contextlib.nullcontext()
     with pool_cm as pool:
-        for k in range(MAX_PASSES):
-            state = replay_start(u, search)
-            trial = least_squares(
-                residuals,
-                u,
-                jac=lambda x, state, box=bounds: _jacobian(
-                    lambda v: _residuals(v, state),
-                    x,
-                    residuals(x, state),
-                    *box,
-                    pool,
-                    not coarse,
-                ),  # fmt: skip
-                bounds=bounds,
-                args=(state,),
-                loss="soft_l1",
-                f_scale=ROBUST_SCALE,
-                xtol=1e-8,
-                ftol=COARSE_FTOL if coarse else FTOL,
-                max_nfev=100,
-            )
-            nfev += trial.nfev
-            improved = trial.cost < cost * (1 - 1e-3)
-            if k == 0 or trial.cost < cost:
-                ls, u, cost, ls_start = trial, trial.x, trial.cost, state
-            if k >= 1 and not improved:
-                break
-            # a start unlike the screen can put its truth outside the box about it
-            # (Table 1's c_phi 31 on a screen of 8 N m s/rad: the box ends at 10.3): a
-            # parameter the pass left at a bound has the box moved to it for the next
-            bounds = _recentred(u, bounds)
+        ls, cost, ls_start, nfev, bounds = _minimise(
+            residuals,
+            lambda x, state, box: _jacobian(
+                lambda v: _residuals(v, state), x, residuals(x, state), *box, pool, not coarse
+            ),
+            u0,
+            bounds,
+            COARSE_FTOL if coarse else FTOL,
+            # each pass resumes its replays from the state at t_from of its starting
+            # point, locked to the measured exciter phase
+            lambda x: replay_start(x, search),
+        )
     if coarse:  # its objective as a fine one measures it: comparable with a refit's
         cost = _soft_l1_cost(_residuals(ls.x, replay_start(ls.x, fine), fine))
     if switch[0] is None:

@@ -18,7 +18,10 @@ from vscreen.identification.motor_fit import locked_state
 from vscreen.identification.screen_fit import (
     DIFF_STEP,
     ROBUST_SCALE,
+    _Crawl,
+    _CrawlWatch,
     _jacobian,
+    _minimise,
     _soft_l1_cost,
 )
 from vscreen.model.filters import FilterSettings, double_integrate, double_integrate_fft
@@ -68,6 +71,85 @@ def test_one_sided_inward_at_the_bounds_and_forward_differences():
     # forward differences: first order, backward at an upper bound
     Jf = _jacobian(inside, u, _fun(u), lo, hi, None, central=False)
     assert 1e-5 < np.abs(Jf - exact).max() < 5e-3
+
+
+def _crawl(watch, ratios, turn=0.0, drop=0.85):
+    """Feeds ``watch`` the points of steps in ``ratios`` (turning by ``turn`` rad per
+    step) and objectives whose drops shrink by ``drop``; returns the points."""
+    x, step, points = np.zeros(2), 0.1, []
+    for i, r in enumerate([1.0, *ratios]):
+        points.append(x)
+        watch(x, 1.0 + drop**i)
+        watch(x, 1.0 + drop**i)  # asked again at one point (a new pass): not a step
+        step *= r
+        x = x + step * np.array([np.cos(turn * i), np.sin(turn * i)])
+    watch(x, 1.0 + drop ** (len(ratios) + 1))
+    return [*points, x]
+
+
+def test_a_crawl_is_its_steps_geometric_limit():
+    box = (np.full(2, -10.0), np.full(2, 10.0))
+    watch = _CrawlWatch(box, 1e-5, active=True)
+    with pytest.raises(_Crawl) as crawl:
+        _crawl(watch, [0.85] * 4)
+    limit = 0.1 / (1 - 0.85)  # the series 0.1 (1 + 0.85 + 0.85^2 + ...)
+    np.testing.assert_allclose(crawl.value.limit, [limit, 0.0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(crawl.value.x, [0.1 * (1 - 0.85**4) / 0.15, 0.0], rtol=1e-12)
+    watch(np.ones(2), 0.5)  # once per pass
+    # clipped to the box
+    narrow = _CrawlWatch((box[0], np.full(2, 0.5)), 1e-5, active=True)
+    with pytest.raises(_Crawl) as crawl:
+        _crawl(narrow, [0.85] * 4)
+    assert crawl.value.limit[0] == 0.5
+
+
+@pytest.mark.parametrize(
+    "ratios, turn, ftol",
+    [
+        ([0.97] * 4, 0.0, 1e-5),  # too slow to extrapolate
+        ([0.3] * 4, 0.0, 1e-5),  # converges on its own
+        ([0.85, 0.6, 0.85, 0.85], 0.0, 1e-5),  # not one ratio
+        ([0.85] * 4, 0.5, 1e-5),  # turning [rad per step]
+        ([0.85] * 4, 0.0, 0.05),  # near its pass's end: fewer than CRAWL_LEFT steps to go
+    ],
+)
+def test_no_crawl_where_steps_are_not_one_geometric_series(ratios, turn, ftol):
+    box = (np.full(2, -10.0), np.full(2, 10.0))
+    _crawl(_CrawlWatch(box, ftol, active=True), ratios, turn)
+    _crawl(_CrawlWatch(box, 1e-5, active=False), [0.85] * 4)
+
+
+def test_passes_leave_a_crawl_for_its_limit():
+    # a Jacobian 6.7 times too steep in one direction (as the screen fit's finite
+    # differences can be in f_phi): each Gauss-Newton step covers 15 % of the way
+    # there, and one pass takes 30 evaluations to ftol
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(40, 3))
+    truth = np.array([0.2, -0.1, 0.3])
+    noise = rng.normal(0, 1e-3, 40)
+    scale = np.array([1.0, 6.7, 1.0])
+    locks = []
+
+    def residuals(u, state):
+        return 1e-2 * (A @ (u - truth)) + noise
+
+    def jacobian(u, state, box):
+        return 1e-2 * A * scale
+
+    def lock(u):
+        locks.append(u.copy())
+        return len(locks)
+
+    box = (np.full(3, -1.0), np.full(3, 1.0))
+    exact = least_squares(
+        lambda u: residuals(u, 0), np.zeros(3), loss="soft_l1", f_scale=ROBUST_SCALE, xtol=1e-12
+    )
+    one = _minimise(residuals, jacobian, np.zeros(3), box, 1e-5, lock, passes=1)
+    ls, cost, state, nfev, _ = _minimise(residuals, jacobian, np.zeros(3), box, 1e-5, lock)
+    assert one[3] > 25 and nfev < one[3] / 2  # evaluations
+    assert cost == pytest.approx(ls.cost) and state == len(locks)
+    for got in (one[0].x, ls.x):  # within a tenth of what the noise moves the minimum
+        assert np.abs(got - exact.x).max() < 0.1 * np.abs(exact.x - truth).max()
 
 
 def test_soft_l1_cost_is_least_squares_own():
