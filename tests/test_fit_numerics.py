@@ -75,16 +75,14 @@ def test_one_sided_inward_at_the_bounds_and_forward_differences():
 
 def _crawl(watch, ratios, turn=0.0, drop=0.85):
     """Feeds ``watch`` the points of steps in ``ratios`` (turning by ``turn`` rad per
-    step) and objectives whose drops shrink by ``drop``; returns the points."""
-    x, step, points = np.zeros(2), 0.1, []
+    step) and objectives whose drops shrink by ``drop``."""
+    x, step = np.zeros(2), 0.1
     for i, r in enumerate([1.0, *ratios]):
-        points.append(x)
         watch(x, 1.0 + drop**i)
         watch(x, 1.0 + drop**i)  # asked again at one point (a new pass): not a step
         step *= r
         x = x + step * np.array([np.cos(turn * i), np.sin(turn * i)])
     watch(x, 1.0 + drop ** (len(ratios) + 1))
-    return [*points, x]
 
 
 def test_a_crawl_is_its_steps_geometric_limit():
@@ -101,6 +99,7 @@ def test_a_crawl_is_its_steps_geometric_limit():
     with pytest.raises(_Crawl) as crawl:
         _crawl(narrow, [0.85] * 4)
     assert crawl.value.limit[0] == 0.5
+    _crawl(_CrawlWatch(box, 1e-5, active=False), [0.85] * 4)  # the last pass's
 
 
 @pytest.mark.parametrize(
@@ -116,7 +115,6 @@ def test_a_crawl_is_its_steps_geometric_limit():
 def test_no_crawl_where_steps_are_not_one_geometric_series(ratios, turn, ftol):
     box = (np.full(2, -10.0), np.full(2, 10.0))
     _crawl(_CrawlWatch(box, ftol, active=True), ratios, turn)
-    _crawl(_CrawlWatch(box, 1e-5, active=False), [0.85] * 4)
 
 
 def test_passes_leave_a_crawl_for_its_limit():
