@@ -467,11 +467,12 @@ limit of the twin's run-3 refit took three Jacobians."""
 
 class _Crawl(Exception):
     """Raised from the Jacobian's call to leave a pass that crawls: ``x`` is where
-    the pass has got to, ``limit`` where its steps lead."""
+    the pass has got to, ``cost`` its objective there, ``limit`` where its steps
+    lead."""
 
-    def __init__(self, x: np.ndarray, limit: np.ndarray):
+    def __init__(self, x: np.ndarray, cost: float, limit: np.ndarray):
         super().__init__()
-        self.x, self.limit = x, limit
+        self.x, self.cost, self.limit = x, cost, limit
 
 
 class _CrawlWatch:
@@ -521,7 +522,7 @@ class _CrawlWatch:
         ):
             self.active = False
             limit = np.clip(x + steps[-1] * r / (1.0 - r), *self.bounds)
-            raise _Crawl(x.copy(), limit)
+            raise _Crawl(x.copy(), cost, limit)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -621,10 +622,9 @@ def _minimise(residuals, jacobian, u, bounds, ftol: float, lock, passes: int = M
                 max_nfev=100,
             )
         except _Crawl as crawl:
-            at_x = _soft_l1_cost(counted(crawl.x, state))
             at_limit = _soft_l1_cost(counted(crawl.limit, state))
-            u = crawl.limit if at_limit < at_x else crawl.x
-            cost, resumed = min(at_x, at_limit, cost), True
+            u = crawl.limit if at_limit < crawl.cost else crawl.x
+            cost, resumed = min(crawl.cost, at_limit, cost), True
             continue
         improved = trial.cost < cost * (1 - 1e-3)
         # a pass resumed from a crawl's end is the fit from there on, whatever its

@@ -79,7 +79,7 @@ def _crawl(watch, ratios, turn=0.0, drop=0.85):
     x, step = np.zeros(2), 0.1
     for i, r in enumerate([1.0, *ratios]):
         watch(x, 1.0 + drop**i)
-        watch(x, 1.0 + drop**i)  # asked again at one point (a new pass): not a step
+        watch(x, 1.0 + drop**i)  # asked again at one point: not a step
         step *= r
         x = x + step * np.array([np.cos(turn * i), np.sin(turn * i)])
     watch(x, 1.0 + drop ** (len(ratios) + 1))
